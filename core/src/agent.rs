@@ -1,0 +1,680 @@
+//! One agent of Algorithms 1 and 2 as a state machine with no I/O, in the manner of raft-rs's
+//! `RawNode`: the driver feeds inputs (`on_measurement`, `on_injection`, `on_neighbor_message`,
+//! `on_deadline`, ...) and takes outputs as data (`next_outgoing`, `next_event`). Time is the
+//! logical tick; randomness is never used. The in-process simulator and the agent process drive
+//! this same type, so both compute the same bits.
+//!
+//! A tick k >= 1 is a sequence of exchanges with the neighbours: stage 0 shares ranges (and the
+//! final estimate of k-1), stages 1..=L are the consensus rounds. A stage closes when every
+//! neighbour's message for it is in, or when the driver says its deadline passed. Messages for a
+//! later stage are buffered, never dropped; messages for an earlier one are late and dropped.
+
+use crate::config::{Config, FMode, RhoMode, Statistic, Step};
+use crate::consensus::{self, Hull};
+use crate::detector;
+use crate::estimator::{self, Innovation};
+use crate::ids::{AgentId, Round, Tick};
+use crate::multilateration::Geometry;
+use crate::ncv::{self, State};
+use crate::toa::Measurement;
+use crate::wire::{Body, NeighborMessage};
+use nalgebra::Vector3;
+use std::collections::{BTreeMap, VecDeque};
+use thiserror::Error;
+
+/// Everything an agent's estimator and detector need, resolved from a `Config`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AgentParams {
+    pub dt: f64,
+    pub rounds: u32,
+    pub eps: f64,
+    pub xi: f64,
+    pub b_w: f64,
+    pub b_v: f64,
+    pub beta: f64,
+    /// `a_rho` of eq. 11: `lambda_rho` or `||A||_2`.
+    pub rho_factor: f64,
+    pub rho0: f64,
+    pub row_norm: bool,
+    pub step: Step,
+    pub statistic: Statistic,
+    pub f_mode: FMode,
+    /// D: the max/min hull runs over the last D rounds.
+    pub hull_rounds: u32,
+    /// Algorithm 2 (flag and isolate) when true, Algorithm 1 when false.
+    pub detect: bool,
+    pub signal_speed: f64,
+}
+
+impl AgentParams {
+    /// `hull_rounds` is the diameter bound D actually used (the config's, or the true diameter).
+    pub fn new(config: &Config, detect: bool, hull_rounds: u32) -> AgentParams {
+        AgentParams {
+            dt: config.dt,
+            rounds: config.rounds,
+            eps: config.eps,
+            xi: config.xi,
+            b_w: config.b_w,
+            b_v: config.b_v,
+            beta: config.beta,
+            rho_factor: match config.rho_mode {
+                RhoMode::Forget => config.lambda_rho,
+                RhoMode::Paper => ncv::transition_norm(config.dt),
+            },
+            rho0: config.rho0,
+            row_norm: config.row_norm,
+            step: config.step,
+            statistic: config.statistic,
+            f_mode: config.f_mode,
+            hull_rounds: hull_rounds.min(config.rounds),
+            detect,
+            signal_speed: config.signal_speed,
+        }
+    }
+}
+
+/// What an agent knows at start: who it is, where it and its neighbours are, its first guess.
+#[derive(Clone, Debug)]
+pub struct AgentSetup {
+    pub id: AgentId,
+    pub position: Vector3<f64>,
+    /// Neighbours with their positions, in any order (the agent sorts them by id).
+    pub neighbours: Vec<(AgentId, Vector3<f64>)>,
+    pub initial_estimate: State,
+    pub params: AgentParams,
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum SetupError {
+    #[error("agent {0} has no neighbours")]
+    NoNeighbours(AgentId),
+    #[error("agent {agent} lists neighbour {neighbour} twice or itself")]
+    BadNeighbour { agent: AgentId, neighbour: AgentId },
+    #[error("agent {agent}: neighbour {neighbour} is at the agent's own position")]
+    Colocated { agent: AgentId, neighbour: AgentId },
+    #[error("agent {agent}: eps = {eps} must be below 1/degree = 1/{degree}")]
+    StepTooLarge { agent: AgentId, eps: f64, degree: usize },
+    #[error("agent {0}: the initial estimate is not finite")]
+    NonFiniteEstimate(AgentId),
+}
+
+/// Why an input was not used. Each is counted in `AgentStats`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Dropped {
+    /// The sender is not a neighbour of this agent.
+    UnknownSender,
+    /// For a stage that has already closed.
+    Late,
+    /// A second message from the same sender for the same stage.
+    Duplicate,
+    /// More than one tick ahead of this agent.
+    TooFarAhead,
+    /// A NaN or infinite value.
+    NonFinite,
+    /// The body does not fit the stage (e.g. a start-up message in tick 5).
+    WrongKind,
+    /// A measurement or injection for another tick than the one the agent is on, or a repeat.
+    WrongTick,
+    /// An injection whose length is not the agent's number of rows.
+    WrongLength,
+}
+
+/// Counters of everything that did not go as planned.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AgentStats {
+    pub dropped: BTreeMap<Dropped, u64>,
+    /// Stages closed by the deadline with at least one neighbour's message missing.
+    pub stages_timed_out: u64,
+    /// Neighbour messages that a closed stage had to do without.
+    pub messages_missed: u64,
+    /// Ticks whose measurement update was skipped for lack of a valid own range.
+    pub measurements_missing: u64,
+}
+
+impl AgentStats {
+    fn drop(&mut self, why: Dropped) {
+        *self.dropped.entry(why).or_insert(0) += 1;
+    }
+
+    pub fn dropped_total(&self) -> u64 {
+        self.dropped.values().sum()
+    }
+}
+
+/// The per-tick result an agent reports (the orchestrator's view of the network).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TickReport {
+    pub agent: AgentId,
+    pub tick: Tick,
+    /// The final estimate `x_i(k)` after the L rounds.
+    pub estimate: State,
+    /// The detection statistic, `None` when the agent had no usable rows this tick.
+    pub statistic: Option<f64>,
+    pub threshold: f64,
+    pub flagged: bool,
+    /// The saturation gain used (`None` when flagged or without rows).
+    pub gain: Option<f64>,
+    /// The `f(k-1)` the threshold used (`f^` or exact).
+    pub mismatch_used: f64,
+    /// `rho_{k,i}` after eq. 11.
+    pub error_bound: f64,
+    /// Neighbour messages this tick's stages had to do without.
+    pub messages_missed: u32,
+}
+
+/// An output for the driver.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// The start-up phase is over: `f^(0)` is known and tick 1 can take measurements.
+    Started { f_hat: f64 },
+    Tick(TickReport),
+}
+
+/// What the agent is waiting for now, for the driver's deadlines and logs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Waiting {
+    pub tick: Tick,
+    pub stage: u32,
+    pub measurement: bool,
+    pub injections: u32,
+    pub exact_mismatch: bool,
+    pub neighbours: Vec<AgentId>,
+}
+
+#[derive(Clone, Debug)]
+enum Payload {
+    Startup { estimate: State, hull: Hull },
+    Ranges { range: Option<f64>, previous: State },
+    Consensus { estimate: State, hull: Option<Hull> },
+}
+
+impl Payload {
+    fn from_body(body: &Body) -> Payload {
+        match body {
+            Body::Startup { estimate, hull, .. } => Payload::Startup { estimate: State::from(*estimate), hull: *hull },
+            Body::Ranges { range, previous } => Payload::Ranges { range: *range, previous: State::from(*previous) },
+            Body::Consensus { estimate, hull, .. } => {
+                Payload::Consensus { estimate: State::from(*estimate), hull: *hull }
+            }
+        }
+    }
+
+    fn estimate(&self) -> &State {
+        match self {
+            Payload::Startup { estimate, .. } | Payload::Consensus { estimate, .. } => estimate,
+            Payload::Ranges { previous, .. } => previous,
+        }
+    }
+
+    fn hull(&self) -> Option<&Hull> {
+        match self {
+            Payload::Startup { hull, .. } => Some(hull),
+            Payload::Consensus { hull, .. } => hull.as_ref(),
+            Payload::Ranges { .. } => None,
+        }
+    }
+}
+
+/// The measurement-side inputs of the tick in progress.
+#[derive(Clone, Debug, Default)]
+struct TickInputs {
+    measurement_in: bool,
+    own_range: Option<f64>,
+    injections_expected: u32,
+    injections_received: u32,
+    /// Sum of the injections received, one entry per row.
+    injection: Option<Vec<f64>>,
+    exact_mismatch: Option<f64>,
+}
+
+/// The detection results of the tick in progress, reported when its rounds are done.
+#[derive(Clone, Debug, Default)]
+struct TickOutcome {
+    statistic: Option<f64>,
+    threshold: f64,
+    flagged: bool,
+    gain: Option<f64>,
+    mismatch_used: f64,
+    messages_missed: u32,
+}
+
+pub struct Agent {
+    id: AgentId,
+    neighbours: Vec<AgentId>,
+    geometry: Geometry,
+    params: AgentParams,
+    norm_a: f64,
+    mu_all_rows: f64,
+    /// `x_i`: after the last completed round, the final estimate between ticks.
+    estimate: State,
+    /// `rho_{k-1,i}`.
+    error_bound: f64,
+    /// `f(k-1)` as this agent knows it.
+    mismatch: f64,
+    tick: Tick,
+    stage: u32,
+    started: bool,
+    hull: Option<Hull>,
+    slots: Vec<Option<Payload>>,
+    filled: usize,
+    ahead: BTreeMap<(u32, u32), Vec<(usize, Payload)>>,
+    inputs: TickInputs,
+    outcome: TickOutcome,
+    outbox: VecDeque<NeighborMessage>,
+    events: VecDeque<Event>,
+    stats: AgentStats,
+}
+
+impl Agent {
+    pub fn new(setup: AgentSetup) -> Result<Agent, SetupError> {
+        let AgentSetup { id, position, mut neighbours, initial_estimate, params } = setup;
+        neighbours.sort_by_key(|(n, _)| *n);
+        if neighbours.is_empty() {
+            return Err(SetupError::NoNeighbours(id));
+        }
+        for pair in neighbours.windows(2) {
+            if pair[0].0 == pair[1].0 {
+                return Err(SetupError::BadNeighbour { agent: id, neighbour: pair[0].0 });
+            }
+        }
+        for (n, p) in &neighbours {
+            if *n == id {
+                return Err(SetupError::BadNeighbour { agent: id, neighbour: *n });
+            }
+            if *p == position {
+                return Err(SetupError::Colocated { agent: id, neighbour: *n });
+            }
+        }
+        if params.eps * neighbours.len() as f64 >= 1.0 {
+            return Err(SetupError::StepTooLarge { agent: id, eps: params.eps, degree: neighbours.len() });
+        }
+        if !initial_estimate.iter().all(|v| v.is_finite()) {
+            return Err(SetupError::NonFiniteEstimate(id));
+        }
+        let positions: Vec<_> = neighbours.iter().map(|(_, p)| *p).collect();
+        let geometry = Geometry::new(position, &positions, params.row_norm);
+        let all_rows = vec![true; geometry.rows()];
+        let mu_all_rows = estimator::step_size(params.step, &geometry, &all_rows);
+        let degree = neighbours.len();
+        let mut agent = Agent {
+            id,
+            neighbours: neighbours.into_iter().map(|(n, _)| n).collect(),
+            geometry,
+            norm_a: ncv::transition_norm(params.dt),
+            mu_all_rows,
+            estimate: initial_estimate,
+            error_bound: params.rho0,
+            mismatch: 0.0,
+            tick: Tick(0),
+            stage: 1,
+            started: false,
+            hull: None,
+            slots: vec![None; degree],
+            filled: 0,
+            ahead: BTreeMap::new(),
+            inputs: TickInputs::default(),
+            outcome: TickOutcome::default(),
+            outbox: VecDeque::new(),
+            events: VecDeque::new(),
+            stats: AgentStats::default(),
+            params,
+        };
+        if agent.params.f_mode == FMode::Distributed {
+            let hull = Hull::point(&agent.estimate);
+            agent.hull = Some(hull);
+            agent.send(Body::Startup { round: Round(1), estimate: agent.estimate.into(), hull });
+        } else {
+            agent.finish_startup();
+        }
+        Ok(agent)
+    }
+
+    pub fn id(&self) -> AgentId {
+        self.id
+    }
+
+    pub fn neighbours(&self) -> &[AgentId] {
+        &self.neighbours
+    }
+
+    pub fn estimate(&self) -> &State {
+        &self.estimate
+    }
+
+    pub fn stats(&self) -> &AgentStats {
+        &self.stats
+    }
+
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// The tick the agent is working on (0 during start-up).
+    pub fn tick(&self) -> Tick {
+        self.tick
+    }
+
+    /// `f(k-1)` as this agent knows it (`f^` in distributed mode).
+    pub fn mismatch(&self) -> f64 {
+        self.mismatch
+    }
+
+    /// The next message to broadcast to every neighbour.
+    pub fn next_outgoing(&mut self) -> Option<NeighborMessage> {
+        self.outbox.pop_front()
+    }
+
+    pub fn next_event(&mut self) -> Option<Event> {
+        self.events.pop_front()
+    }
+
+    pub fn waiting(&self) -> Waiting {
+        let measuring = self.started && self.stage == 0;
+        Waiting {
+            tick: self.tick,
+            stage: self.stage,
+            measurement: measuring && !self.inputs.measurement_in,
+            injections: if measuring {
+                self.inputs.injections_expected.saturating_sub(self.inputs.injections_received)
+            } else {
+                0
+            },
+            exact_mismatch: measuring && self.params.f_mode == FMode::Exact && self.inputs.exact_mismatch.is_none(),
+            neighbours: self
+                .slots
+                .iter()
+                .zip(&self.neighbours)
+                .filter(|(slot, _)| slot.is_none())
+                .map(|(_, n)| *n)
+                .collect(),
+        }
+    }
+
+    /// The agent's own observation for `tick`. `injections_expected` is how many injected
+    /// samples the attacker announced for this agent and tick (0 without an attack): it only
+    /// tells the agent how long to wait, so that no race decides what it computes.
+    pub fn on_measurement(&mut self, tick: Tick, measurement: Measurement, injections_expected: u32) {
+        if !self.started || tick != self.tick || self.stage != 0 || self.inputs.measurement_in {
+            self.stats.drop(Dropped::WrongTick);
+            return;
+        }
+        let range = measurement.range(self.params.signal_speed);
+        if range.is_none() {
+            self.stats.drop(Dropped::NonFinite);
+        }
+        self.inputs.measurement_in = true;
+        self.inputs.own_range = range;
+        self.inputs.injections_expected = injections_expected;
+        self.send(Body::Ranges { range, previous: self.estimate.into() });
+        self.advance(false);
+    }
+
+    /// Injected data for this agent's `y_i` at `tick`, in row-normalised metres, one entry per
+    /// row (ascending neighbour id). Several injections add up.
+    pub fn on_injection(&mut self, tick: Tick, values: &[f64]) {
+        if !self.started || tick != self.tick || self.stage != 0 {
+            self.stats.drop(Dropped::WrongTick);
+            return;
+        }
+        self.inputs.injections_received += 1;
+        if values.len() != self.geometry.rows() {
+            self.stats.drop(Dropped::WrongLength);
+        } else if !values.iter().all(|v| v.is_finite()) {
+            self.stats.drop(Dropped::NonFinite);
+        } else {
+            let sum = self.inputs.injection.get_or_insert_with(|| vec![0.0; values.len()]);
+            for (s, v) in sum.iter_mut().zip(values) {
+                *s += v;
+            }
+        }
+        self.advance(false);
+    }
+
+    /// The exact `f(tick)` of eq. 10, for `f_mode = exact` (in-process simulator only): the
+    /// threshold of tick `tick + 1` uses it.
+    pub fn on_exact_mismatch(&mut self, tick: Tick, mismatch: f64) {
+        if self.params.f_mode != FMode::Exact || Tick(tick.0 + 1) != self.tick || self.stage != 0 {
+            self.stats.drop(Dropped::WrongTick);
+            return;
+        }
+        self.inputs.exact_mismatch = Some(mismatch);
+        self.advance(false);
+    }
+
+    pub fn on_neighbor_message(&mut self, message: &NeighborMessage) {
+        let Ok(slot) = self.neighbours.binary_search(&message.sender) else {
+            self.stats.drop(Dropped::UnknownSender);
+            return;
+        };
+        if !message.is_finite() {
+            self.stats.drop(Dropped::NonFinite);
+            return;
+        }
+        let kind_fits = match message.body {
+            Body::Startup { .. } => message.tick.0 == 0,
+            Body::Ranges { .. } | Body::Consensus { .. } => message.tick.0 > 0,
+        };
+        let stage = message.stage();
+        if !kind_fits || stage > self.params.rounds || (message.tick.0 == 0 && stage == 0) {
+            self.stats.drop(Dropped::WrongKind);
+            return;
+        }
+        let key = (message.tick.0, stage);
+        let current = (self.tick.0, self.stage);
+        if key < current {
+            self.stats.drop(Dropped::Late);
+        } else if key == current {
+            if self.slots[slot].is_some() {
+                self.stats.drop(Dropped::Duplicate);
+                return;
+            }
+            self.slots[slot] = Some(Payload::from_body(&message.body));
+            self.filled += 1;
+            self.advance(false);
+        } else if message.tick.0 > self.tick.0 + 1 {
+            self.stats.drop(Dropped::TooFarAhead);
+        } else {
+            let waiting = self.ahead.entry(key).or_default();
+            if waiting.iter().any(|(s, _)| *s == slot) {
+                self.stats.drop(Dropped::Duplicate);
+            } else {
+                waiting.push((slot, Payload::from_body(&message.body)));
+            }
+        }
+    }
+
+    /// The driver's deadline for the current stage passed: close it with what is in.
+    pub fn on_deadline(&mut self) {
+        self.advance(true);
+    }
+
+    fn send(&mut self, body: Body) {
+        self.outbox.push_back(NeighborMessage { sender: self.id, tick: self.tick, body });
+    }
+
+    /// Closes stages for as long as they are complete (or `force`d, for the first one).
+    fn advance(&mut self, mut force: bool) {
+        loop {
+            let complete = self.filled == self.slots.len();
+            let ready = if self.started && self.stage == 0 {
+                let inputs = &self.inputs;
+                complete
+                    && inputs.measurement_in
+                    && inputs.injections_received >= inputs.injections_expected
+                    && (self.params.f_mode != FMode::Exact || inputs.exact_mismatch.is_some())
+            } else {
+                complete
+            };
+            if !(ready || force) {
+                return;
+            }
+            if !complete {
+                let missed = (self.slots.len() - self.filled) as u64;
+                self.stats.stages_timed_out += 1;
+                self.stats.messages_missed += missed;
+                self.outcome.messages_missed += missed as u32;
+            }
+            force = false;
+            self.close_stage();
+        }
+    }
+
+    fn close_stage(&mut self) {
+        let slots = std::mem::replace(&mut self.slots, vec![None; self.neighbours.len()]);
+        self.filled = 0;
+        if !self.started {
+            self.close_startup_round(&slots);
+        } else if self.stage == 0 {
+            self.measurement_update(&slots);
+            self.stage = 1;
+            self.begin_round();
+        } else {
+            self.close_consensus_round(&slots);
+        }
+        self.release_buffered();
+    }
+
+    fn close_startup_round(&mut self, slots: &[Option<Payload>]) {
+        if let Some(hull) = self.hull.as_mut() {
+            for payload in slots.iter().flatten() {
+                if let Some(other) = payload.hull() {
+                    hull.merge(other);
+                }
+            }
+        }
+        if self.stage < self.params.rounds {
+            self.stage += 1;
+            let hull = self.hull.unwrap_or_else(|| Hull::point(&self.estimate));
+            self.send(Body::Startup { round: Round(self.stage), estimate: self.estimate.into(), hull });
+        } else {
+            self.mismatch = self.hull.map_or(0.0, |h| h.diameter());
+            self.finish_startup();
+        }
+    }
+
+    fn finish_startup(&mut self) {
+        self.started = true;
+        self.tick = Tick(1);
+        self.stage = 0;
+        self.hull = None;
+        self.inputs = TickInputs::default();
+        self.outcome = TickOutcome::default();
+        self.events.push_back(Event::Started { f_hat: self.mismatch });
+    }
+
+    /// Steps 1-4 of DESIGN section 2 for this tick.
+    fn measurement_update(&mut self, slots: &[Option<Payload>]) {
+        let p = &self.params;
+        let inputs = std::mem::take(&mut self.inputs);
+        let mut ranges = vec![None; slots.len()];
+        let mut previous = Vec::with_capacity(slots.len());
+        for (slot, payload) in slots.iter().enumerate() {
+            if let Some(Payload::Ranges { range, previous: prev }) = payload {
+                ranges[slot] = *range;
+                previous.push(*prev);
+            }
+        }
+        let delta_prev = consensus::local_mismatch(&self.estimate, &previous);
+        if let Some(exact) = inputs.exact_mismatch {
+            self.mismatch = exact;
+        }
+        let predicted = ncv::predict(&self.estimate, p.dt);
+        let threshold = detector::threshold(self.norm_a, self.error_bound, self.mismatch, p.b_w, p.b_v);
+        self.outcome.threshold = threshold;
+        self.outcome.mismatch_used = self.mismatch;
+        self.outcome.flagged = false;
+        self.outcome.gain = None;
+        self.outcome.statistic = None;
+        self.estimate = predicted;
+        match inputs.own_range {
+            None => self.stats.measurements_missing += 1,
+            Some(own_range) => {
+                let innovation =
+                    Innovation::new(&self.geometry, own_range, &ranges, inputs.injection.as_deref(), &predicted);
+                if innovation.rows() > 0 {
+                    let gamma_norm = innovation.norm();
+                    let statistic = detector::statistic(gamma_norm, innovation.rows(), p.statistic);
+                    self.outcome.statistic = Some(statistic);
+                    let flagged = p.detect && statistic > threshold;
+                    self.outcome.flagged = flagged;
+                    if !flagged {
+                        let mu = if innovation.rows() == self.geometry.rows() {
+                            self.mu_all_rows
+                        } else {
+                            estimator::step_size(p.step, &self.geometry, &innovation.used)
+                        };
+                        let (correction, gain) = estimator::saturated_correction(&self.geometry, &innovation, mu, p.xi);
+                        self.estimate = estimator::apply_correction(&predicted, &correction, p.beta, p.dt);
+                        self.outcome.gain = Some(gain);
+                    }
+                } else {
+                    self.stats.measurements_missing += 1;
+                }
+            }
+        }
+        self.error_bound = detector::next_error_bound(p.rho_factor, self.error_bound, p.eps, delta_prev, p.b_w);
+    }
+
+    /// Sends this round's message; the hull starts at round L - D + 1 from `x_{i,L-D}`.
+    fn begin_round(&mut self) {
+        let p = &self.params;
+        let hull = if p.f_mode == FMode::Distributed && self.stage + p.hull_rounds > p.rounds {
+            Some(*self.hull.get_or_insert_with(|| Hull::point(&self.estimate)))
+        } else {
+            None
+        };
+        self.send(Body::Consensus { round: Round(self.stage), estimate: self.estimate.into(), hull });
+    }
+
+    fn close_consensus_round(&mut self, slots: &[Option<Payload>]) {
+        let estimates = slots.iter().flatten().map(Payload::estimate);
+        self.estimate = consensus::consensus_step(&self.estimate, estimates, self.params.eps);
+        if let Some(hull) = self.hull.as_mut() {
+            for other in slots.iter().flatten().filter_map(Payload::hull) {
+                hull.merge(other);
+            }
+        }
+        if self.stage < self.params.rounds {
+            self.stage += 1;
+            self.begin_round();
+            return;
+        }
+        if let Some(hull) = self.hull.take() {
+            self.mismatch = hull.diameter();
+        }
+        let outcome = std::mem::take(&mut self.outcome);
+        self.events.push_back(Event::Tick(TickReport {
+            agent: self.id,
+            tick: self.tick,
+            estimate: self.estimate,
+            statistic: outcome.statistic,
+            threshold: outcome.threshold,
+            flagged: outcome.flagged,
+            gain: outcome.gain,
+            mismatch_used: outcome.mismatch_used,
+            error_bound: self.error_bound,
+            messages_missed: outcome.messages_missed,
+        }));
+        self.tick = Tick(self.tick.0 + 1);
+        self.stage = 0;
+    }
+
+    fn release_buffered(&mut self) {
+        let key = (self.tick.0, self.stage);
+        if let Some(waiting) = self.ahead.remove(&key) {
+            for (slot, payload) in waiting {
+                self.slots[slot] = Some(payload);
+                self.filled += 1;
+            }
+        }
+        // Anything buffered for a stage that is now behind can never be used.
+        while let Some(entry) = self.ahead.first_entry() {
+            if *entry.key() < key {
+                let stale = entry.remove().len() as u64;
+                *self.stats.dropped.entry(Dropped::Late).or_insert(0) += stale;
+            } else {
+                break;
+            }
+        }
+    }
+}

@@ -1,0 +1,575 @@
+//! Scenario keys (DESIGN section 2): one flat set of named values with defaults, set one key at
+//! a time from TOML values, so that a scenario file, a variant, `--set key=value` and a
+//! recorded-inputs file's `config` all go through the same checks and name the key on error.
+
+use serde::Serialize;
+use thiserror::Error;
+use toml::Value;
+
+/// A key that could not be set or a combination of values that cannot run.
+#[derive(Debug, Error, PartialEq)]
+#[error("key `{key}`: {message}")]
+pub struct ConfigError {
+    pub key: String,
+    pub message: String,
+}
+
+impl ConfigError {
+    pub fn new(key: impl Into<String>, message: impl Into<String>) -> ConfigError {
+        ConfigError { key: key.into(), message: message.into() }
+    }
+}
+
+/// A type that a scenario key can hold.
+pub trait KeyValue: Sized {
+    fn from_value(value: &Value) -> Result<Self, String>;
+}
+
+fn type_name(value: &Value) -> &'static str {
+    match value {
+        Value::String(_) => "a string",
+        Value::Integer(_) => "an integer",
+        Value::Float(_) => "a float",
+        Value::Boolean(_) => "a boolean",
+        Value::Datetime(_) => "a date",
+        Value::Array(_) => "an array",
+        Value::Table(_) => "a table",
+    }
+}
+
+impl KeyValue for f64 {
+    fn from_value(value: &Value) -> Result<f64, String> {
+        let number = match value {
+            Value::Float(f) => *f,
+            Value::Integer(i) => *i as f64,
+            other => return Err(format!("expected a number, found {}", type_name(other))),
+        };
+        if number.is_finite() {
+            Ok(number)
+        } else {
+            Err(format!("expected a finite number, found {number}"))
+        }
+    }
+}
+
+impl KeyValue for u32 {
+    fn from_value(value: &Value) -> Result<u32, String> {
+        match value {
+            Value::Integer(i) => u32::try_from(*i)
+                .map_err(|_| format!("expected a whole number from 0 to {}, found {i}", u32::MAX)),
+            other => Err(format!("expected a whole number, found {}", type_name(other))),
+        }
+    }
+}
+
+impl KeyValue for u64 {
+    fn from_value(value: &Value) -> Result<u64, String> {
+        match value {
+            Value::Integer(i) => {
+                u64::try_from(*i).map_err(|_| format!("expected a non-negative whole number, found {i}"))
+            }
+            other => Err(format!("expected a whole number, found {}", type_name(other))),
+        }
+    }
+}
+
+impl KeyValue for bool {
+    fn from_value(value: &Value) -> Result<bool, String> {
+        match value {
+            Value::Boolean(b) => Ok(*b),
+            other => Err(format!("expected true or false, found {}", type_name(other))),
+        }
+    }
+}
+
+impl KeyValue for [f64; 3] {
+    fn from_value(value: &Value) -> Result<[f64; 3], String> {
+        match value {
+            Value::Array(items) if items.len() == 3 => {
+                let mut out = [0.0; 3];
+                for (slot, item) in out.iter_mut().zip(items) {
+                    *slot = f64::from_value(item)?;
+                }
+                Ok(out)
+            }
+            Value::Array(items) => Err(format!("expected 3 numbers [x, y, z], found {}", items.len())),
+            other => Err(format!("expected [x, y, z], found {}", type_name(other))),
+        }
+    }
+}
+
+impl KeyValue for [u32; 2] {
+    fn from_value(value: &Value) -> Result<[u32; 2], String> {
+        match value {
+            Value::Array(items) if items.len() == 2 => Ok([u32::from_value(&items[0])?, u32::from_value(&items[1])?]),
+            other => Err(format!("expected [first, end), found {}", type_name(other))),
+        }
+    }
+}
+
+impl<T: KeyValue> KeyValue for Option<T> {
+    fn from_value(value: &Value) -> Result<Option<T>, String> {
+        T::from_value(value).map(Some)
+    }
+}
+
+impl<T: KeyValue> KeyValue for Vec<T> {
+    fn from_value(value: &Value) -> Result<Vec<T>, String> {
+        match value {
+            Value::Array(items) => items
+                .iter()
+                .enumerate()
+                .map(|(i, item)| T::from_value(item).map_err(|e| format!("entry {i}: {e}")))
+                .collect(),
+            other => Err(format!("expected an array, found {}", type_name(other))),
+        }
+    }
+}
+
+/// A key whose value is one of a fixed set of names.
+macro_rules! named_values {
+    ($(#[$meta:meta])* $name:ident { $($variant:ident = $text:literal),+ $(,)? }) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+        pub enum $name { $(#[serde(rename = $text)] $variant),+ }
+
+        impl $name {
+            pub const NAMES: &'static [&'static str] = &[$($text),+];
+            pub fn name(self) -> &'static str {
+                match self { $($name::$variant => $text),+ }
+            }
+            pub fn parse(text: &str) -> Option<$name> {
+                match text { $($text => Some($name::$variant),)+ _ => None }
+            }
+        }
+
+        impl KeyValue for $name {
+            fn from_value(value: &Value) -> Result<$name, String> {
+                let expected = || Self::NAMES.iter().map(|n| format!("\"{n}\"")).collect::<Vec<_>>().join(" | ");
+                match value {
+                    Value::String(s) => $name::parse(s)
+                        .ok_or_else(|| format!("expected {}, found \"{s}\"", expected())),
+                    other => Err(format!("expected {}, found {}", expected(), type_name(other))),
+                }
+            }
+        }
+    };
+}
+
+named_values!(
+    /// `mu_i` of the saturated update.
+    Step { InvLmax = "inv_lmax", One = "one" }
+);
+named_values!(
+    /// The factor on `rho_{k-1}` in eq. 11: `forget` uses `lambda_rho`, `paper` uses `||A||_2`.
+    RhoMode { Forget = "forget", Paper = "paper" }
+);
+named_values!(
+    /// The detection statistic: `rms` is `||gamma|| / sqrt(|N_i|)`, `norm` is `||gamma||`.
+    Statistic { Rms = "rms", Norm = "norm" }
+);
+named_values!(
+    /// How an agent learns `f(k-1)` of eq. 10 (DESIGN section 2).
+    FMode { Distributed = "distributed", Exact = "exact" }
+);
+named_values!(
+    /// `literal` is the paper's equations as written; `stable` the smallest changes that work.
+    Profile { Stable = "stable", Literal = "literal" }
+);
+named_values!(
+    /// How an attack's magnitude evolves within an episode (DESIGN section 4).
+    Shape { Bias = "bias", Ramp = "ramp", Random = "random" }
+);
+
+/// An attack level: a name (low / medium / high = 3 / 8 / 25 m) or metres RMS per row.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Level(pub f64);
+
+impl Level {
+    pub const LOW: Level = Level(3.0);
+    pub const MEDIUM: Level = Level(8.0);
+    pub const HIGH: Level = Level(25.0);
+
+    pub fn parse(text: &str) -> Option<Level> {
+        match text {
+            "low" => Some(Level::LOW),
+            "medium" => Some(Level::MEDIUM),
+            "high" => Some(Level::HIGH),
+            _ => text.parse::<f64>().ok().filter(|m| m.is_finite() && *m >= 0.0).map(Level),
+        }
+    }
+}
+
+impl KeyValue for Level {
+    fn from_value(value: &Value) -> Result<Level, String> {
+        match value {
+            Value::String(s) => Level::parse(s)
+                .ok_or_else(|| format!("expected \"low\" | \"medium\" | \"high\" or metres, found \"{s}\"")),
+            other => {
+                let metres = f64::from_value(other)?;
+                if metres < 0.0 {
+                    return Err(format!("an attack level is metres >= 0, found {metres}"));
+                }
+                Ok(Level(metres))
+            }
+        }
+    }
+}
+
+/// The spoofed direction of an attack.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum Direction {
+    /// One random unit direction shared by every episode of the scenario.
+    Common,
+    /// A fresh random unit direction for each episode.
+    PerEpisode,
+    /// This direction (normalised before use).
+    Fixed([f64; 3]),
+}
+
+impl KeyValue for Direction {
+    fn from_value(value: &Value) -> Result<Direction, String> {
+        match value {
+            Value::String(s) if s == "common" => Ok(Direction::Common),
+            Value::String(s) if s == "per_episode" => Ok(Direction::PerEpisode),
+            Value::String(s) => Err(format!("expected \"common\" | \"per_episode\" | [x, y, z], found \"{s}\"")),
+            other => {
+                let d = <[f64; 3]>::from_value(other)?;
+                if d.iter().all(|c| *c == 0.0) {
+                    return Err("a direction must not be [0, 0, 0]".into());
+                }
+                Ok(Direction::Fixed(d))
+            }
+        }
+    }
+}
+
+/// Declares a struct of keys with their defaults and a by-name setter.
+macro_rules! keys {
+    ($(#[$meta:meta])* $name:ident { $($(#[$doc:meta])* $key:literal => $field:ident : $ty:ty = $default:expr),+ $(,)? }) => {
+        $(#[$meta])*
+        #[derive(Clone, Debug, PartialEq, Serialize)]
+        pub struct $name { $($(#[$doc])* #[serde(rename = $key)] pub $field: $ty,)+ }
+
+        impl Default for $name {
+            fn default() -> Self { $name { $($field: $default,)+ } }
+        }
+
+        impl $name {
+            /// Every key, in declaration order.
+            pub const KEYS: &'static [&'static str] = &[$($key),+];
+
+            /// `None` if `key` is not one of `KEYS`.
+            fn set_known(&mut self, key: &str, value: &Value) -> Option<Result<(), String>> {
+                match key {
+                    $($key => Some(<$ty as KeyValue>::from_value(value).map(|v| self.$field = v)),)+
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+keys!(
+    /// The scenario's attack (DESIGN section 4); no victims means no attack.
+    AttackConfig {
+        /// How many victims to draw at random (ignored when `victim_ids` is given).
+        "victims" => victims: u32 = 0,
+        /// Explicit victims (0-based agent ids).
+        "victim_ids" => victim_ids: Vec<u32> = Vec::new(),
+        /// Levels; see `assign_levels`.
+        "levels" => levels: Vec<Level> = vec![Level::HIGH],
+        /// true: `levels` has one entry per victim, dealt in random order; false: each episode
+        /// draws its level uniformly from `levels`.
+        "assign_levels" => assign_levels: bool = false,
+        "shape" => shape: Shape = Shape::Bias,
+        "direction" => direction: Direction = Direction::Common,
+        /// First attacked tick of a continuous attack (`k > 40` is onset 41).
+        "onset" => onset: u32 = 41,
+        /// Last attacked tick of a continuous attack; 0 = the last tick.
+        "until" => until: u32 = 0,
+        /// Ticks over which a `ramp` grows from 0 to its level.
+        "ramp_ticks" => ramp_ticks: u32 = 20,
+        /// Bursts per victim; 0 = one continuous episode from `onset` to `until`.
+        "bursts" => bursts: u32 = 0,
+        "burst_length" => burst_length: u32 = 5,
+        /// Bursts start in [first, end).
+        "burst_window" => burst_window: [u32; 2] = [30, 195],
+    }
+);
+
+keys!(
+    /// Every numeric and switch key of a scenario (DESIGN section 2), with the stable defaults.
+    Config {
+        "agents" => agents: u32 = 20,
+        "p" => p: f64 = 0.5,
+        "dt" => dt: f64 = 0.1,
+        "ticks" => ticks: u32 = 200,
+        "rounds" => rounds: u32 = 20,
+        "eps" => eps: f64 = 0.04,
+        "xi" => xi: f64 = 4.0,
+        "b_w" => b_w: f64 = 0.1,
+        "b_v" => b_v: f64 = 2.0,
+        "beta" => beta: f64 = 0.1,
+        "lambda_rho" => lambda_rho: f64 = 0.8,
+        "rho0" => rho0: f64 = 15.0,
+        "row_norm" => row_norm: bool = true,
+        "step" => step: Step = Step::InvLmax,
+        "rho_mode" => rho_mode: RhoMode = RhoMode::Forget,
+        "statistic" => statistic: Statistic = Statistic::Rms,
+        "f_mode" => f_mode: FMode = FMode::Distributed,
+        /// D of the distributed f^; 0 = the graph's true diameter.
+        "diameter_bound" => diameter_bound: u32 = 0,
+        "sigma_w" => sigma_w: f64 = 0.3,
+        "sigma_r" => sigma_r: f64 = 0.3,
+        "x0_sigma" => x0_sigma: f64 = 5.0,
+        "box" => box_size: f64 = 100.0,
+        /// Default: the centre of the box.
+        "target_start" => target_start: Option<[f64; 3]> = None,
+        "target_velocity" => target_velocity: [f64; 3] = [1.5, 1.0, 0.3],
+        "signal_speed" => signal_speed: f64 = 299_792_458.0,
+        "seed" => seed: u64 = 1,
+        /// Probability that a range gets an added outlier (case 3).
+        "outlier_prob" => outlier_prob: f64 = 0.0,
+        /// Standard deviation of such an outlier, metres.
+        "outlier_sigma" => outlier_sigma: f64 = 15.0,
+        /// A legitimate change of the target's velocity, m/s, at `velocity_jump_tick` (0 = none).
+        "velocity_jump" => velocity_jump: [f64; 3] = [0.0; 3],
+        "velocity_jump_tick" => velocity_jump_tick: u32 = 0,
+        /// Ticks up to and including this one are warm-up for `fpr_after_warmup`.
+        "warmup" => warmup: u32 = 20,
+        "attack" => attack: AttackConfig = AttackConfig::default(),
+    }
+);
+
+impl KeyValue for AttackConfig {
+    fn from_value(value: &Value) -> Result<AttackConfig, String> {
+        let mut attack = AttackConfig::default();
+        match value {
+            Value::Table(table) => {
+                for (key, item) in table {
+                    match attack.set_known(key, item) {
+                        Some(result) => result.map_err(|e| format!("attack.{key}: {e}"))?,
+                        None => return Err(format!("unknown key `attack.{key}`; known: {}", AttackConfig::KEYS.join(", "))),
+                    }
+                }
+                Ok(attack)
+            }
+            other => Err(format!("expected a table, found {}", type_name(other))),
+        }
+    }
+}
+
+/// The keys that `profile = "literal"` sets (DESIGN section 2, "Two profiles").
+pub const LITERAL_PRESETS: &[&str] = &["row_norm", "step", "beta", "rho_mode", "statistic"];
+
+impl Config {
+    /// Sets one key, e.g. `("p", 0.3)` or `("attack.onset", 41)`.
+    pub fn set(&mut self, key: &str, value: &Value) -> Result<(), ConfigError> {
+        if let Some(attack_key) = key.strip_prefix("attack.") {
+            return match self.attack.set_known(attack_key, value) {
+                Some(result) => result.map_err(|m| ConfigError::new(key, m)),
+                None => Err(ConfigError::new(
+                    key,
+                    format!("unknown key; attack keys are {}", AttackConfig::KEYS.join(", ")),
+                )),
+            };
+        }
+        if key == "attack" {
+            // A table merges into the current attack rather than replacing it.
+            let Value::Table(table) = value else {
+                return Err(ConfigError::new(key, format!("expected a table, found {}", type_name(value))));
+            };
+            for (attack_key, item) in table {
+                self.set(&format!("attack.{attack_key}"), item)?;
+            }
+            return Ok(());
+        }
+        match self.set_known(key, value) {
+            Some(result) => result.map_err(|m| ConfigError::new(key, m)),
+            None => Err(ConfigError::new(key, format!("unknown key; known keys are profile, {}", Config::KEYS.join(", ")))),
+        }
+    }
+
+    /// Sets the keys a profile presets.
+    pub fn apply_profile(&mut self, profile: Profile) {
+        let stable = Config::default();
+        let (row_norm, step, beta, rho_mode, statistic) = match profile {
+            Profile::Stable => (stable.row_norm, stable.step, stable.beta, stable.rho_mode, stable.statistic),
+            Profile::Literal => (false, Step::One, 0.0, RhoMode::Paper, Statistic::Norm),
+        };
+        self.row_norm = row_norm;
+        self.step = step;
+        self.beta = beta;
+        self.rho_mode = rho_mode;
+        self.statistic = statistic;
+    }
+
+    /// The target's start position: `target_start`, or the centre of the box.
+    pub fn target_start(&self) -> [f64; 3] {
+        self.target_start.unwrap_or([self.box_size / 2.0; 3])
+    }
+
+    /// Checks everything that can be checked without a graph.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: f64| {
+            if v > 0.0 { Ok(()) } else { Err(ConfigError::new(key, format!("must be > 0, found {v}"))) }
+        };
+        let non_negative = |key: &str, v: f64| {
+            if v >= 0.0 { Ok(()) } else { Err(ConfigError::new(key, format!("must be >= 0, found {v}"))) }
+        };
+        if self.agents < 2 {
+            return Err(ConfigError::new("agents", format!("at least 2 agents are needed, found {}", self.agents)));
+        }
+        if !(self.p > 0.0 && self.p <= 1.0) {
+            return Err(ConfigError::new("p", format!("an edge probability in (0, 1], found {}", self.p)));
+        }
+        positive("dt", self.dt)?;
+        if self.ticks == 0 {
+            return Err(ConfigError::new("ticks", "at least 1 tick"));
+        }
+        if self.rounds == 0 {
+            return Err(ConfigError::new("rounds", "at least 1 consensus round (L)"));
+        }
+        positive("eps", self.eps)?;
+        positive("xi", self.xi)?;
+        non_negative("b_w", self.b_w)?;
+        non_negative("b_v", self.b_v)?;
+        non_negative("beta", self.beta)?;
+        non_negative("lambda_rho", self.lambda_rho)?;
+        non_negative("rho0", self.rho0)?;
+        non_negative("sigma_w", self.sigma_w)?;
+        non_negative("sigma_r", self.sigma_r)?;
+        non_negative("x0_sigma", self.x0_sigma)?;
+        positive("box", self.box_size)?;
+        positive("signal_speed", self.signal_speed)?;
+        if !(0.0..=1.0).contains(&self.outlier_prob) {
+            return Err(ConfigError::new("outlier_prob", format!("a probability in [0, 1], found {}", self.outlier_prob)));
+        }
+        non_negative("outlier_sigma", self.outlier_sigma)?;
+        if self.diameter_bound > self.rounds && self.f_mode == FMode::Distributed {
+            return Err(ConfigError::new(
+                "diameter_bound",
+                format!("D = {} exceeds rounds L = {}: the max/min consensus needs D of the L rounds", self.diameter_bound, self.rounds),
+            ));
+        }
+        self.validate_attack()
+    }
+
+    fn validate_attack(&self) -> Result<(), ConfigError> {
+        let a = &self.attack;
+        if let Some(bad) = a.victim_ids.iter().find(|id| **id >= self.agents) {
+            return Err(ConfigError::new("attack.victim_ids", format!("agent {bad} does not exist (agents are 0..{})", self.agents)));
+        }
+        let victims = self.victim_count();
+        if victims > self.agents {
+            return Err(ConfigError::new("attack.victims", format!("{victims} victims but only {} agents", self.agents)));
+        }
+        if victims == 0 {
+            return Ok(());
+        }
+        if a.levels.is_empty() {
+            return Err(ConfigError::new("attack.levels", "at least one level"));
+        }
+        if a.assign_levels && a.levels.len() != victims as usize {
+            return Err(ConfigError::new(
+                "attack.levels",
+                format!("assign_levels needs one level per victim: {} levels for {victims} victims", a.levels.len()),
+            ));
+        }
+        if a.bursts == 0 {
+            if a.onset == 0 || a.onset > self.ticks {
+                return Err(ConfigError::new("attack.onset", format!("a tick in 1..={}, found {}", self.ticks, a.onset)));
+            }
+            if a.until != 0 && a.until < a.onset {
+                return Err(ConfigError::new("attack.until", format!("{} is before onset {}", a.until, a.onset)));
+            }
+        } else {
+            let [first, end] = a.burst_window;
+            if a.burst_length == 0 {
+                return Err(ConfigError::new("attack.burst_length", "at least 1 tick"));
+            }
+            if first == 0 || end <= first || end + a.burst_length - 1 > self.ticks + 1 {
+                return Err(ConfigError::new(
+                    "attack.burst_window",
+                    format!("[{first}, {end}) must be a non-empty range of start ticks >= 1 whose bursts end by tick {}", self.ticks),
+                ));
+            }
+            // Bursts are separated by at least one quiet tick, so n bursts need n * (len + 1) slots.
+            let needed = a.bursts * (a.burst_length + 1);
+            if needed > end - first + a.burst_length {
+                return Err(ConfigError::new(
+                    "attack.bursts",
+                    format!("{} bursts of {} ticks do not fit in the window [{first}, {end})", a.bursts, a.burst_length),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Victims of the attack: `victim_ids` if given, else `victims`.
+    pub fn victim_count(&self) -> u32 {
+        if self.attack.victim_ids.is_empty() {
+            self.attack.victims
+        } else {
+            self.attack.victim_ids.len() as u32
+        }
+    }
+}
+
+/// Parses `key=value` as `--set` gives it: the value as a TOML value, or as a bare string.
+pub fn parse_assignment(text: &str) -> Result<(String, Value), ConfigError> {
+    let Some((key, raw)) = text.split_once('=') else {
+        return Err(ConfigError::new(text, "expected key=value"));
+    };
+    let key = key.trim();
+    let raw = raw.trim();
+    let value = match format!("v = {raw}").parse::<toml::Table>() {
+        Ok(mut table) => table.remove("v").unwrap_or(Value::String(raw.to_string())),
+        Err(_) => Value::String(raw.to_string()),
+    };
+    Ok((key.to_string(), value))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_names_the_key_on_every_kind_of_error() {
+        let mut c = Config::default();
+        let err = c.set("pp", &Value::Float(0.3)).expect_err("unknown");
+        assert_eq!(err.key, "pp");
+        let err = c.set("p", &Value::String("x".into())).expect_err("type");
+        assert_eq!(err, ConfigError::new("p", "expected a number, found a string"));
+        let err = c.set("step", &Value::String("two".into())).expect_err("name");
+        assert!(err.message.contains("\"inv_lmax\" | \"one\""), "{err}");
+        let err = c.set("attack.nope", &Value::Integer(1)).expect_err("attack key");
+        assert_eq!(err.key, "attack.nope");
+        c.set("attack.onset", &Value::Integer(30)).expect("ok");
+        assert_eq!(c.attack.onset, 30);
+    }
+
+    #[test]
+    fn assignments_parse_numbers_arrays_and_bare_words() {
+        assert_eq!(parse_assignment("p=0.3").expect("ok"), ("p".into(), Value::Float(0.3)));
+        assert_eq!(parse_assignment("step=one").expect("ok").1, Value::String("one".into()));
+        let (_, v) = parse_assignment("target_velocity=[1, 2, 3.5]").expect("ok");
+        let mut c = Config::default();
+        c.set("target_velocity", &v).expect("ok");
+        assert_eq!(c.target_velocity, [1.0, 2.0, 3.5]);
+        assert!(parse_assignment("novalue").is_err());
+    }
+
+    #[test]
+    fn literal_profile_presets_and_validation() {
+        let mut c = Config::default();
+        c.apply_profile(Profile::Literal);
+        assert!(!c.row_norm);
+        assert_eq!((c.step, c.beta, c.rho_mode, c.statistic), (Step::One, 0.0, RhoMode::Paper, Statistic::Norm));
+        assert!(c.validate().is_ok());
+        c.rounds = 2;
+        c.diameter_bound = 3;
+        assert_eq!(c.validate().expect_err("D > L").key, "diameter_bound");
+    }
+}

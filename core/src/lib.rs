@@ -1,0 +1,34 @@
+//! cotrack-core: the pure estimation core of cotrack, a runtime for resilient consensus-based
+//! target tracking (Ghods & Doostmohammadian, "Resilient Consensus-Based Target Tracking under
+//! False Data Injection Attacks in Multi-Agent Networks").
+//!
+//! No I/O, no async, no clock, no global RNG: every equation and the per-tick state machine of
+//! one agent ([`agent::Agent`]) live here, and both the in-process simulator ([`sim`]) and the
+//! distributed runtime drive the same code, so the same inputs give the same bits.
+//!
+//! ```
+//! use cotrack_core::{config::Config, sim::{self, Algorithm, Delivery}, world::World};
+//! let mut config = Config::default();
+//! config.ticks = 20;
+//! let world = World::draw(&config, 1).expect("a connected graph");
+//! let run = sim::run_consensus(&world, &config, Algorithm::Alg2, Delivery::Fifo).expect("runs");
+//! assert_eq!(run.reports.len(), 20);
+//! ```
+
+pub mod agent;
+pub mod attack;
+pub mod ckf;
+pub mod config;
+pub mod consensus;
+pub mod detector;
+pub mod estimator;
+pub mod graph;
+pub mod ids;
+pub mod metrics;
+pub mod multilateration;
+pub mod ncv;
+pub mod rng;
+pub mod sim;
+pub mod toa;
+pub mod wire;
+pub mod world;

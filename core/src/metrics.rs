@@ -1,0 +1,208 @@
+//! Metrics of DESIGN section 2: MSEE (eq. 14) per agent and averaged (eq. 15), for position and
+//! full state; detection rates per (agent, tick); detection delay per attack episode.
+
+use crate::ncv::State;
+use serde::Serialize;
+
+/// `(||p^ - p||^2, ||x^ - x||^2)`.
+pub fn squared_errors(estimate: &State, truth: &State) -> (f64, f64) {
+    let d = estimate - truth;
+    let pos = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    (pos, pos + d[3] * d[3] + d[4] * d[4] + d[5] * d[5])
+}
+
+/// Average MSEE (eq. 15) over agents of eq. 14 over ticks 1..=K: `estimates[k - 1][i]`,
+/// `truth[k]` (truth includes k = 0). Returns (position, full state).
+pub fn average_msee(estimates: &[Vec<State>], truth: &[State]) -> (f64, f64) {
+    let ticks = estimates.len();
+    if ticks == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let agents = estimates[0].len();
+    let (mut pos, mut full) = (0.0, 0.0);
+    for (k, row) in estimates.iter().enumerate() {
+        for estimate in row {
+            let (p, f) = squared_errors(estimate, &truth[k + 1]);
+            pos += p;
+            full += f;
+        }
+    }
+    let count = (ticks * agents) as f64;
+    (pos / count, full / count)
+}
+
+/// The running mean of a series: the MSEE curve `e_i(k)` of eq. 14 over time.
+pub fn running_mean(values: &[f64]) -> Vec<f64> {
+    let mut sum = 0.0;
+    values
+        .iter()
+        .enumerate()
+        .map(|(k, v)| {
+            sum += v;
+            sum / (k + 1) as f64
+        })
+        .collect()
+}
+
+/// Detection quality of one run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Detection {
+    /// Flagged among attacked (agent, tick) pairs; `None` without any attack.
+    pub tpr: Option<f64>,
+    /// Flagged among benign (agent, tick) pairs.
+    pub fpr: Option<f64>,
+    /// The same for ticks after the warm-up.
+    pub fpr_after_warmup: Option<f64>,
+    /// Per episode, ticks from onset to the first flag within it; the mean and the worst.
+    pub delay_mean: Option<f64>,
+    pub delay_max: Option<u32>,
+    pub episodes: usize,
+    /// Episodes never flagged.
+    pub episodes_missed: usize,
+    /// Agents flagged at least once after the warm-up.
+    pub flagged_agents: Vec<u32>,
+    /// Agents attacked at least once.
+    pub attacked_agents: Vec<u32>,
+}
+
+fn ratio(hits: usize, total: usize) -> Option<f64> {
+    (total > 0).then(|| hits as f64 / total as f64)
+}
+
+/// `flagged[k - 1][i]` and `attacked[k - 1][i]` for k = 1..=K; warm-up is ticks 1..=`warmup`.
+pub fn detection(flagged: &[Vec<bool>], attacked: &[Vec<bool>], warmup: u32) -> Detection {
+    let ticks = flagged.len();
+    let agents = flagged.first().map_or(0, Vec::len);
+    let (mut tp, mut pos, mut fp, mut neg, mut fp_late, mut neg_late) = (0, 0, 0, 0, 0, 0);
+    let mut flagged_agents = vec![false; agents];
+    let mut attacked_agents = vec![false; agents];
+    for k in 0..ticks {
+        let after_warmup = k as u32 + 1 > warmup;
+        for i in 0..agents {
+            let (f, a) = (flagged[k][i], attacked[k][i]);
+            attacked_agents[i] |= a;
+            flagged_agents[i] |= f && after_warmup;
+            if a {
+                pos += 1;
+                tp += usize::from(f);
+            } else {
+                neg += 1;
+                fp += usize::from(f);
+                if after_warmup {
+                    neg_late += 1;
+                    fp_late += usize::from(f);
+                }
+            }
+        }
+    }
+    let mut delays = Vec::new();
+    let mut episodes = 0;
+    for i in 0..agents {
+        let mut k = 0;
+        while k < ticks {
+            if !attacked[k][i] {
+                k += 1;
+                continue;
+            }
+            let onset = k;
+            let mut first_flag = None;
+            while k < ticks && attacked[k][i] {
+                if flagged[k][i] && first_flag.is_none() {
+                    first_flag = Some(k - onset);
+                }
+                k += 1;
+            }
+            episodes += 1;
+            if let Some(d) = first_flag {
+                delays.push(d as u32);
+            }
+        }
+    }
+    let ids = |marks: &[bool]| marks.iter().enumerate().filter(|(_, m)| **m).map(|(i, _)| i as u32).collect();
+    Detection {
+        tpr: ratio(tp, pos),
+        fpr: ratio(fp, neg),
+        fpr_after_warmup: ratio(fp_late, neg_late),
+        delay_mean: (!delays.is_empty()).then(|| delays.iter().map(|d| f64::from(*d)).sum::<f64>() / delays.len() as f64),
+        delay_max: delays.iter().copied().max(),
+        episodes,
+        episodes_missed: episodes - delays.len(),
+        flagged_agents: ids(&flagged_agents),
+        attacked_agents: ids(&attacked_agents),
+    }
+}
+
+/// Mean, standard deviation, min, median and max of a sample (over seeds).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub median: f64,
+    pub max: f64,
+    pub n: usize,
+}
+
+impl Summary {
+    /// `None` for an empty sample.
+    pub fn of(values: &[f64]) -> Option<Summary> {
+        if values.is_empty() {
+            return None;
+        }
+        let n = values.len();
+        let mean = values.iter().sum::<f64>() / n as f64;
+        // The sample standard deviation; 0 for a single value.
+        let std = if n > 1 {
+            (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+        let mut sorted = values.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let median = if n % 2 == 1 { sorted[n / 2] } else { (sorted[n / 2 - 1] + sorted[n / 2]) / 2.0 };
+        Some(Summary { mean, std, min: sorted[0], median, max: sorted[n - 1], n })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn msee_by_hand() {
+        let truth = vec![State::zeros(), State::zeros(), State::zeros()];
+        let e = |p: f64, v: f64| State::new(p, 0.0, 0.0, v, 0.0, 0.0);
+        // Tick 1: errors 1 and 3 (pos), tick 2: 2 and 0; velocity 1 everywhere.
+        let estimates = vec![vec![e(1.0, 1.0), e(3.0, 1.0)], vec![e(2.0, 1.0), e(0.0, 1.0)]];
+        let (pos, full) = average_msee(&estimates, &truth);
+        assert_relative_eq!(pos, (1.0 + 9.0 + 4.0 + 0.0) / 4.0);
+        assert_relative_eq!(full, pos + 1.0);
+        assert_eq!(running_mean(&[2.0, 4.0, 0.0]), vec![2.0, 3.0, 2.0]);
+    }
+
+    #[test]
+    fn detection_by_hand() {
+        // One agent attacked at ticks 3-4 and 7, flagged at 4 and 7; the other flagged at 1 (warm-up) and 6.
+        let t = true;
+        let f = false;
+        let attacked = vec![vec![f, f], vec![f, f], vec![t, f], vec![t, f], vec![f, f], vec![f, f], vec![t, f]];
+        let flagged = vec![vec![f, t], vec![f, f], vec![f, f], vec![t, f], vec![f, f], vec![f, t], vec![t, f]];
+        let d = detection(&flagged, &attacked, 2);
+        assert_relative_eq!(d.tpr.expect("attacked"), 2.0 / 3.0);
+        assert_relative_eq!(d.fpr.expect("benign"), 2.0 / 11.0);
+        assert_relative_eq!(d.fpr_after_warmup.expect("benign"), 1.0 / 7.0);
+        assert_eq!((d.episodes, d.episodes_missed, d.delay_max), (2, 0, Some(1)));
+        assert_relative_eq!(d.delay_mean.expect("detected"), 0.5);
+        assert_eq!(d.flagged_agents, vec![0, 1]);
+        assert_eq!(d.attacked_agents, vec![0]);
+    }
+
+    #[test]
+    fn summary_by_hand() {
+        let s = Summary::of(&[1.0, 3.0, 2.0, 6.0]).expect("non-empty");
+        assert_eq!((s.mean, s.min, s.median, s.max, s.n), (3.0, 1.0, 2.5, 6.0, 4));
+        assert_relative_eq!(s.std, (14.0f64 / 3.0).sqrt());
+        assert!(Summary::of(&[]).is_none());
+    }
+}

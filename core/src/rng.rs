@@ -1,0 +1,38 @@
+//! Seeded random streams. Every random draw of a scenario comes from a stream derived from the
+//! seed and a purpose, so changing one part (say the graph's `p`) leaves every other draw
+//! (positions, trajectory, noise, attack) exactly as it was: runs compare on the same draw.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// What a stream is for.
+#[derive(Clone, Copy, Debug)]
+pub enum Stream {
+    Positions = 1,
+    Graph = 2,
+    Process = 3,
+    RangeNoise = 4,
+    Outliers = 5,
+    InitialEstimates = 6,
+    AttackPlan = 7,
+    AttackNoise = 8,
+}
+
+/// SplitMix64's finaliser: spreads nearby seeds far apart.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The generator for `stream` of scenario seed `seed`.
+pub fn stream(seed: u64, stream: Stream) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(mix(mix(seed) ^ stream as u64))
+}
+
+/// A generator for one (stream, a, b) cell, e.g. the random-shape injection of (agent, tick),
+/// so that a separate attacker process draws the same values without sharing state.
+pub fn cell(seed: u64, which: Stream, a: u64, b: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(mix(mix(mix(seed) ^ which as u64) ^ a) ^ mix(b))
+}

@@ -1,0 +1,94 @@
+//! Messages between agents, and the one strict postcard encoding every driver uses.
+//!
+//! Field and variant order are part of the protocol: postcard encodes a variant by its index
+//! and fields in declaration order. New variants go at the end.
+
+use crate::consensus::Hull;
+use crate::ids::{AgentId, Round, Tick};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// What an agent sends to each of its neighbours. Every message carries its sender, tick and
+/// (for consensus) round, so a receiver can check and place it without trusting arrival order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NeighborMessage {
+    pub sender: AgentId,
+    pub tick: Tick,
+    pub body: Body,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Body {
+    /// The start-up phase (tick 0): the initial estimate and the max/min hull, round by round.
+    Startup { round: Round, estimate: [f64; 6], hull: Hull },
+    /// The first exchange of tick k >= 1: the sender's range this tick (`None` if it had no
+    /// valid measurement) and its final estimate of tick k-1 (for `delta_{k-1}`, eq. 12).
+    Ranges { range: Option<f64>, previous: [f64; 6] },
+    /// Consensus round `round` of tick k: the sender's estimate after round-1 and, in the last
+    /// D rounds, its max/min hull.
+    Consensus { round: Round, estimate: [f64; 6], hull: Option<Hull> },
+}
+
+impl NeighborMessage {
+    /// The position of this message in the tick's sequence of exchanges: 0 for `Ranges`, the
+    /// round for the others.
+    pub fn stage(&self) -> u32 {
+        match &self.body {
+            Body::Ranges { .. } => 0,
+            Body::Startup { round, .. } | Body::Consensus { round, .. } => round.0,
+        }
+    }
+
+    /// Every float in it is finite.
+    pub fn is_finite(&self) -> bool {
+        let all = |v: &[f64; 6]| v.iter().all(|x| x.is_finite());
+        match &self.body {
+            Body::Startup { estimate, hull, .. } => all(estimate) && hull.is_finite(),
+            Body::Ranges { range, previous } => range.is_none_or(f64::is_finite) && all(previous),
+            Body::Consensus { estimate, hull, .. } => all(estimate) && hull.as_ref().is_none_or(Hull::is_finite),
+        }
+    }
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum WireError {
+    #[error("malformed message: {0}")]
+    Malformed(String),
+    #[error("{0} trailing bytes after the message")]
+    TrailingBytes(usize),
+}
+
+pub fn encode<T: Serialize>(value: &T) -> Vec<u8> {
+    // Serialising plain data into a growable buffer cannot fail.
+    postcard::to_stdvec(value).unwrap_or_default()
+}
+
+/// Decodes exactly one value: trailing bytes are an error, not ignored.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
+    let (value, rest) = postcard::take_from_bytes(bytes).map_err(|e| WireError::Malformed(e.to_string()))?;
+    if rest.is_empty() {
+        Ok(value)
+    } else {
+        Err(WireError::TrailingBytes(rest.len()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trailing_bytes_are_rejected() {
+        let m = NeighborMessage {
+            sender: AgentId(3),
+            tick: Tick(7),
+            body: Body::Ranges { range: Some(1.5), previous: [0.0; 6] },
+        };
+        let mut bytes = encode(&m);
+        assert_eq!(decode::<NeighborMessage>(&bytes), Ok(m));
+        bytes.push(0);
+        assert_eq!(decode::<NeighborMessage>(&bytes), Err(WireError::TrailingBytes(1)));
+        assert!(matches!(decode::<NeighborMessage>(&bytes[..3]), Err(WireError::Malformed(_))));
+    }
+}

@@ -1,0 +1,245 @@
+//! The world of one scenario draw: agent positions, the graph, the target's true trajectory,
+//! every agent's measurements, the agents' initial estimates and the attack. Drawn from a seed
+//! (`World::draw`) or loaded from a recorded-inputs file; either way the agents only ever see
+//! what their drivers hand them.
+
+use crate::attack::AttackPlan;
+use crate::config::Config;
+use crate::graph::{Graph, GraphError};
+use crate::multilateration::Geometry;
+use crate::ncv::{self, State};
+use crate::rng::{self, Stream};
+use crate::toa::{self, Measurement};
+use nalgebra::Vector3;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use thiserror::Error;
+
+#[derive(Debug, Error, PartialEq)]
+pub enum WorldError {
+    #[error(transparent)]
+    Graph(#[from] GraphError),
+    #[error("key `eps`: {eps} must be below 1/max_degree = 1/{max_degree} = {limit:.5} for this graph (seed {seed})")]
+    StepTooLarge { eps: f64, max_degree: usize, limit: f64, seed: u64 },
+    #[error("key `rounds`: L = {rounds} is less than the graph's diameter {diameter} (seed {seed}); the distributed f^ needs D <= L rounds")]
+    DiameterAboveRounds { rounds: u32, diameter: usize, seed: u64 },
+    #[error("agents {a} and {b} are at the same position")]
+    Colocated { a: usize, b: usize },
+}
+
+/// Where the injected data comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AttackSource {
+    Plan(AttackPlan),
+    /// `[K][n][deg_i]`, row-normalised metres; all zeros means no attack on that (tick, agent).
+    Recorded(Vec<Vec<Vec<f64>>>),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct World {
+    pub seed: u64,
+    pub positions: Vec<Vector3<f64>>,
+    pub graph: Graph,
+    pub initial_estimates: Vec<State>,
+    /// `x(k)` for k = 0..=K.
+    pub truth: Vec<State>,
+    /// `[K][n]`: agent i's measurement at tick k is `measurements[k - 1][i]`.
+    pub measurements: Vec<Vec<Measurement>>,
+    pub attack: AttackSource,
+}
+
+/// The moving target and the TOA beacon, tick by tick (what the target-sim process runs).
+pub struct Target {
+    state: State,
+    tick: u32,
+    dt: f64,
+    sigma_w: f64,
+    sigma_r: f64,
+    signal_speed: f64,
+    outlier_prob: f64,
+    outlier_sigma: f64,
+    velocity_jump: Vector3<f64>,
+    velocity_jump_tick: u32,
+    process: ChaCha8Rng,
+    noise: ChaCha8Rng,
+    outliers: ChaCha8Rng,
+}
+
+fn normal<R: Rng>(rng: &mut R) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+impl Target {
+    pub fn new(config: &Config, seed: u64) -> Target {
+        let start = config.target_start();
+        let v = config.target_velocity;
+        Target {
+            state: State::new(start[0], start[1], start[2], v[0], v[1], v[2]),
+            tick: 0,
+            dt: config.dt,
+            sigma_w: config.sigma_w,
+            sigma_r: config.sigma_r,
+            signal_speed: config.signal_speed,
+            outlier_prob: config.outlier_prob,
+            outlier_sigma: config.outlier_sigma,
+            velocity_jump: Vector3::from(config.velocity_jump),
+            velocity_jump_tick: config.velocity_jump_tick,
+            process: rng::stream(seed, Stream::Process),
+            noise: rng::stream(seed, Stream::RangeNoise),
+            outliers: rng::stream(seed, Stream::Outliers),
+        }
+    }
+
+    /// `x(k)` of the last step (`x(0)` before the first).
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// Moves the target to the next tick and returns each agent's TOA measurement of it.
+    pub fn step(&mut self, positions: &[Vector3<f64>]) -> Vec<Measurement> {
+        let w = Vector3::new(
+            self.sigma_w * normal(&mut self.process),
+            self.sigma_w * normal(&mut self.process),
+            self.sigma_w * normal(&mut self.process),
+        );
+        self.state = ncv::propagate(&self.state, &w, self.dt);
+        self.tick += 1;
+        if self.tick == self.velocity_jump_tick {
+            for axis in 0..3 {
+                self.state[axis + 3] += self.velocity_jump[axis];
+            }
+        }
+        let emitted_s = f64::from(self.tick) * self.dt;
+        let target = self.state.fixed_rows::<3>(0).into_owned();
+        positions
+            .iter()
+            .map(|p| {
+                let noise: f64 = StandardNormal.sample(&mut self.noise);
+                let mut range = (target - p).norm() + self.sigma_r * noise;
+                // Draw both numbers every time so the stream stays aligned whatever the probability.
+                let hit: f64 = self.outliers.random();
+                let outlier: f64 = StandardNormal.sample(&mut self.outliers);
+                if hit < self.outlier_prob {
+                    range += self.outlier_sigma * outlier;
+                }
+                Measurement::Toa { emitted_s, arrival_s: toa::arrival_time(emitted_s, range, self.signal_speed) }
+            })
+            .collect()
+    }
+}
+
+impl World {
+    /// Draws a world for `seed` from the config's keys. Fails on a graph that cannot run.
+    pub fn draw(config: &Config, seed: u64) -> Result<World, WorldError> {
+        let n = config.agents as usize;
+        let mut pos_rng = rng::stream(seed, Stream::Positions);
+        let positions: Vec<Vector3<f64>> = (0..n)
+            .map(|_| {
+                Vector3::new(
+                    pos_rng.random::<f64>() * config.box_size,
+                    pos_rng.random::<f64>() * config.box_size,
+                    pos_rng.random::<f64>() * config.box_size,
+                )
+            })
+            .collect();
+        let graph = Graph::erdos_renyi_connected(n, config.p, &mut rng::stream(seed, Stream::Graph))?;
+        let mut target = Target::new(config, seed);
+        let mut truth = vec![*target.state()];
+        let mut x0_rng = rng::stream(seed, Stream::InitialEstimates);
+        let start = truth[0];
+        let initial_estimates = (0..n)
+            .map(|_| {
+                let mut x = State::zeros();
+                for axis in 0..3 {
+                    let e: f64 = StandardNormal.sample(&mut x0_rng);
+                    x[axis] = start[axis] + config.x0_sigma * e;
+                }
+                x
+            })
+            .collect();
+        let mut measurements = Vec::with_capacity(config.ticks as usize);
+        for _ in 0..config.ticks {
+            measurements.push(target.step(&positions));
+            truth.push(*target.state());
+        }
+        let world = World {
+            seed,
+            positions,
+            graph,
+            initial_estimates,
+            truth,
+            measurements,
+            attack: AttackSource::Plan(AttackPlan::draw(config, seed)),
+        };
+        world.check_runnable(config)?;
+        Ok(world)
+    }
+
+    pub fn agents(&self) -> usize {
+        self.positions.len()
+    }
+
+    pub fn ticks(&self) -> usize {
+        self.measurements.len()
+    }
+
+    /// Checks what the config and this graph must satisfy together.
+    pub fn check_runnable(&self, config: &Config) -> Result<(), WorldError> {
+        self.graph.check_connected()?;
+        let max_degree = self.graph.max_degree();
+        if config.eps * max_degree as f64 >= 1.0 {
+            return Err(WorldError::StepTooLarge {
+                eps: config.eps,
+                max_degree,
+                limit: 1.0 / max_degree as f64,
+                seed: self.seed,
+            });
+        }
+        for i in 0..self.agents() {
+            for &j in self.graph.neighbours(i) {
+                if self.positions[i] == self.positions[j as usize] {
+                    return Err(WorldError::Colocated { a: i, b: j as usize });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The D used by the distributed f^: the config's bound, or the graph's true diameter.
+    pub fn hull_rounds(&self, config: &Config) -> Result<u32, WorldError> {
+        if config.diameter_bound > 0 {
+            return Ok(config.diameter_bound);
+        }
+        let diameter = self.graph.diameter();
+        if config.f_mode == crate::config::FMode::Distributed && diameter > config.rounds as usize {
+            return Err(WorldError::DiameterAboveRounds { rounds: config.rounds, diameter, seed: self.seed });
+        }
+        Ok(diameter as u32)
+    }
+
+    /// Agent i's row-normalised geometry (the attacker's view of its victim).
+    pub fn normalised_geometry(&self, agent: usize) -> Geometry {
+        let neighbours: Vec<_> = self.graph.neighbours(agent).iter().map(|&j| self.positions[j as usize]).collect();
+        Geometry::new(self.positions[agent], &neighbours, true)
+    }
+
+    /// The injection for (tick, agent), if any, in row-normalised metres.
+    pub fn injection(&self, agent: usize, tick: u32, geometry: &Geometry) -> Option<Vec<f64>> {
+        match &self.attack {
+            AttackSource::Plan(plan) => plan.injection(agent as u32, tick, geometry),
+            AttackSource::Recorded(all) => {
+                let values = &all[tick as usize - 1][agent];
+                values.iter().any(|v| *v != 0.0).then(|| values.clone())
+            }
+        }
+    }
+
+    /// Ground truth: is (tick, agent) attacked?
+    pub fn attacked(&self, agent: usize, tick: u32) -> bool {
+        match &self.attack {
+            AttackSource::Plan(plan) => plan.attacked(agent as u32, tick),
+            AttackSource::Recorded(all) => all[tick as usize - 1][agent].iter().any(|v| *v != 0.0),
+        }
+    }
+}
