@@ -1,0 +1,97 @@
+//! `cotrack bench sim`: agent-rounds per second of the in-process simulator.
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use cotrack_core::config::Config;
+use cotrack_core::sim::{self, Algorithm, Delivery};
+use cotrack_core::world::World;
+use std::time::Instant;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub what: BenchWhat,
+}
+
+#[derive(Subcommand)]
+pub enum BenchWhat {
+    /// The in-process simulator: the presets, or one custom size.
+    Sim(SimBench),
+}
+
+#[derive(Args)]
+pub struct SimBench {
+    /// Agents (with --p, --rounds, --ticks: one custom run instead of the presets).
+    #[arg(long)]
+    pub agents: Option<u32>,
+    #[arg(long, default_value_t = 0.5)]
+    pub p: f64,
+    #[arg(long, default_value_t = 20)]
+    pub rounds: u32,
+    #[arg(long, default_value_t = 200)]
+    pub ticks: u32,
+    /// Consensus step; must be below 1/max_degree.
+    #[arg(long, default_value_t = 0.04)]
+    pub eps: f64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Repetitions of each measurement (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: u32,
+}
+
+struct Case {
+    name: String,
+    config: Config,
+}
+
+fn case(name: &str, agents: u32, p: f64, rounds: u32, ticks: u32, eps: f64) -> Case {
+    let mut config = Config::default();
+    config.agents = agents;
+    config.p = p;
+    config.rounds = rounds;
+    config.ticks = ticks;
+    config.eps = eps;
+    Case { name: name.to_string(), config }
+}
+
+pub fn run(args: BenchArgs) -> Result<()> {
+    let BenchWhat::Sim(b) = args.what;
+    let cases = match b.agents {
+        Some(n) => vec![case("custom", n, b.p, b.rounds, b.ticks, b.eps)],
+        None => vec![
+            case("N=20 p=0.5 L=20, 200 ticks", 20, 0.5, 20, 200, 0.04),
+            case("N=20 p=0.3 L=100, 200 ticks", 20, 0.3, 100, 200, 0.04),
+            case("N=1000 p=0.01 L=100, 200 ticks", 1000, 0.01, 100, 200, 0.03),
+        ],
+    };
+    println!("{:<34} {:>7} {:>6} {:>10} {:>12} {:>16} {:>14}", "case", "edges", "maxdeg", "world (s)", "alg2 run (s)", "agent-rounds/s", "messages/s");
+    for c in cases {
+        let t0 = Instant::now();
+        let world = World::draw(&c.config, b.seed).with_context(|| format!("{}: drawing the world", c.name))?;
+        let world_time = t0.elapsed().as_secs_f64();
+        let mut times = Vec::new();
+        let mut deliveries = 0;
+        for _ in 0..b.repeat.max(1) {
+            let t = Instant::now();
+            let out = sim::run_consensus(&world, &c.config, Algorithm::Alg2, Delivery::Fifo).with_context(|| c.name.clone())?;
+            times.push(t.elapsed().as_secs_f64());
+            deliveries = out.deliveries;
+        }
+        times.sort_by(f64::total_cmp);
+        let median = times[times.len() / 2];
+        let agent_rounds = f64::from(c.config.agents) * f64::from(c.config.ticks) * f64::from(c.config.rounds + 1);
+        println!(
+            "{:<34} {:>7} {:>6} {:>10.3} {:>12.3} {:>16.3e} {:>14.3e}",
+            c.name,
+            world.graph.edge_count(),
+            world.graph.max_degree(),
+            world_time,
+            median,
+            agent_rounds / median,
+            deliveries as f64 / median
+        );
+    }
+    println!("agent-rounds: agents x ticks x (L consensus rounds + 1 range exchange); median of {} run(s)", b.repeat.max(1));
+    Ok(())
+}

@@ -1,0 +1,193 @@
+//! `cotrack sim`: a scenario (TOML, or a recorded-inputs JSON file) over one or more seeds.
+
+use crate::experiment::{self, RunResults};
+use crate::inputs::RecordedInputs;
+use crate::output;
+use crate::scenario::{Algorithm, ResolvedRun, Scenario};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use cotrack_core::config::{parse_assignment, Profile};
+use std::path::{Path, PathBuf};
+
+#[derive(Args)]
+pub struct SimArgs {
+    /// A scenario file (scenarios/case4.toml) or a recorded-inputs JSON file.
+    pub scenario: PathBuf,
+    /// One seed (default: the scenario's `seed` key, 1 unless set).
+    #[arg(long, conflicts_with = "seeds")]
+    pub seed: Option<u64>,
+    /// A range of seeds, both ends included: `1..20` is twenty seeds.
+    #[arg(long, value_name = "A..B")]
+    pub seeds: Option<String>,
+    /// `stable` (default) or `literal` (the paper's equations as written).
+    #[arg(long, value_parser = parse_profile)]
+    pub profile: Option<Profile>,
+    /// Override a scenario key, e.g. `--set p=0.3 --set attack.victims=3`; applied last.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Results directory (default: results/<scenario name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The seed the figures show (default: the first).
+    #[arg(long)]
+    pub plot_seed: Option<u64>,
+    /// Write numbers only, no figures.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// No progress bar and no table.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+fn parse_profile(text: &str) -> Result<Profile, String> {
+    Profile::parse(text).ok_or_else(|| format!("expected stable or literal, found {text}"))
+}
+
+pub fn parse_seeds(text: &str) -> Result<Vec<u64>> {
+    let (a, b) = text.split_once("..").with_context(|| format!("--seeds {text}: expected A..B, e.g. 1..20"))?;
+    let b = b.trim_start_matches('=');
+    let a: u64 = a.trim().parse().with_context(|| format!("--seeds {text}: {a:?} is not a whole number"))?;
+    let b: u64 = b.trim().parse().with_context(|| format!("--seeds {text}: {b:?} is not a whole number"))?;
+    if b < a {
+        bail!("--seeds {text}: the range is empty ({b} < {a})");
+    }
+    if b - a >= 100_000 {
+        bail!("--seeds {text}: {} seeds is more than 100000", b - a + 1);
+    }
+    Ok((a..=b).collect())
+}
+
+/// What `sim` resolved before running anything: useful to tests and to `report`.
+pub struct Plan {
+    pub name: String,
+    pub description: String,
+    pub runs: Vec<ResolvedRun>,
+    pub seeds: Vec<u64>,
+    pub recorded: Option<RecordedInputs>,
+}
+
+pub fn plan(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Option<Profile>, set: &[String]) -> Result<Plan> {
+    let overrides = set
+        .iter()
+        .map(|s| parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}")))
+        .collect::<Result<Vec<_>>>()?;
+    let is_json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    let (mut scenario, recorded) = if is_json {
+        let recorded = RecordedInputs::load(path)?;
+        let name = path.file_stem().map_or("recorded".into(), |s| s.to_string_lossy().into_owned());
+        let mut scenario = Scenario::parse("", path)?;
+        scenario.name = name;
+        scenario.keys = recorded.keys.clone();
+        if let Some(names) = &recorded.runs {
+            scenario.runs = names
+                .iter()
+                .map(|n| {
+                    let algorithm = Algorithm::parse(n).with_context(|| format!("{}: config.runs: {n:?} is not alg1 | alg2 | ckf", path.display()))?;
+                    Ok(crate::scenario::RunSpec { name: n.clone(), algorithm, keys: Vec::new() })
+                })
+                .collect::<Result<_>>()?;
+        }
+        (scenario, Some(recorded))
+    } else {
+        let scenario = Scenario::load(path)?;
+        let recorded = match &scenario.inputs {
+            Some(file) => Some(RecordedInputs::load(file)?),
+            None => None,
+        };
+        (scenario, recorded)
+    };
+    if let Some(recorded) = &recorded {
+        // The recorded file's own config comes first; the scenario's keys refine it.
+        let mut keys = recorded.keys.clone();
+        keys.extend(std::mem::take(&mut scenario.keys));
+        scenario.keys = keys;
+    }
+    let runs = scenario.resolve(profile, &overrides).with_context(|| format!("in {}", path.display()))?;
+    if let Some(recorded) = &recorded {
+        for run in &runs {
+            if run.config.agents as usize != recorded.world.agents() || run.config.ticks as usize != recorded.world.ticks() {
+                bail!(
+                    "{}: keys `agents` = {} and `ticks` = {} do not match the recorded inputs ({} agents, {} ticks)",
+                    run.label, run.config.agents, run.config.ticks, recorded.world.agents(), recorded.world.ticks()
+                );
+            }
+        }
+    }
+    let seeds = match (seed, seeds, &recorded) {
+        (_, _, Some(r)) if seed.is_some() || seeds.is_some() => {
+            bail!("{}: recorded inputs draw nothing, so --seed/--seeds do not apply (the file fixes seed {})", path.display(), r.world.seed)
+        }
+        (_, _, Some(r)) => vec![r.world.seed],
+        (Some(s), _, None) => vec![s],
+        (None, Some(text), None) => parse_seeds(text)?,
+        (None, None, None) => vec![runs.first().map_or(1, |r| r.config.seed)],
+    };
+    Ok(Plan { name: scenario.name, description: scenario.description, runs, seeds, recorded })
+}
+
+pub fn run(args: SimArgs) -> Result<()> {
+    let plan = plan(&args.scenario, args.seed, args.seeds.as_deref(), args.profile, &args.set)?;
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&plan.name));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    if !args.quiet {
+        eprintln!(
+            "{}: {} run(s) x {} seed(s) -> {}",
+            plan.name,
+            plan.runs.len(),
+            plan.seeds.len(),
+            out.display()
+        );
+    }
+    let results = experiment::run_all(&plan.runs, &plan.seeds, plan.recorded.as_ref(), args.quiet)?;
+    let figures = write_results(&out, &plan, &results, if args.no_plots { None } else { Some(args.plot_seed.unwrap_or(plan.seeds[0])) })?;
+    if !args.quiet {
+        print_table(&plan, &results);
+        println!("results: {}", out.display());
+        for f in figures {
+            println!("figure:  {}", f.display());
+        }
+    }
+    Ok(())
+}
+
+pub fn write_results(out: &Path, plan: &Plan, results: &[RunResults], plot_seed: Option<u64>) -> Result<Vec<PathBuf>> {
+    output::write_json(&out.join("summary.json"), &output::summary(&plan.name, &plan.description, results))?;
+    output::write_ticks_csv(&out.join("ticks.csv"), results)?;
+    output::write_json(&out.join("network.json"), &output::networks(results))?;
+    match plot_seed {
+        Some(seed) => crate::cmd::report::draw(out, seed),
+        None => Ok(Vec::new()),
+    }
+}
+
+fn mean_of(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let v: Vec<f64> = values.flatten().collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+fn print_table(plan: &Plan, results: &[RunResults]) {
+    let fmt = |v: Option<f64>, digits: usize| v.map_or("-".to_string(), |v| format!("{v:.digits$}"));
+    println!(
+        "{:<24} {:>14} {:>14} {:>8} {:>10} {:>10} {:>8}  flagged (first seed)",
+        "run", "MSEE pos (m²)", "MSEE full", "TPR", "FPR", "FPR k>wu", "delay"
+    );
+    for r in results {
+        let d = |f: fn(&cotrack_core::metrics::Detection) -> Option<f64>| mean_of(r.seeds.iter().map(|s| s.detection.as_ref().and_then(f)));
+        let flagged = r.seeds.first().and_then(|s| s.detection.as_ref()).map_or("-".to_string(), |d| format!("{:?}", d.flagged_agents));
+        println!(
+            "{:<24} {:>14} {:>14} {:>8} {:>10} {:>10} {:>8}  {}",
+            r.run.label,
+            fmt(mean_of(r.seeds.iter().map(|s| Some(s.msee_pos))), 4),
+            fmt(mean_of(r.seeds.iter().map(|s| Some(s.msee_full))), 4),
+            fmt(d(|d| d.tpr), 3),
+            fmt(d(|d| d.fpr), 4),
+            fmt(d(|d| d.fpr_after_warmup), 4),
+            fmt(d(|d| d.delay_mean), 2),
+            flagged
+        );
+    }
+    if let Some(first) = results.first() {
+        let attacked = first.seeds.first().map(|s| s.network.attacked_agents.clone()).unwrap_or_default();
+        println!("attacked agents (first seed): {attacked:?}; means over {} seed(s)", plan.seeds.len());
+    }
+}
