@@ -13,6 +13,7 @@ use crate::config::{Config, FMode, RhoMode, Statistic, Step};
 use crate::consensus::{self, Hull};
 use crate::detector;
 use crate::estimator::{self, Innovation};
+use crate::inbox::Inbox;
 use crate::ids::{AgentId, Round, Tick};
 use crate::multilateration::Geometry;
 use crate::ncv::{self, State};
@@ -181,40 +182,6 @@ pub struct Waiting {
     pub neighbours: Vec<AgentId>,
 }
 
-#[derive(Clone, Debug)]
-enum Payload {
-    Startup { estimate: State, hull: Hull },
-    Ranges { range: Option<f64>, previous: State },
-    Consensus { estimate: State, hull: Option<Hull> },
-}
-
-impl Payload {
-    fn from_body(body: &Body) -> Payload {
-        match body {
-            Body::Startup { estimate, hull, .. } => Payload::Startup { estimate: State::from(*estimate), hull: *hull },
-            Body::Ranges { range, previous } => Payload::Ranges { range: *range, previous: State::from(*previous) },
-            Body::Consensus { estimate, hull, .. } => {
-                Payload::Consensus { estimate: State::from(*estimate), hull: *hull }
-            }
-        }
-    }
-
-    fn estimate(&self) -> &State {
-        match self {
-            Payload::Startup { estimate, .. } | Payload::Consensus { estimate, .. } => estimate,
-            Payload::Ranges { previous, .. } => previous,
-        }
-    }
-
-    fn hull(&self) -> Option<&Hull> {
-        match self {
-            Payload::Startup { hull, .. } => Some(hull),
-            Payload::Consensus { hull, .. } => hull.as_ref(),
-            Payload::Ranges { .. } => None,
-        }
-    }
-}
-
 /// The measurement-side inputs of the tick in progress.
 #[derive(Clone, Debug, Default)]
 struct TickInputs {
@@ -255,9 +222,12 @@ pub struct Agent {
     stage: u32,
     started: bool,
     hull: Option<Hull>,
-    slots: Vec<Option<Payload>>,
-    filled: usize,
-    ahead: BTreeMap<(u32, u32), Vec<(usize, Payload)>>,
+    inbox: Inbox,
+    /// Messages for the stage right after the current one: in a synchronous exchange a
+    /// neighbour is at most one stage ahead, so this is where nearly all early ones go.
+    next_inbox: Inbox,
+    /// Anything further ahead (after deadlines let a neighbour run on), by (tick, stage).
+    ahead: BTreeMap<(u32, u32), Vec<(usize, Body)>>,
     inputs: TickInputs,
     outcome: TickOutcome,
     outbox: VecDeque<NeighborMessage>,
@@ -309,8 +279,8 @@ impl Agent {
             stage: 1,
             started: false,
             hull: None,
-            slots: vec![None; degree],
-            filled: 0,
+            inbox: Inbox::new(degree),
+            next_inbox: Inbox::new(degree),
             ahead: BTreeMap::new(),
             inputs: TickInputs::default(),
             outcome: TickOutcome::default(),
@@ -380,13 +350,7 @@ impl Agent {
                 0
             },
             exact_mismatch: measuring && self.params.f_mode == FMode::Exact && self.inputs.exact_mismatch.is_none(),
-            neighbours: self
-                .slots
-                .iter()
-                .zip(&self.neighbours)
-                .filter(|(slot, _)| slot.is_none())
-                .map(|(_, n)| *n)
-                .collect(),
+            neighbours: self.inbox.absent().map(|slot| self.neighbours[slot]).collect(),
         }
     }
 
@@ -464,21 +428,23 @@ impl Agent {
         if key < current {
             self.stats.drop(Dropped::Late);
         } else if key == current {
-            if self.slots[slot].is_some() {
+            if self.inbox.insert(slot, &message.body) {
+                self.advance(false);
+            } else {
                 self.stats.drop(Dropped::Duplicate);
-                return;
             }
-            self.slots[slot] = Some(Payload::from_body(&message.body));
-            self.filled += 1;
-            self.advance(false);
         } else if message.tick.0 > self.tick.0 + 1 {
             self.stats.drop(Dropped::TooFarAhead);
+        } else if key == self.next_key() {
+            if !self.next_inbox.insert(slot, &message.body) {
+                self.stats.drop(Dropped::Duplicate);
+            }
         } else {
             let waiting = self.ahead.entry(key).or_default();
             if waiting.iter().any(|(s, _)| *s == slot) {
                 self.stats.drop(Dropped::Duplicate);
             } else {
-                waiting.push((slot, Payload::from_body(&message.body)));
+                waiting.push((slot, message.body.clone()));
             }
         }
     }
@@ -488,6 +454,17 @@ impl Agent {
         self.advance(true);
     }
 
+    /// The (tick, stage) that follows the current one.
+    fn next_key(&self) -> (u32, u32) {
+        if !self.started {
+            if self.stage < self.params.rounds { (0, self.stage + 1) } else { (1, 0) }
+        } else if self.stage < self.params.rounds {
+            (self.tick.0, self.stage + 1)
+        } else {
+            (self.tick.0 + 1, 0)
+        }
+    }
+
     fn send(&mut self, body: Body) {
         self.outbox.push_back(NeighborMessage { sender: self.id, tick: self.tick, body });
     }
@@ -495,7 +472,7 @@ impl Agent {
     /// Closes stages for as long as they are complete (or `force`d, for the first one).
     fn advance(&mut self, mut force: bool) {
         loop {
-            let complete = self.filled == self.slots.len();
+            let complete = self.inbox.is_complete();
             let ready = if self.started && self.stage == 0 {
                 let inputs = &self.inputs;
                 complete
@@ -509,7 +486,7 @@ impl Agent {
                 return;
             }
             if !complete {
-                let missed = (self.slots.len() - self.filled) as u64;
+                let missed = self.inbox.missing() as u64;
                 self.stats.stages_timed_out += 1;
                 self.stats.messages_missed += missed;
                 self.outcome.messages_missed += missed as u32;
@@ -520,27 +497,27 @@ impl Agent {
     }
 
     fn close_stage(&mut self) {
-        let slots = std::mem::replace(&mut self.slots, vec![None; self.neighbours.len()]);
-        self.filled = 0;
+        let following = self.next_key();
+        // The next stage's inbox becomes the current one; the closed one is cleared for reuse.
+        let closing = std::mem::replace(&mut self.inbox, std::mem::replace(&mut self.next_inbox, Inbox::new(0)));
         if !self.started {
-            self.close_startup_round(&slots);
+            self.close_startup_round(&closing);
         } else if self.stage == 0 {
-            self.measurement_update(&slots);
+            self.measurement_update(&closing);
             self.stage = 1;
             self.begin_round();
         } else {
-            self.close_consensus_round(&slots);
+            self.close_consensus_round(&closing);
         }
+        debug_assert_eq!((self.tick.0, self.stage), following);
+        self.next_inbox = closing;
+        self.next_inbox.clear();
         self.release_buffered();
     }
 
-    fn close_startup_round(&mut self, slots: &[Option<Payload>]) {
-        if let Some(hull) = self.hull.as_mut() {
-            for payload in slots.iter().flatten() {
-                if let Some(other) = payload.hull() {
-                    hull.merge(other);
-                }
-            }
+    fn close_startup_round(&mut self, inbox: &Inbox) {
+        if let (Some(hull), Some(other)) = (self.hull.as_mut(), inbox.hull()) {
+            hull.merge(other);
         }
         if self.stage < self.params.rounds {
             self.stage += 1;
@@ -563,18 +540,11 @@ impl Agent {
     }
 
     /// Steps 1-4 of DESIGN section 2 for this tick.
-    fn measurement_update(&mut self, slots: &[Option<Payload>]) {
+    fn measurement_update(&mut self, inbox: &Inbox) {
         let p = &self.params;
         let inputs = std::mem::take(&mut self.inputs);
-        let mut ranges = vec![None; slots.len()];
-        let mut previous = Vec::with_capacity(slots.len());
-        for (slot, payload) in slots.iter().enumerate() {
-            if let Some(Payload::Ranges { range, previous: prev }) = payload {
-                ranges[slot] = *range;
-                previous.push(*prev);
-            }
-        }
-        let delta_prev = consensus::local_mismatch(&self.estimate, &previous);
+        let ranges = inbox.ranges();
+        let delta_prev = consensus::local_mismatch(&self.estimate, inbox.estimates());
         if let Some(exact) = inputs.exact_mismatch {
             self.mismatch = exact;
         }
@@ -590,7 +560,7 @@ impl Agent {
             None => self.stats.measurements_missing += 1,
             Some(own_range) => {
                 let innovation =
-                    Innovation::new(&self.geometry, own_range, &ranges, inputs.injection.as_deref(), &predicted);
+                    Innovation::new(&self.geometry, own_range, ranges, inputs.injection.as_deref(), &predicted);
                 if innovation.rows() > 0 {
                     let gamma_norm = innovation.norm();
                     let statistic = detector::statistic(gamma_norm, innovation.rows(), p.statistic);
@@ -626,13 +596,10 @@ impl Agent {
         self.send(Body::Consensus { round: Round(self.stage), estimate: self.estimate.into(), hull });
     }
 
-    fn close_consensus_round(&mut self, slots: &[Option<Payload>]) {
-        let estimates = slots.iter().flatten().map(Payload::estimate);
-        self.estimate = consensus::consensus_step(&self.estimate, estimates, self.params.eps);
-        if let Some(hull) = self.hull.as_mut() {
-            for other in slots.iter().flatten().filter_map(Payload::hull) {
-                hull.merge(other);
-            }
+    fn close_consensus_round(&mut self, inbox: &Inbox) {
+        self.estimate = consensus::consensus_step(&self.estimate, inbox.estimates(), self.params.eps);
+        if let (Some(hull), Some(other)) = (self.hull.as_mut(), inbox.hull()) {
+            hull.merge(other);
         }
         if self.stage < self.params.rounds {
             self.stage += 1;
@@ -660,11 +627,19 @@ impl Agent {
     }
 
     fn release_buffered(&mut self) {
+        if self.ahead.is_empty() {
+            return;
+        }
         let key = (self.tick.0, self.stage);
         if let Some(waiting) = self.ahead.remove(&key) {
-            for (slot, payload) in waiting {
-                self.slots[slot] = Some(payload);
-                self.filled += 1;
+            for (slot, body) in waiting {
+                self.inbox.insert(slot, &body);
+            }
+        }
+        let next = self.next_key();
+        if let Some(waiting) = self.ahead.remove(&next) {
+            for (slot, body) in waiting {
+                self.next_inbox.insert(slot, &body);
             }
         }
         // Anything buffered for a stage that is now behind can never be used.

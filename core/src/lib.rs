@@ -24,6 +24,7 @@ pub mod detector;
 pub mod estimator;
 pub mod graph;
 pub mod ids;
+mod inbox;
 pub mod metrics;
 pub mod multilateration;
 pub mod ncv;

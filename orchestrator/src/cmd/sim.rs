@@ -34,6 +34,9 @@ pub struct SimArgs {
     /// Write numbers only, no figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// Also write the first seed's drawn inputs (of the first run) as a recorded-inputs JSON file.
+    #[arg(long, value_name = "FILE")]
+    pub record_inputs: Option<PathBuf>,
     /// No progress bar and no table.
     #[arg(long, short)]
     pub quiet: bool,
@@ -138,6 +141,9 @@ pub fn run(args: SimArgs) -> Result<()> {
             out.display()
         );
     }
+    if let Some(file) = &args.record_inputs {
+        record_inputs(file, &plan)?;
+    }
     let results = experiment::run_all(&plan.runs, &plan.seeds, plan.recorded.as_ref(), args.quiet)?;
     let figures = write_results(&out, &plan, &results, if args.no_plots { None } else { Some(args.plot_seed.unwrap_or(plan.seeds[0])) })?;
     if !args.quiet {
@@ -147,6 +153,19 @@ pub fn run(args: SimArgs) -> Result<()> {
             println!("figure:  {}", f.display());
         }
     }
+    Ok(())
+}
+
+fn record_inputs(file: &Path, plan: &Plan) -> Result<()> {
+    let run = plan.runs.first().context("the scenario has no runs")?;
+    let world = match &plan.recorded {
+        Some(r) => r.world.clone(),
+        None => cotrack_core::world::World::draw(&run.config, plan.seeds[0]).with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?,
+    };
+    let value = crate::inputs::record(&world, &run.config)?;
+    let text = serde_json::to_string(&value)?;
+    std::fs::write(file, text + "\n").with_context(|| format!("cannot write {}", file.display()))?;
+    eprintln!("recorded inputs of {} seed {}: {}", run.label, plan.seeds[0], file.display());
     Ok(())
 }
 

@@ -1,0 +1,88 @@
+//! One stage's inbox: what each neighbour sent for one (tick, stage). Estimates are kept per
+//! neighbour, because eq. 7 sums them in ascending neighbour order (the same bits whatever the
+//! arrival order); hulls are merged on arrival, since max and min do not depend on order.
+
+use crate::consensus::Hull;
+use crate::ncv::State;
+use crate::wire::Body;
+
+#[derive(Clone, Debug)]
+pub(crate) struct Inbox {
+    estimates: Vec<State>,
+    present: Vec<bool>,
+    ranges: Vec<Option<f64>>,
+    hull: Option<Hull>,
+    filled: usize,
+}
+
+impl Inbox {
+    pub(crate) fn new(neighbours: usize) -> Inbox {
+        Inbox {
+            estimates: vec![State::zeros(); neighbours],
+            present: vec![false; neighbours],
+            ranges: vec![None; neighbours],
+            hull: None,
+            filled: 0,
+        }
+    }
+
+    pub(crate) fn clear(&mut self) {
+        self.present.iter_mut().for_each(|p| *p = false);
+        self.ranges.iter_mut().for_each(|r| *r = None);
+        self.hull = None;
+        self.filled = 0;
+    }
+
+    /// Stores neighbour `slot`'s message; false if it already sent one for this stage.
+    pub(crate) fn insert(&mut self, slot: usize, body: &Body) -> bool {
+        if self.present[slot] {
+            return false;
+        }
+        let (estimate, hull) = match body {
+            Body::Startup { estimate, hull, .. } => (estimate, Some(hull)),
+            Body::Consensus { estimate, hull, .. } => (estimate, hull.as_ref()),
+            Body::Ranges { range, previous } => {
+                self.ranges[slot] = *range;
+                (previous, None)
+            }
+        };
+        self.estimates[slot] = State::from(*estimate);
+        if let Some(hull) = hull {
+            match self.hull.as_mut() {
+                Some(merged) => merged.merge(hull),
+                None => self.hull = Some(*hull),
+            }
+        }
+        self.present[slot] = true;
+        self.filled += 1;
+        true
+    }
+
+    pub(crate) fn is_complete(&self) -> bool {
+        self.filled == self.present.len()
+    }
+
+    pub(crate) fn missing(&self) -> usize {
+        self.present.len() - self.filled
+    }
+
+    /// The estimates received, in ascending neighbour order.
+    pub(crate) fn estimates(&self) -> impl Iterator<Item = &State> {
+        self.estimates.iter().zip(&self.present).filter(|(_, p)| **p).map(|(e, _)| e)
+    }
+
+    /// Each neighbour's range (stage 0), `None` where missing.
+    pub(crate) fn ranges(&self) -> &[Option<f64>] {
+        &self.ranges
+    }
+
+    /// The merge of every received hull.
+    pub(crate) fn hull(&self) -> Option<&Hull> {
+        self.hull.as_ref()
+    }
+
+    /// Which neighbour slots have not sent yet.
+    pub(crate) fn absent(&self) -> impl Iterator<Item = usize> + '_ {
+        self.present.iter().enumerate().filter(|(_, p)| !**p).map(|(i, _)| i)
+    }
+}
