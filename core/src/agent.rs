@@ -292,7 +292,7 @@ impl Agent {
         if agent.params.f_mode == FMode::Distributed {
             let hull = Hull::point(&agent.estimate);
             agent.hull = Some(hull);
-            agent.send(Body::Startup { round: Round(1), estimate: agent.estimate.into(), hull });
+            agent.send(Body::Startup { round: Round(1), estimate: agent.estimate.into(), hull: Box::new(hull) });
         } else {
             agent.finish_startup();
         }
@@ -522,7 +522,7 @@ impl Agent {
         if self.stage < self.params.rounds {
             self.stage += 1;
             let hull = self.hull.unwrap_or_else(|| Hull::point(&self.estimate));
-            self.send(Body::Startup { round: Round(self.stage), estimate: self.estimate.into(), hull });
+            self.send(Body::Startup { round: Round(self.stage), estimate: self.estimate.into(), hull: Box::new(hull) });
         } else {
             self.mismatch = self.hull.map_or(0.0, |h| h.diameter());
             self.finish_startup();
@@ -589,7 +589,7 @@ impl Agent {
     fn begin_round(&mut self) {
         let p = &self.params;
         let hull = if p.f_mode == FMode::Distributed && self.stage + p.hull_rounds > p.rounds {
-            Some(*self.hull.get_or_insert_with(|| Hull::point(&self.estimate)))
+            Some(Box::new(*self.hull.get_or_insert_with(|| Hull::point(&self.estimate))))
         } else {
             None
         };

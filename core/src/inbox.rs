@@ -8,8 +8,7 @@ use crate::wire::Body;
 
 #[derive(Clone, Debug)]
 pub(crate) struct Inbox {
-    estimates: Vec<State>,
-    present: Vec<bool>,
+    estimates: Vec<Option<State>>,
     ranges: Vec<Option<f64>>,
     hull: Option<Hull>,
     filled: usize,
@@ -18,8 +17,7 @@ pub(crate) struct Inbox {
 impl Inbox {
     pub(crate) fn new(neighbours: usize) -> Inbox {
         Inbox {
-            estimates: vec![State::zeros(); neighbours],
-            present: vec![false; neighbours],
+            estimates: vec![None; neighbours],
             ranges: vec![None; neighbours],
             hull: None,
             filled: 0,
@@ -27,7 +25,7 @@ impl Inbox {
     }
 
     pub(crate) fn clear(&mut self) {
-        self.present.iter_mut().for_each(|p| *p = false);
+        self.estimates.iter_mut().for_each(|e| *e = None);
         self.ranges.iter_mut().for_each(|r| *r = None);
         self.hull = None;
         self.filled = 0;
@@ -35,40 +33,39 @@ impl Inbox {
 
     /// Stores neighbour `slot`'s message; false if it already sent one for this stage.
     pub(crate) fn insert(&mut self, slot: usize, body: &Body) -> bool {
-        if self.present[slot] {
+        if self.estimates[slot].is_some() {
             return false;
         }
         let (estimate, hull) = match body {
-            Body::Startup { estimate, hull, .. } => (estimate, Some(hull)),
-            Body::Consensus { estimate, hull, .. } => (estimate, hull.as_ref()),
+            Body::Startup { estimate, hull, .. } => (estimate, Some(&**hull)),
+            Body::Consensus { estimate, hull, .. } => (estimate, hull.as_deref()),
             Body::Ranges { range, previous } => {
                 self.ranges[slot] = *range;
                 (previous, None)
             }
         };
-        self.estimates[slot] = State::from(*estimate);
+        self.estimates[slot] = Some(State::from(*estimate));
         if let Some(hull) = hull {
             match self.hull.as_mut() {
                 Some(merged) => merged.merge(hull),
                 None => self.hull = Some(*hull),
             }
         }
-        self.present[slot] = true;
         self.filled += 1;
         true
     }
 
     pub(crate) fn is_complete(&self) -> bool {
-        self.filled == self.present.len()
+        self.filled == self.estimates.len()
     }
 
     pub(crate) fn missing(&self) -> usize {
-        self.present.len() - self.filled
+        self.estimates.len() - self.filled
     }
 
     /// The estimates received, in ascending neighbour order.
     pub(crate) fn estimates(&self) -> impl Iterator<Item = &State> {
-        self.estimates.iter().zip(&self.present).filter(|(_, p)| **p).map(|(e, _)| e)
+        self.estimates.iter().flatten()
     }
 
     /// Each neighbour's range (stage 0), `None` where missing.
@@ -83,6 +80,6 @@ impl Inbox {
 
     /// Which neighbour slots have not sent yet.
     pub(crate) fn absent(&self) -> impl Iterator<Item = usize> + '_ {
-        self.present.iter().enumerate().filter(|(_, p)| !**p).map(|(i, _)| i)
+        self.estimates.iter().enumerate().filter(|(_, e)| e.is_none()).map(|(i, _)| i)
     }
 }

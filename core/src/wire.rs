@@ -21,13 +21,14 @@ pub struct NeighborMessage {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Body {
     /// The start-up phase (tick 0): the initial estimate and the max/min hull, round by round.
-    Startup { round: Round, estimate: [f64; 6], hull: Hull },
+    Startup { round: Round, estimate: [f64; 6], hull: Box<Hull> },
     /// The first exchange of tick k >= 1: the sender's range this tick (`None` if it had no
     /// valid measurement) and its final estimate of tick k-1 (for `delta_{k-1}`, eq. 12).
     Ranges { range: Option<f64>, previous: [f64; 6] },
     /// Consensus round `round` of tick k: the sender's estimate after round-1 and, in the last
-    /// D rounds, its max/min hull.
-    Consensus { round: Round, estimate: [f64; 6], hull: Option<Hull> },
+    /// D rounds, its max/min hull. (Boxed: only D of the L rounds carry one, and a small
+    /// message is cheaper to move; postcard encodes a box as its contents.)
+    Consensus { round: Round, estimate: [f64; 6], hull: Option<Box<Hull>> },
 }
 
 impl NeighborMessage {
@@ -46,7 +47,7 @@ impl NeighborMessage {
         match &self.body {
             Body::Startup { estimate, hull, .. } => all(estimate) && hull.is_finite(),
             Body::Ranges { range, previous } => range.is_none_or(f64::is_finite) && all(previous),
-            Body::Consensus { estimate, hull, .. } => all(estimate) && hull.as_ref().is_none_or(Hull::is_finite),
+            Body::Consensus { estimate, hull, .. } => all(estimate) && hull.as_ref().is_none_or(|h| h.is_finite()),
         }
     }
 }
