@@ -1,0 +1,194 @@
+//! Deterministic simulation: the same inputs give the same bits, whatever order the network
+//! delivers messages in; the exact-f mode runs; bad inputs are counted, not fatal.
+
+use cotrack_core::agent::{Agent, AgentParams, AgentSetup, Dropped, Event};
+use cotrack_core::config::{Config, FMode};
+use cotrack_core::ids::{AgentId, Round, Tick};
+use cotrack_core::ncv::State;
+use cotrack_core::sim::{self, Algorithm, Delivery, RunOutput};
+use cotrack_core::toa::Measurement;
+use cotrack_core::wire::{Body, NeighborMessage};
+use cotrack_core::world::World;
+use nalgebra::Vector3;
+
+fn attacked_config() -> Config {
+    let mut c = Config::default();
+    c.ticks = 80;
+    c.attack.victims = 3;
+    c.attack.onset = 30;
+    c
+}
+
+fn bits(run: &RunOutput) -> Vec<u64> {
+    run.reports
+        .iter()
+        .flatten()
+        .flat_map(|r| {
+            let mut v: Vec<u64> = r.estimate.iter().map(|x| x.to_bits()).collect();
+            v.push(r.statistic.map_or(0, f64::to_bits));
+            v.push(r.threshold.to_bits());
+            v.push(u64::from(r.flagged));
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn delivery_order_does_not_change_a_single_bit() {
+    let config = attacked_config();
+    for seed in [1, 2, 3] {
+        let world = World::draw(&config, seed).expect("world");
+        let fifo = sim::run_consensus(&world, &config, Algorithm::Alg2, Delivery::Fifo).expect("fifo");
+        for order in [7, 8] {
+            let shuffled = sim::run_consensus(&world, &config, Algorithm::Alg2, Delivery::Shuffled(order)).expect("shuffled");
+            assert_eq!(bits(&fifo), bits(&shuffled), "seed {seed}, order {order}");
+            assert!(shuffled.stats.iter().all(|s| s.dropped_total() == 0 && s.stages_timed_out == 0));
+        }
+        assert!(fifo.reports.iter().flatten().any(|r| r.flagged), "seed {seed}: the attack is flagged");
+    }
+}
+
+#[test]
+fn same_seed_same_bits_other_seed_other_bits() {
+    let config = attacked_config();
+    let run = |seed| {
+        let world = World::draw(&config, seed).expect("world");
+        bits(&sim::run_consensus(&world, &config, Algorithm::Alg1, Delivery::Fifo).expect("runs"))
+    };
+    assert_eq!(run(4), run(4));
+    assert_ne!(run(4), run(5));
+}
+
+#[test]
+fn exact_f_mode_runs_and_uses_the_true_mismatch() {
+    let mut config = attacked_config();
+    config.f_mode = FMode::Exact;
+    let world = World::draw(&config, 3).expect("world");
+    let run = sim::run_consensus(&world, &config, Algorithm::Alg2, Delivery::Fifo).expect("runs");
+    let finals: Vec<State> = run.reports[9].iter().map(|r| r.estimate).collect();
+    let f = cotrack_core::consensus::global_mismatch(&finals);
+    assert!(run.reports[10].iter().all(|r| r.mismatch_used == f));
+}
+
+#[test]
+fn a_disconnected_or_too_dense_config_is_an_error_not_a_panic() {
+    let mut config = Config::default();
+    config.eps = 0.5;
+    let err = World::draw(&config, 1).expect_err("eps too large").to_string();
+    assert!(err.contains("`eps`"), "{err}");
+    config.eps = 0.04;
+    config.p = 0.01;
+    let err = World::draw(&config, 1).expect_err("never connected").to_string();
+    assert!(err.contains("not connected"), "{err}");
+}
+
+/// Three agents on a line, 0 - 1 - 2, driven by hand.
+fn line() -> Vec<Agent> {
+    let positions = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(10.0, 0.0, 0.0), Vector3::new(20.0, 5.0, 0.0)];
+    let mut config = Config::default();
+    config.rounds = 2;
+    let params = AgentParams::new(&config, true, 2);
+    let links: [&[usize]; 3] = [&[1], &[0, 2], &[1]];
+    (0..3)
+        .map(|i| {
+            Agent::new(AgentSetup {
+                id: AgentId(i as u32),
+                position: positions[i],
+                neighbours: links[i].iter().map(|&j| (AgentId(j as u32), positions[j])).collect(),
+                initial_estimate: State::new(5.0, 5.0, 5.0, 0.0, 0.0, 0.0),
+                params: params.clone(),
+            })
+            .expect("valid agent")
+        })
+        .collect()
+}
+
+fn exchange(agents: &mut [Agent], silent: Option<usize>) {
+    for _ in 0..100 {
+        let mut any = false;
+        for i in 0..agents.len() {
+            while let Some(m) = agents[i].next_outgoing() {
+                any = true;
+                if Some(i) == silent {
+                    continue;
+                }
+                for j in 0..agents.len() {
+                    if j != i && agents[j].neighbours().contains(&AgentId(i as u32)) {
+                        agents[j].on_neighbor_message(&m);
+                    }
+                }
+            }
+        }
+        if !any {
+            return;
+        }
+    }
+    panic!("the exchange did not settle");
+}
+
+#[test]
+fn a_silent_neighbour_is_closed_out_by_the_deadline_and_counted() {
+    let mut agents = line();
+    exchange(&mut agents, Some(2));
+    // Agent 1 waits for agent 2's start-up messages until its deadline.
+    assert_eq!(agents[1].waiting().neighbours, vec![AgentId(2)]);
+    while agents[1].tick() == Tick(0) {
+        agents[1].on_deadline();
+        exchange(&mut agents, Some(2));
+    }
+    assert!(agents[1].stats().stages_timed_out >= 1);
+    assert_eq!(agents[0].tick(), Tick(1));
+    for tick in 1..=3 {
+        for agent in agents.iter_mut().take(2) {
+            agent.on_measurement(Tick(tick), Measurement::Range { metres: 8.0 }, 0);
+        }
+        exchange(&mut agents, Some(2));
+        while agents[1].tick() == Tick(tick) {
+            agents[1].on_deadline();
+            exchange(&mut agents, Some(2));
+        }
+        assert_eq!(agents[0].tick(), Tick(tick + 1), "agent 0 only needs agent 1");
+    }
+    let mut reports = 0;
+    while let Some(event) = agents[1].next_event() {
+        if let Event::Tick(r) = event {
+            assert!(r.estimate.iter().all(|v| v.is_finite()));
+            assert!(r.messages_missed >= 1);
+            reports += 1;
+        }
+    }
+    assert_eq!(reports, 3);
+    assert!(agents[1].stats().messages_missed >= 3 * 3);
+}
+
+#[test]
+fn bad_inputs_are_dropped_and_counted() {
+    let mut agents = line();
+    exchange(&mut agents, None);
+    let a = &mut agents[1];
+    assert_eq!(a.tick(), Tick(1));
+    // A stranger, a late start-up message, a message from too far ahead, a NaN estimate.
+    let msg = |sender, tick, body| NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body };
+    a.on_neighbor_message(&msg(7, 1, Body::Ranges { range: Some(1.0), previous: [0.0; 6] }));
+    a.on_neighbor_message(&msg(0, 0, Body::Consensus { round: Round(1), estimate: [0.0; 6], hull: None }));
+    a.on_neighbor_message(&msg(0, 9, Body::Ranges { range: Some(1.0), previous: [0.0; 6] }));
+    a.on_neighbor_message(&msg(0, 1, Body::Ranges { range: Some(1.0), previous: [f64::NAN; 6] }));
+    a.on_injection(Tick(1), &[1.0]);
+    a.on_injection(Tick(5), &[1.0, 2.0]);
+    // A NaN measurement: counted, the tick goes on as a prediction.
+    a.on_measurement(Tick(1), Measurement::Range { metres: f64::NAN }, 1);
+    let dropped = &a.stats().dropped;
+    assert_eq!(dropped.get(&Dropped::UnknownSender), Some(&1));
+    assert_eq!(dropped.get(&Dropped::WrongKind), Some(&1));
+    assert_eq!(dropped.get(&Dropped::TooFarAhead), Some(&1));
+    assert_eq!(dropped.get(&Dropped::NonFinite), Some(&2));
+    assert_eq!(dropped.get(&Dropped::WrongLength), Some(&1));
+    assert_eq!(dropped.get(&Dropped::WrongTick), Some(&1));
+    for agent in [0, 2] {
+        agents[agent].on_measurement(Tick(1), Measurement::Range { metres: 8.0 }, 0);
+    }
+    exchange(&mut agents, None);
+    assert!(agents.iter().all(|a| a.tick() == Tick(2)));
+    assert_eq!(agents[1].stats().measurements_missing, 1);
+    assert!(agents[1].estimate().iter().all(|v| v.is_finite()));
+}

@@ -1,0 +1,138 @@
+//! The `cotrack` binary end to end: outputs, determinism, recorded inputs, figures, errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn cotrack(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_cotrack"))
+        .args(args)
+        .current_dir(workspace())
+        .output()
+        .expect("the cotrack binary runs")
+}
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn sim_to(dir: &Path, extra: &[&str]) -> Output {
+    let out = dir.to_str().expect("utf-8 path");
+    let mut args = vec!["sim", "scenarios/case4.toml", "--out", out, "--quiet"];
+    args.extend_from_slice(extra);
+    cotrack(&args)
+}
+
+#[test]
+fn same_scenario_and_seed_give_byte_identical_outputs() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    for dir in [&a, &b] {
+        let out = sim_to(dir, &["--seeds", "1..3", "--no-plots"]);
+        assert!(out.status.success(), "{}", stderr(&out));
+    }
+    for file in ["summary.json", "ticks.csv", "network.json"] {
+        let (x, y) = (std::fs::read(a.join(file)).expect("a"), std::fs::read(b.join(file)).expect("b"));
+        assert!(!x.is_empty());
+        assert!(x == y, "{file} differs between two runs of the same seeds");
+    }
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("summary.json")).expect("summary")).expect("json");
+    assert_eq!(summary["seeds"], serde_json::json!([1, 2, 3]));
+    let alg2 = &summary["runs"]["alg2"];
+    for key in ["msee_pos", "msee_full", "tpr", "fpr", "fpr_after_warmup", "delay_mean"] {
+        for stat in ["mean", "std", "min", "median", "max", "n"] {
+            assert!(alg2[key][stat].is_number(), "runs.alg2.{key}.{stat} missing");
+        }
+    }
+    assert_eq!(alg2["flagged_agents"].as_array().map(Vec::len), Some(3));
+    assert_eq!(alg2["attacked_agents"], alg2["flagged_agents"]);
+    assert!(summary["runs"]["alg1"].get("tpr").is_none(), "alg1 does not detect");
+    assert!(summary["runs"]["ckf"]["msee_pos"]["mean"].as_f64().expect("ckf") < alg2["msee_pos"]["mean"].as_f64().expect("alg2"));
+}
+
+#[test]
+fn ticks_csv_floats_read_back_to_the_same_bits() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = sim_to(tmp.path(), &["--no-plots", "--set", "ticks=60"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let (_, table) = cotrack::output::read_ticks_csv(&tmp.path().join("ticks.csv")).expect("reads");
+    let rows = &table["alg2"][&1];
+    assert_eq!(rows.len(), 60 * 20);
+    // The plotted seed's rows are what the simulator computed, to the bit.
+    let plan = cotrack::cmd::sim::plan(&workspace().join("scenarios/case4.toml"), Some(1), None, None, &["ticks=60".into()]).expect("plan");
+    let direct = cotrack::experiment::run_seed(&plan.runs[1], 1, None).expect("runs");
+    assert_eq!(&direct.rows, rows);
+}
+
+#[test]
+fn recorded_inputs_reproduce_the_drawn_run_bit_for_bit() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let recorded = tmp.path().join("inputs.json");
+    let drawn = tmp.path().join("drawn");
+    let out = sim_to(&drawn, &["--no-plots", "--record-inputs", recorded.to_str().expect("utf-8")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let replay = tmp.path().join("replay");
+    let out = cotrack(&["sim", recorded.to_str().expect("utf-8"), "--out", replay.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let a = std::fs::read(drawn.join("ticks.csv")).expect("drawn");
+    let b = std::fs::read(replay.join("ticks.csv")).expect("replay");
+    assert!(a == b, "replaying recorded inputs changed ticks.csv");
+    // A recorded file draws nothing: a seed makes no sense with it.
+    let out = cotrack(&["sim", recorded.to_str().expect("utf-8"), "--seed", "3", "--quiet"]);
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--seed"), "{}", stderr(&out));
+}
+
+#[test]
+fn report_redraws_every_figure_from_the_files() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = cotrack(&["sim", "scenarios/case1.toml", "--out", tmp.path().to_str().expect("utf-8"), "--quiet", "--no-plots", "--set", "ticks=40"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = cotrack(&["report", tmp.path().to_str().expect("utf-8")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    for variant in ["p0.3", "p0.7"] {
+        for figure in ["network", "msee", "innovation", "detection"] {
+            let path = tmp.path().join(format!("{figure}_{variant}.png"));
+            let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000, "{} is not a drawn PNG", path.display());
+        }
+    }
+}
+
+fn fails_with(args: &[&str], needles: &[&str]) {
+    let out = cotrack(args);
+    assert_eq!(out.status.code(), Some(2), "{args:?} should fail with exit code 2");
+    let text = stderr(&out);
+    assert!(!text.contains("panicked"), "{args:?} panicked: {text}");
+    for needle in needles {
+        assert!(text.contains(needle), "{args:?}: expected {needle:?} in: {text}");
+    }
+}
+
+#[test]
+fn bad_input_is_a_clear_error_naming_the_key() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let write = |name: &str, text: &str| {
+        let path = tmp.path().join(name);
+        std::fs::write(&path, text).expect("write");
+        path.to_str().expect("utf-8").to_string()
+    };
+    fails_with(&["sim", "scenarios/case4.toml", "--set", "pp=1"], &["`pp`", "unknown key"]);
+    fails_with(&["sim", "scenarios/case4.toml", "--set", "p=dense"], &["`p`", "expected a number"]);
+    fails_with(&["sim", "scenarios/case4.toml", "--set", "eps=0.5"], &["`eps`", "1/max_degree"]);
+    fails_with(&["sim", "scenarios/case4.toml", "--set", "attack.victim_ids=[3, 40]"], &["attack.victim_ids", "agent 40"]);
+    fails_with(&["sim", "scenarios/case4.toml", "--set", "p=0.02", "--set", "agents=60"], &["not connected"]);
+    fails_with(&["sim", &write("syntax.toml", "p = 0.3\nrounds = = 2\n")], &["line 2", "column"]);
+    fails_with(&["sim", &write("unknown.toml", "rounds = 10\nbogus = 1\n")], &["`bogus`"]);
+    fails_with(&["sim", &write("type.toml", "[attack]\nvictims = \"two\"\n")], &["attack.victims", "whole number"]);
+    fails_with(&["sim", "scenarios/nope.toml"], &["nope.toml"]);
+    fails_with(&["sim", "scenarios/case4.toml", "--seeds", "5..2"], &["--seeds"]);
+    let inputs = r#"{"positions": [[0,0,0],[10,0,0],[0,10,0]], "adjacency": [[0,1,0],[1,0,0],[0,0,0]],
+        "x0": [[0,0,0,0,0,0],[0,0,0,0,0,0],[0,0,0,0,0,0]], "x_true": [[0,0,0,0,0,0],[0,0,0,0,0,0]], "ranges": [[1,2,3]]}"#;
+    fails_with(&["sim", &write("disconnected.json", inputs)], &["adjacency", "not connected"]);
+    let nan = inputs.replace("[[1,2,3]]", "[[1,null,3]]").replace("[1,0,0],[0,0,0]]", "[1,0,1],[0,1,0]]");
+    fails_with(&["sim", &write("null.json", &nan)], &["ranges[0][1]"]);
+}
