@@ -5,6 +5,8 @@
 use crate::experiment::{NetworkView, TickRow};
 use anyhow::{anyhow, Result};
 use cotrack_core::metrics::running_mean;
+use plotters::coord::combinators::LogCoord;
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
@@ -86,6 +88,46 @@ fn title_area<'a>(root: &DrawingArea<BitMapBackend<'a>, Shift>, title: &str) -> 
     root.titled(title, (SANS, 30)).map_err(err)
 }
 
+type TimeChart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, LogCoord<f64>>>;
+
+/// A panel with ticks on x and a log scale on y.
+fn time_chart<'a, 'b>(
+    panel: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    caption: &str,
+    x_range: std::ops::Range<f64>,
+    y_range: std::ops::Range<f64>,
+    y_desc: &str,
+) -> Result<TimeChart<'a, 'b>> {
+    let mut chart = ChartBuilder::on(panel)
+        .caption(caption, (SANS, 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(75)
+        .build_cartesian_2d(x_range, y_range.log_scale())
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("tick k")
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .y_desc(y_desc)
+        .label_style((SANS, 16))
+        .axis_desc_style((SANS, 18))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
+fn draw_legend<'a, 'b: 'a>(chart: &mut TimeChart<'a, 'b>, font: u32) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((SANS, font))
+        .draw()
+        .map_err(err)
+}
+
 /// `network.png`: the graph projected on the x-y plane, attacked agents in red.
 pub fn network(path: &Path, title: &str, view: &NetworkView) -> Result<()> {
     register_font();
@@ -128,7 +170,7 @@ pub fn network(path: &Path, title: &str, view: &NetworkView) -> Result<()> {
     chart
         .draw_series((0..n).filter(|&i| !attacked(i)).map(|i| Circle::new((view.positions[i][0], view.positions[i][1]), 9, BLUE.filled())))
         .map_err(err)?
-        .label("benign agent")
+        .label(if view.attacked_agents.is_empty() { "agent" } else { "benign agent" })
         .legend(|(x, y)| Circle::new((x + 10, y), 6, BLUE.filled()));
     if !view.attacked_agents.is_empty() {
         chart
@@ -172,44 +214,13 @@ pub fn msee(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
         per_agent.iter().flat_map(|m| m.values().flatten().map(|p| p.1)).chain(averages.iter().flatten().map(|p| p.1)),
     );
     for (panel, (run, curves)) in panels.iter().zip(consensus.iter().zip(&per_agent)) {
-        let mut chart = ChartBuilder::on(panel)
-            .caption(format!("{}: MSEE of each agent", run.label), (SANS, 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(75)
-            .build_cartesian_2d(x_range.clone(), y_range.clone().log_scale())
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("tick k")
-        .x_label_formatter(&|v| format!("{v:.0}"))
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_desc("running position MSEE (m²)")
-            .label_style((SANS, 16))
-            .axis_desc_style((SANS, 18))
-            .draw()
-            .map_err(err)?;
+        let mut chart = time_chart(panel, &format!("{}: MSEE of each agent", run.label), x_range.clone(), y_range.clone(), "running position MSEE (m²)")?;
         for (index, (_, points)) in curves.iter().enumerate() {
             chart.draw_series(LineSeries::new(points.iter().copied(), agent_color(index).stroke_width(1))).map_err(err)?;
         }
     }
     let last = &panels[panels_wanted - 1];
-    let mut chart = ChartBuilder::on(last)
-        .caption("average MSEE of all agents", (SANS, 22))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(75)
-        .build_cartesian_2d(x_range, y_range.log_scale())
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("tick k")
-        .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_desc("running position MSEE (m²)")
-        .label_style((SANS, 16))
-        .axis_desc_style((SANS, 18))
-        .draw()
-        .map_err(err)?;
+    let mut chart = time_chart(last, "average MSEE of all agents", x_range, y_range, "running position MSEE (m²)")?;
     for (index, (run, curve)) in runs.iter().zip(&averages).enumerate() {
         let (color, dashed) = match (run.is_ckf, run.detecting) {
             (true, _) => (BLACK, false),
@@ -226,14 +237,7 @@ pub fn msee(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
         .label(label)
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((SANS, 17))
-        .draw()
-        .map_err(err)?;
+    draw_legend(&mut chart, 17)?;
     root.present().map_err(err)?;
     Ok(())
 }
@@ -256,23 +260,8 @@ pub fn innovation(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
         let values = run.rows.iter().flat_map(|r| [r.statistic, r.threshold]).flatten();
         let y_range = log_range(values);
         let y_range = y_range.start..(y_range.end * 20.0);
-        let mut chart = ChartBuilder::on(panel)
-            .caption(format!("{}: innovation statistic vs threshold φ", run.label), (SANS, 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(75)
-            .build_cartesian_2d(tick_range(run.rows), y_range.log_scale())
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("tick k")
-        .x_label_formatter(&|v| format!("{v:.0}"))
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_desc("statistic (m)")
-            .label_style((SANS, 16))
-            .axis_desc_style((SANS, 18))
-            .draw()
-            .map_err(err)?;
+        let caption = format!("{}: innovation statistic vs threshold φ", run.label);
+        let mut chart = time_chart(panel, &caption, tick_range(run.rows), y_range, "statistic (m)")?;
         let mut benign_labelled = false;
         for (agent, rows) in &agents {
             if attacked_agents.contains(agent) {
@@ -314,14 +303,7 @@ pub fn innovation(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
             .map_err(err)?
             .label("threshold φ (median over agents)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], RED.stroke_width(3)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((SANS, 16))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, 16)?;
     }
     root.present().map_err(err)?;
     Ok(())

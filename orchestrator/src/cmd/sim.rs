@@ -9,7 +9,10 @@ use clap::Args;
 use cotrack_core::config::{parse_assignment, Profile};
 use std::path::{Path, PathBuf};
 
+const SIM_HELP: &str = "Scenario keys (top level of a scenario file, or --set KEY=VALUE): agents, p, dt, ticks, rounds, eps, xi, b_w, b_v, beta, lambda_rho, rho0, row_norm, step (inv_lmax|one), rho_mode (forget|paper), statistic (rms|norm), f_mode (distributed|exact), diameter_bound, sigma_w, sigma_r, x0_sigma, box, target_start, target_velocity, signal_speed, seed, outlier_prob, outlier_sigma, velocity_jump, velocity_jump_tick, warmup, profile (stable|literal), and attack.victims, attack.victim_ids, attack.levels, attack.assign_levels, attack.shape (bias|ramp|random), attack.direction (common|per_episode|[x,y,z]), attack.onset, attack.until, attack.ramp_ticks, attack.bursts, attack.burst_length, attack.burst_window. See the README for their meaning.";
+
 #[derive(Args)]
+#[command(after_help = SIM_HELP)]
 pub struct SimArgs {
     /// A scenario file (scenarios/case4.toml) or a recorded-inputs JSON file.
     pub scenario: PathBuf,
@@ -205,8 +208,44 @@ fn print_table(plan: &Plan, results: &[RunResults]) {
             flagged
         );
     }
-    if let Some(first) = results.first() {
-        let attacked = first.seeds.first().map(|s| s.network.attacked_agents.clone()).unwrap_or_default();
-        println!("attacked agents (first seed): {attacked:?}; means over {} seed(s)", plan.seeds.len());
+    println!("means over {} seed(s); FPR k>wu counts ticks after the warm-up", plan.seeds.len());
+    for r in results.iter().filter(|r| r.seeds.iter().any(|s| s.detection.is_some())) {
+        let Some(seed) = r.seeds.first() else { continue };
+        let Some(d) = seed.detection.as_ref() else { continue };
+        let verdict = if d.episodes == 0 {
+            "no attack".to_string()
+        } else if d.episodes_missed == 0 && d.delay_max == Some(0) {
+            "every attack episode flagged at its first tick".to_string()
+        } else {
+            format!("{} of {} attack episodes flagged, worst delay {:?} ticks", d.episodes - d.episodes_missed, d.episodes, d.delay_max)
+        };
+        println!(
+            "detection ({}, seed {}): attacked {:?}, flagged after warm-up {:?}: {verdict}",
+            r.run.label, seed.seed, d.attacked_agents, d.flagged_agents
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cotrack_core::config::{AttackConfig, Config};
+
+    #[test]
+    fn help_lists_every_key() {
+        for key in Config::KEYS.iter().filter(|k| **k != "attack") {
+            assert!(SIM_HELP.contains(&format!(" {key}")), "--help does not list `{key}`");
+        }
+        for key in AttackConfig::KEYS {
+            assert!(SIM_HELP.contains(&format!("attack.{key}")), "--help does not list `attack.{key}`");
+        }
+    }
+
+    #[test]
+    fn seed_ranges_are_inclusive() {
+        assert_eq!(parse_seeds("1..20").expect("valid").len(), 20);
+        assert_eq!(parse_seeds("3..=4").expect("valid"), vec![3, 4]);
+        assert!(parse_seeds("4..3").is_err());
+        assert!(parse_seeds("x..3").is_err());
     }
 }
