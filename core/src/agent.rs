@@ -223,6 +223,8 @@ pub struct Agent {
     started: bool,
     hull: Option<Hull>,
     inbox: Inbox,
+    /// Neighbours the driver believes present; a stage does not wait for the others.
+    alive: Vec<bool>,
     /// Messages for the stage right after the current one: in a synchronous exchange a
     /// neighbour is at most one stage ahead, so this is where nearly all early ones go.
     next_inbox: Inbox,
@@ -280,6 +282,7 @@ impl Agent {
             started: false,
             hull: None,
             inbox: Inbox::new(degree),
+            alive: vec![true; degree],
             next_inbox: Inbox::new(degree),
             ahead: BTreeMap::new(),
             inputs: TickInputs::default(),
@@ -322,6 +325,16 @@ impl Agent {
     /// The tick the agent is working on (0 during start-up).
     pub fn tick(&self) -> Tick {
         self.tick
+    }
+
+    /// The exchange the agent is in: 0 for ranges, then the rounds 1..=L.
+    pub fn stage(&self) -> u32 {
+        self.stage
+    }
+
+    /// Whether the agent is in stage 0 of its tick without its own measurement yet.
+    pub fn needs_measurement(&self) -> bool {
+        self.started && self.stage == 0 && !self.inputs.measurement_in
     }
 
     /// `f(k-1)` as this agent knows it (`f^` in distributed mode).
@@ -449,6 +462,17 @@ impl Agent {
         }
     }
 
+    /// The driver learnt that a neighbour left (`false`) or is back (`true`). Stages do not
+    /// wait for a neighbour that left; whatever it still sends is used.
+    pub fn set_neighbour_alive(&mut self, neighbour: AgentId, alive: bool) {
+        if let Ok(slot) = self.neighbours.binary_search(&neighbour) {
+            self.alive[slot] = alive;
+            if !alive {
+                self.advance(false);
+            }
+        }
+    }
+
     /// The driver's deadline for the current stage passed: close it with what is in.
     pub fn on_deadline(&mut self) {
         self.advance(true);
@@ -472,7 +496,7 @@ impl Agent {
     /// Closes stages for as long as they are complete (or `force`d, for the first one).
     fn advance(&mut self, mut force: bool) {
         loop {
-            let complete = self.inbox.is_complete();
+            let complete = self.inbox.has_all_alive(&self.alive);
             let ready = if self.started && self.stage == 0 {
                 let inputs = &self.inputs;
                 complete
@@ -485,7 +509,7 @@ impl Agent {
             if !(ready || force) {
                 return;
             }
-            if !complete {
+            if !self.inbox.is_complete() {
                 let missed = self.inbox.missing() as u64;
                 self.stats.stages_timed_out += 1;
                 self.stats.messages_missed += missed;

@@ -183,6 +183,7 @@ named_values!(
 
 /// An attack level: a name (low / medium / high = 3 / 8 / 25 m) or metres RMS per row.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(transparent)]
 pub struct Level(pub f64);
 
 impl Level {
@@ -217,7 +218,7 @@ impl KeyValue for Level {
 }
 
 /// The spoofed direction of an attack.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Direction {
     /// One random unit direction shared by every episode of the scenario.
     Common,
@@ -225,6 +226,17 @@ pub enum Direction {
     PerEpisode,
     /// This direction (normalised before use).
     Fixed([f64; 3]),
+}
+
+/// Written the way the key is set: "common", "per_episode" or [x, y, z].
+impl Serialize for Direction {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Direction::Common => serializer.serialize_str("common"),
+            Direction::PerEpisode => serializer.serialize_str("per_episode"),
+            Direction::Fixed(d) => d.serialize(serializer),
+        }
+    }
 }
 
 impl KeyValue for Direction {
@@ -517,6 +529,23 @@ impl Config {
     }
 }
 
+impl Config {
+    /// A config from the JSON object `serde_json::to_value(&config)` writes (nulls are unset
+    /// keys): how a resolved config travels to the processes of a distributed run.
+    pub fn from_json(value: &serde_json::Value) -> Result<Config, ConfigError> {
+        let mut config = Config::default();
+        let object = value.as_object().ok_or_else(|| ConfigError::new("config", "expected an object of keys"))?;
+        for (key, item) in object {
+            if item.is_null() {
+                continue;
+            }
+            let toml_value: Value = serde_json::from_value(item.clone()).map_err(|e| ConfigError::new(key.as_str(), e.to_string()))?;
+            config.set(key, &toml_value)?;
+        }
+        Ok(config)
+    }
+}
+
 /// Parses `key=value` as `--set` gives it: the value as a TOML value, or as a bare string.
 pub fn parse_assignment(text: &str) -> Result<(String, Value), ConfigError> {
     let Some((key, raw)) = text.split_once('=') else {
@@ -559,6 +588,21 @@ mod tests {
         c.set("target_velocity", &v).expect("ok");
         assert_eq!(c.target_velocity, [1.0, 2.0, 3.5]);
         assert!(parse_assignment("novalue").is_err());
+    }
+
+    #[test]
+    fn a_config_survives_json() {
+        let mut c = Config::default();
+        c.apply_profile(Profile::Literal);
+        c.target_start = Some([1.0, 2.0, 3.0]);
+        c.attack.victim_ids = vec![3, 5];
+        c.attack.levels = vec![Level::LOW, Level(7.5)];
+        c.attack.direction = Direction::Fixed([0.0, 1.0, 0.0]);
+        let back = Config::from_json(&serde_json::to_value(&c).expect("json")).expect("valid");
+        assert_eq!(back, c);
+        let mut d = Config::default();
+        d.attack.direction = Direction::PerEpisode;
+        assert_eq!(Config::from_json(&serde_json::to_value(&d).expect("json")).expect("valid"), d);
     }
 
     #[test]

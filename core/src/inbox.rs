@@ -59,6 +59,11 @@ impl Inbox {
         self.filled == self.estimates.len()
     }
 
+    /// Every neighbour marked alive has sent.
+    pub(crate) fn has_all_alive(&self, alive: &[bool]) -> bool {
+        self.estimates.iter().zip(alive).all(|(e, a)| e.is_some() || !a)
+    }
+
     pub(crate) fn missing(&self) -> usize {
         self.estimates.len() - self.filled
     }

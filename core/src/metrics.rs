@@ -71,6 +71,13 @@ fn ratio(hits: usize, total: usize) -> Option<f64> {
 
 /// `flagged[k - 1][i]` and `attacked[k - 1][i]` for k = 1..=K; warm-up is ticks 1..=`warmup`.
 pub fn detection(flagged: &[Vec<bool>], attacked: &[Vec<bool>], warmup: u32) -> Detection {
+    let reported: Vec<Vec<Option<bool>>> = flagged.iter().map(|row| row.iter().map(|f| Some(*f)).collect()).collect();
+    detection_of_reports(&reported, attacked, warmup)
+}
+
+/// The same where some (tick, agent) have no report (`None`: the agent was dead or silent):
+/// those count neither as detections nor as misses, and do not split an episode.
+pub fn detection_of_reports(flagged: &[Vec<Option<bool>>], attacked: &[Vec<bool>], warmup: u32) -> Detection {
     let ticks = flagged.len();
     let agents = flagged.first().map_or(0, Vec::len);
     let (mut tp, mut pos, mut fp, mut neg, mut fp_late, mut neg_late) = (0, 0, 0, 0, 0, 0);
@@ -79,8 +86,9 @@ pub fn detection(flagged: &[Vec<bool>], attacked: &[Vec<bool>], warmup: u32) -> 
     for k in 0..ticks {
         let after_warmup = k as u32 + 1 > warmup;
         for i in 0..agents {
-            let (f, a) = (flagged[k][i], attacked[k][i]);
+            let a = attacked[k][i];
             attacked_agents[i] |= a;
+            let Some(f) = flagged[k][i] else { continue };
             flagged_agents[i] |= f && after_warmup;
             if a {
                 pos += 1;
@@ -107,7 +115,7 @@ pub fn detection(flagged: &[Vec<bool>], attacked: &[Vec<bool>], warmup: u32) -> 
             let onset = k;
             let mut first_flag = None;
             while k < ticks && attacked[k][i] {
-                if flagged[k][i] && first_flag.is_none() {
+                if flagged[k][i] == Some(true) && first_flag.is_none() {
                     first_flag = Some(k - onset);
                 }
                 k += 1;

@@ -14,6 +14,22 @@ struct Cli {
 enum Command {
     /// Run a scenario in process: Monte Carlo over seeds, summary.json, ticks.csv and figures.
     Sim(crate::cmd::sim::SimArgs),
+    /// Run a scenario as a distributed system on loopback: one process per agent, lockstep.
+    Run(crate::cmd::run::RunArgs),
+    /// Start a realtime network that keeps running (then: status, attack, down).
+    Up(crate::cmd::live::UpArgs),
+    /// The running network: who is alive, the tick, who is flagged, the running MSEE.
+    Status(crate::cmd::live::StatusArgs),
+    /// Live false data injection on the running network.
+    #[command(subcommand)]
+    Attack(crate::cmd::live::AttackArgs),
+    /// Stop the running network and every process it started.
+    Down(crate::cmd::live::DownArgs),
+    /// A zenoh router (router-mode session), on explicit endpoints, multicast off.
+    Router(crate::cmd::router::RouterArgs),
+    /// The collector process of `cotrack up` (started by it).
+    #[command(hide = true)]
+    Collect(crate::cmd::live::CollectArgs),
     /// Redraw the figures of a results directory from its ticks.csv and network.json.
     Report(crate::cmd::report::ReportArgs),
     /// Measure the simulator's speed.
@@ -21,6 +37,7 @@ enum Command {
 }
 
 pub fn main() -> ExitCode {
+    cotrack_net::small_zenoh_runtime();
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("COTRACK_LOG").unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
@@ -28,6 +45,13 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => crate::cmd::sim::run(args),
+        Command::Run(args) => crate::cmd::run::run(args),
+        Command::Up(args) => crate::cmd::live::up(args),
+        Command::Status(args) => crate::cmd::live::status(args),
+        Command::Attack(args) => crate::cmd::live::attack(args),
+        Command::Down(args) => crate::cmd::live::down(args),
+        Command::Router(args) => crate::cmd::router::run(args),
+        Command::Collect(args) => crate::cmd::live::collect(args),
         Command::Report(args) => crate::cmd::report::run(args),
         Command::Bench(args) => crate::cmd::bench::run(args),
     };

@@ -45,6 +45,8 @@ pub struct SeedResult {
     pub msee_full: f64,
     pub detection: Option<Detection>,
     pub network: NetworkView,
+    /// Distributed runs only: agents that left before the end, with the last tick they reported.
+    pub dead_agents: Vec<(u32, u32)>,
 }
 
 /// All seeds of one resolved run.
@@ -74,69 +76,99 @@ fn network_view(world: &World) -> NetworkView {
     }
 }
 
+/// One agent's report of one tick, from whichever driver ran it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AgentTick {
+    pub estimate: [f64; 6],
+    pub statistic: Option<f64>,
+    pub threshold: f64,
+    pub flagged: bool,
+}
+
 /// Runs one resolved run on one seed.
 pub fn run_seed(run: &ResolvedRun, seed: u64, recorded: Option<&RecordedInputs>) -> Result<SeedResult> {
     let world = world_for(run, seed, recorded)?;
-    let ticks = world.ticks();
-    let n = world.agents();
-    let attacked: Vec<Vec<bool>> = (1..=ticks as u32).map(|k| (0..n).map(|i| world.attacked(i, k)).collect()).collect();
-    let mut rows = Vec::new();
-    let (msee_pos, msee_full, detection) = match run.algorithm {
-        Algorithm::Ckf => {
-            let ranges: Vec<Vec<Option<f64>>> = world
-                .measurements
-                .iter()
-                .map(|tick| tick.iter().map(|m| m.range(run.config.signal_speed)).collect())
-                .collect();
-            let estimates = ckf::run_ckf(&run.config, &world.positions, &world.initial_estimates, &ranges);
-            for (k, x) in estimates.iter().enumerate() {
-                let (err_pos, err_full) = metrics::squared_errors(x, &world.truth[k + 1]);
-                rows.push(TickRow {
-                    tick: k as u32 + 1,
-                    agent: None,
-                    estimate: (*x).into(),
-                    err_pos,
-                    err_full,
-                    statistic: None,
-                    threshold: None,
-                    flagged: false,
-                    attacked: false,
-                });
-            }
-            let per_tick: Vec<Vec<State>> = estimates.iter().map(|x| vec![*x]).collect();
-            let (p, f) = metrics::average_msee(&per_tick, &world.truth);
-            (p, f, None)
-        }
+    run_on_world(run, &world)
+}
+
+/// Ground truth `attacked[k - 1][i]` of a world.
+pub fn attacked_grid(world: &World) -> Vec<Vec<bool>> {
+    (1..=world.ticks() as u32).map(|k| (0..world.agents()).map(|i| world.attacked(i, k)).collect()).collect()
+}
+
+/// Runs one resolved run on a given world, in process.
+pub fn run_on_world(run: &ResolvedRun, world: &World) -> Result<SeedResult> {
+    match run.algorithm {
+        Algorithm::Ckf => Ok(ckf_result(run, world)),
         Algorithm::Alg1 | Algorithm::Alg2 => {
             let algorithm = if run.algorithm == Algorithm::Alg1 { sim::Algorithm::Alg1 } else { sim::Algorithm::Alg2 };
-            let output = sim::run_consensus(&world, &run.config, algorithm, Delivery::Fifo)
-                .with_context(|| format!("{}: seed {seed}", run.label))?;
-            let mut flagged = Vec::with_capacity(ticks);
-            let mut estimates = Vec::with_capacity(ticks);
-            for (k, reports) in output.reports.iter().enumerate() {
-                flagged.push(reports.iter().map(|r| r.flagged).collect::<Vec<_>>());
-                estimates.push(reports.iter().map(|r| r.estimate).collect::<Vec<_>>());
-                for r in reports {
-                    let (err_pos, err_full) = metrics::squared_errors(&r.estimate, &world.truth[k + 1]);
-                    rows.push(TickRow {
-                        tick: r.tick.0,
-                        agent: Some(r.agent.0),
-                        estimate: r.estimate.into(),
-                        err_pos,
-                        err_full,
-                        statistic: r.statistic,
-                        threshold: Some(r.threshold),
-                        flagged: r.flagged,
-                        attacked: attacked[k][r.agent.index()],
-                    });
-                }
-            }
-            let (p, f) = metrics::average_msee(&estimates, &world.truth);
-            let detection = algorithm.detects().then(|| metrics::detection(&flagged, &attacked, run.config.warmup));
-            (p, f, detection)
+            let output = sim::run_consensus(world, &run.config, algorithm, Delivery::Fifo)
+                .with_context(|| format!("{}: seed {}", run.label, world.seed))?;
+            let reports: Vec<Vec<Option<AgentTick>>> = output
+                .reports
+                .iter()
+                .map(|tick| {
+                    tick.iter()
+                        .map(|r| Some(AgentTick { estimate: r.estimate.into(), statistic: r.statistic, threshold: r.threshold, flagged: r.flagged }))
+                        .collect()
+                })
+                .collect();
+            Ok(consensus_result(run, world, &reports, &attacked_grid(world)))
         }
-    };
-    Ok(SeedResult { seed: world.seed, rows, msee_pos, msee_full, detection, network: network_view(&world) })
+    }
+}
+
+/// The CKF over the world's measurements (in a distributed run: the logged ones).
+pub fn ckf_result(run: &ResolvedRun, world: &World) -> SeedResult {
+    let ranges: Vec<Vec<Option<f64>>> =
+        world.measurements.iter().map(|tick| tick.iter().map(|m| m.range(run.config.signal_speed)).collect()).collect();
+    let estimates = ckf::run_ckf(&run.config, &world.positions, &world.initial_estimates, &ranges);
+    let rows = estimates
+        .iter()
+        .enumerate()
+        .map(|(k, x)| {
+            let (err_pos, err_full) = metrics::squared_errors(x, &world.truth[k + 1]);
+            TickRow { tick: k as u32 + 1, agent: None, estimate: (*x).into(), err_pos, err_full, statistic: None, threshold: None, flagged: false, attacked: false }
+        })
+        .collect();
+    let per_tick: Vec<Vec<State>> = estimates.iter().map(|x| vec![*x]).collect();
+    let (msee_pos, msee_full) = metrics::average_msee(&per_tick, &world.truth);
+    SeedResult { seed: world.seed, rows, msee_pos, msee_full, detection: None, network: network_view(world), dead_agents: Vec::new() }
+}
+
+/// Rows and metrics of a consensus run from its reports, `reports[k - 1][i]` (`None` where an
+/// agent did not report: dead or silent in a distributed run). MSEE is the mean over the
+/// reported (agent, tick) pairs: with every report in, eq. 15 of eq. 14.
+pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<AgentTick>>], attacked: &[Vec<bool>]) -> SeedResult {
+    let mut rows = Vec::new();
+    let mut flagged: Vec<Vec<Option<bool>>> = Vec::with_capacity(reports.len());
+    let (mut sum_pos, mut sum_full, mut count) = (0.0, 0.0, 0usize);
+    for (k, tick) in reports.iter().enumerate() {
+        flagged.push(tick.iter().map(|r| r.as_ref().map(|r| r.flagged)).collect());
+        for (i, report) in tick.iter().enumerate() {
+            let Some(r) = report else { continue };
+            let (err_pos, err_full) = metrics::squared_errors(&State::from(r.estimate), &world.truth[k + 1]);
+            sum_pos += err_pos;
+            sum_full += err_full;
+            count += 1;
+            rows.push(TickRow {
+                tick: k as u32 + 1,
+                agent: Some(i as u32),
+                estimate: r.estimate,
+                err_pos,
+                err_full,
+                statistic: r.statistic,
+                threshold: Some(r.threshold),
+                flagged: r.flagged,
+                attacked: attacked[k][i],
+            });
+        }
+    }
+    let detection = (run.algorithm == Algorithm::Alg2).then(|| metrics::detection_of_reports(&flagged, attacked, run.config.warmup));
+    let mut network = network_view(world);
+    network.attacked_agents = (0..world.agents() as u32).filter(|&i| attacked.iter().any(|row| row[i as usize])).collect();
+    let mean = |sum: f64| if count > 0 { sum / count as f64 } else { f64::NAN };
+    SeedResult { seed: world.seed, rows, msee_pos: mean(sum_pos), msee_full: mean(sum_full), detection, network, dead_agents: Vec::new() }
 }
 
 /// Every run on every seed, seeds in parallel.

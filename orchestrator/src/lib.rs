@@ -8,8 +8,11 @@
 
 pub mod cli;
 pub mod cmd;
+pub mod collect;
 pub mod experiment;
 pub mod inputs;
+pub mod launch;
+pub mod network;
 pub mod output;
 pub mod plots;
 pub mod scenario;

@@ -57,6 +57,14 @@ pub fn summary(scenario: &str, description: &str, results: &[RunResults]) -> Val
             let flagged: Vec<_> = result.seeds.iter().map(|s| s.detection.as_ref().map(|d| d.flagged_agents.clone()).unwrap_or_default()).collect();
             run.insert("flagged_agents".into(), to_value(&flagged));
         }
+        if result.seeds.iter().any(|s| !s.dead_agents.is_empty()) {
+            let dead: Vec<Vec<Value>> = result
+                .seeds
+                .iter()
+                .map(|s| s.dead_agents.iter().map(|(agent, last)| json!({"agent": agent, "last_tick": last})).collect())
+                .collect();
+            run.insert("dead_agents".into(), to_value(&dead));
+        }
         let attacked: Vec<_> = result.seeds.iter().map(|s| s.network.attacked_agents.clone()).collect();
         run.insert("attacked_agents".into(), to_value(&attacked));
         run.insert("config".into(), to_value(&result.run.config));

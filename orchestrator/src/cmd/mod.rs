@@ -1,3 +1,6 @@
 pub mod bench;
+pub mod live;
 pub mod report;
+pub mod router;
+pub mod run;
 pub mod sim;

@@ -187,7 +187,7 @@ fn mean_of(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
-fn print_table(plan: &Plan, results: &[RunResults]) {
+pub fn print_table(plan: &Plan, results: &[RunResults]) {
     let fmt = |v: Option<f64>, digits: usize| v.map_or("-".to_string(), |v| format!("{v:.digits$}"));
     println!(
         "{:<24} {:>14} {:>14} {:>8} {:>10} {:>10} {:>8}  flagged (first seed)",

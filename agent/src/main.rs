@@ -1,0 +1,241 @@
+//! cotrack-agent: one agent of the network as its own process. A thin zenoh shell around
+//! `cotrack_core::agent::Agent`: it subscribes to its measurement, its injection channel and its
+//! neighbours, feeds what arrives to the core, publishes what the core hands back, and supplies
+//! the round deadline. It computes nothing itself.
+//!
+//! `cotrack-agent --id 5 --deployment run/deployment.json -e tcp/127.0.0.1:7447`
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use cotrack_core::agent::{Agent, Event};
+use cotrack_core::ids::{AgentId, Tick};
+use cotrack_core::wire::NeighborMessage;
+use cotrack_net::deployment::Deployment;
+use cotrack_net::keys::{Keys, Role};
+use cotrack_net::messages::{self, AgentReport, Control, Drops, InjectionMsg, MeasurementMsg, TickReportMsg};
+use cotrack_net::presence::{self, Presence};
+use cotrack_net::ZenohArgs;
+use serde::de::DeserializeOwned;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::mpsc::{unbounded_channel, UnboundedSender};
+use tokio::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "cotrack-agent", version, about = "One cotrack agent: Algorithm 1 or 2 over zenoh, talking only with its neighbours.")]
+struct Args {
+    /// This agent's id (0-based).
+    #[arg(long)]
+    id: u32,
+    /// The run's deployment file (written by `cotrack run` / `cotrack up`).
+    #[arg(long, value_name = "FILE")]
+    deployment: PathBuf,
+    /// Exit when the parent process dies.
+    #[arg(long)]
+    die_with_parent: bool,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+enum Input {
+    Neighbour(NeighborMessage),
+    Measurement(MeasurementMsg),
+    Injection(InjectionMsg),
+    Presence(Presence),
+    Shutdown,
+}
+
+fn main() -> std::process::ExitCode {
+    cotrack_net::small_zenoh_runtime();
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("COTRACK_LOG").unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    if args.die_with_parent {
+        cotrack_net::process::die_with_parent();
+    }
+    let result = cotrack_net::runtime().and_then(|rt| rt.block_on(run(args)));
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("cotrack-agent: error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
+/// Subscribes `key`, turning each decoded message into an `Input`.
+async fn forward<T, F>(session: &zenoh::Session, key: String, run: String, drops: Arc<Drops>, tx: UnboundedSender<Input>, wrap: F) -> Result<zenoh::pubsub::Subscriber<()>>
+where
+    T: DeserializeOwned + Send + 'static,
+    F: Fn(T) -> Result<Input, messages::DecodeError> + Send + Sync + 'static,
+{
+    cotrack_net::subscribe(session, key, run, drops, move |m: T, _key: &str| {
+        let _ = tx.send(wrap(m)?);
+        Ok(())
+    })
+    .await
+}
+
+async fn run(args: Args) -> Result<()> {
+    let deployment = Deployment::load(&args.deployment)?;
+    let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
+    let id = args.id;
+    let setup = deployment.agent_setup(id)?;
+    let neighbours: Vec<u32> = setup.neighbours.iter().map(|(n, _)| n.0).collect();
+    let mut agent = Agent::new(setup).with_context(|| format!("agent {id}"))?;
+    let session = cotrack_net::open(&args.zenoh).await?;
+    let drops = Arc::new(Drops::default());
+    let (tx, mut rx) = unbounded_channel();
+    let run_id = deployment.run.clone();
+    let mut subscribers = Vec::new();
+    for &j in &neighbours {
+        subscribers.push(
+            forward::<NeighborMessage, _>(&session, keys.neighbour(j), run_id.clone(), drops.clone(), tx.clone(), move |m| {
+                messages::check_sender(Some(j), m.sender.0)?;
+                Ok(Input::Neighbour(m))
+            })
+            .await?,
+        );
+    }
+    subscribers.push(
+        forward::<MeasurementMsg, _>(&session, keys.measurement(id), run_id.clone(), drops.clone(), tx.clone(), move |m| {
+            messages::check_sender(Some(id), m.agent)?;
+            Ok(Input::Measurement(m))
+        })
+        .await?,
+    );
+    subscribers.push(
+        forward::<InjectionMsg, _>(&session, keys.injection(id), run_id.clone(), drops.clone(), tx.clone(), move |m| {
+            messages::check_sender(Some(id), m.agent)?;
+            Ok(Input::Injection(m))
+        })
+        .await?,
+    );
+    subscribers.push(
+        forward::<Control, _>(&session, keys.control(), run_id.clone(), drops.clone(), tx.clone(), |c| match c {
+            Control::Shutdown => Ok(Input::Shutdown),
+        })
+        .await?,
+    );
+    let (presence_tx, mut presence_rx) = unbounded_channel();
+    let _presence = presence::watch(&session, &keys, presence_tx).await?;
+    let presence_forward = tx.clone();
+    tokio::spawn(async move {
+        while let Some(p) = presence_rx.recv().await {
+            if presence_forward.send(Input::Presence(p)).is_err() {
+                break;
+            }
+        }
+    });
+    let out = session.declare_publisher(keys.neighbour(id)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let reports = session.declare_publisher(keys.report(id)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let _token = presence::announce(&session, &keys, Role::Agent, Some(id)).await?;
+
+    // Start-up barrier: a put before a neighbour has subscribed is lost, and a neighbour
+    // announces itself only after subscribing.
+    let mut present: Vec<u32> = Vec::new();
+    while !neighbours.iter().all(|n| present.contains(n)) {
+        match rx.recv().await {
+            Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => present.push(j),
+            Some(Input::Shutdown) | None => return Ok(()),
+            // Neighbours that are already running may send their start-up rounds early.
+            Some(Input::Neighbour(m)) => agent.on_neighbor_message(&m),
+            Some(_) => {}
+        }
+    }
+    tracing::info!(agent = id, "all {} neighbours present", neighbours.len());
+
+    let timeout = Duration::from_millis(deployment.round_timeout_ms);
+    let last_tick = deployment.ticks;
+    let mut pending_measurements: BTreeMap<u32, MeasurementMsg> = BTreeMap::new();
+    let mut pending_injections: BTreeMap<u32, Vec<Vec<f64>>> = BTreeMap::new();
+    let mut stage = (agent.tick(), agent.stage());
+    let mut stage_started = Instant::now();
+    loop {
+        // Hand over what the core emitted, and what it can take now.
+        while let Some(message) = agent.next_outgoing() {
+            out.put(cotrack_net::messages::encode(&run_id, &message)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        while let Some(event) = agent.next_event() {
+            let report = match event {
+                Event::Started { f_hat } => AgentReport::Started { agent: id, f_hat },
+                Event::Tick(r) => AgentReport::Tick(TickReportMsg {
+                    agent: id,
+                    tick: r.tick.0,
+                    estimate: r.estimate.into(),
+                    statistic: r.statistic,
+                    threshold: r.threshold,
+                    flagged: r.flagged,
+                    gain: r.gain,
+                    mismatch_used: r.mismatch_used,
+                    error_bound: r.error_bound,
+                    messages_missed: r.messages_missed,
+                    dropped: agent.stats().dropped_total() + drops.total(),
+                    stages_short: agent.stats().stages_timed_out,
+                }),
+            };
+            reports.put(messages::encode(&run_id, &report)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        if last_tick.is_some_and(|k| agent.tick().0 > k) {
+            // Give the last puts a moment to leave before the session closes.
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            return Ok(());
+        }
+        if agent.needs_measurement() {
+            let k = agent.tick().0;
+            if let Some(m) = pending_measurements.remove(&k) {
+                for values in pending_injections.remove(&k).unwrap_or_default() {
+                    agent.on_injection(Tick(k), &values);
+                }
+                agent.on_measurement(Tick(k), m.measurement, m.injections_expected);
+                continue;
+            }
+        }
+        let now_stage = (agent.tick(), agent.stage());
+        if now_stage != stage {
+            stage = now_stage;
+            stage_started = Instant::now();
+        }
+        // In lockstep the measurement comes only when everyone is done: no deadline for it.
+        let deadline = if agent.needs_measurement() { None } else { Some(stage_started + timeout) };
+        let input = match deadline {
+            Some(at) => tokio::select! {
+                input = rx.recv() => input,
+                _ = tokio::time::sleep_until(at) => {
+                    tracing::warn!(agent = id, tick = agent.tick().0, stage = agent.stage(), "stage deadline: closing without {:?}", agent.waiting().neighbours);
+                    agent.on_deadline();
+                    stage_started = Instant::now();
+                    continue;
+                }
+            },
+            None => rx.recv().await,
+        };
+        match input {
+            None | Some(Input::Shutdown) => return Ok(()),
+            Some(Input::Neighbour(m)) => agent.on_neighbor_message(&m),
+            Some(Input::Measurement(m)) => {
+                if m.tick >= agent.tick().0 {
+                    pending_measurements.insert(m.tick, m);
+                } else {
+                    drops.record("late measurement", &format_args!("tick {} while at tick {}", m.tick, agent.tick()));
+                }
+            }
+            Some(Input::Injection(i)) => {
+                if i.tick == agent.tick().0 && agent.stage() == 0 && !agent.needs_measurement() {
+                    agent.on_injection(Tick(i.tick), &i.values);
+                } else if i.tick >= agent.tick().0 {
+                    pending_injections.entry(i.tick).or_default().push(i.values);
+                } else {
+                    drops.record("late injection", &format_args!("tick {} while at tick {}", i.tick, agent.tick()));
+                }
+            }
+            Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => agent.set_neighbour_alive(AgentId(j), false),
+            Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => agent.set_neighbour_alive(AgentId(j), true),
+            Some(Input::Presence(_)) => {}
+        }
+    }
+}

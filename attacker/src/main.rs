@@ -1,0 +1,176 @@
+//! cotrack-attacker: false data injection, scripted (the scenario's attack, drawn from the
+//! seed exactly as `cotrack sim` draws it) and live (`cotrack attack start|stop`). For each
+//! tick the target-sim announces, it publishes each victim's injected data on the victim's
+//! measurement channel, then tells the target-sim how many samples each victim gets. It logs
+//! the ground truth for the orchestrator; no agent ever sees it.
+//!
+//! `cotrack-attacker --deployment run/deployment.json -e tcp/127.0.0.1:7447`
+
+use anyhow::Result;
+use clap::Parser;
+use cotrack_core::attack::{AttackPlan, Episode};
+use cotrack_net::deployment::Deployment;
+use cotrack_net::keys::{Keys, Role};
+use cotrack_net::messages::{self, Announce, AttackCommand, AttackLogMsg, Control, Drops, InjectionMsg, TickStart};
+use cotrack_net::presence;
+use cotrack_net::ZenohArgs;
+use std::path::PathBuf;
+use std::sync::Arc;
+use tokio::sync::mpsc::unbounded_channel;
+
+#[derive(Parser)]
+#[command(name = "cotrack-attacker", version, about = "The cotrack attacker: scripted and live false data injection on agents' measurement channels.")]
+struct Args {
+    #[arg(long, value_name = "FILE")]
+    deployment: PathBuf,
+    /// Exit when the parent process dies.
+    #[arg(long)]
+    die_with_parent: bool,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+enum Input {
+    Tick(u32),
+    Command(AttackCommand),
+    Shutdown,
+}
+
+mod direction {
+    use cotrack_core::rng::{self, Stream};
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// A unit direction for a live attack given without one, drawn from (seed, agent, tick).
+    pub fn random(seed: u64, agent: u32, tick: u32) -> [f64; 3] {
+        let mut r = rng::cell(seed, Stream::AttackPlan, u64::from(agent), u64::from(tick));
+        loop {
+            let v: [f64; 3] = [StandardNormal.sample(&mut r), StandardNormal.sample(&mut r), StandardNormal.sample(&mut r)];
+            let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            if norm > 1e-9 {
+                return [v[0] / norm, v[1] / norm, v[2] / norm];
+            }
+        }
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    cotrack_net::small_zenoh_runtime();
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("COTRACK_LOG").unwrap_or_else(|_| "info".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    if args.die_with_parent {
+        cotrack_net::process::die_with_parent();
+    }
+    match cotrack_net::runtime().and_then(|rt| rt.block_on(run(args))) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("cotrack-attacker: error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
+/// Live commands received since the last tick become episodes from the next tick on.
+fn apply(command: AttackCommand, tick: u32, agents: u32, seed: u64, live: &mut Vec<Episode>) {
+    match command {
+        AttackCommand::Start { agents: victims, magnitude, shape, direction, ticks } => {
+            for agent in victims.into_iter().filter(|a| *a < agents) {
+                let direction = direction.unwrap_or_else(|| direction::random(seed, agent, tick));
+                let last = ticks.map_or(u32::MAX, |t| tick.saturating_add(t.max(1) - 1));
+                tracing::info!(agent, onset = tick, last, magnitude, ?shape, "live attack starts");
+                live.push(Episode { agent, first: tick, last, magnitude, direction, shape, ramp_ticks: 20 });
+            }
+        }
+        AttackCommand::Stop { agents: victims } => {
+            for e in live.iter_mut().filter(|e| e.last >= tick && (victims.is_empty() || victims.contains(&e.agent))) {
+                tracing::info!(agent = e.agent, last = tick - 1, "live attack stops");
+                e.last = tick.saturating_sub(1);
+            }
+            live.retain(|e| e.last >= e.first);
+        }
+    }
+}
+
+async fn run(args: Args) -> Result<()> {
+    let deployment = Deployment::load(&args.deployment)?;
+    let config = deployment.config()?;
+    let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
+    let n = deployment.agents();
+    let scripted = AttackPlan::draw(&config, deployment.seed);
+    let mut live = AttackPlan { seed: deployment.seed, episodes: Vec::new() };
+    let geometries = (0..n).map(|i| deployment.geometry(i)).collect::<Result<Vec<_>>>()?;
+    let session = cotrack_net::open(&args.zenoh).await?;
+    let drops = Arc::new(Drops::default());
+    let run_id = deployment.run.clone();
+    let (tx, mut rx) = unbounded_channel();
+    let t = tx.clone();
+    let _ticks = cotrack_net::subscribe(&session, keys.tick(), run_id.clone(), drops.clone(), move |m: TickStart, _| {
+        let _ = t.send(Input::Tick(m.tick));
+        Ok(())
+    })
+    .await?;
+    let t = tx.clone();
+    let _commands = cotrack_net::subscribe(&session, keys.attack_control(), run_id.clone(), drops.clone(), move |c: AttackCommand, _| {
+        let _ = t.send(Input::Command(c));
+        Ok(())
+    })
+    .await?;
+    let t = tx.clone();
+    let _control = cotrack_net::subscribe(&session, keys.control(), run_id.clone(), drops.clone(), move |c: Control, _| {
+        match c {
+            Control::Shutdown => {
+                let _ = t.send(Input::Shutdown);
+            }
+        }
+        Ok(())
+    })
+    .await?;
+    let mut injection_out = Vec::with_capacity(n as usize);
+    for i in 0..n {
+        injection_out.push(session.declare_publisher(keys.injection(i)).await.map_err(|e| anyhow::anyhow!("{e}"))?);
+    }
+    let announce_out = session.declare_publisher(keys.announce()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let log_out = session.declare_publisher(keys.attack_log()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let _token = presence::announce(&session, &keys, Role::Attacker, None).await?;
+    let mut commands = Vec::new();
+    while let Some(input) = rx.recv().await {
+        let k = match input {
+            Input::Shutdown => break,
+            Input::Command(c) => {
+                commands.push(c);
+                continue;
+            }
+            Input::Tick(k) => k,
+        };
+        for command in commands.drain(..) {
+            apply(command, k, n, deployment.seed, &mut live.episodes);
+        }
+        let mut counts = Vec::new();
+        let mut attacked = Vec::new();
+        for i in 0..n {
+            let geometry = &geometries[i as usize];
+            let mut values: Option<Vec<f64>> = scripted.injection(i, k, geometry);
+            if let Some(extra) = live.injection(i, k, geometry) {
+                match values.as_mut() {
+                    Some(v) => v.iter_mut().zip(&extra).for_each(|(a, b)| *a += b),
+                    None => values = Some(extra),
+                }
+            }
+            let Some(values) = values else { continue };
+            if values.iter().any(|v| *v != 0.0) {
+                attacked.push(i);
+            }
+            injection_out[i as usize]
+                .put(messages::encode(&run_id, &InjectionMsg { agent: i, tick: k, values }))
+                .await
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            counts.push((i, 1));
+        }
+        announce_out.put(messages::encode(&run_id, &Announce { tick: k, counts })).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        log_out.put(messages::encode(&run_id, &AttackLogMsg { tick: k, attacked })).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        live.episodes.retain(|e| e.last >= k);
+    }
+    Ok(())
+}

@@ -1,0 +1,117 @@
+//! zenoh's usual command-line flags, as zenoh's own examples have them, turned into a
+//! `zenoh::Config` in one place. Multicast scouting is always off: endpoints are explicit.
+
+use clap::{Args, ValueEnum};
+use zenoh::Config;
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Peer,
+    Client,
+    Router,
+}
+
+impl Mode {
+    fn name(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+#[derive(Args, Clone, Debug, Default)]
+pub struct ZenohArgs {
+    /// A zenoh configuration file (JSON5); the flags below apply on top of it.
+    #[arg(short, long, value_name = "FILE")]
+    pub config: Option<String>,
+    /// The zenoh session mode [default: client].
+    #[arg(short, long)]
+    pub mode: Option<Mode>,
+    /// Endpoints to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoints to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(short = 'l', long = "listen", value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Any zenoh config key as KEY:VALUE, VALUE in JSON5, e.g. --cfg 'transport/unicast/max_links:2'.
+    #[arg(long, value_name = "KEY:VALUE")]
+    pub cfg: Vec<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ArgsError {
+    #[error("zenoh config file {file}: {message}")]
+    File { file: String, message: String },
+    #[error("zenoh config key {key}: {message}")]
+    Key { key: String, message: String },
+    #[error("--cfg {0}: expected KEY:VALUE")]
+    Cfg(String),
+}
+
+fn set(config: &mut Config, key: &str, json5: &str) -> Result<(), ArgsError> {
+    config.insert_json5(key, json5).map_err(|e| ArgsError::Key { key: key.into(), message: e.to_string() })
+}
+
+fn list(items: &[String]) -> String {
+    serde_json::to_string(items).unwrap_or_else(|_| "[]".into())
+}
+
+impl ZenohArgs {
+    /// Flags for a client connecting to `endpoint` (what the orchestrator passes its children).
+    pub fn client_of(endpoint: &str) -> ZenohArgs {
+        ZenohArgs { mode: Some(Mode::Client), connect: vec![endpoint.to_string()], ..ZenohArgs::default() }
+    }
+
+    /// The same flags as a command line.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some(c) = &self.config {
+            out.extend(["--config".into(), c.clone()]);
+        }
+        if let Some(m) = self.mode {
+            out.extend(["--mode".into(), m.name().into()]);
+        }
+        for e in &self.connect {
+            out.extend(["--connect".into(), e.clone()]);
+        }
+        for l in &self.listen {
+            out.extend(["--listen".into(), l.clone()]);
+        }
+        for c in &self.cfg {
+            out.extend(["--cfg".into(), c.clone()]);
+        }
+        out
+    }
+
+    pub fn to_config(&self) -> Result<Config, ArgsError> {
+        let mut config = match &self.config {
+            Some(file) => Config::from_file(file).map_err(|e| ArgsError::File { file: file.clone(), message: e.to_string() })?,
+            None => Config::default(),
+        };
+        let mode = self.mode.unwrap_or(Mode::Client);
+        set(&mut config, "mode", &format!("\"{}\"", mode.name()))?;
+        if !self.connect.is_empty() {
+            set(&mut config, "connect/endpoints", &list(&self.connect))?;
+        }
+        if !self.listen.is_empty() {
+            set(&mut config, "listen/endpoints", &list(&self.listen))?;
+        } else if mode != Mode::Client && self.config.is_none() {
+            // zenoh's default listens on every interface; ours stays on loopback unless told.
+            set(&mut config, "listen/endpoints", "[\"tcp/127.0.0.1:0\"]")?;
+        }
+        // A client's default connect timeout is 0: without a retry it fails if the router is
+        // a moment late. Without scouting/delay 0 every open() sleeps about 500 ms.
+        set(&mut config, "connect/timeout_ms", "{ router: -1, peer: -1, client: 10000 }")?;
+        set(&mut config, "scouting/delay", "0")?;
+        set(&mut config, "scouting/gossip/enabled", "false")?;
+        for item in &self.cfg {
+            let (key, value) = item.split_once(':').ok_or_else(|| ArgsError::Cfg(item.clone()))?;
+            set(&mut config, key, value)?;
+        }
+        // Last, so that no file or --cfg can turn it back on: only explicit endpoints.
+        set(&mut config, "scouting/multicast/enabled", "false")?;
+        Ok(config)
+    }
+}

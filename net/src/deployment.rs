@@ -1,0 +1,131 @@
+//! What every process of one run is told at start: the run id, the algorithm, the tick mode,
+//! the resolved scenario keys and the network's layout (positions, graph, initial estimates).
+//! The orchestrator draws these once and writes them to a JSON file each process reads; the
+//! target-sim and the attacker redraw their own parts (trajectory, noise, attack plan) from
+//! the same seed and keys, so the run sees exactly the inputs `cotrack sim` would.
+
+use anyhow::{bail, Context, Result};
+use cotrack_core::agent::{AgentParams, AgentSetup};
+use cotrack_core::config::Config;
+use cotrack_core::graph::Graph;
+use cotrack_core::ids::AgentId;
+use cotrack_core::ncv::State;
+use cotrack_core::world::World;
+use cotrack_core::multilateration::Geometry;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TickMode {
+    /// The next tick starts when every live agent has reported the last one.
+    Lockstep,
+    /// A tick every `dt` of wall clock.
+    Realtime,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Deployment {
+    pub run: String,
+    /// `alg1` or `alg2`.
+    pub algorithm: String,
+    pub mode: TickMode,
+    pub seed: u64,
+    /// Ticks to run; `None` runs until shut down (`cotrack up`).
+    pub ticks: Option<u32>,
+    /// D of the distributed f^.
+    pub hull_rounds: u32,
+    /// How long a stage waits for a live but silent neighbour.
+    pub round_timeout_ms: u64,
+    /// The resolved scenario keys, as `Config::from_json` reads them.
+    pub config: serde_json::Value,
+    pub positions: Vec<[f64; 3]>,
+    pub adjacency: Vec<Vec<u8>>,
+    pub x0: Vec<[f64; 6]>,
+}
+
+impl Deployment {
+    /// The deployment of `world` (drawn from `config` and `seed`).
+    pub fn of_world(run: &str, algorithm: &str, mode: TickMode, ticks: Option<u32>, round_timeout_ms: u64, config: &Config, world: &World) -> Result<Deployment> {
+        Ok(Deployment {
+            run: run.to_string(),
+            algorithm: algorithm.to_string(),
+            mode,
+            seed: world.seed,
+            ticks,
+            hull_rounds: world.hull_rounds(config)?,
+            round_timeout_ms,
+            config: serde_json::to_value(config)?,
+            positions: world.positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            adjacency: world.graph.adjacency(),
+            x0: world.initial_estimates.iter().map(|x| [x[0], x[1], x[2], x[3], x[4], x[5]]).collect(),
+        })
+    }
+
+    pub fn load(path: &Path) -> Result<Deployment> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read deployment {}", path.display()))?;
+        let deployment: Deployment = serde_json::from_str(&text).with_context(|| format!("deployment {} is not valid", path.display()))?;
+        deployment.check().with_context(|| format!("deployment {}", path.display()))?;
+        Ok(deployment)
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        std::fs::write(path, serde_json::to_string(self)?).with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    fn check(&self) -> Result<()> {
+        let n = self.positions.len();
+        if self.adjacency.len() != n || self.x0.len() != n {
+            bail!("positions ({n}), adjacency ({}) and x0 ({}) must list the same agents", self.adjacency.len(), self.x0.len());
+        }
+        if !matches!(self.algorithm.as_str(), "alg1" | "alg2") {
+            bail!("algorithm {:?} is not alg1 | alg2", self.algorithm);
+        }
+        self.graph()?;
+        self.config()?;
+        Ok(())
+    }
+
+    pub fn agents(&self) -> u32 {
+        self.positions.len() as u32
+    }
+
+    pub fn config(&self) -> Result<Config> {
+        Config::from_json(&self.config).map_err(|e| anyhow::anyhow!("config: {e}"))
+    }
+
+    pub fn graph(&self) -> Result<Graph> {
+        Graph::from_adjacency(&self.adjacency).context("adjacency")
+    }
+
+    pub fn positions(&self) -> Vec<Vector3<f64>> {
+        self.positions.iter().map(|p| Vector3::new(p[0], p[1], p[2])).collect()
+    }
+
+    /// Agent `id`'s setup, exactly as the in-process simulator builds it.
+    pub fn agent_setup(&self, id: u32) -> Result<AgentSetup> {
+        let config = self.config()?;
+        let graph = self.graph()?;
+        let i = id as usize;
+        if i >= self.positions.len() {
+            bail!("agent {id} does not exist: the deployment has agents 0..{}", self.positions.len());
+        }
+        let positions = self.positions();
+        Ok(AgentSetup {
+            id: AgentId(id),
+            position: positions[i],
+            neighbours: graph.neighbours(i).iter().map(|&j| (AgentId(j), positions[j as usize])).collect(),
+            initial_estimate: State::from(self.x0[i]),
+            params: AgentParams::new(&config, self.algorithm == "alg2", self.hull_rounds),
+        })
+    }
+
+    pub fn geometry(&self, agent: u32) -> Result<Geometry> {
+        let graph = self.graph()?;
+        let positions = self.positions();
+        let i = agent as usize;
+        let neighbours: Vec<Vector3<f64>> = graph.neighbours(i).iter().map(|&j| positions[j as usize]).collect();
+        Ok(Geometry::new(positions[i], &neighbours, true))
+    }
+}

@@ -1,0 +1,159 @@
+//! Every key expression of a run, built here and nowhere else, all under `cotrack/<run-id>/`.
+
+/// The key expressions of one run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Keys {
+    run: String,
+}
+
+impl Keys {
+    /// A run id is one key chunk: letters, digits, `-` and `_`.
+    pub fn new(run: &str) -> Result<Keys, String> {
+        if run.is_empty() || !run.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+            return Err(format!("run id {run:?}: use letters, digits, - and _ only"));
+        }
+        Ok(Keys { run: run.to_string() })
+    }
+
+    pub fn run(&self) -> &str {
+        &self.run
+    }
+
+    fn key(&self, rest: &str) -> String {
+        format!("cotrack/{}/{rest}", self.run)
+    }
+
+    /// target-sim -> agent i: its measurement of a tick.
+    pub fn measurement(&self, agent: u32) -> String {
+        self.key(&format!("measurement/{agent}"))
+    }
+
+    /// attacker -> agent i: data injected on its measurement channel.
+    pub fn injection(&self, agent: u32) -> String {
+        self.key(&format!("injection/{agent}"))
+    }
+
+    /// agent i -> its neighbours: ranges and consensus rounds.
+    pub fn neighbour(&self, agent: u32) -> String {
+        self.key(&format!("agent/{agent}"))
+    }
+
+    /// agent i -> the orchestrator: its per-tick report.
+    pub fn report(&self, agent: u32) -> String {
+        self.key(&format!("report/{agent}"))
+    }
+
+    pub fn all_reports(&self) -> String {
+        self.key("report/*")
+    }
+
+    /// target-sim -> attacker: tick k is about to be measured.
+    pub fn tick(&self) -> String {
+        self.key("tick")
+    }
+
+    /// attacker -> target-sim: how many injections each victim gets at tick k.
+    pub fn announce(&self) -> String {
+        self.key("announce")
+    }
+
+    /// target-sim -> orchestrator: the true state and every measurement of a tick (the log the
+    /// CKF and the metrics are computed from; no agent subscribes to it).
+    pub fn truth(&self) -> String {
+        self.key("truth")
+    }
+
+    /// attacker -> orchestrator: ground truth of who is attacked at each tick.
+    pub fn attack_log(&self) -> String {
+        self.key("attack/log")
+    }
+
+    /// orchestrator -> attacker: live attack commands.
+    pub fn attack_control(&self) -> String {
+        self.key("attack/control")
+    }
+
+    /// orchestrator -> everyone: shut down.
+    pub fn control(&self) -> String {
+        self.key("control")
+    }
+
+    /// The collector's queryable for `cotrack status`.
+    pub fn status(&self) -> String {
+        self.key("status")
+    }
+
+    /// Liveliness token of one process.
+    pub fn alive(&self, role: Role, id: Option<u32>) -> String {
+        match id {
+            Some(id) => self.key(&format!("alive/{}/{id}", role.name())),
+            None => self.key(&format!("alive/{}", role.name())),
+        }
+    }
+
+    pub fn alive_all(&self) -> String {
+        self.key("alive/**")
+    }
+
+    /// Parses a liveliness key of this run back into (role, id).
+    pub fn parse_alive(&self, key: &str) -> Option<(Role, Option<u32>)> {
+        let rest = key.strip_prefix(&format!("cotrack/{}/alive/", self.run))?;
+        let mut parts = rest.split('/');
+        let role = Role::parse(parts.next()?)?;
+        let id = match parts.next() {
+            Some(id) => Some(id.parse().ok()?),
+            None => None,
+        };
+        parts.next().is_none().then_some((role, id))
+    }
+
+    /// The agent id at the end of an `agent/<i>`, `report/<i>`, ... key.
+    pub fn agent_of(key: &str) -> Option<u32> {
+        key.rsplit('/').next()?.parse().ok()
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Role {
+    Agent,
+    TargetSim,
+    Attacker,
+    Collector,
+}
+
+impl Role {
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Agent => "agent",
+            Role::TargetSim => "target-sim",
+            Role::Attacker => "attacker",
+            Role::Collector => "collector",
+        }
+    }
+
+    pub fn parse(text: &str) -> Option<Role> {
+        match text {
+            "agent" => Some(Role::Agent),
+            "target-sim" => Some(Role::TargetSim),
+            "attacker" => Some(Role::Attacker),
+            "collector" => Some(Role::Collector),
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_round_trip() {
+        let k = Keys::new("case4-1").expect("valid");
+        assert_eq!(k.neighbour(5), "cotrack/case4-1/agent/5");
+        assert_eq!(Keys::agent_of(&k.report(17)), Some(17));
+        assert_eq!(k.parse_alive(&k.alive(Role::Agent, Some(3))), Some((Role::Agent, Some(3))));
+        assert_eq!(k.parse_alive(&k.alive(Role::TargetSim, None)), Some((Role::TargetSim, None)));
+        assert_eq!(k.parse_alive("cotrack/other/alive/agent/3"), None);
+        assert!(Keys::new("a/b").is_err() && Keys::new("").is_err() && Keys::new("x*").is_err());
+    }
+}

@@ -1,0 +1,251 @@
+//! The runtime's messages besides the agents' own (`cotrack_core::wire::NeighborMessage`), and
+//! the envelope every message travels in. Field and variant order are part of the protocol
+//! (postcard encodes variants by index, fields in order); new variants go at the end.
+
+use cotrack_core::config::Shape;
+use cotrack_core::toa::Measurement;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::Mutex;
+
+/// Every payload on the wire is `Envelope::V1 { run, body }`, postcard-encoded.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Envelope<T> {
+    V1 { run: String, body: T },
+}
+
+/// target-sim -> agent: the agent's TOA measurement of `tick`, and how many injected samples
+/// the attacker announced for it (so the agent knows how long to wait; it does not tell the
+/// estimator anything).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MeasurementMsg {
+    pub agent: u32,
+    pub tick: u32,
+    pub measurement: Measurement,
+    pub injections_expected: u32,
+}
+
+/// attacker -> victim: data to add to its `y_i`, row-normalised metres, one per row.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InjectionMsg {
+    pub agent: u32,
+    pub tick: u32,
+    pub values: Vec<f64>,
+}
+
+/// agent -> orchestrator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum AgentReport {
+    /// Start-up done: `f^(0)` known, ready for tick 1.
+    Started { agent: u32, f_hat: f64 },
+    Tick(TickReportMsg),
+}
+
+impl AgentReport {
+    pub fn agent(&self) -> u32 {
+        match self {
+            AgentReport::Started { agent, .. } => *agent,
+            AgentReport::Tick(r) => r.agent,
+        }
+    }
+
+    /// 0 for `Started`.
+    pub fn tick(&self) -> u32 {
+        match self {
+            AgentReport::Started { .. } => 0,
+            AgentReport::Tick(r) => r.tick,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TickReportMsg {
+    pub agent: u32,
+    pub tick: u32,
+    pub estimate: [f64; 6],
+    pub statistic: Option<f64>,
+    pub threshold: f64,
+    pub flagged: bool,
+    pub gain: Option<f64>,
+    pub mismatch_used: f64,
+    pub error_bound: f64,
+    pub messages_missed: u32,
+    /// Totals so far: inputs dropped, stages closed without every neighbour.
+    pub dropped: u64,
+    pub stages_short: u64,
+}
+
+/// target-sim -> attacker: tick `tick` is next.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TickStart {
+    pub tick: u32,
+}
+
+/// attacker -> target-sim: (victim, injections) for `tick`, after publishing them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Announce {
+    pub tick: u32,
+    pub counts: Vec<(u32, u32)>,
+}
+
+/// target-sim -> orchestrator: the log of a tick.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TruthMsg {
+    pub tick: u32,
+    pub state: [f64; 6],
+    pub measurements: Vec<Measurement>,
+}
+
+/// attacker -> orchestrator: ground truth of `tick` (victims with a non-zero injection).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AttackLogMsg {
+    pub tick: u32,
+    pub attacked: Vec<u32>,
+}
+
+/// orchestrator -> attacker.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum AttackCommand {
+    /// From the next tick on; `ticks: None` until stopped; `direction: None` draws one.
+    Start { agents: Vec<u32>, magnitude: f64, shape: Shape, direction: Option<[f64; 3]>, ticks: Option<u32> },
+    /// Ends live attacks on these agents (all of them when empty).
+    Stop { agents: Vec<u32> },
+}
+
+/// orchestrator -> everyone.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Control {
+    Shutdown,
+}
+
+/// The collector's answer to `cotrack status`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    pub run: String,
+    pub mode: String,
+    pub tick: u32,
+    pub agents: u32,
+    pub alive: Vec<u32>,
+    pub flagged: Vec<u32>,
+    pub attacked: Vec<u32>,
+    /// Mean over agents of the running mean of the squared position error, m^2.
+    pub running_msee_pos: Option<f64>,
+    pub dropped_messages: u64,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DecodeError {
+    #[error("{0}")]
+    Wire(#[from] cotrack_core::wire::WireError),
+    #[error("message of run {found:?}, expected {expected:?}")]
+    WrongRun { expected: String, found: String },
+    #[error("sender {claimed} is not {expected}, whose key it came on")]
+    WrongSender { expected: u32, claimed: u32 },
+}
+
+impl DecodeError {
+    /// A short name for counting.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            DecodeError::Wire(cotrack_core::wire::WireError::TrailingBytes(_)) => "trailing bytes",
+            DecodeError::Wire(_) => "malformed",
+            DecodeError::WrongRun { .. } => "wrong run",
+            DecodeError::WrongSender { .. } => "wrong sender",
+        }
+    }
+}
+
+pub fn encode<T: Serialize + Clone>(run: &str, body: &T) -> Vec<u8> {
+    cotrack_core::wire::encode(&Envelope::V1 { run: run.to_string(), body: body.clone() })
+}
+
+/// Strict: exactly one envelope, of this run.
+pub fn decode<T: DeserializeOwned>(run: &str, bytes: &[u8]) -> Result<T, DecodeError> {
+    let Envelope::V1 { run: found, body } = cotrack_core::wire::decode::<Envelope<T>>(bytes)?;
+    if found != run {
+        return Err(DecodeError::WrongRun { expected: run.to_string(), found });
+    }
+    Ok(body)
+}
+
+/// Checks that a message claiming `claimed` came on the key of `expected`.
+pub fn check_sender(expected: Option<u32>, claimed: u32) -> Result<(), DecodeError> {
+    match expected {
+        Some(expected) if expected != claimed => Err(DecodeError::WrongSender { expected, claimed }),
+        _ => Ok(()),
+    }
+}
+
+/// Counts dropped messages by kind, logging the first of each kind only.
+#[derive(Debug, Default)]
+pub struct Drops {
+    counts: Mutex<BTreeMap<String, u64>>,
+}
+
+impl Drops {
+    pub fn record(&self, kind: &str, detail: &dyn std::fmt::Display) {
+        let mut counts = self.counts.lock().unwrap_or_else(|p| p.into_inner());
+        let count = counts.entry(kind.to_string()).or_insert(0);
+        *count += 1;
+        if *count == 1 {
+            tracing::warn!(kind, "dropping a message: {detail} (further drops of this kind are counted, not logged)");
+        }
+    }
+
+    pub fn total(&self) -> u64 {
+        self.counts.lock().unwrap_or_else(|p| p.into_inner()).values().sum()
+    }
+
+    pub fn snapshot(&self) -> BTreeMap<String, u64> {
+        self.counts.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cotrack_core::wire::NeighborMessage;
+    use proptest::prelude::*;
+
+    #[test]
+    fn run_and_sender_are_checked() {
+        let m = TickStart { tick: 4 };
+        let bytes = encode("a", &m);
+        assert_eq!(decode::<TickStart>("a", &bytes), Ok(m));
+        assert!(matches!(decode::<TickStart>("b", &bytes), Err(DecodeError::WrongRun { .. })));
+        assert!(check_sender(Some(3), 4).is_err() && check_sender(Some(3), 3).is_ok());
+        let mut long = bytes.clone();
+        long.push(1);
+        assert_eq!(decode::<TickStart>("a", &long).map_err(|e| e.kind()), Err("trailing bytes"));
+    }
+
+    proptest! {
+        /// Random bytes never panic the decoder of any message type.
+        #[test]
+        fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..256)) {
+            let _ = decode::<NeighborMessage>("r", &bytes);
+            let _ = decode::<MeasurementMsg>("r", &bytes);
+            let _ = decode::<InjectionMsg>("r", &bytes);
+            let _ = decode::<AgentReport>("r", &bytes);
+            let _ = decode::<TickStart>("r", &bytes);
+            let _ = decode::<Announce>("r", &bytes);
+            let _ = decode::<TruthMsg>("r", &bytes);
+            let _ = decode::<AttackLogMsg>("r", &bytes);
+            let _ = decode::<AttackCommand>("r", &bytes);
+            let _ = decode::<Control>("r", &bytes);
+            let _ = decode::<Status>("r", &bytes);
+        }
+
+        /// A valid envelope with random bytes appended or cut is an error, not a panic.
+        #[test]
+        fn damaged_envelopes_are_errors(tick in any::<u32>(), cut in 0usize..12, tail in proptest::collection::vec(any::<u8>(), 1..8)) {
+            let bytes = encode("run-1", &AgentReport::Started { agent: 3, f_hat: f64::from(tick) });
+            let mut longer = bytes.clone();
+            longer.extend(&tail);
+            prop_assert!(decode::<AgentReport>("run-1", &longer).is_err());
+            let shorter = &bytes[..bytes.len().saturating_sub(cut + 1)];
+            prop_assert!(decode::<AgentReport>("run-1", shorter).is_err());
+        }
+    }
+}

@@ -1,0 +1,327 @@
+//! A network that keeps running: `cotrack up` starts it (realtime ticks), `cotrack status`,
+//! `cotrack attack start|stop` and `cotrack down` talk to it over zenoh from another terminal;
+//! `cotrack collect` is the process that answers `status`.
+
+use crate::collect::Collector;
+use crate::launch;
+use crate::network;
+use crate::scenario::Algorithm;
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use cotrack_core::config::{Level, Shape};
+use cotrack_core::world::World;
+use cotrack_net::deployment::{Deployment, TickMode};
+use cotrack_net::keys::Keys;
+use cotrack_net::messages::{self, AttackCommand, Control, Status};
+use cotrack_net::ZenohArgs;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// What `cotrack up` leaves for the other commands.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct UpState {
+    pub run: String,
+    pub endpoint: String,
+    pub dir: PathBuf,
+    pub agents: u32,
+    pub pids: Vec<(String, u32)>,
+}
+
+/// `COTRACK_STATE`, or `cotrack-up.json` in the temporary directory.
+pub fn state_path() -> PathBuf {
+    std::env::var_os("COTRACK_STATE").map_or_else(|| std::env::temp_dir().join("cotrack-up.json"), PathBuf::from)
+}
+
+fn load_state() -> Result<UpState> {
+    let path = state_path();
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("no running network: {} is missing (start one with cotrack up, or pass --run and --connect)", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not a cotrack up state file", path.display()))
+}
+
+/// Which network to talk to: `--run`/`--connect`, else the one `cotrack up` started.
+#[derive(Args, Clone, Debug)]
+pub struct Target {
+    /// The run id (default: from the state file of `cotrack up`).
+    #[arg(long)]
+    pub run: Option<String>,
+    /// The router to connect to (default: from the state file).
+    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+}
+
+impl Target {
+    fn resolve(&self) -> Result<(String, String)> {
+        match (&self.run, &self.connect) {
+            (Some(run), Some(endpoint)) => Ok((run.clone(), endpoint.clone())),
+            _ => {
+                let state = load_state()?;
+                Ok((self.run.clone().unwrap_or(state.run), self.connect.clone().unwrap_or(state.endpoint)))
+            }
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct UpArgs {
+    pub scenario: PathBuf,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// alg2 (detection, default) or alg1.
+    #[arg(long, default_value = "alg2")]
+    pub algorithm: String,
+    /// The router's port on 127.0.0.1 (default: a free one).
+    #[arg(long)]
+    pub port: Option<u16>,
+    /// Where the deployment and the logs go (default: results/<scenario>-up).
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
+    #[arg(long, default_value_t = 200)]
+    pub round_timeout_ms: u64,
+}
+
+pub fn up(args: UpArgs) -> Result<()> {
+    if let Ok(state) = load_state() {
+        if state.pids.iter().any(|(_, pid)| launch::alive(*pid)) {
+            bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run);
+        }
+    }
+    let plan = crate::cmd::sim::plan(&args.scenario, args.seed, None, None, &args.set)?;
+    let algorithm = Algorithm::parse(&args.algorithm).filter(|a| *a != Algorithm::Ckf).with_context(|| format!("--algorithm {}: alg1 | alg2", args.algorithm))?;
+    let run = plan.runs.iter().find(|r| r.algorithm == algorithm).with_context(|| format!("the scenario has no {} run", algorithm.name()))?;
+    let world = World::draw(&run.config, plan.seeds[0])?;
+    let run_id = format!("{}-up-{}", plan.name.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
+    let deployment = Deployment::of_world(&run_id, algorithm.name(), TickMode::Realtime, None, args.round_timeout_ms, &run.config, &world)?;
+    let dir = args.dir.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
+    let net = network::start(&dir, &deployment, true, args.port, true)?;
+    let endpoint = net.endpoint.clone();
+    let state = UpState { run: run_id.clone(), endpoint: endpoint.clone(), dir: dir.clone(), agents: deployment.agents(), pids: net.launcher.pids() };
+    std::fs::write(state_path(), serde_json::to_string_pretty(&state)?)?;
+    // Wait for the first ticks, so that `up` returning means the network runs.
+    let runtime = cotrack_net::runtime()?;
+    let ticking = runtime.block_on(async {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while Instant::now() < deadline {
+            if let Ok(status) = query_status(&run_id, &endpoint).await {
+                if status.tick >= 1 {
+                    return Ok(status);
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        bail!("the network did not start ticking within 60 s; see {}", dir.join("logs").display())
+    });
+    match ticking {
+        Ok(status) => {
+            net.launcher.detach();
+            println!("network {run_id} is up: {} agent processes on {endpoint}, tick {}", status.agents, status.tick);
+            println!("  cotrack status | cotrack attack start --agents 5,17 --level high | cotrack attack stop | cotrack down");
+            println!("  logs: {}", dir.join("logs").display());
+            Ok(())
+        }
+        Err(e) => {
+            drop(net);
+            let _ = std::fs::remove_file(state_path());
+            Err(e)
+        }
+    }
+}
+
+async fn query_status(run: &str, endpoint: &str) -> Result<Status> {
+    let keys = Keys::new(run).map_err(anyhow::Error::msg)?;
+    let session = cotrack_net::open(&ZenohArgs::client_of(endpoint)).await?;
+    let replies = session.get(keys.status()).timeout(Duration::from_secs(2)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut status = None;
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            status = Some(messages::decode::<Status>(run, &sample.payload().to_bytes())?);
+        }
+    }
+    let _ = session.close().await;
+    status.with_context(|| format!("no collector of run {run} answered on {endpoint}"))
+}
+
+#[derive(Args)]
+pub struct StatusArgs {
+    #[command(flatten)]
+    pub target: Target,
+    /// Print the status as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn status(args: StatusArgs) -> Result<()> {
+    let (run, endpoint) = args.target.resolve()?;
+    let status = cotrack_net::runtime()?.block_on(query_status(&run, &endpoint))?;
+    if args.json {
+        println!("{}", serde_json::to_string(&status)?);
+        return Ok(());
+    }
+    println!("run {} ({}), tick {}", status.run, status.mode, status.tick);
+    println!("alive:    {} of {} agents {:?}", status.alive.len(), status.agents, status.alive);
+    println!("flagged:  {:?}", status.flagged);
+    println!("attacked: {:?} (ground truth, from the attacker's log)", status.attacked);
+    match status.running_msee_pos {
+        Some(m) => println!("running average position MSEE: {m:.4} m²"),
+        None => println!("running average position MSEE: -"),
+    }
+    println!("dropped messages: {}", status.dropped_messages);
+    Ok(())
+}
+
+#[derive(Subcommand)]
+pub enum AttackArgs {
+    /// Inject false data on agents' measurement channels from the next tick on.
+    Start {
+        /// Victims, e.g. 5,17 (0-based ids).
+        #[arg(long, value_delimiter = ',', required = true)]
+        agents: Vec<u32>,
+        /// low (3 m), medium (8 m), high (25 m), or metres.
+        #[arg(long, default_value = "high")]
+        level: String,
+        #[arg(long, default_value = "bias", value_parser = |s: &str| Shape::parse(s).ok_or_else(|| format!("expected bias | ramp | random, found {s}")))]
+        shape: Shape,
+        /// The spoofed direction x,y,z (default: a random one).
+        #[arg(long, value_delimiter = ',', num_args = 3, allow_hyphen_values = true)]
+        direction: Option<Vec<f64>>,
+        /// Stop by itself after this many ticks.
+        #[arg(long)]
+        ticks: Option<u32>,
+        #[command(flatten)]
+        target: Target,
+    },
+    /// End live attacks (on these agents, or all).
+    Stop {
+        #[arg(long, value_delimiter = ',')]
+        agents: Vec<u32>,
+        #[command(flatten)]
+        target: Target,
+    },
+}
+
+pub fn attack(args: AttackArgs) -> Result<()> {
+    let (command, target) = match args {
+        AttackArgs::Start { agents, level, shape, direction, ticks, target } => {
+            let magnitude = Level::parse(&level).with_context(|| format!("--level {level}: low | medium | high or metres"))?.0;
+            let direction = match direction {
+                Some(d) if d.len() == 3 && d.iter().any(|v| *v != 0.0) => Some([d[0], d[1], d[2]]),
+                Some(_) => bail!("--direction needs three numbers x,y,z, not all zero"),
+                None => None,
+            };
+            (AttackCommand::Start { agents, magnitude, shape, direction, ticks }, target)
+        }
+        AttackArgs::Stop { agents, target } => (AttackCommand::Stop { agents }, target),
+    };
+    let (run, endpoint) = target.resolve()?;
+    cotrack_net::runtime()?.block_on(async {
+        let keys = Keys::new(&run).map_err(anyhow::Error::msg)?;
+        let session = cotrack_net::open(&ZenohArgs::client_of(&endpoint)).await?;
+        session.put(keys.attack_control(), messages::encode(&run, &command)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        // Let the put leave before the session closes.
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let _ = session.close().await;
+        println!("sent to {run}: {command:?}");
+        Ok(())
+    })
+}
+
+#[derive(Args)]
+pub struct DownArgs {
+    #[command(flatten)]
+    pub target: Target,
+}
+
+pub fn down(args: DownArgs) -> Result<()> {
+    let state = load_state().ok();
+    let (run, endpoint) = args.target.resolve()?;
+    let sent = cotrack_net::runtime()?.block_on(async {
+        let keys = Keys::new(&run).map_err(anyhow::Error::msg)?;
+        let session = cotrack_net::open(&ZenohArgs::client_of(&endpoint)).await?;
+        session.put(keys.control(), messages::encode(&run, &Control::Shutdown)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let _ = session.close().await;
+        anyhow::Ok(())
+    });
+    if let Err(e) = &sent {
+        eprintln!("could not send the shutdown over zenoh ({e:#}); stopping by PID");
+    }
+    let Some(state) = state.filter(|s| s.run == run) else {
+        println!("shutdown sent to {run}");
+        return Ok(());
+    };
+    // Everything but the router exits on the shutdown message; the router gets SIGTERM.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < deadline && state.pids.iter().any(|(name, pid)| name != "router" && launch::alive(*pid)) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for (name, pid) in &state.pids {
+        if name == "router" {
+            launch::terminate(*pid);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let mut killed = Vec::new();
+    for (name, pid) in &state.pids {
+        if launch::alive(*pid) {
+            launch::kill(*pid);
+            killed.push(name.clone());
+        }
+    }
+    let _ = std::fs::remove_file(state_path());
+    if killed.is_empty() {
+        println!("network {run} is down ({} processes stopped)", state.pids.len());
+    } else {
+        println!("network {run} is down; killed {} that did not stop: {killed:?}", killed.len());
+    }
+    Ok(())
+}
+
+#[derive(Args)]
+pub struct CollectArgs {
+    #[arg(long, value_name = "FILE")]
+    pub deployment: PathBuf,
+    #[arg(long)]
+    pub die_with_parent: bool,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// The collector of a running network: keeps running sums, answers `cotrack status`.
+pub fn collect(args: CollectArgs) -> Result<()> {
+    if args.die_with_parent {
+        cotrack_net::process::die_with_parent();
+    }
+    let deployment = Deployment::load(&args.deployment)?;
+    let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
+    let mode = match deployment.mode {
+        TickMode::Lockstep => "lockstep",
+        TickMode::Realtime => "realtime",
+    };
+    cotrack_net::runtime()?.block_on(async {
+        let session = cotrack_net::open(&args.zenoh).await?;
+        let collector = Collector::start(&session, &keys, Some(200)).await?;
+        let queryable = session.declare_queryable(keys.status()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (stop_tx, mut stop_rx) = tokio::sync::mpsc::unbounded_channel();
+        let _control = cotrack_net::subscribe(&session, keys.control(), deployment.run.clone(), collector.drops.clone(), move |c: Control, _| {
+            let _ = stop_tx.send(c);
+            Ok(())
+        })
+        .await?;
+        loop {
+            tokio::select! {
+                _ = stop_rx.recv() => break,
+                _ = tokio::signal::ctrl_c() => break,
+                query = queryable.recv_async() => {
+                    let Ok(query) = query else { break };
+                    let status = collector.data.lock().unwrap_or_else(|p| p.into_inner()).status(&deployment.run, mode, deployment.agents(), collector.drops.total());
+                    let _ = query.reply(keys.status(), messages::encode(&deployment.run, &status)).await;
+                }
+            }
+        }
+        let _ = session.close().await;
+        Ok(())
+    })
+}

@@ -1,0 +1,197 @@
+//! Collecting a distributed run over zenoh: every agent's per-tick report, the target-sim's
+//! log of each tick (true state and measurements) and the attacker's ground truth, plus who
+//! is present. `cotrack run` keeps everything and turns it into the same result files as
+//! `cotrack sim`; the `cotrack up` collector keeps running sums and answers `cotrack status`.
+
+use anyhow::Result;
+use cotrack_core::metrics;
+use cotrack_core::ncv::State;
+use cotrack_net::keys::{Keys, Role};
+use cotrack_net::messages::{self, AgentReport, AttackLogMsg, Drops, Status, TickReportMsg, TruthMsg};
+use cotrack_net::presence::{self, Presence};
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::Notify;
+
+#[derive(Debug, Default)]
+pub struct Collected {
+    pub reports: BTreeMap<(u32, u32), TickReportMsg>,
+    pub started: BTreeSet<u32>,
+    pub truth: BTreeMap<u32, TruthMsg>,
+    pub attacked: BTreeMap<u32, Vec<u32>>,
+    /// Agents present now.
+    pub present: BTreeSet<u32>,
+    /// Agents that left, with the last tick they reported.
+    pub left: BTreeMap<u32, u32>,
+    pub target_sim_present: bool,
+    pub target_sim_seen: bool,
+    /// Latest report tick per agent, and running sums of squared position error.
+    latest: BTreeMap<u32, TickReportMsg>,
+    error_sums: BTreeMap<u32, (f64, u64)>,
+    /// Keep only the last ticks (for a network that runs for hours).
+    window: Option<u32>,
+}
+
+impl Collected {
+    fn pair(&mut self, tick: u32, agent: u32) {
+        if let (Some(r), Some(t)) = (self.reports.get(&(tick, agent)), self.truth.get(&tick)) {
+            let (err, _) = metrics::squared_errors(&State::from(r.estimate), &State::from(t.state));
+            let sum = self.error_sums.entry(agent).or_insert((0.0, 0));
+            sum.0 += err;
+            sum.1 += 1;
+        }
+    }
+
+    fn on_report(&mut self, report: AgentReport) {
+        match report {
+            AgentReport::Started { agent, .. } => {
+                self.started.insert(agent);
+            }
+            AgentReport::Tick(r) => {
+                let (tick, agent) = (r.tick, r.agent);
+                self.latest.insert(agent, r.clone());
+                self.reports.insert((tick, agent), r);
+                self.pair(tick, agent);
+                self.prune(tick);
+            }
+        }
+    }
+
+    fn on_truth(&mut self, truth: TruthMsg) {
+        let tick = truth.tick;
+        self.truth.insert(tick, truth);
+        let agents: Vec<u32> = self.reports.range((tick, 0)..=(tick, u32::MAX)).map(|((_, a), _)| *a).collect();
+        for agent in agents {
+            self.pair(tick, agent);
+        }
+        self.prune(tick);
+    }
+
+    fn prune(&mut self, tick: u32) {
+        if let Some(window) = self.window {
+            let keep = tick.saturating_sub(window);
+            self.reports.retain(|(t, _), _| *t >= keep);
+            self.truth.retain(|t, _| *t >= keep);
+            self.attacked.retain(|t, _| *t >= keep);
+        }
+    }
+
+    fn on_presence(&mut self, p: Presence) {
+        match p {
+            Presence::Joined(Role::Agent, Some(i)) => {
+                self.present.insert(i);
+                self.left.remove(&i);
+            }
+            Presence::Left(Role::Agent, Some(i)) => {
+                self.present.remove(&i);
+                let last = self.latest.get(&i).map_or(0, |r| r.tick);
+                self.left.insert(i, last);
+            }
+            Presence::Joined(Role::TargetSim, _) => {
+                self.target_sim_present = true;
+                self.target_sim_seen = true;
+            }
+            Presence::Left(Role::TargetSim, _) => self.target_sim_present = false,
+            _ => {}
+        }
+    }
+
+    /// Every agent still present has reported `tick`, and its log and ground truth are in.
+    pub fn tick_complete(&self, tick: u32) -> bool {
+        self.truth.contains_key(&tick)
+            && self.attacked.contains_key(&tick)
+            && self.present.iter().all(|a| self.latest.get(a).is_some_and(|r| r.tick >= tick))
+    }
+
+    pub fn status(&self, run: &str, mode: &str, agents: u32, dropped: u64) -> Status {
+        let tick = self.latest.values().map(|r| r.tick).max().unwrap_or(0);
+        let means: Vec<f64> = self.error_sums.values().filter(|(_, n)| *n > 0).map(|(s, n)| s / *n as f64).collect();
+        Status {
+            run: run.to_string(),
+            mode: mode.to_string(),
+            tick,
+            agents,
+            alive: self.present.iter().copied().collect(),
+            flagged: self.latest.values().filter(|r| r.flagged && r.tick + 1 >= tick).map(|r| r.agent).collect(),
+            attacked: self.attacked.get(&tick).cloned().unwrap_or_default(),
+            running_msee_pos: (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64),
+            dropped_messages: dropped + self.latest.values().map(|r| r.dropped).sum::<u64>(),
+        }
+    }
+}
+
+/// Subscriptions feeding a shared `Collected`.
+pub struct Collector {
+    pub data: Arc<Mutex<Collected>>,
+    pub changed: Arc<Notify>,
+    pub drops: Arc<Drops>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    _presence: zenoh::pubsub::Subscriber<()>,
+    _token: zenoh::liveliness::LivelinessToken,
+}
+
+impl Collector {
+    /// `window`: keep only this many recent ticks (None: everything).
+    pub async fn start(session: &zenoh::Session, keys: &Keys, window: Option<u32>) -> Result<Collector> {
+        let data = Arc::new(Mutex::new(Collected { window, ..Collected::default() }));
+        let changed = Arc::new(Notify::new());
+        let drops = Arc::new(Drops::default());
+        let run = keys.run().to_string();
+        let mut subscribers = Vec::new();
+        let (d, c) = (data.clone(), changed.clone());
+        subscribers.push(
+            cotrack_net::subscribe(session, keys.all_reports(), run.clone(), drops.clone(), move |r: AgentReport, key| {
+                messages::check_sender(Keys::agent_of(key), r.agent())?;
+                d.lock().unwrap_or_else(|p| p.into_inner()).on_report(r);
+                c.notify_waiters();
+                Ok(())
+            })
+            .await?,
+        );
+        let (d, c) = (data.clone(), changed.clone());
+        subscribers.push(
+            cotrack_net::subscribe(session, keys.truth(), run.clone(), drops.clone(), move |t: TruthMsg, _| {
+                d.lock().unwrap_or_else(|p| p.into_inner()).on_truth(t);
+                c.notify_waiters();
+                Ok(())
+            })
+            .await?,
+        );
+        let (d, c) = (data.clone(), changed.clone());
+        subscribers.push(
+            cotrack_net::subscribe(session, keys.attack_log(), run.clone(), drops.clone(), move |l: AttackLogMsg, _| {
+                d.lock().unwrap_or_else(|p| p.into_inner()).attacked.insert(l.tick, l.attacked);
+                c.notify_waiters();
+                Ok(())
+            })
+            .await?,
+        );
+        let (ptx, mut prx) = tokio::sync::mpsc::unbounded_channel();
+        let presence_sub = presence::watch(session, keys, ptx).await?;
+        let (d, c) = (data.clone(), changed.clone());
+        tokio::spawn(async move {
+            while let Some(p) = prx.recv().await {
+                d.lock().unwrap_or_else(|p| p.into_inner()).on_presence(p);
+                c.notify_waiters();
+            }
+        });
+        let token = presence::announce(session, keys, Role::Collector, None).await?;
+        Ok(Collector { data, changed, drops, _subscribers: subscribers, _presence: presence_sub, _token: token })
+    }
+
+    /// Waits until `done` holds (checked on every change and every 100 ms), or `timeout`.
+    pub async fn wait_for(&self, timeout: Duration, mut done: impl FnMut(&Collected) -> bool) -> bool {
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            let notified = self.changed.notified();
+            if done(&self.data.lock().unwrap_or_else(|p| p.into_inner())) {
+                return true;
+            }
+            if tokio::time::Instant::now() >= deadline {
+                return false;
+            }
+            let _ = tokio::time::timeout(Duration::from_millis(100), notified).await;
+        }
+    }
+}

@@ -1,0 +1,255 @@
+//! cotrack-target-sim: the world. Moves the target by the NCV model and publishes every agent's
+//! TOA measurement each tick, carrying the number of injected samples the attacker announced
+//! for that agent and tick. In lockstep mode the next tick starts when every live agent has
+//! reported the last one; in realtime mode every `dt` of wall clock. It also publishes the log
+//! of each tick (true state, measurements) for the orchestrator's metrics and CKF; no agent
+//! listens to that.
+//!
+//! `cotrack-target-sim --deployment run/deployment.json -e tcp/127.0.0.1:7447`
+
+use anyhow::{bail, Result};
+use clap::Parser;
+use cotrack_core::world::Target;
+use cotrack_net::deployment::{Deployment, TickMode};
+use cotrack_net::keys::{Keys, Role};
+use cotrack_net::messages::{self, AgentReport, Announce, Control, Drops, MeasurementMsg, TickStart, TruthMsg};
+use cotrack_net::presence::{self, Presence};
+use cotrack_net::ZenohArgs;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::mpsc::unbounded_channel;
+use tokio::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "cotrack-target-sim", version, about = "The cotrack world: the moving target and every agent's TOA measurement, tick by tick.")]
+struct Args {
+    #[arg(long, value_name = "FILE")]
+    deployment: PathBuf,
+    /// Exit when the parent process dies.
+    #[arg(long)]
+    die_with_parent: bool,
+    /// How long to wait for the attacker's announcement of a tick before measuring without it.
+    #[arg(long, default_value_t = 5000)]
+    announce_timeout_ms: u64,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+enum Input {
+    Report { agent: u32, tick: u32 },
+    Announce(Announce),
+    Presence(Presence),
+    Shutdown,
+}
+
+fn main() -> std::process::ExitCode {
+    cotrack_net::small_zenoh_runtime();
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("COTRACK_LOG").unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    if args.die_with_parent {
+        cotrack_net::process::die_with_parent();
+    }
+    match cotrack_net::runtime().and_then(|rt| rt.block_on(run(args))) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("cotrack-target-sim: error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+    }
+}
+
+/// Who is present, and what each agent reported last.
+#[derive(Default)]
+struct Network {
+    agents: BTreeSet<u32>,
+    attacker: bool,
+    collector: bool,
+    reported: BTreeMap<u32, u32>,
+}
+
+impl Network {
+    fn apply(&mut self, p: Presence) {
+        match p {
+            Presence::Joined(Role::Agent, Some(i)) => {
+                self.agents.insert(i);
+            }
+            Presence::Left(Role::Agent, Some(i)) => {
+                if self.agents.remove(&i) {
+                    tracing::warn!(agent = i, "agent left the run");
+                }
+            }
+            Presence::Joined(Role::Attacker, _) => self.attacker = true,
+            Presence::Left(Role::Attacker, _) => self.attacker = false,
+            Presence::Joined(Role::Collector, _) => self.collector = true,
+            Presence::Left(Role::Collector, _) => self.collector = false,
+            _ => {}
+        }
+    }
+
+    /// Every present agent has reported `tick` (0: finished start-up).
+    fn all_reported(&self, tick: u32) -> bool {
+        self.agents.iter().all(|a| self.reported.get(a).is_some_and(|t| *t >= tick))
+    }
+}
+
+async fn run(args: Args) -> Result<()> {
+    let deployment = Deployment::load(&args.deployment)?;
+    let config = deployment.config()?;
+    let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
+    let positions = deployment.positions();
+    let n = deployment.agents();
+    let session = cotrack_net::open(&args.zenoh).await?;
+    let drops = Arc::new(Drops::default());
+    let run_id = deployment.run.clone();
+    let (tx, mut rx) = unbounded_channel();
+    let t = tx.clone();
+    let _reports = cotrack_net::subscribe(&session, keys.all_reports(), run_id.clone(), drops.clone(), move |r: AgentReport, key| {
+        messages::check_sender(Keys::agent_of(key), r.agent())?;
+        let _ = t.send(Input::Report { agent: r.agent(), tick: r.tick() });
+        Ok(())
+    })
+    .await?;
+    let t = tx.clone();
+    let _announce = cotrack_net::subscribe(&session, keys.announce(), run_id.clone(), drops.clone(), move |a: Announce, _| {
+        let _ = t.send(Input::Announce(a));
+        Ok(())
+    })
+    .await?;
+    let t = tx.clone();
+    let _control = cotrack_net::subscribe(&session, keys.control(), run_id.clone(), drops.clone(), move |c: Control, _| {
+        match c {
+            Control::Shutdown => {
+                let _ = t.send(Input::Shutdown);
+            }
+        }
+        Ok(())
+    })
+    .await?;
+    let (ptx, mut prx) = unbounded_channel();
+    let _presence = presence::watch(&session, &keys, ptx).await?;
+    let t = tx.clone();
+    tokio::spawn(async move {
+        while let Some(p) = prx.recv().await {
+            if t.send(Input::Presence(p)).is_err() {
+                break;
+            }
+        }
+    });
+    let mut measurement_out = Vec::with_capacity(n as usize);
+    for i in 0..n {
+        measurement_out.push(session.declare_publisher(keys.measurement(i)).await.map_err(|e| anyhow::anyhow!("{e}"))?);
+    }
+    let tick_out = session.declare_publisher(keys.tick()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let truth_out = session.declare_publisher(keys.truth()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let _token = presence::announce(&session, &keys, Role::TargetSim, None).await?;
+
+    let mut net = Network::default();
+    // Start-up barrier: every agent, the attacker and the collector present, every agent done
+    // with its start-up rounds.
+    loop {
+        if net.agents.len() == n as usize && net.attacker && net.collector && net.all_reported(0) {
+            break;
+        }
+        match rx.recv().await {
+            None | Some(Input::Shutdown) => return Ok(()),
+            Some(Input::Presence(p)) => net.apply(p),
+            Some(Input::Report { agent, tick }) => {
+                net.reported.insert(agent, tick);
+            }
+            Some(Input::Announce(_)) => {}
+        }
+    }
+    tracing::info!("all {n} agents started; tick 1");
+    let mut target = Target::new(&config, deployment.seed);
+    let dt = Duration::from_secs_f64(config.dt);
+    let start = Instant::now();
+    let announce_timeout = Duration::from_millis(args.announce_timeout_ms);
+    let mut announced: BTreeMap<u32, Announce> = BTreeMap::new();
+    let mut k: u32 = 0;
+    while deployment.ticks.is_none_or(|last| k < last) {
+        k += 1;
+        // When may tick k start?
+        let ready_at = match deployment.mode {
+            TickMode::Realtime => Some(start + dt * k),
+            TickMode::Lockstep => None,
+        };
+        loop {
+            let ready = match ready_at {
+                Some(at) => Instant::now() >= at,
+                None => net.all_reported(k - 1),
+            };
+            if ready {
+                break;
+            }
+            let input = match ready_at {
+                Some(at) => tokio::select! { i = rx.recv() => i, _ = tokio::time::sleep_until(at) => continue },
+                None => rx.recv().await,
+            };
+            match input {
+                None | Some(Input::Shutdown) => return Ok(()),
+                Some(Input::Presence(p)) => net.apply(p),
+                Some(Input::Report { agent, tick }) => {
+                    net.reported.insert(agent, tick.max(net.reported.get(&agent).copied().unwrap_or(0)));
+                }
+                Some(Input::Announce(a)) => {
+                    announced.insert(a.tick, a);
+                }
+            }
+        }
+        tick_out.put(messages::encode(&run_id, &TickStart { tick: k })).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        // The attacker publishes tick k's injections, then announces their counts.
+        let wait_until = Instant::now() + if deployment.mode == TickMode::Realtime { dt / 2 } else { announce_timeout };
+        while net.attacker && !announced.contains_key(&k) {
+            let input = tokio::select! { i = rx.recv() => i, _ = tokio::time::sleep_until(wait_until) => break };
+            match input {
+                None | Some(Input::Shutdown) => return Ok(()),
+                Some(Input::Presence(p)) => net.apply(p),
+                Some(Input::Report { agent, tick }) => {
+                    net.reported.insert(agent, tick);
+                }
+                Some(Input::Announce(a)) => {
+                    announced.insert(a.tick, a);
+                }
+            }
+        }
+        let counts: BTreeMap<u32, u32> = match announced.remove(&k) {
+            Some(a) => a.counts.into_iter().collect(),
+            None => {
+                if net.attacker {
+                    tracing::warn!(tick = k, "no announcement from the attacker in time: measuring without injections");
+                }
+                BTreeMap::new()
+            }
+        };
+        announced.retain(|tick, _| *tick > k);
+        let measurements = target.step(&positions);
+        for (i, (publisher, measurement)) in measurement_out.iter().zip(&measurements).enumerate() {
+            let i = i as u32;
+            let message = MeasurementMsg { agent: i, tick: k, measurement: *measurement, injections_expected: counts.get(&i).copied().unwrap_or(0) };
+            publisher.put(messages::encode(&run_id, &message)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        let truth = TruthMsg { tick: k, state: (*target.state()).into(), measurements };
+        truth_out.put(messages::encode(&run_id, &truth)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    // Lockstep: stay until the last tick is reported, so late reporters still get measured.
+    while deployment.mode == TickMode::Lockstep && !net.all_reported(k) {
+        match rx.recv().await {
+            None | Some(Input::Shutdown) => return Ok(()),
+            Some(Input::Presence(p)) => net.apply(p),
+            Some(Input::Report { agent, tick }) => {
+                net.reported.insert(agent, tick);
+            }
+            Some(Input::Announce(_)) => {}
+        }
+    }
+    if net.agents.is_empty() {
+        bail!("every agent left before the last tick");
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    Ok(())
+}
