@@ -1,0 +1,247 @@
+//! The distributed runtime end to end: real processes on loopback, talking over zenoh.
+//! Every test bounds its time and stops what it started, by PID, also when it fails.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// One network at a time: three networks of 23 processes on two cores would let a round
+/// deadline fire and make the comparison with the simulator meaningless.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+fn cotrack() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_cotrack"));
+    c.current_dir(workspace());
+    c
+}
+
+/// Runs to completion within `limit`, or is killed.
+fn run_bounded(mut command: Command, limit: Duration) -> Output {
+    let mut child = command.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawns");
+    let guard = KillOnDrop(vec![child.id()]);
+    let deadline = Instant::now() + limit;
+    while Instant::now() < deadline {
+        if let Ok(Some(_)) = child.try_wait() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    if matches!(child.try_wait(), Ok(None)) {
+        let _ = child.kill();
+    }
+    drop(guard);
+    child.wait_with_output().expect("output")
+}
+
+/// Kills these PIDs (processes the test started) when dropped.
+struct KillOnDrop(Vec<u32>);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        for pid in &self.0 {
+            if alive(*pid) {
+                let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+            }
+        }
+    }
+}
+
+fn alive(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| s.rsplit(')').next().and_then(|r| r.split_whitespace().next()) != Some("Z"))
+        .unwrap_or(false)
+}
+
+fn pids_in(processes_json: &Path) -> Vec<(String, u32)> {
+    let text = std::fs::read_to_string(processes_json).unwrap_or_default();
+    let list: Vec<serde_json::Value> = serde_json::from_str(&text).unwrap_or_default();
+    list.iter()
+        .filter_map(|p| Some((p["name"].as_str()?.to_string(), p["pid"].as_u64()? as u32)))
+        .collect()
+}
+
+fn all_pids(out: &Path) -> Vec<u32> {
+    let mut pids = Vec::new();
+    if let Ok(dirs) = std::fs::read_dir(out.join("processes")) {
+        for dir in dirs.flatten() {
+            pids.extend(pids_in(&dir.path().join("processes.json")).into_iter().map(|(_, p)| p));
+        }
+    }
+    pids
+}
+
+fn assert_all_gone(pids: &[u32]) {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < deadline && pids.iter().any(|p| alive(*p)) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let left: Vec<_> = pids.iter().filter(|p| alive(**p)).collect();
+    assert!(left.is_empty(), "processes of the run left behind: {left:?}");
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// `cotrack run` and `cotrack sim` give the same per-tick estimates, statistics and flags for
+/// every agent, bit for bit (byte-identical ticks.csv and summary.json).
+#[test]
+fn distributed_run_equals_in_process_simulation_case4_and_case5() {
+    let _one = serial();
+    for case in ["case4", "case5"] {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
+        let scenario = format!("scenarios/{case}.toml");
+        let mut run = cotrack();
+        run.args(["run", &scenario, "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+        let out = run_bounded(run, Duration::from_secs(240));
+        assert!(out.status.success(), "{case}: cotrack run failed: {}", stderr(&out));
+        assert_all_gone(&all_pids(&run_dir));
+        let mut sim = cotrack();
+        sim.args(["sim", &scenario, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+        let out = run_bounded(sim, Duration::from_secs(60));
+        assert!(out.status.success(), "{}", stderr(&out));
+        let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
+        let rows = a.iter().filter(|c| **c == b'\n').count();
+        assert_eq!(rows, 1 + 2 * 200 * 20 + 200, "{case}: every agent reported every tick");
+        assert!(a == b, "{case}: the distributed run's ticks.csv differs from the simulator's");
+        let (a, b) = (std::fs::read(run_dir.join("summary.json")).expect("run"), std::fs::read(sim_dir.join("summary.json")).expect("sim"));
+        assert!(a == b, "{case}: summary.json differs");
+    }
+}
+
+/// `kill -9` of one agent mid-run: the others go on, their MSEE stays bounded, the results
+/// name the dead agent, and nothing is left running.
+#[test]
+fn a_killed_agent_does_not_stop_the_run() {
+    let _one = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out_dir = tmp.path().join("out");
+    let mut command = cotrack();
+    command
+        .args(["run", "scenarios/case4.toml", "--set", "ticks=200", "--out", out_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let child: Child = command.spawn().expect("spawns");
+    let mut guard = KillOnDrop(vec![child.id()]);
+    let processes = out_dir.join("processes").join("alg1").join("processes.json");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while Instant::now() < deadline && pids_in(&processes).len() < 23 {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let pids = pids_in(&processes);
+    guard.0.extend(pids.iter().map(|(_, p)| *p));
+    let victim = pids.iter().find(|(n, _)| n == "agent-7").map(|(_, p)| *p).expect("agent 7 was started");
+    // Well into the run (start-up takes about a second; 200 ticks several).
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(alive(victim), "agent 7 should still be running");
+    let status = Command::new("kill").args(["-9", &victim.to_string()]).status().expect("kill");
+    assert!(status.success());
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let mut child = child;
+    while Instant::now() < deadline && matches!(child.try_wait(), Ok(None)) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(matches!(child.try_wait(), Ok(Some(_))), "cotrack run did not finish after the kill");
+    let output = child.wait_with_output().expect("output");
+    assert!(output.status.success(), "cotrack run failed after the kill: {}", stderr(&output));
+    guard.0.extend(all_pids(&out_dir));
+    assert_all_gone(&guard.0.clone());
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).expect("summary")).expect("json");
+    let dead = &summary["runs"]["alg1"]["dead_agents"][0];
+    let entry = dead.as_array().and_then(|d| d.iter().find(|e| e["agent"] == 7)).unwrap_or_else(|| panic!("agent 7 not recorded dead: {dead}"));
+    let last = entry["last_tick"].as_u64().expect("last tick");
+    assert!(last > 0 && last < 200, "agent 7 died mid-run, not at tick {last}");
+    let msee = summary["runs"]["alg1"]["msee_pos"]["mean"].as_f64().expect("msee");
+    assert!(msee.is_finite() && msee < 1.0, "MSEE of the others {msee} m²");
+    // The others reported every tick.
+    let csv = std::fs::read_to_string(out_dir.join("ticks.csv")).expect("csv");
+    let alg1_rows = csv.lines().filter(|l| l.starts_with("alg1,")).count() as u64;
+    assert_eq!(alg1_rows, 19 * 200 + last);
+}
+
+struct Network {
+    state: PathBuf,
+    pids: Vec<u32>,
+}
+
+impl Network {
+    fn cotrack(&self, args: &[&str]) -> Output {
+        let mut c = cotrack();
+        c.args(args).env("COTRACK_STATE", &self.state);
+        run_bounded(c, Duration::from_secs(30))
+    }
+
+    fn status(&self) -> serde_json::Value {
+        let out = self.cotrack(&["status", "--json"]);
+        assert!(out.status.success(), "status: {}", stderr(&out));
+        serde_json::from_slice(&out.stdout).expect("status JSON")
+    }
+}
+
+impl Drop for Network {
+    fn drop(&mut self) {
+        let _ = KillOnDrop(self.pids.clone());
+    }
+}
+
+fn ids(v: &serde_json::Value) -> Vec<u64> {
+    v.as_array().map(|a| a.iter().filter_map(|x| x.as_u64()).collect()).unwrap_or_default()
+}
+
+/// `cotrack up`, a live attack on two agents flagged within 5 ticks, stopped, flags clear,
+/// `cotrack down`, no process left.
+#[test]
+fn live_attack_on_a_running_network() {
+    let _one = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let state = tmp.path().join("up.json");
+    let mut up = cotrack();
+    up.args(["up", "scenarios/default.toml", "--dir", tmp.path().join("up").to_str().expect("utf-8")]).env("COTRACK_STATE", &state);
+    let out = run_bounded(up, Duration::from_secs(90));
+    let state_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&state).unwrap_or_default()).unwrap_or_default();
+    let pids: Vec<u32> = state_json["pids"].as_array().map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect()).unwrap_or_default();
+    let net = Network { state: state.clone(), pids };
+    assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
+    assert_eq!(net.pids.len(), 24, "router, attacker, target-sim, 20 agents, collector");
+    let before = net.status();
+    assert_eq!(ids(&before["alive"]).len(), 20);
+    assert!(ids(&before["flagged"]).is_empty());
+    let out = net.cotrack(&["attack", "start", "--agents", "5,17", "--level", "high"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let sent_at = net.status()["tick"].as_u64().expect("tick");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let flagged_at = loop {
+        let s = net.status();
+        let flagged = ids(&s["flagged"]);
+        if flagged.contains(&5) && flagged.contains(&17) {
+            break s["tick"].as_u64().expect("tick");
+        }
+        assert!(Instant::now() < deadline, "agents 5 and 17 not flagged: {s}");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(flagged_at <= sent_at + 5, "flagged at tick {flagged_at}, attack sent at tick {sent_at}");
+    let out = net.cotrack(&["attack", "stop"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let s = net.status();
+        if ids(&s["flagged"]).is_empty() && ids(&s["attacked"]).is_empty() {
+            break;
+        }
+        assert!(Instant::now() < deadline, "flags did not clear: {s}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = net.cotrack(&["down"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_all_gone(&net.pids);
+    assert!(!state.exists(), "down removes the state file");
+}
