@@ -20,8 +20,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::mpsc::{unbounded_channel, UnboundedSender};
-use tokio::time::Instant;
+use std::sync::mpsc::{channel, RecvTimeoutError, Sender};
+use std::time::Instant;
+use zenoh::Wait;
 
 #[derive(Parser)]
 #[command(name = "cotrack-agent", version, about = "One cotrack agent: Algorithm 1 or 2 over zenoh, talking only with its neighbours.")]
@@ -68,7 +69,7 @@ fn main() -> std::process::ExitCode {
 }
 
 /// Subscribes `key`, turning each decoded message into an `Input`.
-async fn forward<T, F>(session: &zenoh::Session, key: String, run: String, drops: Arc<Drops>, tx: UnboundedSender<Input>, wrap: F) -> Result<zenoh::pubsub::Subscriber<()>>
+async fn forward<T, F>(session: &zenoh::Session, key: String, run: String, drops: Arc<Drops>, tx: Sender<Input>, wrap: F) -> Result<zenoh::pubsub::Subscriber<()>>
 where
     T: DeserializeOwned + Send + 'static,
     F: Fn(T) -> Result<Input, messages::DecodeError> + Send + Sync + 'static,
@@ -80,6 +81,11 @@ where
     .await
 }
 
+/// Peak resident set size of this process, KiB (Linux reports ru_maxrss in KiB).
+fn max_rss_kib() -> u64 {
+    nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_SELF).map_or(0, |u| u.max_rss() as u64)
+}
+
 async fn run(args: Args) -> Result<()> {
     let deployment = Deployment::load(&args.deployment)?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
@@ -89,7 +95,7 @@ async fn run(args: Args) -> Result<()> {
     let mut agent = Agent::new(setup).with_context(|| format!("agent {id}"))?;
     let session = cotrack_net::open(&args.zenoh).await?;
     let drops = Arc::new(Drops::default());
-    let (tx, mut rx) = unbounded_channel();
+    let (tx, rx) = channel();
     let run_id = deployment.run.clone();
     let mut subscribers = Vec::new();
     for &j in &neighbours {
@@ -121,16 +127,11 @@ async fn run(args: Args) -> Result<()> {
         })
         .await?,
     );
-    let (presence_tx, mut presence_rx) = unbounded_channel();
-    let _presence = presence::watch(&session, &keys, presence_tx).await?;
     let presence_forward = tx.clone();
-    tokio::spawn(async move {
-        while let Some(p) = presence_rx.recv().await {
-            if presence_forward.send(Input::Presence(p)).is_err() {
-                break;
-            }
-        }
-    });
+    let _presence = presence::watch(&session, &keys, move |p| {
+        let _ = presence_forward.send(Input::Presence(p));
+    })
+    .await?;
     let out = session.declare_publisher(keys.neighbour(id)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let reports = session.declare_publisher(keys.report(id)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let _token = presence::announce(&session, &keys, Role::Agent, Some(id)).await?;
@@ -139,7 +140,7 @@ async fn run(args: Args) -> Result<()> {
     // announces itself only after subscribing.
     let mut present: Vec<u32> = Vec::new();
     while !neighbours.iter().all(|n| present.contains(n)) {
-        match rx.recv().await {
+        match rx.recv().ok() {
             Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => present.push(j),
             Some(Input::Shutdown) | None => return Ok(()),
             // Neighbours that are already running may send their start-up rounds early.
@@ -155,10 +156,21 @@ async fn run(args: Args) -> Result<()> {
     let mut pending_injections: BTreeMap<u32, Vec<Vec<f64>>> = BTreeMap::new();
     let mut stage = (agent.tick(), agent.stage());
     let mut stage_started = Instant::now();
+    let mut round_us: Vec<u32> = Vec::new();
     loop {
+        // Time each consensus round from its start to its close.
+        let now_stage = (agent.tick(), agent.stage());
+        if now_stage != stage {
+            let now = Instant::now();
+            if stage.0 .0 >= 1 && stage.1 >= 1 {
+                round_us.push(u32::try_from((now - stage_started).as_micros()).unwrap_or(u32::MAX));
+            }
+            stage = now_stage;
+            stage_started = now;
+        }
         // Hand over what the core emitted, and what it can take now.
         while let Some(message) = agent.next_outgoing() {
-            out.put(cotrack_net::messages::encode(&run_id, &message)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+            out.put(cotrack_net::messages::encode(&run_id, &message)).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
         }
         while let Some(event) = agent.next_event() {
             let report = match event {
@@ -176,13 +188,15 @@ async fn run(args: Args) -> Result<()> {
                     messages_missed: r.messages_missed,
                     dropped: agent.stats().dropped_total() + drops.total(),
                     stages_short: agent.stats().stages_timed_out,
+                    round_us: std::mem::take(&mut round_us),
+                    max_rss_kib: max_rss_kib(),
                 }),
             };
-            reports.put(messages::encode(&run_id, &report)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+            reports.put(messages::encode(&run_id, &report)).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
         }
         if last_tick.is_some_and(|k| agent.tick().0 > k) {
             // Give the last puts a moment to leave before the session closes.
-            tokio::time::sleep(Duration::from_millis(200)).await;
+            std::thread::sleep(Duration::from_millis(200));
             return Ok(());
         }
         if agent.needs_measurement() {
@@ -195,24 +209,22 @@ async fn run(args: Args) -> Result<()> {
                 continue;
             }
         }
-        let now_stage = (agent.tick(), agent.stage());
-        if now_stage != stage {
-            stage = now_stage;
-            stage_started = Instant::now();
-        }
         // In lockstep the measurement comes only when everyone is done: no deadline for it.
         let deadline = if agent.needs_measurement() { None } else { Some(stage_started + timeout) };
+        // The loop blocks this thread (block_on's, not the runtime's worker): a callback's
+        // message reaches the core with no task wake-up in between.
         let input = match deadline {
-            Some(at) => tokio::select! {
-                input = rx.recv() => input,
-                _ = tokio::time::sleep_until(at) => {
+            Some(at) => match rx.recv_timeout(at.saturating_duration_since(Instant::now())) {
+                Ok(input) => Some(input),
+                Err(RecvTimeoutError::Timeout) => {
                     tracing::warn!(agent = id, tick = agent.tick().0, stage = agent.stage(), "stage deadline: closing without {:?}", agent.waiting().neighbours);
                     agent.on_deadline();
                     stage_started = Instant::now();
                     continue;
                 }
+                Err(RecvTimeoutError::Disconnected) => None,
             },
-            None => rx.recv().await,
+            None => rx.recv().ok(),
         };
         match input {
             None | Some(Input::Shutdown) => return Ok(()),

@@ -74,6 +74,11 @@ pub struct TickReportMsg {
     /// Totals so far: inputs dropped, stages closed without every neighbour.
     pub dropped: u64,
     pub stages_short: u64,
+    /// Wall time of each consensus round of this tick at this agent, microseconds (from the
+    /// round's start to its close), for `cotrack bench net`.
+    pub round_us: Vec<u32>,
+    /// The agent process's peak resident set size, KiB.
+    pub max_rss_kib: u64,
 }
 
 /// target-sim -> attacker: tick `tick` is next.

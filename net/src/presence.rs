@@ -2,7 +2,6 @@
 //! the others' with history, so it sees who is there now and who joins or leaves later.
 
 use crate::keys::{Keys, Role};
-use tokio::sync::mpsc::UnboundedSender;
 use zenoh::sample::SampleKind;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -20,8 +19,12 @@ pub async fn announce(session: &zenoh::Session, keys: &Keys, role: Role, id: Opt
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))
 }
 
-/// Sends every presence change of the run (and, first, everyone already present) to `tx`.
-pub async fn watch(session: &zenoh::Session, keys: &Keys, tx: UnboundedSender<Presence>) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+/// Calls `on_change` with every presence change of the run (first, with everyone already present).
+pub async fn watch(
+    session: &zenoh::Session,
+    keys: &Keys,
+    on_change: impl Fn(Presence) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
     let parse_keys = keys.clone();
     session
         .liveliness()
@@ -33,7 +36,7 @@ pub async fn watch(session: &zenoh::Session, keys: &Keys, tx: UnboundedSender<Pr
                     SampleKind::Put => Presence::Joined(role, id),
                     SampleKind::Delete => Presence::Left(role, id),
                 };
-                let _ = tx.send(event);
+                on_change(event);
             }
         })
         .await

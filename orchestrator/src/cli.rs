@@ -37,12 +37,15 @@ enum Command {
 }
 
 pub fn main() -> ExitCode {
-    cotrack_net::small_zenoh_runtime();
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("COTRACK_LOG").unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
+    // The router carries every message of the run: it keeps zenoh's default pools.
+    if !matches!(cli.command, Command::Router(_)) {
+        cotrack_net::small_zenoh_runtime();
+    }
     let result = match cli.command {
         Command::Sim(args) => crate::cmd::sim::run(args),
         Command::Run(args) => crate::cmd::run::run(args),

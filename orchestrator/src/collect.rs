@@ -31,6 +31,9 @@ pub struct Collected {
     error_sums: BTreeMap<u32, (f64, u64)>,
     /// Keep only the last ticks (for a network that runs for hours).
     window: Option<u32>,
+    /// When the first tick's log and the latest report arrived (for ticks per second).
+    pub first_truth_at: Option<std::time::Instant>,
+    pub last_report_at: Option<std::time::Instant>,
 }
 
 impl Collected {
@@ -49,6 +52,7 @@ impl Collected {
                 self.started.insert(agent);
             }
             AgentReport::Tick(r) => {
+                self.last_report_at = Some(std::time::Instant::now());
                 let (tick, agent) = (r.tick, r.agent);
                 self.latest.insert(agent, r.clone());
                 self.reports.insert((tick, agent), r);
@@ -60,6 +64,9 @@ impl Collected {
 
     fn on_truth(&mut self, truth: TruthMsg) {
         let tick = truth.tick;
+        if tick == 1 {
+            self.first_truth_at = Some(std::time::Instant::now());
+        }
         self.truth.insert(tick, truth);
         let agents: Vec<u32> = self.reports.range((tick, 0)..=(tick, u32::MAX)).map(|((_, a), _)| *a).collect();
         for agent in agents {
@@ -167,15 +174,12 @@ impl Collector {
             })
             .await?,
         );
-        let (ptx, mut prx) = tokio::sync::mpsc::unbounded_channel();
-        let presence_sub = presence::watch(session, keys, ptx).await?;
         let (d, c) = (data.clone(), changed.clone());
-        tokio::spawn(async move {
-            while let Some(p) = prx.recv().await {
-                d.lock().unwrap_or_else(|p| p.into_inner()).on_presence(p);
-                c.notify_waiters();
-            }
-        });
+        let presence_sub = presence::watch(session, keys, move |p| {
+            d.lock().unwrap_or_else(|p| p.into_inner()).on_presence(p);
+            c.notify_waiters();
+        })
+        .await?;
         let token = presence::announce(session, keys, Role::Collector, None).await?;
         Ok(Collector { data, changed, drops, _subscribers: subscribers, _presence: presence_sub, _token: token })
     }

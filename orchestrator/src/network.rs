@@ -27,6 +27,7 @@ pub fn start(dir: &Path, deployment: &Deployment, detached: bool, port: Option<u
     let cotrack = launch::binary("cotrack")?;
     launcher.spawn("router", &cotrack, &["router".into(), "--listen".into(), endpoint.clone()])?;
     launch::wait_for_port(port, Duration::from_secs(10)).context("the zenoh router did not start")?;
+    std::fs::write(dir.join("endpoint"), &endpoint)?;
     let client = ZenohArgs::client_of(&endpoint).to_args();
     let with = |extra: &[String]| -> Vec<String> {
         let mut args = vec!["--deployment".to_string(), deployment_path.display().to_string()];

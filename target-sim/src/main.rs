@@ -130,16 +130,11 @@ async fn run(args: Args) -> Result<()> {
         Ok(())
     })
     .await?;
-    let (ptx, mut prx) = unbounded_channel();
-    let _presence = presence::watch(&session, &keys, ptx).await?;
     let t = tx.clone();
-    tokio::spawn(async move {
-        while let Some(p) = prx.recv().await {
-            if t.send(Input::Presence(p)).is_err() {
-                break;
-            }
-        }
-    });
+    let _presence = presence::watch(&session, &keys, move |p| {
+        let _ = t.send(Input::Presence(p));
+    })
+    .await?;
     let mut measurement_out = Vec::with_capacity(n as usize);
     for i in 0..n {
         measurement_out.push(session.declare_publisher(keys.measurement(i)).await.map_err(|e| anyhow::anyhow!("{e}"))?);

@@ -17,6 +17,8 @@ pub struct BenchArgs {
 pub enum BenchWhat {
     /// The in-process simulator: the presets, or one custom size.
     Sim(SimBench),
+    /// The distributed runtime: one agent process per agent on loopback, lockstep.
+    Net(crate::cmd::bench_net::NetBench),
 }
 
 #[derive(Args)]
@@ -56,7 +58,10 @@ fn case(name: &str, agents: u32, p: f64, rounds: u32, ticks: u32, eps: f64) -> C
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
-    let BenchWhat::Sim(b) = args.what;
+    let b = match args.what {
+        BenchWhat::Sim(b) => b,
+        BenchWhat::Net(n) => return crate::cmd::bench_net::run(n),
+    };
     let cases = match b.agents {
         Some(n) => vec![case("custom", n, b.p, b.rounds, b.ticks, b.eps)],
         None => vec![

@@ -1,4 +1,5 @@
 pub mod bench;
+pub mod bench_net;
 pub mod live;
 pub mod report;
 pub mod router;
