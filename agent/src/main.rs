@@ -12,7 +12,7 @@ use cotrack_core::ids::{AgentId, Tick};
 use cotrack_core::wire::NeighborMessage;
 use cotrack_net::deployment::Deployment;
 use cotrack_net::keys::{Keys, Role};
-use cotrack_net::messages::{self, AgentReport, Control, Drops, InjectionMsg, MeasurementMsg, TickReportMsg};
+use cotrack_net::messages::{self, AgentReport, Drops, InjectionMsg, MeasurementMsg, TickReportMsg};
 use cotrack_net::presence::{self, Presence};
 use cotrack_net::ZenohArgs;
 use serde::de::DeserializeOwned;
@@ -55,17 +55,7 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    if args.die_with_parent {
-        cotrack_net::process::die_with_parent();
-    }
-    let result = cotrack_net::runtime().and_then(|rt| rt.block_on(run(args)));
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cotrack-agent: error: {e:#}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    cotrack_net::process::run_main("cotrack-agent", args.die_with_parent, || run(args))
 }
 
 /// Subscribes `key`, turning each decoded message into an `Input`.
@@ -121,9 +111,10 @@ async fn run(args: Args) -> Result<()> {
         })
         .await?,
     );
+    let t = tx.clone();
     subscribers.push(
-        forward::<Control, _>(&session, keys.control(), run_id.clone(), drops.clone(), tx.clone(), |c| match c {
-            Control::Shutdown => Ok(Input::Shutdown),
+        cotrack_net::on_shutdown(&session, &keys, drops.clone(), move || {
+            let _ = t.send(Input::Shutdown);
         })
         .await?,
     );
@@ -132,8 +123,8 @@ async fn run(args: Args) -> Result<()> {
         let _ = presence_forward.send(Input::Presence(p));
     })
     .await?;
-    let out = session.declare_publisher(keys.neighbour(id)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let reports = session.declare_publisher(keys.report(id)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let out = cotrack_net::publisher(&session, keys.neighbour(id)).await?;
+    let reports = cotrack_net::publisher(&session, keys.report(id)).await?;
     let _token = presence::announce(&session, &keys, Role::Agent, Some(id)).await?;
 
     // Start-up barrier: a put before a neighbour has subscribed is lost, and a neighbour
@@ -230,6 +221,16 @@ async fn run(args: Args) -> Result<()> {
             None | Some(Input::Shutdown) => return Ok(()),
             Some(Input::Neighbour(m)) => agent.on_neighbor_message(&m),
             Some(Input::Measurement(m)) => {
+                // The target-sim measures tick k only when every agent in step has finished
+                // k-1: a measurement ahead of this agent means the run went on without it (it
+                // was restarted, or cut off). It joins again at that tick.
+                let behind = agent.tick().0 == 0 || m.tick > agent.tick().0;
+                if behind {
+                    tracing::warn!(agent = id, at = agent.tick().0, to = m.tick, "the run is ahead: joining it at tick {}", m.tick);
+                    agent.rejoin(Tick(m.tick));
+                    pending_measurements.retain(|t, _| *t >= m.tick);
+                    pending_injections.retain(|t, _| *t >= m.tick);
+                }
                 if m.tick >= agent.tick().0 {
                     pending_measurements.insert(m.tick, m);
                 } else {
@@ -246,7 +247,8 @@ async fn run(args: Args) -> Result<()> {
                 }
             }
             Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => agent.set_neighbour_alive(AgentId(j), false),
-            Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => agent.set_neighbour_alive(AgentId(j), true),
+            // A neighbour that comes back is waited for again once its messages are in step
+            // (the core sees to that); its token alone says nothing about where it is.
             Some(Input::Presence(_)) => {}
         }
     }

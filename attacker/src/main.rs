@@ -11,7 +11,7 @@ use clap::Parser;
 use cotrack_core::attack::{AttackPlan, Episode};
 use cotrack_net::deployment::Deployment;
 use cotrack_net::keys::{Keys, Role};
-use cotrack_net::messages::{self, Announce, AttackCommand, AttackLogMsg, Control, Drops, InjectionMsg, TickStart};
+use cotrack_net::messages::{self, Announce, AttackCommand, AttackLogMsg, Drops, InjectionMsg, TickStart};
 use cotrack_net::presence;
 use cotrack_net::ZenohArgs;
 use std::path::PathBuf;
@@ -60,16 +60,7 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    if args.die_with_parent {
-        cotrack_net::process::die_with_parent();
-    }
-    match cotrack_net::runtime().and_then(|rt| rt.block_on(run(args))) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cotrack-attacker: error: {e:#}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    cotrack_net::process::run_main("cotrack-attacker", args.die_with_parent, || run(args))
 }
 
 /// Live commands received since the last tick become episodes from the next tick on.
@@ -118,21 +109,16 @@ async fn run(args: Args) -> Result<()> {
     })
     .await?;
     let t = tx.clone();
-    let _control = cotrack_net::subscribe(&session, keys.control(), run_id.clone(), drops.clone(), move |c: Control, _| {
-        match c {
-            Control::Shutdown => {
-                let _ = t.send(Input::Shutdown);
-            }
-        }
-        Ok(())
+    let _control = cotrack_net::on_shutdown(&session, &keys, drops.clone(), move || {
+        let _ = t.send(Input::Shutdown);
     })
     .await?;
     let mut injection_out = Vec::with_capacity(n as usize);
     for i in 0..n {
-        injection_out.push(session.declare_publisher(keys.injection(i)).await.map_err(|e| anyhow::anyhow!("{e}"))?);
+        injection_out.push(cotrack_net::publisher(&session, keys.injection(i)).await?);
     }
-    let announce_out = session.declare_publisher(keys.announce()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let log_out = session.declare_publisher(keys.attack_log()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let announce_out = cotrack_net::publisher(&session, keys.announce()).await?;
+    let log_out = cotrack_net::publisher(&session, keys.attack_log()).await?;
     let _token = presence::announce(&session, &keys, Role::Attacker, None).await?;
     let mut commands = Vec::new();
     while let Some(input) = rx.recv().await {

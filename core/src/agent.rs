@@ -130,6 +130,8 @@ pub struct AgentStats {
     pub messages_missed: u64,
     /// Ticks whose measurement update was skipped for lack of a valid own range.
     pub measurements_missing: u64,
+    /// Times the agent joined a run under way.
+    pub rejoins: u64,
 }
 
 impl AgentStats {
@@ -225,6 +227,8 @@ pub struct Agent {
     inbox: Inbox,
     /// Neighbours the driver believes present; a stage does not wait for the others.
     alive: Vec<bool>,
+    /// After `rejoin`: start from the neighbours' estimates at the next range exchange.
+    adopt_neighbours: bool,
     /// Messages for the stage right after the current one: in a synchronous exchange a
     /// neighbour is at most one stage ahead, so this is where nearly all early ones go.
     next_inbox: Inbox,
@@ -283,6 +287,7 @@ impl Agent {
             hull: None,
             inbox: Inbox::new(degree),
             alive: vec![true; degree],
+            adopt_neighbours: false,
             next_inbox: Inbox::new(degree),
             ahead: BTreeMap::new(),
             inputs: TickInputs::default(),
@@ -438,6 +443,10 @@ impl Agent {
         }
         let key = (message.tick.0, stage);
         let current = (self.tick.0, self.stage);
+        if !self.alive[slot] && key == current {
+            // A neighbour that left is back, in step with this agent: wait for it again.
+            self.alive[slot] = true;
+        }
         if key < current {
             self.stats.drop(Dropped::Late);
         } else if key == current {
@@ -471,6 +480,28 @@ impl Agent {
                 self.advance(false);
             }
         }
+    }
+
+    /// Joins a run already under way at `tick` (a restarted process): drops everything of
+    /// earlier stages, skips the start-up phase, and at its first range exchange takes the
+    /// mean of its neighbours' estimates as its own, with the error bound back at `rho0`.
+    pub fn rejoin(&mut self, tick: Tick) {
+        if self.started && tick <= self.tick {
+            return;
+        }
+        self.started = true;
+        self.tick = tick;
+        self.stage = 0;
+        self.hull = None;
+        self.inputs = TickInputs::default();
+        self.outcome = TickOutcome::default();
+        self.inbox.clear();
+        self.next_inbox.clear();
+        self.ahead.retain(|(t, _), _| *t >= tick.0);
+        self.adopt_neighbours = true;
+        self.error_bound = self.params.rho0;
+        self.stats.rejoins += 1;
+        self.release_buffered();
     }
 
     /// The driver's deadline for the current stage passed: close it with what is in.
@@ -568,6 +599,12 @@ impl Agent {
         let p = &self.params;
         let inputs = std::mem::take(&mut self.inputs);
         let ranges = inbox.ranges();
+        if std::mem::take(&mut self.adopt_neighbours) {
+            let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
+            if count > 0 {
+                self.estimate = sum / count as f64;
+            }
+        }
         let delta_prev = consensus::local_mismatch(&self.estimate, inbox.estimates());
         if let Some(exact) = inputs.exact_mismatch {
             self.mismatch = exact;

@@ -192,3 +192,37 @@ fn bad_inputs_are_dropped_and_counted() {
     assert_eq!(agents[1].stats().measurements_missing, 1);
     assert!(agents[1].estimate().iter().all(|v| v.is_finite()));
 }
+
+#[test]
+fn a_rejoining_agent_skips_start_up_and_adopts_its_neighbours_estimates() {
+    // Agents 0 and 2 are far along; agent 1 is a fresh process that joins at tick 5.
+    let far = State::new(40.0, 41.0, 42.0, 1.0, 1.0, 1.0);
+    let mut fresh = line().remove(1);
+    fresh.rejoin(Tick(5));
+    assert_eq!((fresh.tick(), fresh.stage()), (Tick(5), 0));
+    assert!(fresh.needs_measurement());
+    fresh.on_measurement(Tick(5), Measurement::Range { metres: 8.0 }, 0);
+    for sender in [0u32, 2] {
+        fresh.on_neighbor_message(&NeighborMessage { sender: AgentId(sender), tick: Tick(5), body: Body::Ranges { range: Some(8.0), previous: far.into() } });
+    }
+    assert_eq!(fresh.stage(), 1, "the range exchange closed");
+    // It started from its neighbours' estimate (predicted and updated), not its stale x0 of 5 m.
+    assert!((fresh.estimate()[0] - 40.0).abs() < 5.0, "{:?}", fresh.estimate());
+    assert_eq!(fresh.stats().rejoins, 1);
+    // A late start-up message from before the rejoin is just dropped.
+    fresh.on_neighbor_message(&NeighborMessage { sender: AgentId(0), tick: Tick(0), body: Body::Startup { round: Round(1), estimate: [0.0; 6], hull: Box::new(cotrack_core::consensus::Hull::point(&State::zeros())) } });
+    assert_eq!(fresh.stats().dropped.get(&Dropped::Late), Some(&1));
+}
+
+#[test]
+fn a_neighbour_marked_gone_is_not_waited_for_until_it_is_back_in_step() {
+    let mut agents = line();
+    exchange(&mut agents, None);
+    agents[1].set_neighbour_alive(AgentId(2), false);
+    for agent in agents.iter_mut().take(2) {
+        agent.on_measurement(Tick(1), Measurement::Range { metres: 8.0 }, 0);
+    }
+    exchange(&mut agents, Some(2));
+    assert_eq!(agents[1].tick(), Tick(2), "agent 1 finished tick 1 without agent 2, with no deadline");
+    assert!(agents[1].stats().messages_missed > 0);
+}

@@ -68,3 +68,24 @@ where
         .await
         .map_err(|e| anyhow::anyhow!("subscribing {key}: {e}"))
 }
+
+/// Calls `on_shutdown` when the run's `Control::Shutdown` arrives.
+pub async fn on_shutdown(
+    session: &zenoh::Session,
+    keys: &keys::Keys,
+    drops: std::sync::Arc<messages::Drops>,
+    on_shutdown: impl Fn() + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    subscribe(session, keys.control(), keys.run().to_string(), drops, move |c: messages::Control, _| {
+        match c {
+            messages::Control::Shutdown => on_shutdown(),
+        }
+        Ok(())
+    })
+    .await
+}
+
+/// Declares a publisher on `key`.
+pub async fn publisher(session: &zenoh::Session, key: String) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    session.declare_publisher(key.clone()).await.map_err(|e| anyhow::anyhow!("declaring a publisher on {key}: {e}"))
+}

@@ -1,4 +1,22 @@
-//! Process hygiene for the children the orchestrator starts.
+//! Process hygiene for the children the orchestrator starts, and the `main` they share.
+
+use std::future::Future;
+use std::process::ExitCode;
+
+/// The body of every process binary: optionally die with the parent, run `body` on the
+/// runtime, print an error with its causes, exit 2 on failure.
+pub fn run_main<F: Future<Output = anyhow::Result<()>>>(name: &str, die_with_parent_requested: bool, body: impl FnOnce() -> F) -> ExitCode {
+    if die_with_parent_requested {
+        die_with_parent();
+    }
+    match crate::runtime().and_then(|rt| rt.block_on(body())) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
 
 /// Asks the kernel to kill this process when its parent dies, so that a killed launcher leaves
 /// no orphans (`cotrack run` passes `--die-with-parent`). Returns false where unsupported.

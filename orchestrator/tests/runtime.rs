@@ -245,3 +245,66 @@ fn live_attack_on_a_running_network() {
     assert_all_gone(&net.pids);
     assert!(!state.exists(), "down removes the state file");
 }
+
+/// An agent killed mid-run and started again joins the run under way: its neighbours use it
+/// again and it reports to the end.
+#[test]
+fn a_restarted_agent_rejoins_the_run() {
+    let _one = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out_dir = tmp.path().join("out");
+    let mut command = cotrack();
+    command
+        .args(["run", "scenarios/case4.toml", "--set", "ticks=300", "--out", out_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let mut child: Child = command.spawn().expect("spawns");
+    let mut guard = KillOnDrop(vec![child.id()]);
+    let net_dir = out_dir.join("processes").join("alg1");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while Instant::now() < deadline && pids_in(&net_dir.join("processes.json")).len() < 23 {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let pids = pids_in(&net_dir.join("processes.json"));
+    guard.0.extend(pids.iter().map(|(_, p)| *p));
+    let victim = pids.iter().find(|(n, _)| n == "agent-7").map(|(_, p)| *p).expect("agent 7 was started");
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(Command::new("kill").args(["-9", &victim.to_string()]).status().expect("kill").success());
+    std::thread::sleep(Duration::from_secs(1));
+    let endpoint = std::fs::read_to_string(net_dir.join("endpoint")).expect("endpoint");
+    let agent_bin = Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name("cotrack-agent");
+    let log = std::fs::File::create(tmp.path().join("agent-7-again.log")).expect("log");
+    let again = Command::new(agent_bin)
+        .args(["--id", "7", "--deployment", net_dir.join("deployment.json").to_str().expect("utf-8"), "--connect", &endpoint])
+        .stdout(log.try_clone().expect("log"))
+        .stderr(log)
+        .spawn()
+        .expect("restarts agent 7");
+    guard.0.push(again.id());
+    let deadline = Instant::now() + Duration::from_secs(300);
+    while Instant::now() < deadline && matches!(child.try_wait(), Ok(None)) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(matches!(child.try_wait(), Ok(Some(_))), "cotrack run did not finish");
+    let output = child.wait_with_output().expect("output");
+    assert!(output.status.success(), "cotrack run failed: {}", stderr(&output));
+    guard.0.extend(all_pids(&out_dir));
+    assert_all_gone(&guard.0.clone());
+    let csv = std::fs::read_to_string(out_dir.join("ticks.csv")).expect("csv");
+    let ticks_of_7: Vec<u64> = csv
+        .lines()
+        .filter(|l| l.starts_with("alg1,"))
+        .filter_map(|l| {
+            let cols: Vec<&str> = l.split(',').collect();
+            (cols[3] == "7").then(|| cols[2].parse().ok()).flatten()
+        })
+        .collect();
+    let gap = ticks_of_7.windows(2).find(|w| w[1] > w[0] + 1).map(|w| (w[0], w[1])).expect("agent 7 missed some ticks while it was down");
+    assert_eq!(ticks_of_7.last(), Some(&300), "agent 7 reported to the end after rejoining");
+    assert!(gap.1 - gap.0 < 100, "agent 7 was out from tick {} to {}", gap.0, gap.1);
+    let others = csv.lines().filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7")).count();
+    assert_eq!(others, 19 * 300, "the other agents reported every tick");
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).expect("summary")).expect("json");
+    let msee = summary["runs"]["alg1"]["msee_pos"]["mean"].as_f64().expect("msee");
+    assert!(msee.is_finite() && msee < 1.0, "MSEE {msee} m²");
+}

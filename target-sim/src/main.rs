@@ -12,7 +12,7 @@ use clap::Parser;
 use cotrack_core::world::Target;
 use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::{Keys, Role};
-use cotrack_net::messages::{self, AgentReport, Announce, Control, Drops, MeasurementMsg, TickStart, TruthMsg};
+use cotrack_net::messages::{self, AgentReport, Announce, Drops, MeasurementMsg, TickStart, TruthMsg};
 use cotrack_net::presence::{self, Presence};
 use cotrack_net::ZenohArgs;
 use std::collections::{BTreeMap, BTreeSet};
@@ -51,16 +51,7 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    if args.die_with_parent {
-        cotrack_net::process::die_with_parent();
-    }
-    match cotrack_net::runtime().and_then(|rt| rt.block_on(run(args))) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("cotrack-target-sim: error: {e:#}");
-            std::process::ExitCode::from(2)
-        }
-    }
+    cotrack_net::process::run_main("cotrack-target-sim", args.die_with_parent, || run(args))
 }
 
 /// Who is present, and what each agent reported last.
@@ -91,9 +82,14 @@ impl Network {
         }
     }
 
-    /// Every present agent has reported `tick` (0: finished start-up).
+    /// Every present agent that is in step has reported `tick` (0: finished start-up). An
+    /// agent is in step if it reported `tick - 1` or later; one that fell further behind (a
+    /// restarted process, say) is not waited for: it joins again when it sees the next tick.
     fn all_reported(&self, tick: u32) -> bool {
-        self.agents.iter().all(|a| self.reported.get(a).is_some_and(|t| *t >= tick))
+        self.agents.iter().all(|a| match self.reported.get(a) {
+            Some(t) => *t >= tick || t + 1 < tick,
+            None => tick > 0,
+        })
     }
 }
 
@@ -121,13 +117,8 @@ async fn run(args: Args) -> Result<()> {
     })
     .await?;
     let t = tx.clone();
-    let _control = cotrack_net::subscribe(&session, keys.control(), run_id.clone(), drops.clone(), move |c: Control, _| {
-        match c {
-            Control::Shutdown => {
-                let _ = t.send(Input::Shutdown);
-            }
-        }
-        Ok(())
+    let _control = cotrack_net::on_shutdown(&session, &keys, drops.clone(), move || {
+        let _ = t.send(Input::Shutdown);
     })
     .await?;
     let t = tx.clone();
@@ -137,17 +128,18 @@ async fn run(args: Args) -> Result<()> {
     .await?;
     let mut measurement_out = Vec::with_capacity(n as usize);
     for i in 0..n {
-        measurement_out.push(session.declare_publisher(keys.measurement(i)).await.map_err(|e| anyhow::anyhow!("{e}"))?);
+        measurement_out.push(cotrack_net::publisher(&session, keys.measurement(i)).await?);
     }
-    let tick_out = session.declare_publisher(keys.tick()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let truth_out = session.declare_publisher(keys.truth()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let tick_out = cotrack_net::publisher(&session, keys.tick()).await?;
+    let truth_out = cotrack_net::publisher(&session, keys.truth()).await?;
     let _token = presence::announce(&session, &keys, Role::TargetSim, None).await?;
 
     let mut net = Network::default();
     // Start-up barrier: every agent, the attacker and the collector present, every agent done
     // with its start-up rounds.
     loop {
-        if net.agents.len() == n as usize && net.attacker && net.collector && net.all_reported(0) {
+        let all_started = net.agents.iter().all(|a| net.reported.contains_key(a));
+        if net.agents.len() == n as usize && net.attacker && net.collector && all_started {
             break;
         }
         match rx.recv().await {
