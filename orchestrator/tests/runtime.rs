@@ -300,6 +300,7 @@ fn a_restarted_agent_rejoins_the_run() {
         })
         .collect();
     let gap = ticks_of_7.windows(2).find(|w| w[1] > w[0] + 1).map(|w| (w[0], w[1])).expect("agent 7 missed some ticks while it was down");
+    eprintln!("agent 7: last report before the kill at tick {}, first after the restart at tick {}", gap.0, gap.1);
     assert_eq!(ticks_of_7.last(), Some(&300), "agent 7 reported to the end after rejoining");
     assert!(gap.1 - gap.0 < 100, "agent 7 was out from tick {} to {}", gap.0, gap.1);
     let others = csv.lines().filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7")).count();
