@@ -18,6 +18,10 @@ fn workspace() -> PathBuf {
 }
 
 fn cotrack() -> Command {
+    for name in ["cotrack-agent", "cotrack-target-sim", "cotrack-attacker"] {
+        let path = Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(name);
+        assert!(path.is_file(), "{} is missing: these tests start the binaries; run `cargo build --release --workspace` first", path.display());
+    }
     let mut c = Command::new(env!("CARGO_BIN_EXE_cotrack"));
     c.current_dir(workspace());
     c
