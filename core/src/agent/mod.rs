@@ -9,7 +9,7 @@
 //! neighbour's message for it is in, or when the driver says its deadline passed. Messages for a
 //! later stage are buffered, never dropped; messages for an earlier one are late and dropped.
 
-use crate::config::{Config, FMode, RhoMode, Statistic, Step};
+use crate::config::FMode;
 use crate::consensus::{self, Hull};
 use crate::detector;
 use crate::estimator::{self, Innovation};
@@ -19,170 +19,13 @@ use crate::multilateration::Geometry;
 use crate::ncv::{self, State};
 use crate::toa::Measurement;
 use crate::wire::{Body, NeighborMessage};
-use nalgebra::Vector3;
 use std::collections::{BTreeMap, VecDeque};
-use thiserror::Error;
 
-/// Everything an agent's estimator and detector need, resolved from a `Config`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AgentParams {
-    pub dt: f64,
-    pub rounds: u32,
-    pub eps: f64,
-    pub xi: f64,
-    pub b_w: f64,
-    pub b_v: f64,
-    pub beta: f64,
-    /// `a_rho` of eq. 11: `lambda_rho` or `||A||_2`.
-    pub rho_factor: f64,
-    pub rho0: f64,
-    pub row_norm: bool,
-    pub step: Step,
-    pub statistic: Statistic,
-    pub f_mode: FMode,
-    /// D: the max/min hull runs over the last D rounds.
-    pub hull_rounds: u32,
-    /// Algorithm 2 (flag and isolate) when true, Algorithm 1 when false.
-    pub detect: bool,
-    pub signal_speed: f64,
-}
+mod outputs;
+mod setup;
 
-impl AgentParams {
-    /// `hull_rounds` is the diameter bound D actually used (the config's, or the true diameter).
-    pub fn new(config: &Config, detect: bool, hull_rounds: u32) -> AgentParams {
-        AgentParams {
-            dt: config.dt,
-            rounds: config.rounds,
-            eps: config.eps,
-            xi: config.xi,
-            b_w: config.b_w,
-            b_v: config.b_v,
-            beta: config.beta,
-            rho_factor: match config.rho_mode {
-                RhoMode::Forget => config.lambda_rho,
-                RhoMode::Paper => ncv::transition_norm(config.dt),
-            },
-            rho0: config.rho0,
-            row_norm: config.row_norm,
-            step: config.step,
-            statistic: config.statistic,
-            f_mode: config.f_mode,
-            hull_rounds: hull_rounds.min(config.rounds),
-            detect,
-            signal_speed: config.signal_speed,
-        }
-    }
-}
-
-/// What an agent knows at start: who it is, where it and its neighbours are, its first guess.
-#[derive(Clone, Debug)]
-pub struct AgentSetup {
-    pub id: AgentId,
-    pub position: Vector3<f64>,
-    /// Neighbours with their positions, in any order (the agent sorts them by id).
-    pub neighbours: Vec<(AgentId, Vector3<f64>)>,
-    pub initial_estimate: State,
-    pub params: AgentParams,
-}
-
-#[derive(Debug, Error, PartialEq)]
-pub enum SetupError {
-    #[error("agent {0} has no neighbours")]
-    NoNeighbours(AgentId),
-    #[error("agent {agent} lists neighbour {neighbour} twice or itself")]
-    BadNeighbour { agent: AgentId, neighbour: AgentId },
-    #[error("agent {agent}: neighbour {neighbour} is at the agent's own position")]
-    Colocated { agent: AgentId, neighbour: AgentId },
-    #[error("agent {agent}: eps = {eps} must be below 1/degree = 1/{degree}")]
-    StepTooLarge { agent: AgentId, eps: f64, degree: usize },
-    #[error("agent {0}: the initial estimate is not finite")]
-    NonFiniteEstimate(AgentId),
-}
-
-/// Why an input was not used. Each is counted in `AgentStats`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Dropped {
-    /// The sender is not a neighbour of this agent.
-    UnknownSender,
-    /// For a stage that has already closed.
-    Late,
-    /// A second message from the same sender for the same stage.
-    Duplicate,
-    /// More than one tick ahead of this agent.
-    TooFarAhead,
-    /// A NaN or infinite value.
-    NonFinite,
-    /// The body does not fit the stage (e.g. a start-up message in tick 5).
-    WrongKind,
-    /// A measurement or injection for another tick than the one the agent is on, or a repeat.
-    WrongTick,
-    /// An injection whose length is not the agent's number of rows.
-    WrongLength,
-}
-
-/// Counters of everything that did not go as planned.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct AgentStats {
-    pub dropped: BTreeMap<Dropped, u64>,
-    /// Stages closed by the deadline with at least one neighbour's message missing.
-    pub stages_timed_out: u64,
-    /// Neighbour messages that a closed stage had to do without.
-    pub messages_missed: u64,
-    /// Ticks whose measurement update was skipped for lack of a valid own range.
-    pub measurements_missing: u64,
-    /// Times the agent joined a run under way.
-    pub rejoins: u64,
-}
-
-impl AgentStats {
-    fn drop(&mut self, why: Dropped) {
-        *self.dropped.entry(why).or_insert(0) += 1;
-    }
-
-    pub fn dropped_total(&self) -> u64 {
-        self.dropped.values().sum()
-    }
-}
-
-/// The per-tick result an agent reports (the orchestrator's view of the network).
-#[derive(Clone, Debug, PartialEq)]
-pub struct TickReport {
-    pub agent: AgentId,
-    pub tick: Tick,
-    /// The final estimate `x_i(k)` after the L rounds.
-    pub estimate: State,
-    /// The detection statistic, `None` when the agent had no usable rows this tick.
-    pub statistic: Option<f64>,
-    pub threshold: f64,
-    pub flagged: bool,
-    /// The saturation gain used (`None` when flagged or without rows).
-    pub gain: Option<f64>,
-    /// The `f(k-1)` the threshold used (`f^` or exact).
-    pub mismatch_used: f64,
-    /// `rho_{k,i}` after eq. 11.
-    pub error_bound: f64,
-    /// Neighbour messages this tick's stages had to do without.
-    pub messages_missed: u32,
-}
-
-/// An output for the driver.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Event {
-    /// The start-up phase is over: `f^(0)` is known and tick 1 can take measurements.
-    Started { f_hat: f64 },
-    Tick(TickReport),
-}
-
-/// What the agent is waiting for now, for the driver's deadlines and logs.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Waiting {
-    pub tick: Tick,
-    pub stage: u32,
-    pub measurement: bool,
-    pub injections: u32,
-    pub exact_mismatch: bool,
-    pub neighbours: Vec<AgentId>,
-}
+pub use outputs::{AgentStats, Dropped, Event, TickReport, Waiting};
+pub use setup::{AgentParams, AgentSetup, SetupError};
 
 /// The measurement-side inputs of the tick in progress.
 #[derive(Clone, Debug, Default)]

@@ -1,0 +1,91 @@
+//! What an agent hands back: per-tick reports and events, what it waits for, and the counts
+//! of everything it could not use.
+
+use crate::ids::{AgentId, Tick};
+use crate::ncv::State;
+use std::collections::BTreeMap;
+
+/// Why an input was not used. Each is counted in `AgentStats`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Dropped {
+    /// The sender is not a neighbour of this agent.
+    UnknownSender,
+    /// For a stage that has already closed.
+    Late,
+    /// A second message from the same sender for the same stage.
+    Duplicate,
+    /// More than one tick ahead of this agent.
+    TooFarAhead,
+    /// A NaN or infinite value.
+    NonFinite,
+    /// The body does not fit the stage (e.g. a start-up message in tick 5).
+    WrongKind,
+    /// A measurement or injection for another tick than the one the agent is on, or a repeat.
+    WrongTick,
+    /// An injection whose length is not the agent's number of rows.
+    WrongLength,
+}
+
+/// Counters of everything that did not go as planned.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AgentStats {
+    pub dropped: BTreeMap<Dropped, u64>,
+    /// Stages closed by the deadline with at least one neighbour's message missing.
+    pub stages_timed_out: u64,
+    /// Neighbour messages that a closed stage had to do without.
+    pub messages_missed: u64,
+    /// Ticks whose measurement update was skipped for lack of a valid own range.
+    pub measurements_missing: u64,
+    /// Times the agent joined a run under way.
+    pub rejoins: u64,
+}
+
+impl AgentStats {
+    pub(crate) fn drop(&mut self, why: Dropped) {
+        *self.dropped.entry(why).or_insert(0) += 1;
+    }
+
+    pub fn dropped_total(&self) -> u64 {
+        self.dropped.values().sum()
+    }
+}
+
+/// The per-tick result an agent reports (the orchestrator's view of the network).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TickReport {
+    pub agent: AgentId,
+    pub tick: Tick,
+    /// The final estimate `x_i(k)` after the L rounds.
+    pub estimate: State,
+    /// The detection statistic, `None` when the agent had no usable rows this tick.
+    pub statistic: Option<f64>,
+    pub threshold: f64,
+    pub flagged: bool,
+    /// The saturation gain used (`None` when flagged or without rows).
+    pub gain: Option<f64>,
+    /// The `f(k-1)` the threshold used (`f^` or exact).
+    pub mismatch_used: f64,
+    /// `rho_{k,i}` after eq. 11.
+    pub error_bound: f64,
+    /// Neighbour messages this tick's stages had to do without.
+    pub messages_missed: u32,
+}
+
+/// An output for the driver.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// The start-up phase is over: `f^(0)` is known and tick 1 can take measurements.
+    Started { f_hat: f64 },
+    Tick(TickReport),
+}
+
+/// What the agent is waiting for now, for the driver's deadlines and logs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Waiting {
+    pub tick: Tick,
+    pub stage: u32,
+    pub measurement: bool,
+    pub injections: u32,
+    pub exact_mismatch: bool,
+    pub neighbours: Vec<AgentId>,
+}

@@ -1,0 +1,84 @@
+//! What an agent is given at start: its parameters (resolved from a `Config`) and its place
+//! in the network.
+
+use crate::config::{Config, FMode, RhoMode, Statistic, Step};
+use crate::ids::AgentId;
+use crate::ncv::{self, State};
+use nalgebra::Vector3;
+use thiserror::Error;
+
+/// Everything an agent's estimator and detector need, resolved from a `Config`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AgentParams {
+    pub dt: f64,
+    pub rounds: u32,
+    pub eps: f64,
+    pub xi: f64,
+    pub b_w: f64,
+    pub b_v: f64,
+    pub beta: f64,
+    /// `a_rho` of eq. 11: `lambda_rho` or `||A||_2`.
+    pub rho_factor: f64,
+    pub rho0: f64,
+    pub row_norm: bool,
+    pub step: Step,
+    pub statistic: Statistic,
+    pub f_mode: FMode,
+    /// D: the max/min hull runs over the last D rounds.
+    pub hull_rounds: u32,
+    /// Algorithm 2 (flag and isolate) when true, Algorithm 1 when false.
+    pub detect: bool,
+    pub signal_speed: f64,
+}
+
+impl AgentParams {
+    /// `hull_rounds` is the diameter bound D actually used (the config's, or the true diameter).
+    pub fn new(config: &Config, detect: bool, hull_rounds: u32) -> AgentParams {
+        AgentParams {
+            dt: config.dt,
+            rounds: config.rounds,
+            eps: config.eps,
+            xi: config.xi,
+            b_w: config.b_w,
+            b_v: config.b_v,
+            beta: config.beta,
+            rho_factor: match config.rho_mode {
+                RhoMode::Forget => config.lambda_rho,
+                RhoMode::Paper => ncv::transition_norm(config.dt),
+            },
+            rho0: config.rho0,
+            row_norm: config.row_norm,
+            step: config.step,
+            statistic: config.statistic,
+            f_mode: config.f_mode,
+            hull_rounds: hull_rounds.min(config.rounds),
+            detect,
+            signal_speed: config.signal_speed,
+        }
+    }
+}
+
+/// What an agent knows at start: who it is, where it and its neighbours are, its first guess.
+#[derive(Clone, Debug)]
+pub struct AgentSetup {
+    pub id: AgentId,
+    pub position: Vector3<f64>,
+    /// Neighbours with their positions, in any order (the agent sorts them by id).
+    pub neighbours: Vec<(AgentId, Vector3<f64>)>,
+    pub initial_estimate: State,
+    pub params: AgentParams,
+}
+
+#[derive(Debug, Error, PartialEq)]
+pub enum SetupError {
+    #[error("agent {0} has no neighbours")]
+    NoNeighbours(AgentId),
+    #[error("agent {agent} lists neighbour {neighbour} twice or itself")]
+    BadNeighbour { agent: AgentId, neighbour: AgentId },
+    #[error("agent {agent}: neighbour {neighbour} is at the agent's own position")]
+    Colocated { agent: AgentId, neighbour: AgentId },
+    #[error("agent {agent}: eps = {eps} must be below 1/degree = 1/{degree}")]
+    StepTooLarge { agent: AgentId, eps: f64, degree: usize },
+    #[error("agent {0}: the initial estimate is not finite")]
+    NonFiniteEstimate(AgentId),
+}
