@@ -14,10 +14,9 @@ use cotrack_net::deployment::Deployment;
 use cotrack_net::keys::{Keys, Role};
 use cotrack_net::messages::{self, AgentReport, Drops, InjectionMsg, MeasurementMsg, TickReportMsg};
 use cotrack_net::presence::{self, Presence};
-use cotrack_net::ZenohArgs;
+use cotrack_net::ProcessArgs;
 use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 use std::sync::mpsc::{channel, RecvTimeoutError, Sender};
@@ -30,14 +29,8 @@ struct Args {
     /// This agent's id (0-based).
     #[arg(long)]
     id: u32,
-    /// The run's deployment file (written by `cotrack run` / `cotrack up`).
-    #[arg(long, value_name = "FILE")]
-    deployment: PathBuf,
-    /// Exit when the parent process dies.
-    #[arg(long)]
-    die_with_parent: bool,
     #[command(flatten)]
-    zenoh: ZenohArgs,
+    process: ProcessArgs,
 }
 
 enum Input {
@@ -55,7 +48,7 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    cotrack_net::process::run_main("cotrack-agent", args.die_with_parent, || run(args))
+    cotrack_net::process::run_main("cotrack-agent", args.process.die_with_parent, || run(args))
 }
 
 /// Subscribes `key`, turning each decoded message into an `Input`.
@@ -77,13 +70,13 @@ fn max_rss_kib() -> u64 {
 }
 
 async fn run(args: Args) -> Result<()> {
-    let deployment = Deployment::load(&args.deployment)?;
+    let deployment = Deployment::load(&args.process.deployment)?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let id = args.id;
     let setup = deployment.agent_setup(id)?;
     let neighbours: Vec<u32> = setup.neighbours.iter().map(|(n, _)| n.0).collect();
     let mut agent = Agent::new(setup).with_context(|| format!("agent {id}"))?;
-    let session = cotrack_net::open(&args.zenoh).await?;
+    let session = cotrack_net::open(&args.process.zenoh).await?;
     let drops = Arc::new(Drops::default());
     let (tx, rx) = channel();
     let run_id = deployment.run.clone();

@@ -13,21 +13,15 @@ use cotrack_net::deployment::Deployment;
 use cotrack_net::keys::{Keys, Role};
 use cotrack_net::messages::{self, Announce, AttackCommand, AttackLogMsg, Drops, InjectionMsg, TickStart};
 use cotrack_net::presence;
-use cotrack_net::ZenohArgs;
-use std::path::PathBuf;
+use cotrack_net::ProcessArgs;
 use std::sync::Arc;
 use tokio::sync::mpsc::unbounded_channel;
 
 #[derive(Parser)]
 #[command(name = "cotrack-attacker", version, about = "The cotrack attacker: scripted and live false data injection on agents' measurement channels.")]
 struct Args {
-    #[arg(long, value_name = "FILE")]
-    deployment: PathBuf,
-    /// Exit when the parent process dies.
-    #[arg(long)]
-    die_with_parent: bool,
     #[command(flatten)]
-    zenoh: ZenohArgs,
+    process: ProcessArgs,
 }
 
 enum Input {
@@ -60,7 +54,7 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    cotrack_net::process::run_main("cotrack-attacker", args.die_with_parent, || run(args))
+    cotrack_net::process::run_main("cotrack-attacker", args.process.die_with_parent, || run(args))
 }
 
 /// Live commands received since the last tick become episodes from the next tick on.
@@ -85,14 +79,14 @@ fn apply(command: AttackCommand, tick: u32, agents: u32, seed: u64, live: &mut V
 }
 
 async fn run(args: Args) -> Result<()> {
-    let deployment = Deployment::load(&args.deployment)?;
+    let deployment = Deployment::load(&args.process.deployment)?;
     let config = deployment.config()?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let n = deployment.agents();
     let scripted = AttackPlan::draw(&config, deployment.seed);
     let mut live = AttackPlan { seed: deployment.seed, episodes: Vec::new() };
     let geometries = (0..n).map(|i| deployment.geometry(i)).collect::<Result<Vec<_>>>()?;
-    let session = cotrack_net::open(&args.zenoh).await?;
+    let session = cotrack_net::open(&args.process.zenoh).await?;
     let drops = Arc::new(Drops::default());
     let run_id = deployment.run.clone();
     let (tx, mut rx) = unbounded_channel();

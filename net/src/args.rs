@@ -115,3 +115,44 @@ impl ZenohArgs {
         Ok(config)
     }
 }
+
+/// The flags every process of a run takes: its deployment, the parent tie, zenoh's flags.
+#[derive(Args, Clone, Debug)]
+pub struct ProcessArgs {
+    /// The run's deployment file (written by `cotrack run` / `cotrack up`).
+    #[arg(long, value_name = "FILE")]
+    pub deployment: std::path::PathBuf,
+    /// Exit when the parent process dies.
+    #[arg(long)]
+    pub die_with_parent: bool,
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn multicast_scouting_stays_off_whatever_the_flags_say() {
+        let args = ZenohArgs {
+            connect: vec!["tcp/127.0.0.1:7447".into()],
+            cfg: vec!["scouting/multicast/enabled:true".into()],
+            ..ZenohArgs::default()
+        };
+        let config = args.to_config().expect("valid");
+        assert_eq!(config.get_json("scouting/multicast/enabled").expect("key"), "false");
+        assert_eq!(config.get_json("mode").expect("key"), "\"client\"");
+        assert!(config.get_json("connect/endpoints").expect("key").contains("tcp/127.0.0.1:7447"));
+        // A router or peer without --listen stays on loopback, not every interface.
+        let router = ZenohArgs { mode: Some(Mode::Router), ..ZenohArgs::default() }.to_config().expect("valid");
+        assert!(router.get_json("listen/endpoints").expect("key").contains("127.0.0.1"));
+    }
+
+    #[test]
+    fn bad_flags_are_errors() {
+        assert!(matches!(ZenohArgs { cfg: vec!["novalue".into()], ..ZenohArgs::default() }.to_config(), Err(ArgsError::Cfg(_))));
+        let round_trip = ZenohArgs::client_of("tcp/127.0.0.1:1").to_args();
+        assert_eq!(round_trip, ["--mode", "client", "--connect", "tcp/127.0.0.1:1"]);
+    }
+}

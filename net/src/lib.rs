@@ -18,7 +18,7 @@ pub mod messages;
 pub mod presence;
 pub mod process;
 
-pub use args::ZenohArgs;
+pub use args::{ProcessArgs, ZenohArgs};
 
 use anyhow::Context;
 

@@ -25,7 +25,7 @@ enum Command {
     Attack(crate::cmd::live::AttackArgs),
     /// Stop the running network and every process it started.
     Down(crate::cmd::live::DownArgs),
-    /// A zenoh router (router-mode session), on explicit endpoints, multicast off.
+    /// A zenoh router (router-mode session) on explicit endpoints, no scouting.
     Router(crate::cmd::router::RouterArgs),
     /// The collector process of `cotrack up` (started by it).
     #[command(hide = true)]

@@ -14,9 +14,8 @@ use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::{Keys, Role};
 use cotrack_net::messages::{self, AgentReport, Announce, Drops, MeasurementMsg, TickStart, TruthMsg};
 use cotrack_net::presence::{self, Presence};
-use cotrack_net::ZenohArgs;
+use cotrack_net::ProcessArgs;
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::mpsc::unbounded_channel;
@@ -25,16 +24,11 @@ use tokio::time::Instant;
 #[derive(Parser)]
 #[command(name = "cotrack-target-sim", version, about = "The cotrack world: the moving target and every agent's TOA measurement, tick by tick.")]
 struct Args {
-    #[arg(long, value_name = "FILE")]
-    deployment: PathBuf,
-    /// Exit when the parent process dies.
-    #[arg(long)]
-    die_with_parent: bool,
     /// How long to wait for the attacker's announcement of a tick before measuring without it.
     #[arg(long, default_value_t = 5000)]
     announce_timeout_ms: u64,
     #[command(flatten)]
-    zenoh: ZenohArgs,
+    process: ProcessArgs,
 }
 
 enum Input {
@@ -51,7 +45,7 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let args = Args::parse();
-    cotrack_net::process::run_main("cotrack-target-sim", args.die_with_parent, || run(args))
+    cotrack_net::process::run_main("cotrack-target-sim", args.process.die_with_parent, || run(args))
 }
 
 /// Who is present, and what each agent reported last.
@@ -94,12 +88,12 @@ impl Network {
 }
 
 async fn run(args: Args) -> Result<()> {
-    let deployment = Deployment::load(&args.deployment)?;
+    let deployment = Deployment::load(&args.process.deployment)?;
     let config = deployment.config()?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let positions = deployment.positions();
     let n = deployment.agents();
-    let session = cotrack_net::open(&args.zenoh).await?;
+    let session = cotrack_net::open(&args.process.zenoh).await?;
     let drops = Arc::new(Drops::default());
     let run_id = deployment.run.clone();
     let (tx, mut rx) = unbounded_channel();

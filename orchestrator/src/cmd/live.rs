@@ -281,27 +281,23 @@ pub fn down(args: DownArgs) -> Result<()> {
 
 #[derive(Args)]
 pub struct CollectArgs {
-    #[arg(long, value_name = "FILE")]
-    pub deployment: PathBuf,
-    #[arg(long)]
-    pub die_with_parent: bool,
     #[command(flatten)]
-    pub zenoh: ZenohArgs,
+    pub process: cotrack_net::ProcessArgs,
 }
 
 /// The collector of a running network: keeps running sums, answers `cotrack status`.
 pub fn collect(args: CollectArgs) -> Result<()> {
-    if args.die_with_parent {
+    if args.process.die_with_parent {
         cotrack_net::process::die_with_parent();
     }
-    let deployment = Deployment::load(&args.deployment)?;
+    let deployment = Deployment::load(&args.process.deployment)?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let mode = match deployment.mode {
         TickMode::Lockstep => "lockstep",
         TickMode::Realtime => "realtime",
     };
     cotrack_net::runtime()?.block_on(async {
-        let session = cotrack_net::open(&args.zenoh).await?;
+        let session = cotrack_net::open(&args.process.zenoh).await?;
         let collector = Collector::start(&session, &keys, Some(200)).await?;
         let queryable = session.declare_queryable(keys.status()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
         let (stop_tx, mut stop_rx) = tokio::sync::mpsc::unbounded_channel();
