@@ -55,9 +55,27 @@ struct Network {
     attacker: bool,
     collector: bool,
     reported: BTreeMap<u32, u32>,
+    /// The attacker's announcements not yet used, by tick.
+    announced: BTreeMap<u32, Announce>,
 }
 
 impl Network {
+    /// Takes in one input; false when the run is over (shutdown, or every sender gone).
+    fn handle(&mut self, input: Option<Input>) -> bool {
+        match input {
+            None | Some(Input::Shutdown) => return false,
+            Some(Input::Presence(p)) => self.apply(p),
+            Some(Input::Report { agent, tick }) => {
+                let latest = self.reported.entry(agent).or_insert(tick);
+                *latest = (*latest).max(tick);
+            }
+            Some(Input::Announce(a)) => {
+                self.announced.insert(a.tick, a);
+            }
+        }
+        true
+    }
+
     fn apply(&mut self, p: Presence) {
         match p {
             Presence::Joined(Role::Agent, Some(i)) => {
@@ -136,13 +154,8 @@ async fn run(args: Args) -> Result<()> {
         if net.agents.len() == n as usize && net.attacker && net.collector && all_started {
             break;
         }
-        match rx.recv().await {
-            None | Some(Input::Shutdown) => return Ok(()),
-            Some(Input::Presence(p)) => net.apply(p),
-            Some(Input::Report { agent, tick }) => {
-                net.reported.insert(agent, tick);
-            }
-            Some(Input::Announce(_)) => {}
+        if !net.handle(rx.recv().await) {
+            return Ok(());
         }
     }
     tracing::info!("all {n} agents started; tick 1");
@@ -150,7 +163,6 @@ async fn run(args: Args) -> Result<()> {
     let dt = Duration::from_secs_f64(config.dt);
     let start = Instant::now();
     let announce_timeout = Duration::from_millis(args.announce_timeout_ms);
-    let mut announced: BTreeMap<u32, Announce> = BTreeMap::new();
     let mut k: u32 = 0;
     while deployment.ticks.is_none_or(|last| k < last) {
         k += 1;
@@ -171,34 +183,20 @@ async fn run(args: Args) -> Result<()> {
                 Some(at) => tokio::select! { i = rx.recv() => i, _ = tokio::time::sleep_until(at) => continue },
                 None => rx.recv().await,
             };
-            match input {
-                None | Some(Input::Shutdown) => return Ok(()),
-                Some(Input::Presence(p)) => net.apply(p),
-                Some(Input::Report { agent, tick }) => {
-                    net.reported.insert(agent, tick.max(net.reported.get(&agent).copied().unwrap_or(0)));
-                }
-                Some(Input::Announce(a)) => {
-                    announced.insert(a.tick, a);
-                }
+            if !net.handle(input) {
+                return Ok(());
             }
         }
         tick_out.put(messages::encode(&run_id, &TickStart { tick: k })).await.map_err(|e| anyhow::anyhow!("{e}"))?;
         // The attacker publishes tick k's injections, then announces their counts.
         let wait_until = Instant::now() + if deployment.mode == TickMode::Realtime { dt / 2 } else { announce_timeout };
-        while net.attacker && !announced.contains_key(&k) {
+        while net.attacker && !net.announced.contains_key(&k) {
             let input = tokio::select! { i = rx.recv() => i, _ = tokio::time::sleep_until(wait_until) => break };
-            match input {
-                None | Some(Input::Shutdown) => return Ok(()),
-                Some(Input::Presence(p)) => net.apply(p),
-                Some(Input::Report { agent, tick }) => {
-                    net.reported.insert(agent, tick);
-                }
-                Some(Input::Announce(a)) => {
-                    announced.insert(a.tick, a);
-                }
+            if !net.handle(input) {
+                return Ok(());
             }
         }
-        let counts: BTreeMap<u32, u32> = match announced.remove(&k) {
+        let counts: BTreeMap<u32, u32> = match net.announced.remove(&k) {
             Some(a) => a.counts.into_iter().collect(),
             None => {
                 if net.attacker {
@@ -207,7 +205,7 @@ async fn run(args: Args) -> Result<()> {
                 BTreeMap::new()
             }
         };
-        announced.retain(|tick, _| *tick > k);
+        net.announced.retain(|tick, _| *tick > k);
         let measurements = target.step(&positions);
         for (i, (publisher, measurement)) in measurement_out.iter().zip(&measurements).enumerate() {
             let i = i as u32;
@@ -219,13 +217,8 @@ async fn run(args: Args) -> Result<()> {
     }
     // Lockstep: stay until the last tick is reported, so late reporters still get measured.
     while deployment.mode == TickMode::Lockstep && !net.all_reported(k) {
-        match rx.recv().await {
-            None | Some(Input::Shutdown) => return Ok(()),
-            Some(Input::Presence(p)) => net.apply(p),
-            Some(Input::Report { agent, tick }) => {
-                net.reported.insert(agent, tick);
-            }
-            Some(Input::Announce(_)) => {}
+        if !net.handle(rx.recv().await) {
+            return Ok(());
         }
     }
     if net.agents.is_empty() {
