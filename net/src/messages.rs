@@ -137,6 +137,22 @@ pub struct Status {
     /// Mean over agents of the running mean of the squared position error, m^2.
     pub running_msee_pos: Option<f64>,
     pub dropped_messages: u64,
+    /// The latest tick each agent reported, by agent.
+    pub reported: Vec<(u32, u32)>,
+    /// Agents that left and came back: when they came back and when they reported again.
+    pub rejoins: Vec<Rejoin>,
+}
+
+/// An agent that left the run and joined it again (a restarted process, a healed partition).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Rejoin {
+    pub agent: u32,
+    /// The last tick it reported before it left.
+    pub left_after: u32,
+    /// The network's tick when its presence was seen again.
+    pub back_at: u32,
+    /// Its first report after coming back.
+    pub reported_at: Option<u32>,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]

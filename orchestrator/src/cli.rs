@@ -4,7 +4,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "cotrack", version, about = "Resilient consensus-based target tracking under false data injection: simulate, report, benchmark.")]
+#[command(name = "cotrack", version, about = "Resilient consensus-based target tracking under false data injection: simulate, run as processes or containers, attack live, report, benchmark.")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -27,9 +27,14 @@ enum Command {
     Down(crate::cmd::live::DownArgs),
     /// A zenoh router (router-mode session) on explicit endpoints, no scouting.
     Router(crate::cmd::router::RouterArgs),
-    /// The collector process of `cotrack up` (started by it).
+    /// The collector process of `cotrack up` and of compose deployments (started by them).
     #[command(hide = true)]
-    Collect(crate::cmd::live::CollectArgs),
+    Collect(crate::cmd::collect::CollectArgs),
+    /// Deploy a scenario as containers with docker compose (compose, up, down, logs, status).
+    #[command(subcommand)]
+    Deploy(crate::cmd::deploy::DeployArgs),
+    /// A container healthcheck: is this process (or the router) seen by the network?
+    Health(crate::cmd::health::HealthArgs),
     /// Redraw the figures of a results directory from its ticks.csv and network.json.
     Report(crate::cmd::report::ReportArgs),
     /// Measure the simulator's speed.
@@ -54,7 +59,9 @@ pub fn main() -> ExitCode {
         Command::Attack(args) => crate::cmd::live::attack(args),
         Command::Down(args) => crate::cmd::live::down(args),
         Command::Router(args) => crate::cmd::router::run(args),
-        Command::Collect(args) => crate::cmd::live::collect(args),
+        Command::Collect(args) => crate::cmd::collect::collect(args),
+        Command::Deploy(args) => crate::cmd::deploy::run(args),
+        Command::Health(args) => return crate::cmd::health::run(args),
         Command::Report(args) => crate::cmd::report::run(args),
         Command::Bench(args) => crate::cmd::bench::run(args),
     };

@@ -7,7 +7,7 @@ use anyhow::Result;
 use cotrack_core::metrics;
 use cotrack_core::ncv::State;
 use cotrack_net::keys::{Keys, Role};
-use cotrack_net::messages::{self, AgentReport, AttackLogMsg, Drops, Status, TickReportMsg, TruthMsg};
+use cotrack_net::messages::{self, AgentReport, AttackLogMsg, Drops, Rejoin, Status, TickReportMsg, TruthMsg};
 use cotrack_net::presence::{self, Presence};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
@@ -26,6 +26,9 @@ pub struct Collected {
     pub left: BTreeMap<u32, u32>,
     pub target_sim_present: bool,
     pub target_sim_seen: bool,
+    /// The latest tick the target-sim started (its log's tick).
+    pub network_tick: u32,
+    pub rejoins: Vec<Rejoin>,
     /// Latest report tick per agent, and running sums of squared position error.
     latest: BTreeMap<u32, TickReportMsg>,
     error_sums: BTreeMap<u32, (f64, u64)>,
@@ -54,6 +57,9 @@ impl Collected {
             AgentReport::Tick(r) => {
                 self.last_report_at = Some(std::time::Instant::now());
                 let (tick, agent) = (r.tick, r.agent);
+                if let Some(rejoin) = self.rejoins.iter_mut().find(|j| j.agent == agent && j.reported_at.is_none() && tick > j.left_after) {
+                    rejoin.reported_at = Some(tick);
+                }
                 self.latest.insert(agent, r.clone());
                 self.reports.insert((tick, agent), r);
                 self.pair(tick, agent);
@@ -67,6 +73,7 @@ impl Collected {
         if tick == 1 {
             self.first_truth_at = Some(std::time::Instant::now());
         }
+        self.network_tick = self.network_tick.max(tick);
         self.truth.insert(tick, truth);
         let agents: Vec<u32> = self.reports.range((tick, 0)..=(tick, u32::MAX)).map(|((_, a), _)| *a).collect();
         for agent in agents {
@@ -88,7 +95,9 @@ impl Collected {
         match p {
             Presence::Joined(Role::Agent, Some(i)) => {
                 self.present.insert(i);
-                self.left.remove(&i);
+                if let Some(left_after) = self.left.remove(&i) {
+                    self.rejoins.push(Rejoin { agent: i, left_after, back_at: self.network_tick, reported_at: None });
+                }
             }
             Presence::Left(Role::Agent, Some(i)) => {
                 self.present.remove(&i);
@@ -124,6 +133,8 @@ impl Collected {
             attacked: self.attacked.get(&tick).cloned().unwrap_or_default(),
             running_msee_pos: (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64),
             dropped_messages: dropped + self.latest.values().map(|r| r.dropped).sum::<u64>(),
+            reported: self.latest.values().map(|r| (r.agent, r.tick)).collect(),
+            rejoins: self.rejoins.clone(),
         }
     }
 }

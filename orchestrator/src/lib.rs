@@ -9,6 +9,7 @@
 pub mod cli;
 pub mod cmd;
 pub mod collect;
+pub mod compose;
 pub mod experiment;
 pub mod inputs;
 pub mod launch;

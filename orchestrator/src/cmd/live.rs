@@ -1,8 +1,7 @@
 //! A network that keeps running: `cotrack up` starts it (realtime ticks), `cotrack status`,
 //! `cotrack attack start|stop` and `cotrack down` talk to it over zenoh from another terminal;
-//! `cotrack collect` is the process that answers `status`.
+//! `cotrack collect` (cmd/collect.rs) is the process that answers `status`.
 
-use crate::collect::Collector;
 use crate::launch;
 use crate::network;
 use crate::scenario::Algorithm;
@@ -26,6 +25,9 @@ pub struct UpState {
     pub dir: PathBuf,
     pub agents: u32,
     pub pids: Vec<(String, u32)>,
+    /// A compose deployment's file (`cotrack deploy up`), which owns no PIDs of ours.
+    #[serde(default)]
+    pub compose: Option<PathBuf>,
 }
 
 /// `COTRACK_STATE`, or `cotrack-up.json` in the temporary directory.
@@ -33,7 +35,7 @@ pub fn state_path() -> PathBuf {
     std::env::var_os("COTRACK_STATE").map_or_else(|| std::env::temp_dir().join("cotrack-up.json"), PathBuf::from)
 }
 
-fn load_state() -> Result<UpState> {
+pub fn load_state() -> Result<UpState> {
     let path = state_path();
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("no running network: {} is missing (start one with cotrack up, or pass --run and --connect)", path.display()))?;
@@ -43,11 +45,11 @@ fn load_state() -> Result<UpState> {
 /// Which network to talk to: `--run`/`--connect`, else the one `cotrack up` started.
 #[derive(Args, Clone, Debug)]
 pub struct Target {
-    /// The run id (default: from the state file of `cotrack up`).
-    #[arg(long)]
+    /// The run id (default: from the state file of `cotrack up` / `cotrack deploy up`).
+    #[arg(long, env = "COTRACK_RUN")]
     pub run: Option<String>,
     /// The router to connect to (default: from the state file).
-    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT")]
+    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT", env = "COTRACK_CONNECT")]
     pub connect: Option<String>,
 }
 
@@ -98,7 +100,7 @@ pub fn up(args: UpArgs) -> Result<()> {
     let dir = args.dir.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
     let net = network::start(&dir, &deployment, true, args.port, true)?;
     let endpoint = net.endpoint.clone();
-    let state = UpState { run: run_id.clone(), endpoint: endpoint.clone(), dir: dir.clone(), agents: deployment.agents(), pids: net.launcher.pids() };
+    let state = UpState { run: run_id.clone(), endpoint: endpoint.clone(), dir: dir.clone(), agents: deployment.agents(), pids: net.launcher.pids(), compose: None };
     std::fs::write(state_path(), serde_json::to_string_pretty(&state)?)?;
     // Wait for the first ticks, so that `up` returning means the network runs.
     let runtime = cotrack_net::runtime()?;
@@ -236,6 +238,9 @@ pub struct DownArgs {
 
 pub fn down(args: DownArgs) -> Result<()> {
     let state = load_state().ok();
+    if let Some(file) = state.as_ref().and_then(|s| s.compose.clone()).filter(|_| args.target.run.is_none()) {
+        return crate::cmd::deploy::down(&crate::cmd::deploy::Written::load(&file)?);
+    }
     let (run, endpoint) = args.target.resolve()?;
     let sent = cotrack_net::runtime()?.block_on(async {
         let keys = Keys::new(&run).map_err(anyhow::Error::msg)?;
@@ -277,47 +282,4 @@ pub fn down(args: DownArgs) -> Result<()> {
         println!("network {run} is down; killed {} that did not stop: {killed:?}", killed.len());
     }
     Ok(())
-}
-
-#[derive(Args)]
-pub struct CollectArgs {
-    #[command(flatten)]
-    pub process: cotrack_net::ProcessArgs,
-}
-
-/// The collector of a running network: keeps running sums, answers `cotrack status`.
-pub fn collect(args: CollectArgs) -> Result<()> {
-    if args.process.die_with_parent {
-        cotrack_net::process::die_with_parent();
-    }
-    let deployment = Deployment::load(&args.process.deployment)?;
-    let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
-    let mode = match deployment.mode {
-        TickMode::Lockstep => "lockstep",
-        TickMode::Realtime => "realtime",
-    };
-    cotrack_net::runtime()?.block_on(async {
-        let session = cotrack_net::open(&args.process.zenoh).await?;
-        let collector = Collector::start(&session, &keys, Some(200)).await?;
-        let queryable = session.declare_queryable(keys.status()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-        let (stop_tx, mut stop_rx) = tokio::sync::mpsc::unbounded_channel();
-        let _control = cotrack_net::subscribe(&session, keys.control(), deployment.run.clone(), collector.drops.clone(), move |c: Control, _| {
-            let _ = stop_tx.send(c);
-            Ok(())
-        })
-        .await?;
-        loop {
-            tokio::select! {
-                _ = stop_rx.recv() => break,
-                _ = tokio::signal::ctrl_c() => break,
-                query = queryable.recv_async() => {
-                    let Ok(query) = query else { break };
-                    let status = collector.data.lock().unwrap_or_else(|p| p.into_inner()).status(&deployment.run, mode, deployment.agents(), collector.drops.total());
-                    let _ = query.reply(keys.status(), messages::encode(&deployment.run, &status)).await;
-                }
-            }
-        }
-        let _ = session.close().await;
-        Ok(())
-    })
 }

@@ -1,4 +1,7 @@
 pub mod bench;
+pub mod collect;
+pub mod deploy;
+pub mod health;
 pub mod bench_net;
 pub mod live;
 pub mod report;

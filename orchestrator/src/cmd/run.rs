@@ -114,8 +114,25 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     drop(collector);
     let _ = session.close().await;
     // Agents leave after their last tick; those that left before it died.
-    let dead: Vec<(u32, u32)> = collected.left.iter().filter(|(_, t)| **t < ticks).map(|(a, t)| (*a, *t)).collect();
+    let dead = dead_agents(&collected, ticks);
     Ok(NetworkRun { label: run.label.clone(), run_id, wall_s: started.elapsed().as_secs_f64(), dead, dropped, collected })
+}
+
+/// What runtime.json says of one network run.
+pub fn runtime_entry(r: &NetworkRun, ticks: u32) -> serde_json::Value {
+    serde_json::json!({
+        "run_id": r.run_id,
+        "wall_s": r.wall_s,
+        "ticks_per_s": f64::from(ticks) / r.wall_s,
+        "dead_agents": r.dead.iter().map(|(a, t)| serde_json::json!({"agent": a, "last_tick": t})).collect::<Vec<_>>(),
+        "rejoins": r.collected.rejoins,
+        "dropped_messages": r.dropped,
+    })
+}
+
+/// Agents that left before the last tick and did not come back, with the last tick they reported.
+pub fn dead_agents(collected: &Collected, ticks: u32) -> Vec<(u32, u32)> {
+    collected.left.iter().filter(|(_, t)| **t < ticks).map(|(a, t)| (*a, *t)).collect()
 }
 
 /// The drawn world with the run's logged truth and measurements in place of the drawn ones.
@@ -172,16 +189,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         .iter()
         .map(|r| {
             let ticks = plan.runs.iter().find(|p| p.label == r.label).map_or(0, |p| p.config.ticks);
-            (
-                r.label.clone(),
-                serde_json::json!({
-                    "run_id": r.run_id,
-                    "wall_s": r.wall_s,
-                    "ticks_per_s": f64::from(ticks) / r.wall_s,
-                    "dead_agents": r.dead.iter().map(|(a, t)| serde_json::json!({"agent": a, "last_tick": t})).collect::<Vec<_>>(),
-                    "dropped_messages": r.dropped,
-                }),
-            )
+            (r.label.clone(), runtime_entry(r, ticks))
         })
         .collect();
     crate::output::write_json(&out.join("runtime.json"), &runtime_info)?;

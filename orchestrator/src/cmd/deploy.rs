@@ -1,0 +1,296 @@
+//! `cotrack deploy`: a scenario as containers. `compose` writes a directory (compose.yaml,
+//! deployment.json, zenoh.json5, results.json, results/); `up`, `down`, `logs` and `status`
+//! wrap the compose tool on it. `cotrack status` and `cotrack attack` reach a deployment that
+//! is up through the router's port on the host's 127.0.0.1.
+
+use crate::cmd::collect::ResultsSpec;
+use crate::cmd::live::{self, UpState};
+use crate::compose::{self, ComposeSpec};
+use crate::scenario::Algorithm;
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use cotrack_core::world::World;
+use cotrack_net::deployment::{Deployment, TickMode};
+use std::os::unix::fs::MetadataExt;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+#[derive(Subcommand)]
+pub enum DeployArgs {
+    /// Write a compose deployment of a scenario: one container per agent and per process.
+    Compose(ComposeArgs),
+    /// Start a compose deployment (docker compose up -d); then status, attack, logs, down.
+    Up(FileArg),
+    /// Stop a compose deployment and remove its containers and network.
+    Down(FileArg),
+    /// The containers' logs.
+    Logs(LogsArgs),
+    /// The containers (docker compose ps) and the run's status.
+    Status(FileArg),
+}
+
+#[derive(Args)]
+pub struct ComposeArgs {
+    /// A scenario file, e.g. scenarios/case4.toml.
+    pub scenario: PathBuf,
+    /// Number of agents (sets the scenario key `agents`).
+    #[arg(long)]
+    pub agents: Option<u32>,
+    /// The compose file to write; its directory gets the deployment's other files
+    /// (default: deployments/<scenario>-<N>/compose.yaml).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override a scenario key; applied last.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// alg2 (detection, default) or alg1.
+    #[arg(long, default_value = "alg2")]
+    pub algorithm: String,
+    /// lockstep: the scenario's ticks, then results and exit; realtime: a tick every dt.
+    #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
+    pub mode: String,
+    /// realtime only: stop after this many ticks (default: run until `cotrack deploy down`).
+    #[arg(long)]
+    pub ticks: Option<u32>,
+    /// The run id (default: <scenario>-<N>); the compose project is cotrack-<run>.
+    #[arg(long)]
+    pub run: Option<String>,
+    /// The cotrack image (deploy/build-image.sh builds cotrack:local offline).
+    #[arg(long, default_value = "cotrack:local")]
+    pub image: String,
+    /// The router's port on the host's 127.0.0.1, for `cotrack status|attack` from the host.
+    #[arg(long, default_value_t = compose::ROUTER_PORT)]
+    pub port: u16,
+    /// Do not publish the router on the host (use `docker compose exec collector cotrack ...`).
+    #[arg(long)]
+    pub no_port: bool,
+    /// How long a consensus stage waits for a live neighbour that stays silent.
+    #[arg(long, default_value_t = 2000)]
+    pub round_timeout_ms: u64,
+    /// zenoh's lease: how soon a silent process (killed, cut off) counts as gone.
+    #[arg(long, default_value_t = 3000)]
+    pub lease_ms: u64,
+}
+
+#[derive(Args)]
+pub struct FileArg {
+    /// The deployment's compose.yaml or its directory (default: the one `deploy up` started).
+    pub compose: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct LogsArgs {
+    #[command(flatten)]
+    pub file: FileArg,
+    /// Only these services (e.g. agent-3 target-sim).
+    #[arg(long, value_delimiter = ',')]
+    pub services: Vec<String>,
+    #[arg(long, short)]
+    pub follow: bool,
+    /// Lines from the end of each log.
+    #[arg(long)]
+    pub tail: Option<u32>,
+}
+
+pub fn run(args: DeployArgs) -> Result<()> {
+    match args {
+        DeployArgs::Compose(a) => write(a),
+        DeployArgs::Up(f) => up(&Written::find(f.compose.as_deref())?),
+        DeployArgs::Down(f) => down(&Written::find(f.compose.as_deref())?),
+        DeployArgs::Logs(a) => {
+            let w = Written::find(a.file.compose.as_deref())?;
+            let mut args: Vec<String> = vec!["logs".into(), "--no-color".into()];
+            if a.follow {
+                args.push("--follow".into());
+            }
+            if let Some(n) = a.tail {
+                args.extend(["--tail".into(), n.to_string()]);
+            }
+            args.extend(a.services);
+            w.compose(&args)
+        }
+        DeployArgs::Status(f) => {
+            let w = Written::find(f.compose.as_deref())?;
+            w.compose(&["ps".into()])?;
+            match w.endpoint() {
+                Some(endpoint) => live::status(live::StatusArgs { target: live::Target { run: Some(w.run.clone()), connect: Some(endpoint) }, json: false }),
+                None => w.compose(&["exec".into(), "-T".into(), "collector".into(), "cotrack".into(), "status".into()]),
+            }
+        }
+    }
+}
+
+fn project_name(run: &str) -> String {
+    let clean: String = run.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c.to_ascii_lowercase() } else { '-' }).collect();
+    format!("cotrack-{clean}")
+}
+
+fn write(args: ComposeArgs) -> Result<()> {
+    let mut set = args.set.clone();
+    if let Some(n) = args.agents {
+        set.push(format!("agents={n}"));
+    }
+    let plan = crate::cmd::sim::plan(&args.scenario, args.seed, None, None, &set)?;
+    if plan.recorded.is_some() {
+        bail!("{}: a deployment draws its world from the seed; replay recorded inputs with cotrack sim", args.scenario.display());
+    }
+    let algorithm = Algorithm::parse(&args.algorithm).filter(|a| *a != Algorithm::Ckf).with_context(|| format!("--algorithm {}: alg1 | alg2", args.algorithm))?;
+    let run = plan.runs.iter().find(|r| r.algorithm == algorithm).with_context(|| format!("{}: the scenario has no {} run", args.scenario.display(), algorithm.name()))?;
+    let n = run.config.agents;
+    let world = World::draw(&run.config, plan.seeds[0]).with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?;
+    let (mode, ticks) = match args.mode.as_str() {
+        "realtime" => (TickMode::Realtime, args.ticks),
+        _ => {
+            if args.ticks.is_some() {
+                bail!("--ticks is for --mode realtime; a lockstep run has the scenario's ticks (--set ticks=N)");
+            }
+            (TickMode::Lockstep, Some(run.config.ticks))
+        }
+    };
+    let run_id = args.run.clone().unwrap_or_else(|| format!("{}-{n}", plan.name));
+    cotrack_net::keys::Keys::new(&run_id).map_err(|e| anyhow::anyhow!("--run {run_id}: {e}"))?;
+    let project = project_name(&run_id);
+    let file = args.out.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}", plan.name)).join("compose.yaml"));
+    let dir = file.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let deployment = Deployment::of_world(&run_id, algorithm.name(), mode, ticks, args.round_timeout_ms, &run.config, &world)?;
+    deployment.save(&dir.join("deployment.json"))?;
+    let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
+    write_file("zenoh.json5", compose::zenoh_config(args.lease_ms))?;
+    write_file("results.json", serde_json::to_string_pretty(&ResultsSpec::of(&plan, run))? + "\n")?;
+    // Plain `docker compose` in the directory then finds the same project.
+    write_file(".env", format!("COMPOSE_PROJECT_NAME={project}\n"))?;
+    let results = ticks.is_some();
+    let collector_user = if results { results_owner(&dir)? } else { None };
+    let spec = ComposeSpec {
+        project: &project,
+        run: &run_id,
+        image: &args.image,
+        agents: n,
+        host_port: (!args.no_port).then_some(args.port),
+        results,
+        collector_user,
+    };
+    let text = serde_json::to_string_pretty(&spec.to_value())? + "\n";
+    std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))?;
+    println!("{}: {} agents, {} services, project {project}, {} {}", file.display(), n, n + 4, args.mode, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
+    println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline)", file.display(), args.image);
+    Ok(())
+}
+
+/// The collector writes results into `dir/results` as the user who deployed; as root, as the
+/// image's own non-root user (10001), who then owns the directory.
+fn results_owner(dir: &Path) -> Result<Option<String>> {
+    let results = dir.join("results");
+    std::fs::create_dir_all(&results).with_context(|| format!("cannot create {}", results.display()))?;
+    let meta = std::fs::metadata(&results)?;
+    if meta.uid() == 0 {
+        std::os::unix::fs::chown(&results, Some(10001), Some(10001)).with_context(|| format!("cannot give {} to uid 10001", results.display()))?;
+        Ok(None)
+    } else {
+        Ok(Some(format!("{}:{}", meta.uid(), meta.gid())))
+    }
+}
+
+/// A deployment directory written by `deploy compose`.
+pub struct Written {
+    pub file: PathBuf,
+    pub dir: PathBuf,
+    pub run: String,
+    pub project: String,
+    pub agents: u32,
+    pub port: Option<u16>,
+}
+
+impl Written {
+    pub fn load(path: &Path) -> Result<Written> {
+        let file = if path.is_dir() { path.join("compose.yaml") } else { path.to_path_buf() };
+        let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {} (write one with cotrack deploy compose)", file.display()))?;
+        let value: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{} was not written by cotrack deploy compose", file.display()))?;
+        let meta = &value["x-cotrack"];
+        let (Some(run), Some(project), Some(agents)) = (meta["run"].as_str(), meta["project"].as_str(), meta["agents"].as_u64()) else {
+            bail!("{}: no x-cotrack section (run, project, agents); write it with cotrack deploy compose", file.display());
+        };
+        let dir = file.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        Ok(Written {
+            file: file.clone(),
+            dir,
+            run: run.to_string(),
+            project: project.to_string(),
+            agents: agents as u32,
+            port: meta["router_port"].as_u64().and_then(|p| u16::try_from(p).ok()),
+        })
+    }
+
+    /// The given file, else the one of the deployment that is up.
+    fn find(path: Option<&Path>) -> Result<Written> {
+        match path {
+            Some(p) => Written::load(p),
+            None => match live::load_state()?.compose {
+                Some(file) => Written::load(&file),
+                None => bail!("the network that is up was started by cotrack up, not deploy up: use cotrack down"),
+            },
+        }
+    }
+
+    pub fn endpoint(&self) -> Option<String> {
+        self.port.map(|p| format!("tcp/127.0.0.1:{p}"))
+    }
+
+    /// Runs the compose tool on this deployment, its output going to ours.
+    pub fn compose(&self, args: &[String]) -> Result<()> {
+        let mut command = compose_tool()?;
+        command.arg("--project-name").arg(&self.project).arg("--project-directory").arg(&self.dir).arg("--file").arg(&self.file).args(args);
+        let status = command.status().context("running the compose tool")?;
+        if !status.success() {
+            bail!("{:?} {} failed: {status}", command.get_program(), args.join(" "));
+        }
+        Ok(())
+    }
+}
+
+/// `docker-compose` (v1), else `docker compose` (v2); COTRACK_COMPOSE overrides, e.g. "podman-compose".
+pub fn compose_tool() -> Result<Command> {
+    let candidates: Vec<Vec<String>> = match std::env::var("COTRACK_COMPOSE") {
+        Ok(tool) => vec![tool.split_whitespace().map(String::from).collect()],
+        Err(_) => vec![vec!["docker-compose".into()], vec!["docker".into(), "compose".into()]],
+    };
+    for words in &candidates {
+        let Some((program, rest)) = words.split_first() else { continue };
+        let works = Command::new(program).args(rest).arg("version").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status().is_ok_and(|s| s.success());
+        if works {
+            let mut command = Command::new(program);
+            command.args(rest);
+            return Ok(command);
+        }
+    }
+    bail!("no compose tool found: install docker-compose or the docker compose plugin (or set COTRACK_COMPOSE)")
+}
+
+fn up(w: &Written) -> Result<()> {
+    if let Ok(state) = live::load_state() {
+        if state.compose.as_deref() != Some(w.file.as_path()) && state.pids.iter().any(|(_, pid)| crate::launch::alive(*pid)) {
+            bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run);
+        }
+    }
+    w.compose(&["up".into(), "--detach".into(), "--no-build".into()])?;
+    if let Some(endpoint) = w.endpoint() {
+        let state = UpState { run: w.run.clone(), endpoint, dir: w.dir.clone(), agents: w.agents, pids: Vec::new(), compose: Some(w.file.clone()) };
+        std::fs::write(live::state_path(), serde_json::to_string_pretty(&state)?)?;
+    }
+    println!("deployment {} is up: {} agent containers (project {})", w.run, w.agents, w.project);
+    println!("  cotrack status | cotrack attack start --agents 1,2 --level high | cotrack deploy logs | cotrack deploy down");
+    println!("  results (lockstep): {}", w.dir.join("results").display());
+    Ok(())
+}
+
+pub fn down(w: &Written) -> Result<()> {
+    w.compose(&["down".into(), "--volumes".into(), "--remove-orphans".into(), "--timeout".into(), "5".into()])?;
+    if live::load_state().is_ok_and(|s| s.compose.as_deref() == Some(w.file.as_path())) {
+        let _ = std::fs::remove_file(live::state_path());
+    }
+    println!("deployment {} is down", w.run);
+    Ok(())
+}
