@@ -15,5 +15,7 @@ context=$(mktemp -d /tmp/cotrack-image.XXXXXX)
 trap 'rm -rf "$context"' EXIT
 mkdir "$context/bin"
 for b in "${bins[@]}"; do cp "target/release/$b" "$context/bin/"; done
+# The release profile keeps debug info for profiling; the image does not need it (465 -> ~150 MB).
+if command -v strip >/dev/null; then strip --strip-debug "$context"/bin/*; fi
 docker build --quiet -f deploy/Dockerfile --target prebuilt --build-arg BASE_IMAGE="$base" --label project=cotrack -t "$image" "$context"
 echo "$image built on $base"

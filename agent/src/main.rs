@@ -16,7 +16,7 @@ use cotrack_net::messages::{self, AgentReport, Drops, InjectionMsg, MeasurementM
 use cotrack_net::presence::{self, Presence};
 use cotrack_net::ProcessArgs;
 use serde::de::DeserializeOwned;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::time::Duration;
 use std::sync::mpsc::{channel, RecvTimeoutError, Sender};
@@ -122,10 +122,15 @@ async fn run(args: Args) -> Result<()> {
 
     // Start-up barrier: a put before a neighbour has subscribed is lost, and a neighbour
     // announces itself only after subscribing.
-    let mut present: Vec<u32> = Vec::new();
+    let mut present: BTreeSet<u32> = BTreeSet::new();
     while !neighbours.iter().all(|n| present.contains(n)) {
         match rx.recv().ok() {
-            Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => present.push(j),
+            Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => {
+                present.insert(j);
+            }
+            Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => {
+                present.remove(&j);
+            }
             Some(Input::Shutdown) | None => return Ok(()),
             // Neighbours that are already running may send their start-up rounds early.
             Some(Input::Neighbour(m)) => agent.on_neighbor_message(&m),
@@ -221,6 +226,11 @@ async fn run(args: Args) -> Result<()> {
                 if behind {
                     tracing::warn!(agent = id, at = agent.tick().0, to = m.tick, "the run is ahead: joining it at tick {}", m.tick);
                     agent.rejoin(Tick(m.tick));
+                    // Cut off, it saw its neighbours leave; those present now are waited for
+                    // again from the rejoined tick on.
+                    for &j in &neighbours {
+                        agent.set_neighbour_alive(AgentId(j), present.contains(&j));
+                    }
                     pending_measurements.retain(|t, _| *t >= m.tick);
                     pending_injections.retain(|t, _| *t >= m.tick);
                 }
@@ -239,9 +249,20 @@ async fn run(args: Args) -> Result<()> {
                     drops.record("late injection", &format_args!("tick {} while at tick {}", i.tick, agent.tick()));
                 }
             }
-            Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => agent.set_neighbour_alive(AgentId(j), false),
+            Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => {
+                present.remove(&j);
+                if neighbours.contains(&j) {
+                    tracing::info!(agent = id, neighbour = j, tick = agent.tick().0, "neighbour left");
+                    agent.set_neighbour_alive(AgentId(j), false);
+                }
+            }
             // A neighbour that comes back is waited for again once its messages are in step
             // (the core sees to that); its token alone says nothing about where it is.
+            Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => {
+                if present.insert(j) && neighbours.contains(&j) {
+                    tracing::info!(agent = id, neighbour = j, tick = agent.tick().0, "neighbour present again");
+                }
+            }
             Some(Input::Presence(_)) => {}
         }
     }

@@ -171,7 +171,11 @@ fn bad_inputs_are_dropped_and_counted() {
     let msg = |sender, tick, body| NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body };
     a.on_neighbor_message(&msg(7, 1, Body::Ranges { range: Some(1.0), previous: [0.0; 6] }));
     a.on_neighbor_message(&msg(0, 0, Body::Consensus { round: Round(1), estimate: [0.0; 6], hull: None }));
-    a.on_neighbor_message(&msg(0, 9, Body::Ranges { range: Some(1.0), previous: [0.0; 6] }));
+    // Far ahead, only the latest tick is kept (for rejoining): tick 9 is evicted by tick 12,
+    // and tick 7, older than the kept one, is dropped.
+    for tick in [9, 12, 7] {
+        a.on_neighbor_message(&msg(0, tick, Body::Ranges { range: Some(1.0), previous: [0.0; 6] }));
+    }
     a.on_neighbor_message(&msg(0, 1, Body::Ranges { range: Some(1.0), previous: [f64::NAN; 6] }));
     a.on_injection(Tick(1), &[1.0]);
     a.on_injection(Tick(5), &[1.0, 2.0]);
@@ -180,7 +184,7 @@ fn bad_inputs_are_dropped_and_counted() {
     let dropped = &a.stats().dropped;
     assert_eq!(dropped.get(&Dropped::UnknownSender), Some(&1));
     assert_eq!(dropped.get(&Dropped::WrongKind), Some(&1));
-    assert_eq!(dropped.get(&Dropped::TooFarAhead), Some(&1));
+    assert_eq!(dropped.get(&Dropped::TooFarAhead), Some(&2));
     assert_eq!(dropped.get(&Dropped::NonFinite), Some(&2));
     assert_eq!(dropped.get(&Dropped::WrongLength), Some(&1));
     assert_eq!(dropped.get(&Dropped::WrongTick), Some(&1));
@@ -212,6 +216,51 @@ fn a_rejoining_agent_skips_start_up_and_adopts_its_neighbours_estimates() {
     // A late start-up message from before the rejoin is just dropped.
     fresh.on_neighbor_message(&NeighborMessage { sender: AgentId(0), tick: Tick(0), body: Body::Startup { round: Round(1), estimate: [0.0; 6], hull: Box::new(cotrack_core::consensus::Hull::point(&State::zeros())) } });
     assert_eq!(fresh.stats().dropped.get(&Dropped::Late), Some(&1));
+}
+
+fn ranges(sender: u32, tick: u32, previous: State) -> NeighborMessage {
+    NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body: Body::Ranges { range: Some(8.0), previous: previous.into() } }
+}
+
+#[test]
+fn an_agent_cut_off_rejoins_with_the_messages_that_came_before_its_own_measurement() {
+    let far = State::new(40.0, 41.0, 42.0, 1.0, 1.0, 1.0);
+    let mut agents = line();
+    exchange(&mut agents, None);
+    let mut cut = agents.remove(1);
+    assert_eq!((cut.tick(), cut.stage()), (Tick(1), 0));
+    // Cut off, it saw both neighbours leave, and the run went on to tick 30 without it.
+    cut.set_neighbour_alive(AgentId(0), false);
+    cut.set_neighbour_alive(AgentId(2), false);
+    // Back: the neighbours' tick-30 ranges arrive before its own tick-30 measurement.
+    for sender in [0, 2] {
+        cut.on_neighbor_message(&ranges(sender, 30, far));
+    }
+    cut.rejoin(Tick(30));
+    cut.on_measurement(Tick(30), Measurement::Range { metres: 8.0 }, 0);
+    assert!((cut.estimate()[0] - 40.0).abs() < 5.0, "adopted the neighbours' estimate: {:?}", cut.estimate());
+    // Both neighbours count as back: the first consensus round waits for them, where with
+    // both still marked gone it would run on alone to tick 31.
+    assert_eq!((cut.tick(), cut.stage()), (Tick(30), 1));
+    assert_eq!(cut.stats().dropped.get(&Dropped::TooFarAhead), None);
+}
+
+#[test]
+fn a_rejoining_agent_that_hears_no_neighbour_adopts_their_estimate_at_the_next_tick() {
+    let far = State::new(40.0, 41.0, 42.0, 1.0, 1.0, 1.0);
+    let mut fresh = line().remove(1);
+    fresh.rejoin(Tick(5));
+    fresh.on_measurement(Tick(5), Measurement::Range { metres: 8.0 }, 0);
+    while fresh.tick() == Tick(5) {
+        fresh.on_deadline();
+    }
+    assert!((fresh.estimate()[0] - 5.0).abs() < 5.0, "nothing to adopt yet: {:?}", fresh.estimate());
+    fresh.on_measurement(Tick(6), Measurement::Range { metres: 8.0 }, 0);
+    for sender in [0, 2] {
+        fresh.on_neighbor_message(&ranges(sender, 6, far));
+    }
+    assert_eq!(fresh.stage(), 1);
+    assert!((fresh.estimate()[0] - 40.0).abs() < 5.0, "adopted at tick 6: {:?}", fresh.estimate());
 }
 
 #[test]

@@ -19,6 +19,9 @@ pub fn zenoh_config(lease_ms: u64) -> String {
     let value = json!({
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false }, "delay": 0 },
         "transport": { "link": { "tx": { "lease": lease_ms, "keep_alive": 4 } } },
+        // A client cut off from the router retries at most a second apart (zenoh: 4 s), so a
+        // healed partition is noticed within about a second.
+        "connect": { "retry": { "period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2 } },
     });
     format!(
         "// zenoh settings of every cotrack process of this deployment (client or router).\n\
@@ -182,6 +185,7 @@ mod tests {
         let v: Value = serde_json::from_str(&body).expect("json");
         assert_eq!(v["scouting"]["multicast"]["enabled"], false);
         assert_eq!(v["transport"]["link"]["tx"]["lease"], 3000);
+        assert_eq!(v["connect"]["retry"]["period_max_ms"], 1000);
         let mut config = zenoh::Config::from_json5(&text).expect("zenoh reads it");
         assert!(config.insert_json5("mode", "\"client\"").is_ok());
     }

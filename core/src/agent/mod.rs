@@ -299,7 +299,7 @@ impl Agent {
                 self.stats.drop(Dropped::Duplicate);
             }
         } else if message.tick.0 > self.tick.0 + 1 {
-            self.stats.drop(Dropped::TooFarAhead);
+            self.keep_far_ahead(key, slot, &message.body);
         } else if key == self.next_key() {
             if !self.next_inbox.insert(slot, &message.body) {
                 self.stats.drop(Dropped::Duplicate);
@@ -442,10 +442,13 @@ impl Agent {
         let p = &self.params;
         let inputs = std::mem::take(&mut self.inputs);
         let ranges = inbox.ranges();
-        if std::mem::take(&mut self.adopt_neighbours) {
+        if self.adopt_neighbours {
+            // With no neighbour's estimate in (all timed out), try again next tick: an own
+            // estimate from before a long absence would be flagged and never corrected.
             let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
             if count > 0 {
                 self.estimate = sum / count as f64;
+                self.adopt_neighbours = false;
             }
         }
         let delta_prev = consensus::local_mismatch(&self.estimate, inbox.estimates());
@@ -530,6 +533,28 @@ impl Agent {
         self.stage = 0;
     }
 
+    /// A message more than a tick ahead: the run went on without this agent (it was cut off),
+    /// and it will rejoin at that tick. Only the latest such tick is kept, so the buffer stays
+    /// within one tick's messages however long the agent was away.
+    fn keep_far_ahead(&mut self, key: (u32, u32), slot: usize, body: &Body) {
+        let near = self.tick.0 + 1;
+        if self.ahead.keys().any(|(t, _)| *t > key.0) {
+            self.stats.drop(Dropped::TooFarAhead);
+            return;
+        }
+        let older: Vec<(u32, u32)> = self.ahead.keys().filter(|(t, _)| *t > near && *t < key.0).copied().collect();
+        for k in older {
+            let evicted = self.ahead.remove(&k).map_or(0, |v| v.len() as u64);
+            *self.stats.dropped.entry(Dropped::TooFarAhead).or_insert(0) += evicted;
+        }
+        let waiting = self.ahead.entry(key).or_default();
+        if waiting.iter().any(|(s, _)| *s == slot) {
+            self.stats.drop(Dropped::Duplicate);
+        } else {
+            waiting.push((slot, body.clone()));
+        }
+    }
+
     fn release_buffered(&mut self) {
         if self.ahead.is_empty() {
             return;
@@ -537,6 +562,8 @@ impl Agent {
         let key = (self.tick.0, self.stage);
         if let Some(waiting) = self.ahead.remove(&key) {
             for (slot, body) in waiting {
+                // In step with this agent: a neighbour marked gone is back.
+                self.alive[slot] = true;
                 self.inbox.insert(slot, &body);
             }
         }

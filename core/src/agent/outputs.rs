@@ -14,7 +14,8 @@ pub enum Dropped {
     Late,
     /// A second message from the same sender for the same stage.
     Duplicate,
-    /// More than one tick ahead of this agent.
+    /// More than one tick ahead of this agent, and older than the latest such tick (only
+    /// that one is kept, for rejoining).
     TooFarAhead,
     /// A NaN or infinite value.
     NonFinite,

@@ -1,8 +1,8 @@
 pub mod bench;
+pub mod bench_net;
 pub mod collect;
 pub mod deploy;
 pub mod health;
-pub mod bench_net;
 pub mod live;
 pub mod report;
 pub mod router;

@@ -1,0 +1,320 @@
+//! The compose deployment end to end: one container per process on a docker network of the
+//! test's own, built offline from a local base image (deploy/base-image.sh builds it the first
+//! time and leaves it as a cache). Each test builds its own image of the workspace's binaries,
+//! names every image, container and network it makes after cotrack, and removes them all when
+//! it ends, also when it fails. Needs a Docker engine and a compose tool; set
+//! COTRACK_SKIP_DOCKER_TESTS=1 to skip them on a machine without.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// One deployment at a time: two networks of 12 containers on two cores would let round
+/// deadlines fire and the lockstep comparison with the simulator mean nothing.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+}
+
+fn skip() -> bool {
+    if std::env::var_os("COTRACK_SKIP_DOCKER_TESTS").is_some_and(|v| v == "1") {
+        eprintln!("COTRACK_SKIP_DOCKER_TESTS=1: compose tests skipped");
+        return true;
+    }
+    false
+}
+
+/// Runs to completion within `limit`, or is killed (it is ours: we just started it).
+fn bounded(mut command: Command, limit: Duration) -> Output {
+    let mut child = command.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap_or_else(|e| panic!("cannot start {command:?}: {e}"));
+    let deadline = Instant::now() + limit;
+    while Instant::now() < deadline && matches!(child.try_wait(), Ok(None)) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    if matches!(child.try_wait(), Ok(None)) {
+        let _ = child.kill();
+    }
+    child.wait_with_output().expect("output")
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+fn cotrack(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_cotrack"));
+    c.current_dir(workspace()).args(args);
+    c
+}
+
+fn docker(args: &[&str]) -> Output {
+    docker_within(args, Duration::from_secs(120))
+}
+
+fn docker_within(args: &[&str], limit: Duration) -> Output {
+    let mut c = Command::new("docker");
+    c.args(args);
+    bounded(c, limit)
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").expect("a free port").local_addr().expect("addr").port()
+}
+
+/// A compose deployment of the test's, with everything it made removed on drop.
+struct Deployed {
+    run: String,
+    project: String,
+    dir: PathBuf,
+    image: String,
+    port: u16,
+    tmp: tempfile::TempDir,
+}
+
+impl Deployed {
+    /// Builds the test's image, writes the deployment of case 4 for 8 agents and starts it.
+    fn up(name: &str, extra: &[&str]) -> Deployed {
+        assert!(
+            docker(&["info", "--format", "{{.ServerVersion}}"]).status.success(),
+            "no Docker engine answers (these tests need one; COTRACK_SKIP_DOCKER_TESTS=1 skips them)"
+        );
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let run = format!("test-{name}-{}", std::process::id());
+        let project = format!("cotrack-{run}");
+        let image = format!("cotrack:{run}");
+        let port = free_port();
+        let dir = tmp.path().join("deployment");
+        // From here on, whatever happens, drop removes what was made.
+        let deployed = Deployed { run: run.clone(), project, dir: dir.clone(), image: image.clone(), port, tmp };
+        let mut build = Command::new("bash");
+        build.current_dir(workspace()).args(["deploy/build-image.sh", &image]);
+        let out = bounded(build, Duration::from_secs(600));
+        assert!(out.status.success(), "building {image}: {}", text(&out));
+        let file = dir.join("compose.yaml");
+        let port_text = port.to_string();
+        let mut args = vec!["deploy", "compose", "scenarios/case4.toml", "--agents", "8", "--run", &run, "--image", &image, "--port", &port_text];
+        args.extend(["--out", file.to_str().expect("utf-8")]);
+        args.extend_from_slice(extra);
+        let out = bounded(cotrack(&args), Duration::from_secs(30));
+        assert!(out.status.success(), "deploy compose: {}", text(&out));
+        let mut up = cotrack(&["deploy", "up", dir.to_str().expect("utf-8")]);
+        up.env("COTRACK_STATE", dir.join("state.json"));
+        let out = bounded(up, Duration::from_secs(180));
+        assert!(out.status.success(), "deploy up: {}", text(&out));
+        deployed
+    }
+
+    fn compose(&self, args: &[&str]) -> Output {
+        let mut c = Command::new("docker-compose");
+        if Command::new("docker-compose").arg("version").stdout(Stdio::null()).stderr(Stdio::null()).status().is_err() {
+            c = Command::new("docker");
+            c.arg("compose");
+        }
+        c.arg("--project-name").arg(&self.project).arg("--project-directory").arg(&self.dir).arg("--file").arg(self.dir.join("compose.yaml")).args(args);
+        bounded(c, Duration::from_secs(120))
+    }
+
+    fn container(&self, service: &str) -> String {
+        let out = self.compose(&["ps", "-q", service]);
+        let id = String::from_utf8_lossy(&out.stdout).trim().to_string();
+        assert!(!id.is_empty(), "no container for {service}: {}", text(&out));
+        id
+    }
+
+    fn network(&self) -> String {
+        format!("{}-net", self.project)
+    }
+
+    /// The collector's status, through the router's port on the host's loopback.
+    fn status(&self) -> Option<Value> {
+        let endpoint = format!("tcp/127.0.0.1:{}", self.port);
+        let out = bounded(cotrack(&["status", "--json", "--run", &self.run, "--connect", &endpoint]), Duration::from_secs(20));
+        out.status.success().then(|| serde_json::from_slice(&out.stdout).ok()).flatten()
+    }
+
+    fn wait_status(&self, what: &str, limit: Duration, done: impl Fn(&Value) -> bool) -> Value {
+        let deadline = Instant::now() + limit;
+        let mut last = Value::Null;
+        while Instant::now() < deadline {
+            if let Some(s) = self.status() {
+                if done(&s) {
+                    return s;
+                }
+                last = s;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        panic!("{what}: not within {limit:?}; last status {last}");
+    }
+
+    /// Waits for the collector to write its results and exit (it does when the run is over).
+    fn results(&self, limit: Duration) -> PathBuf {
+        let collector = self.container("collector");
+        let out = docker_within(&["wait", &collector], limit);
+        let logs = || text(&self.compose(&["logs", "--no-color", "--tail", "20", "collector", "target-sim"]));
+        assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "0", "the collector did not finish within {limit:?}: {}", logs());
+        let results = self.dir.join("results");
+        assert!(results.join("summary.json").is_file(), "no results: {}", logs());
+        results
+    }
+}
+
+impl Drop for Deployed {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("--- logs of {} ---\n{}", self.project, text(&self.compose(&["logs", "--no-color", "--tail", "15"])));
+        }
+        let _ = self.compose(&["down", "--volumes", "--remove-orphans", "--timeout", "2"]);
+        // Anything compose did not remove: only what carries this run's label or names.
+        let label = format!("label=cotrack.run={}", self.run);
+        let left = docker(&["ps", "-aq", "--filter", &label]);
+        for id in String::from_utf8_lossy(&left.stdout).split_whitespace() {
+            let _ = docker(&["rm", "-f", id]);
+        }
+        let _ = docker(&["network", "rm", &self.network()]);
+        let _ = docker(&["image", "rm", "-f", &self.image]);
+        let still = docker(&["ps", "-aq", "--filter", &label]);
+        let networks = docker(&["network", "ls", "-q", "--filter", &format!("name={}", self.network())]);
+        let images = docker(&["image", "ls", "-q", &self.image]);
+        if !std::thread::panicking() {
+            assert!(still.stdout.trim_ascii().is_empty(), "containers left: {}", text(&still));
+            assert!(networks.stdout.trim_ascii().is_empty(), "network left: {}", text(&networks));
+            assert!(images.stdout.trim_ascii().is_empty(), "image left: {}", text(&images));
+        }
+    }
+}
+
+fn ids(v: &Value) -> Vec<u64> {
+    v.as_array().map(|a| a.iter().filter_map(Value::as_u64).collect()).unwrap_or_default()
+}
+
+fn tick(s: &Value) -> u64 {
+    s["tick"].as_u64().unwrap_or(0)
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).expect("json")
+}
+
+/// Compose up of case 4 for 8 agents in lockstep gives, bit for bit, what `cotrack sim` gives
+/// on the same inputs, and the two attacked agents are flagged.
+#[test]
+fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
+    if skip() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let started = Instant::now();
+    let deployed = Deployed::up("lockstep", &[]);
+    let results = deployed.results(Duration::from_secs(300));
+    eprintln!("compose lockstep run: {:.1} s from image build to results", started.elapsed().as_secs_f64());
+    // Every process but the router exited by itself, successfully.
+    let mut services = vec!["target-sim".to_string(), "attacker".into(), "collector".into()];
+    services.extend((0..8).map(|i| format!("agent-{i}")));
+    for service in &services {
+        let id = deployed.container(service);
+        let out = docker_within(&["wait", &id], Duration::from_secs(30));
+        assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "0", "{service} exit status: {}", text(&out));
+    }
+    let sim_dir = deployed.tmp.path().join("sim");
+    let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
+    assert!(out.status.success(), "{}", text(&out));
+    let sim_rows: Vec<String> = std::fs::read_to_string(sim_dir.join("ticks.csv")).expect("sim").lines().filter(|l| l.starts_with("alg2,")).map(String::from).collect();
+    let compose_csv = std::fs::read_to_string(results.join("ticks.csv")).expect("compose ticks.csv");
+    let compose_rows: Vec<String> = compose_csv.lines().skip(1).map(String::from).collect();
+    assert_eq!(compose_rows.len(), 8 * 200, "every agent reported every tick");
+    assert_eq!(compose_rows.len(), sim_rows.len());
+    for (k, (a, b)) in compose_rows.iter().zip(&sim_rows).enumerate() {
+        assert_eq!(a, b, "row {k}: the compose run differs from the simulator");
+    }
+    let (ours, sims) = (read_json(&results.join("summary.json")), read_json(&sim_dir.join("summary.json")));
+    assert_eq!(ours["runs"]["alg2"], sims["runs"]["alg2"], "summary of alg2");
+    let attacked = ids(&ours["runs"]["alg2"]["attacked_agents"][0]);
+    assert_eq!(attacked.len(), 2, "case 4 attacks two agents");
+    assert_eq!(ids(&ours["runs"]["alg2"]["flagged_agents"][0]), attacked, "exactly the attacked agents are flagged");
+    let runtime = read_json(&results.join("runtime.json"));
+    assert_eq!(runtime["alg2"]["dropped_messages"], 0);
+    assert!(results.join("msee.png").is_file(), "the collector draws the figures");
+}
+
+/// `docker kill` of one agent container and `docker network disconnect` of another for 20
+/// ticks: the others go on, each comes back and reports within 5 ticks, the error stays bounded.
+#[test]
+fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
+    if skip() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let deployed = Deployed::up("faults", &["--set", "ticks=1000"]);
+    let long = Duration::from_secs(90);
+    deployed.wait_status("the run reaches tick 100", long, |s| tick(s) >= 100);
+
+    // docker kill: the container stays down (a kill is a manual stop) until started again.
+    let out = deployed.compose(&["kill", "agent-3"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let gone = deployed.wait_status("agent 3 is seen gone", long, |s| !ids(&s["alive"]).contains(&3));
+    let down_from = tick(&gone);
+    let on = deployed.wait_status("the others go on without agent 3", long, |s| tick(s) >= down_from + 30);
+    assert!(!ids(&on["alive"]).contains(&3), "agent 3 came back by itself: {on}");
+    let out = deployed.compose(&["start", "agent-3"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let back = deployed.wait_status("agent 3 reports again", long, |s| s["rejoins"].as_array().is_some_and(|r| r.iter().any(|j| j["agent"] == 3 && j["reported_at"].is_u64())));
+    eprintln!("agent 3 killed: rejoins {}", back["rejoins"]);
+
+    // docker network disconnect: cut off until the run has gone 20 ticks without it.
+    let container = deployed.container("agent-6");
+    let cut_at = tick(&deployed.status().expect("status"));
+    let out = docker(&["network", "disconnect", &deployed.network(), &container]);
+    assert!(out.status.success(), "{}", text(&out));
+    let cut = deployed.wait_status("agent 6 is seen gone", long, |s| !ids(&s["alive"]).contains(&6));
+    let gone_at = tick(&cut);
+    let on = deployed.wait_status("the others go on for 20 ticks without agent 6", long, |s| tick(s) >= gone_at + 20);
+    eprintln!("agent 6 cut off at tick {cut_at}, seen gone at {gone_at}, reconnected at {}", tick(&on));
+    let out = docker(&["network", "connect", &deployed.network(), &container]);
+    assert!(out.status.success(), "{}", text(&out));
+    let back = deployed.wait_status("agent 6 reports again", long, |s| s["rejoins"].as_array().is_some_and(|r| r.iter().any(|j| j["agent"] == 6 && j["reported_at"].is_u64())));
+    eprintln!("agent 6 cut off: rejoins {}", back["rejoins"]);
+
+    let results = deployed.results(Duration::from_secs(300));
+    let runtime = read_json(&results.join("runtime.json"));
+    let rejoins = runtime["alg2"]["rejoins"].as_array().cloned().unwrap_or_default();
+    for agent in [3, 6] {
+        let r = rejoins.iter().find(|r| r["agent"] == agent).unwrap_or_else(|| panic!("no rejoin of agent {agent}: {rejoins:?}"));
+        let (back_at, reported_at) = (r["back_at"].as_u64().expect("back_at"), r["reported_at"].as_u64().expect("reported_at"));
+        assert!(reported_at <= back_at + 5, "agent {agent} back at tick {back_at}, reported at {reported_at}");
+    }
+    assert_eq!(runtime["alg2"]["dead_agents"], serde_json::json!([]), "both came back");
+
+    // Bounded error: the run's MSEE against the simulator's on the same inputs without faults,
+    // and each returning agent against the others over the 50 ticks after its return.
+    let summary = read_json(&results.join("summary.json"));
+    let msee = summary["runs"]["alg2"]["msee_pos"]["mean"].as_f64().expect("msee");
+    let sim_dir = deployed.tmp.path().join("sim");
+    let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--set", "ticks=1000", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
+    assert!(out.status.success(), "{}", text(&out));
+    let clean = read_json(&sim_dir.join("summary.json"))["runs"]["alg2"]["msee_pos"]["mean"].as_f64().expect("msee");
+    eprintln!("position MSEE with the faults {msee:.4} m², without (cotrack sim) {clean:.4} m²");
+    assert!(msee.is_finite() && msee <= 2.0 * clean, "MSEE {msee} m² with the faults, {clean} m² without");
+    let csv = std::fs::read_to_string(results.join("ticks.csv")).expect("ticks.csv");
+    let rows: Vec<(u64, u64, f64)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[2].parse().expect("tick"), c[3].parse().expect("agent"), c[10].parse().expect("err_pos"))
+        })
+        .collect();
+    assert!(rows.iter().all(|r| r.2.is_finite()), "every reported error is finite");
+    for r in &rejoins {
+        let (agent, from) = (r["agent"].as_u64().expect("agent"), r["reported_at"].as_u64().expect("tick") + 5);
+        let window = |mine: bool| {
+            let v: Vec<f64> = rows.iter().filter(|x| x.0 >= from && x.0 < from + 50 && (x.1 == agent) == mine).map(|x| x.2).collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        };
+        let (own, others) = (window(true), window(false));
+        eprintln!("agent {agent} after its return: squared position error {own:.4} m², the others {others:.4} m²");
+        assert!(own <= 3.0 * others + 0.05, "agent {agent} after rejoining: {own} m² against the others' {others} m²");
+    }
+}
