@@ -17,5 +17,9 @@ mkdir "$context/bin"
 for b in "${bins[@]}"; do cp "target/release/$b" "$context/bin/"; done
 # The release profile keeps debug info for profiling; the image does not need it (465 -> ~150 MB).
 if command -v strip >/dev/null; then strip --strip-debug "$context"/bin/*; fi
+previous=$(docker image inspect --format '{{.Id}}' "$image" 2>/dev/null || true)
 docker build --quiet -f deploy/Dockerfile --target prebuilt --build-arg BASE_IMAGE="$base" --label project=cotrack -t "$image" "$context"
+# The image this tag named before, if nothing else uses it (it carries our label).
+current=$(docker image inspect --format '{{.Id}}' "$image")
+if [ -n "$previous" ] && [ "$previous" != "$current" ]; then docker image rm "$previous" >/dev/null 2>&1 || true; fi
 echo "$image built on $base"

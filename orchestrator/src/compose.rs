@@ -36,8 +36,13 @@ pub struct ComposeSpec<'a> {
     pub run: &'a str,
     pub image: &'a str,
     pub agents: u32,
-    /// Publish the router on the host's 127.0.0.1 at this port, for `cotrack status|attack`.
+    /// Publish the router on the host at this port, for `cotrack status|attack` and for
+    /// agents and routers elsewhere.
     pub host_port: Option<u16>,
+    /// The host address the port is published on (127.0.0.1 keeps it to this host).
+    pub bind: &'a str,
+    /// Other routers this one connects to (a deployment spread over several hosts).
+    pub peer_routers: &'a [String],
     /// The collector writes results (a deployment with a fixed number of ticks).
     pub results: bool,
     /// The collector's user (uid:gid), so its results belong to whoever deployed.
@@ -92,10 +97,14 @@ impl ComposeSpec<'_> {
         let zenoh = format!("{ETC}/zenoh.json5");
         let listen = format!("tcp/0.0.0.0:{ROUTER_PORT}");
         let local = format!("tcp/127.0.0.1:{ROUTER_PORT}");
+        let mut router_command = vec!["router".to_string(), "--config".into(), zenoh.clone(), "--listen".into(), listen];
+        for peer in self.peer_routers {
+            router_command.extend(["--connect".into(), peer.clone()]);
+        }
         let mut router = json!({
             "image": self.image,
             "entrypoint": ["cotrack"],
-            "command": ["router", "--config", zenoh, "--listen", listen],
+            "command": router_command,
             "init": true,
             "restart": "unless-stopped",
             "networks": ["cotrack"],
@@ -108,7 +117,7 @@ impl ComposeSpec<'_> {
             },
         });
         if let Some(port) = self.host_port {
-            router["ports"] = json!([format!("127.0.0.1:{port}:{ROUTER_PORT}")]);
+            router["ports"] = json!([format!("{}:{port}:{ROUTER_PORT}", self.bind)]);
         }
         services.insert("router".into(), router);
         services.insert("target-sim".into(), self.process("target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"));
@@ -134,7 +143,7 @@ impl ComposeSpec<'_> {
             services.insert(format!("agent-{i}"), self.process("agent", "cotrack-agent", &["--id".into(), id.clone()], &["agent", "--id", &id], "on-failure"));
         }
         json!({
-            "x-cotrack": { "run": self.run, "project": self.project, "agents": self.agents, "router_port": self.host_port },
+            "x-cotrack": { "run": self.run, "project": self.project, "agents": self.agents, "router_port": self.host_port, "router_bind": self.bind },
             "services": services,
             "networks": {
                 "cotrack": { "name": format!("{}-net", self.project), "driver": "bridge", "labels": { "project": "cotrack", "cotrack.run": self.run } }
@@ -148,7 +157,7 @@ mod tests {
     use super::*;
 
     fn spec() -> ComposeSpec<'static> {
-        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), results: true, collector_user: None }
+        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, collector_user: None }
     }
 
     #[test]
@@ -176,6 +185,18 @@ mod tests {
         assert_eq!(services["agent-2"]["command"][1], "2");
         assert_eq!(v["networks"]["cotrack"]["name"], "cotrack-t-net");
         assert_eq!(services["router"]["ports"], json!(["127.0.0.1:7447:7447"]));
+    }
+
+    #[test]
+    fn a_router_of_a_deployment_over_several_hosts_connects_to_the_others() {
+        let peers = ["tcp/10.0.0.1:7447".to_string()];
+        let mut s = spec();
+        s.peer_routers = &peers;
+        s.bind = "0.0.0.0";
+        let v = s.to_value();
+        let command: Vec<&str> = v["services"]["router"]["command"].as_array().expect("command").iter().filter_map(Value::as_str).collect();
+        assert!(command.windows(2).any(|w| w == ["--connect", "tcp/10.0.0.1:7447"]), "{command:?}");
+        assert_eq!(v["services"]["router"]["ports"], json!(["0.0.0.0:7447:7447"]));
     }
 
     #[test]

@@ -76,6 +76,13 @@ struct Deployed {
 impl Deployed {
     /// Builds the test's image, writes the deployment of case 4 for 8 agents and starts it.
     fn up(name: &str, extra: &[&str]) -> Deployed {
+        let deployed = Deployed::written(name, extra);
+        deployed.start(&[]);
+        deployed
+    }
+
+    /// Builds the test's image and writes the deployment of case 4 for 8 agents.
+    fn written(name: &str, extra: &[&str]) -> Deployed {
         assert!(
             docker(&["info", "--format", "{{.ServerVersion}}"]).status.success(),
             "no Docker engine answers (these tests need one; COTRACK_SKIP_DOCKER_TESTS=1 skips them)"
@@ -99,11 +106,18 @@ impl Deployed {
         args.extend_from_slice(extra);
         let out = bounded(cotrack(&args), Duration::from_secs(30));
         assert!(out.status.success(), "deploy compose: {}", text(&out));
-        let mut up = cotrack(&["deploy", "up", dir.to_str().expect("utf-8")]);
-        up.env("COTRACK_STATE", dir.join("state.json"));
+        deployed
+    }
+
+    /// `cotrack deploy up`, of these services only (or all).
+    fn start(&self, services: &[String]) {
+        let mut up = cotrack(&["deploy", "up", self.dir.to_str().expect("utf-8")]);
+        if !services.is_empty() {
+            up.arg("--services").arg(services.join(","));
+        }
+        up.env("COTRACK_STATE", self.dir.join("state.json"));
         let out = bounded(up, Duration::from_secs(180));
         assert!(out.status.success(), "deploy up: {}", text(&out));
-        deployed
     }
 
     fn compose(&self, args: &[&str]) -> Output {
@@ -186,6 +200,18 @@ impl Drop for Deployed {
     }
 }
 
+/// Kills these PIDs (host processes the test started) when dropped.
+struct KillOnDrop(Vec<std::process::Child>);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
 fn ids(v: &Value) -> Vec<u64> {
     v.as_array().map(|a| a.iter().filter_map(Value::as_u64).collect()).unwrap_or_default()
 }
@@ -196,6 +222,24 @@ fn tick(s: &Value) -> u64 {
 
 fn read_json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).expect("json")
+}
+
+/// The alg2 rows of `cotrack sim` on case 4 for 8 agents, and its summary of alg2.
+fn simulated(dir: &Path) -> (Vec<String>, Value) {
+    let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--out", dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
+    assert!(out.status.success(), "{}", text(&out));
+    let rows = std::fs::read_to_string(dir.join("ticks.csv")).expect("sim").lines().filter(|l| l.starts_with("alg2,")).map(String::from).collect();
+    (rows, read_json(&dir.join("summary.json"))["runs"]["alg2"].clone())
+}
+
+fn assert_same_rows(results: &Path, sim_rows: &[String]) {
+    let csv = std::fs::read_to_string(results.join("ticks.csv")).expect("compose ticks.csv");
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 8 * 200, "every agent reported every tick");
+    assert_eq!(rows.len(), sim_rows.len());
+    for (k, (a, b)) in rows.iter().zip(sim_rows).enumerate() {
+        assert_eq!(a, b, "row {k}: the deployment differs from the simulator");
+    }
 }
 
 /// Compose up of case 4 for 8 agents in lockstep gives, bit for bit, what `cotrack sim` gives
@@ -218,19 +262,10 @@ fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
         let out = docker_within(&["wait", &id], Duration::from_secs(30));
         assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "0", "{service} exit status: {}", text(&out));
     }
-    let sim_dir = deployed.tmp.path().join("sim");
-    let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
-    assert!(out.status.success(), "{}", text(&out));
-    let sim_rows: Vec<String> = std::fs::read_to_string(sim_dir.join("ticks.csv")).expect("sim").lines().filter(|l| l.starts_with("alg2,")).map(String::from).collect();
-    let compose_csv = std::fs::read_to_string(results.join("ticks.csv")).expect("compose ticks.csv");
-    let compose_rows: Vec<String> = compose_csv.lines().skip(1).map(String::from).collect();
-    assert_eq!(compose_rows.len(), 8 * 200, "every agent reported every tick");
-    assert_eq!(compose_rows.len(), sim_rows.len());
-    for (k, (a, b)) in compose_rows.iter().zip(&sim_rows).enumerate() {
-        assert_eq!(a, b, "row {k}: the compose run differs from the simulator");
-    }
-    let (ours, sims) = (read_json(&results.join("summary.json")), read_json(&sim_dir.join("summary.json")));
-    assert_eq!(ours["runs"]["alg2"], sims["runs"]["alg2"], "summary of alg2");
+    let (sim_rows, sim_summary) = simulated(&deployed.tmp.path().join("sim"));
+    assert_same_rows(&results, &sim_rows);
+    let ours = read_json(&results.join("summary.json"));
+    assert_eq!(ours["runs"]["alg2"], sim_summary, "summary of alg2");
     let attacked = ids(&ours["runs"]["alg2"]["attacked_agents"][0]);
     assert_eq!(attacked.len(), 2, "case 4 attacks two agents");
     assert_eq!(ids(&ours["runs"]["alg2"]["flagged_agents"][0]), attacked, "exactly the attacked agents are flagged");
@@ -316,5 +351,48 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
         let (own, others) = (window(true), window(false));
         eprintln!("agent {agent} after its return: squared position error {own:.4} m², the others {others:.4} m²");
         assert!(own <= 3.0 * others + 0.05, "agent {agent} after rejoining: {own} m² against the others' {others} m²");
+    }
+}
+
+/// A deployment over several hosts, emulated on this one: the compose project runs the router,
+/// the world and agents 0..5; agent 6 runs on the host and connects to that router by address;
+/// agent 7 connects to a second router on the host, which connects to the first. The results
+/// are still those of `cotrack sim`.
+#[test]
+fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
+    if skip() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let deployed = Deployed::written("hosts", &[]);
+    let mut services: Vec<String> = ["router", "target-sim", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
+    services.extend((0..6).map(|i| format!("agent-{i}")));
+    deployed.start(&services);
+    let bin = |name: &str| Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(name);
+    let file = |name: &str| deployed.dir.join(name).to_str().expect("utf-8").to_string();
+    let first = format!("tcp/127.0.0.1:{}", deployed.port);
+    let second = format!("tcp/127.0.0.1:{}", free_port());
+    let log = |name: &str| std::fs::File::create(deployed.tmp.path().join(name)).expect("log");
+    let spawn = |program: PathBuf, args: Vec<String>, name: &str| {
+        let l = log(name);
+        Command::new(program).args(args).stdout(l.try_clone().expect("log")).stderr(l).spawn().expect("spawns")
+    };
+    let mut host = KillOnDrop(Vec::new());
+    host.0.push(spawn(bin("cotrack"), vec!["router".into(), "--config".into(), file("zenoh.json5"), "--listen".into(), second.clone(), "--connect".into(), first.clone()], "router-2.log"));
+    for (id, endpoint) in [(6, &first), (7, &second)] {
+        let args = vec!["--deployment".into(), file("deployment.json"), "--id".into(), id.to_string(), "--config".into(), file("zenoh.json5"), "--connect".into(), endpoint.clone()];
+        host.0.push(spawn(bin("cotrack-agent"), args, &format!("agent-{id}.log")));
+    }
+    let results = deployed.results(Duration::from_secs(300));
+    let (sim_rows, sim_summary) = simulated(&deployed.tmp.path().join("sim"));
+    assert_same_rows(&results, &sim_rows);
+    assert_eq!(read_json(&results.join("summary.json"))["runs"]["alg2"], sim_summary);
+    // The host agents finished the run and exited by themselves.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < deadline && host.0[1..].iter_mut().any(|c| matches!(c.try_wait(), Ok(None))) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    for child in &mut host.0[1..] {
+        assert!(child.try_wait().ok().flatten().is_some_and(|s| s.success()), "a host agent did not finish cleanly");
     }
 }

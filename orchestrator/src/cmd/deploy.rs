@@ -20,7 +20,7 @@ pub enum DeployArgs {
     /// Write a compose deployment of a scenario: one container per agent and per process.
     Compose(ComposeArgs),
     /// Start a compose deployment (docker compose up -d); then status, attack, logs, down.
-    Up(FileArg),
+    Up(UpArgs),
     /// Stop a compose deployment and remove its containers and network.
     Down(FileArg),
     /// The containers' logs.
@@ -63,9 +63,16 @@ pub struct ComposeArgs {
     /// The router's port on the host's 127.0.0.1, for `cotrack status|attack` from the host.
     #[arg(long, default_value_t = compose::ROUTER_PORT)]
     pub port: u16,
+    /// The host address the router's port is published on: 0.0.0.0 lets agents and routers
+    /// on other hosts connect (see the README, several hosts).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: String,
     /// Do not publish the router on the host (use `docker compose exec collector cotrack ...`).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "bind")]
     pub no_port: bool,
+    /// A router on another host for this deployment's router to connect to (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub peer_router: Vec<String>,
     /// How long a consensus stage waits for a live neighbour that stays silent.
     #[arg(long, default_value_t = 2000)]
     pub round_timeout_ms: u64,
@@ -78,6 +85,15 @@ pub struct ComposeArgs {
 pub struct FileArg {
     /// The deployment's compose.yaml or its directory (default: the one `deploy up` started).
     pub compose: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct UpArgs {
+    #[command(flatten)]
+    pub file: FileArg,
+    /// Only these services, e.g. router,agent-4,agent-5 on a second host (default: all).
+    #[arg(long, value_delimiter = ',')]
+    pub services: Vec<String>,
 }
 
 #[derive(Args)]
@@ -97,7 +113,7 @@ pub struct LogsArgs {
 pub fn run(args: DeployArgs) -> Result<()> {
     match args {
         DeployArgs::Compose(a) => write(a),
-        DeployArgs::Up(f) => up(&Written::find(f.compose.as_deref())?),
+        DeployArgs::Up(a) => up(&Written::find(a.file.compose.as_deref())?, &a.services),
         DeployArgs::Down(f) => down(&Written::find(f.compose.as_deref())?),
         DeployArgs::Logs(a) => {
             let w = Written::find(a.file.compose.as_deref())?;
@@ -170,6 +186,8 @@ fn write(args: ComposeArgs) -> Result<()> {
         image: &args.image,
         agents: n,
         host_port: (!args.no_port).then_some(args.port),
+        bind: &args.bind,
+        peer_routers: &args.peer_router,
         results,
         collector_user,
     };
@@ -202,6 +220,8 @@ pub struct Written {
     pub project: String,
     pub agents: u32,
     pub port: Option<u16>,
+    /// The host address the router's port is published on.
+    pub bind: String,
 }
 
 impl Written {
@@ -221,6 +241,7 @@ impl Written {
             project: project.to_string(),
             agents: agents as u32,
             port: meta["router_port"].as_u64().and_then(|p| u16::try_from(p).ok()),
+            bind: meta["router_bind"].as_str().unwrap_or("127.0.0.1").to_string(),
         })
     }
 
@@ -235,8 +256,10 @@ impl Written {
         }
     }
 
+    /// Where this host reaches the router.
     pub fn endpoint(&self) -> Option<String> {
-        self.port.map(|p| format!("tcp/127.0.0.1:{p}"))
+        let host = if self.bind == "0.0.0.0" { "127.0.0.1" } else { self.bind.as_str() };
+        self.port.map(|p| format!("tcp/{host}:{p}"))
     }
 
     /// Runs the compose tool on this deployment, its output going to ours.
@@ -269,13 +292,15 @@ pub fn compose_tool() -> Result<Command> {
     bail!("no compose tool found: install docker-compose or the docker compose plugin (or set COTRACK_COMPOSE)")
 }
 
-fn up(w: &Written) -> Result<()> {
+fn up(w: &Written, services: &[String]) -> Result<()> {
     if let Ok(state) = live::load_state() {
         if state.compose.as_deref() != Some(w.file.as_path()) && state.pids.iter().any(|(_, pid)| crate::launch::alive(*pid)) {
             bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run);
         }
     }
-    w.compose(&["up".into(), "--detach".into(), "--no-build".into()])?;
+    let mut args = vec!["up".to_string(), "--detach".into(), "--no-build".into()];
+    args.extend(services.iter().cloned());
+    w.compose(&args)?;
     if let Some(endpoint) = w.endpoint() {
         let state = UpState { run: w.run.clone(), endpoint, dir: w.dir.clone(), agents: w.agents, pids: Vec::new(), compose: Some(w.file.clone()) };
         std::fs::write(live::state_path(), serde_json::to_string_pretty(&state)?)?;
