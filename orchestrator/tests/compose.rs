@@ -396,3 +396,55 @@ fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
         assert!(child.try_wait().ok().flatten().is_some_and(|s| s.success()), "a host agent did not finish cleanly");
     }
 }
+
+/// A realtime compose deployment driven live: `cotrack status` and `cotrack attack` from the
+/// host (through the state file `deploy up` writes), and from inside the network with
+/// `docker compose exec`; `cotrack deploy down` removes it.
+#[test]
+fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() {
+    if skip() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let deployed = Deployed::written("live", &["--mode", "realtime", "--set", "attack.victims=0"]);
+    deployed.start(&[]);
+    let state = deployed.dir.join("state.json");
+    let host = |args: &[&str]| {
+        let mut c = cotrack(args);
+        c.env("COTRACK_STATE", &state);
+        let out = bounded(c, Duration::from_secs(30));
+        assert!(out.status.success(), "cotrack {args:?}: {}", text(&out));
+        out
+    };
+    let status = |out: &Output| -> Value { serde_json::from_slice(&out.stdout).expect("status JSON") };
+    let long = Duration::from_secs(60);
+    let s = deployed.wait_status("every agent present and ticking", long, |s| ids(&s["alive"]).len() == 8 && tick(s) >= 20);
+    assert_eq!(s["mode"], "realtime");
+    assert!(ids(&s["flagged"]).is_empty(), "no attack, no flag: {s}");
+    host(&["attack", "start", "--agents", "1,4", "--level", "high"]);
+    let sent_at = tick(&status(&host(&["status", "--json"])));
+    let flagged = deployed.wait_status("agents 1 and 4 flagged", long, |s| {
+        let f = ids(&s["flagged"]);
+        f.contains(&1) && f.contains(&4)
+    });
+    eprintln!("live attack sent at tick {sent_at}, both flagged by tick {}", tick(&flagged));
+    assert!(tick(&flagged) <= sent_at + 5, "flagged at tick {}, sent at {sent_at}", tick(&flagged));
+    // From inside the network: the services' environment names the run and the router.
+    let out = deployed.compose(&["exec", "-T", "collector", "cotrack", "attack", "stop"]);
+    assert!(out.status.success(), "exec attack stop: {}", text(&out));
+    let deadline = Instant::now() + long;
+    loop {
+        let out = deployed.compose(&["exec", "-T", "collector", "cotrack", "status", "--json"]);
+        assert!(out.status.success(), "exec status: {}", text(&out));
+        let s = status(&out);
+        if ids(&s["flagged"]).is_empty() && ids(&s["attacked"]).is_empty() {
+            break;
+        }
+        assert!(Instant::now() < deadline, "flags did not clear: {s}");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    host(&["deploy", "down"]);
+    let label = format!("label=cotrack.run={}", deployed.run);
+    assert!(docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(), "deploy down leaves no container");
+    assert!(!state.exists(), "deploy down removes the state file");
+}
