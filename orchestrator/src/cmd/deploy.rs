@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 #[derive(Subcommand)]
+#[allow(clippy::large_enum_variant, reason = "parsed once per command line")]
 pub enum DeployArgs {
     /// Write a compose deployment of a scenario: one container per agent and per process.
     Compose(ComposeArgs),
