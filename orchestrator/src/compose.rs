@@ -83,6 +83,9 @@ impl ComposeSpec<'_> {
             "environment": self.environment(),
             "volumes": ["./deployment.json:/etc/cotrack/deployment.json:ro", "./zenoh.json5:/etc/cotrack/zenoh.json5:ro"],
             "depends_on": { "router": { "condition": "service_healthy" } },
+            // Cut off from the network, a lookup of `router` hangs for glibc's 5 s by default
+            // and holds up the reconnection after the partition heals (5.5 s measured; 1 s with this).
+            "dns_opt": ["timeout:1", "attempts:2"],
             "healthcheck": { "test": strings(&check), "interval": "10s", "timeout": "5s", "retries": 3, "start_period": "20s" },
         })
     }
@@ -175,6 +178,9 @@ mod tests {
             assert_eq!(s["labels"]["project"], "cotrack", "{name}");
             assert!(s["healthcheck"]["test"][0] == "CMD", "{name} has a healthcheck");
             assert!(s["restart"].is_string(), "{name} has a restart policy");
+            if name != "router" {
+                assert_eq!(s["dns_opt"], json!(["timeout:1", "attempts:2"]), "{name} does not hang on a lookup when cut off");
+            }
             let command: Vec<&str> = s["command"].as_array().expect("command").iter().filter_map(Value::as_str).collect();
             assert!(command.windows(2).any(|w| w == ["--config", "/etc/cotrack/zenoh.json5"]), "{name} reads the zenoh settings");
             if name != "router" {

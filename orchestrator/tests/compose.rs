@@ -282,7 +282,7 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
         return;
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let deployed = Deployed::up("faults", &["--set", "ticks=1000"]);
+    let deployed = Deployed::up("faults", &["--set", "ticks=1400"]);
     let long = Duration::from_secs(90);
     deployed.wait_status("the run reaches tick 100", long, |s| tick(s) >= 100);
 
@@ -327,7 +327,7 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     let summary = read_json(&results.join("summary.json"));
     let msee = summary["runs"]["alg2"]["msee_pos"]["mean"].as_f64().expect("msee");
     let sim_dir = deployed.tmp.path().join("sim");
-    let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--set", "ticks=1000", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
+    let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--set", "ticks=1400", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
     assert!(out.status.success(), "{}", text(&out));
     let clean = read_json(&sim_dir.join("summary.json"))["runs"]["alg2"]["msee_pos"]["mean"].as_f64().expect("msee");
     eprintln!("position MSEE with the faults {msee:.4} m², without (cotrack sim) {clean:.4} m²");

@@ -131,9 +131,17 @@ pub fn run(args: DeployArgs) -> Result<()> {
         DeployArgs::Status(f) => {
             let w = Written::find(f.compose.as_deref())?;
             w.compose(&["ps".into()])?;
-            match w.endpoint() {
+            let status = match w.endpoint() {
                 Some(endpoint) => live::status(live::StatusArgs { target: live::Target { run: Some(w.run.clone()), connect: Some(endpoint) }, json: false }),
                 None => w.compose(&["exec".into(), "-T".into(), "collector".into(), "cotrack".into(), "status".into()]),
+            };
+            let summary = w.dir.join("results").join("summary.json");
+            match status {
+                Err(_) if summary.is_file() => {
+                    println!("the run is over: results in {}", summary.parent().map_or_else(String::new, |p| p.display().to_string()));
+                    Ok(())
+                }
+                other => other,
             }
         }
     }
@@ -180,6 +188,10 @@ fn write(args: ComposeArgs) -> Result<()> {
     // Plain `docker compose` in the directory then finds the same project.
     write_file(".env", format!("COMPOSE_PROJECT_NAME={project}\n"))?;
     let results = ticks.is_some();
+    let earlier = dir.join("results").join("summary.json");
+    if earlier.is_file() {
+        eprintln!("warning: {} holds the results of an earlier run; this run overwrites them when it finishes", earlier.display());
+    }
     let collector_user = if results { results_owner(&dir)? } else { None };
     let spec = ComposeSpec {
         project: &project,
@@ -250,7 +262,7 @@ impl Written {
     fn find(path: Option<&Path>) -> Result<Written> {
         match path {
             Some(p) => Written::load(p),
-            None => match live::load_state()?.compose {
+            None => match live::load_state().context("no deployment named, and none is up: pass its directory (cotrack deploy compose writes one)")?.compose {
                 Some(file) => Written::load(&file),
                 None => bail!("the network that is up was started by cotrack up, not deploy up: use cotrack down"),
             },
