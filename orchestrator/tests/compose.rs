@@ -121,11 +121,7 @@ impl Deployed {
     }
 
     fn compose(&self, args: &[&str]) -> Output {
-        let mut c = Command::new("docker-compose");
-        if Command::new("docker-compose").arg("version").stdout(Stdio::null()).stderr(Stdio::null()).status().is_err() {
-            c = Command::new("docker");
-            c.arg("compose");
-        }
+        let mut c = cotrack::cmd::deploy::compose_tool().expect("a compose tool (docker-compose or docker compose)");
         c.arg("--project-name").arg(&self.project).arg("--project-directory").arg(&self.dir).arg("--file").arg(self.dir.join("compose.yaml")).args(args);
         bounded(c, Duration::from_secs(120))
     }
