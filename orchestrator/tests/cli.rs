@@ -136,3 +136,45 @@ fn bad_input_is_a_clear_error_naming_the_key() {
     let nan = inputs.replace("[[1,2,3]]", "[[1,null,3]]").replace("[1,0,0],[0,0,0]]", "[1,0,1],[0,1,0]]");
     fails_with(&["sim", &write("null.json", &nan)], &["ranges[0][1]"]);
 }
+
+#[test]
+fn deploy_compose_writes_a_self_contained_directory_of_one_service_per_process() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let file = tmp.path().join("d").join("compose.yaml");
+    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "5", "--run", "t1", "--out", file.to_str().expect("utf-8")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let dir = file.parent().expect("dir");
+    for name in ["deployment.json", "zenoh.json5", "results.json", ".env"] {
+        assert!(dir.join(name).is_file(), "{name} missing");
+    }
+    assert!(dir.join("results").is_dir());
+    let compose: serde_json::Value = serde_json::from_slice(&std::fs::read(&file).expect("compose")).expect("compose.yaml is JSON");
+    let services = compose["services"].as_object().expect("services");
+    assert_eq!(services.len(), 5 + 4, "5 agents, router, target-sim, attacker, collector");
+    assert_eq!(compose["x-cotrack"]["run"], "t1");
+    let deployment: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("deployment.json")).expect("deployment")).expect("json");
+    assert_eq!(deployment["positions"].as_array().map(Vec::len), Some(5));
+    assert_eq!((deployment["mode"].as_str(), deployment["ticks"].as_u64(), deployment["algorithm"].as_str()), (Some("lockstep"), Some(200), Some("alg2")));
+    let spec: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("results.json")).expect("spec")).expect("json");
+    assert_eq!((spec["scenario"].as_str(), spec["label"].as_str()), (Some("case4"), Some("alg2")));
+    assert_eq!(std::fs::read_to_string(dir.join(".env")).expect(".env"), "COMPOSE_PROJECT_NAME=cotrack-t1\n");
+}
+
+#[test]
+fn deploy_errors_say_what_is_wrong() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let file = tmp.path().join("compose.yaml");
+    let f = file.to_str().expect("utf-8");
+    let cases: [(&[&str], &str); 5] = [
+        (&["deploy", "compose", "scenarios/case4.toml", "--ticks", "5", "--out", f], "--ticks is for --mode realtime"),
+        (&["deploy", "compose", "scenarios/case4.toml", "--algorithm", "ckf", "--out", f], "alg1 | alg2"),
+        (&["deploy", "compose", "scenarios/case4.toml", "--run", "a/b", "--out", f], "--run a/b"),
+        (&["deploy", "compose", "scenarios/missing.toml", "--out", f], "missing.toml"),
+        (&["deploy", "up", tmp.path().to_str().expect("utf-8")], "write one with cotrack deploy compose"),
+    ];
+    for (args, expected) in cases {
+        let out = cotrack(args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(stderr(&out).contains(expected), "{args:?}: {}", stderr(&out));
+    }
+}

@@ -444,3 +444,25 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     assert!(docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(), "deploy down leaves no container");
     assert!(!state.exists(), "deploy down removes the state file");
 }
+
+/// `deploy up` of a deployment whose image does not exist says how to build it, and starts
+/// nothing (offline, compose would try a registry).
+#[test]
+fn deploy_up_without_the_image_says_how_to_build_it() {
+    if skip() {
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let image = format!("cotrack:missing-{}", std::process::id());
+    let run = format!("test-missing-{}", std::process::id());
+    let file = tmp.path().join("compose.yaml");
+    let out = bounded(cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", &run, "--image", &image, "--out", file.to_str().expect("utf-8")]), Duration::from_secs(30));
+    assert!(out.status.success(), "{}", text(&out));
+    let mut up = cotrack(&["deploy", "up", file.to_str().expect("utf-8")]);
+    up.env("COTRACK_STATE", tmp.path().join("state.json"));
+    let out = bounded(up, Duration::from_secs(30));
+    assert!(!out.status.success());
+    assert!(text(&out).contains("deploy/build-image.sh"), "{}", text(&out));
+    let label = format!("label=cotrack.run={run}");
+    assert!(docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(), "nothing was started");
+}

@@ -235,6 +235,7 @@ pub struct Written {
     pub port: Option<u16>,
     /// The host address the router's port is published on.
     pub bind: String,
+    pub image: String,
 }
 
 impl Written {
@@ -255,6 +256,7 @@ impl Written {
             agents: agents as u32,
             port: meta["router_port"].as_u64().and_then(|p| u16::try_from(p).ok()),
             bind: meta["router_bind"].as_str().unwrap_or("127.0.0.1").to_string(),
+            image: value["services"]["router"]["image"].as_str().unwrap_or("cotrack:local").to_string(),
         })
     }
 
@@ -310,6 +312,13 @@ fn up(w: &Written, services: &[String]) -> Result<()> {
         if state.compose.as_deref() != Some(w.file.as_path()) && state.pids.iter().any(|(_, pid)| crate::launch::alive(*pid)) {
             bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run);
         }
+    }
+    // Offline, compose would try to pull a missing image and fail with a registry error.
+    let image_present = Command::new("docker").args(["image", "inspect", &w.image]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status();
+    match image_present {
+        Ok(s) if s.success() => {}
+        Ok(_) => bail!("image {} not found: build it with deploy/build-image.sh {} (offline) or docker build -f deploy/Dockerfile -t {} .", w.image, w.image, w.image),
+        Err(e) => bail!("cannot run docker ({e}): is the Docker engine installed?"),
     }
     let mut args = vec!["up".to_string(), "--detach".into(), "--no-build".into()];
     args.extend(services.iter().cloned());
