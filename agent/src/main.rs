@@ -121,9 +121,13 @@ async fn run(args: Args) -> Result<()> {
     let _token = presence::announce(&session, &keys, Role::Agent, Some(id)).await?;
 
     // Start-up barrier: a put before a neighbour has subscribed is lost, and a neighbour
-    // announces itself only after subscribing.
+    // announces itself only after subscribing. The same holds for the target-sim, which
+    // starts tick 1 only once it has every agent's one `Started` report: containers start in
+    // any order, and an agent done with start-up before the target-sim subscribed would hold
+    // the run at tick 0 for good.
     let mut present: BTreeSet<u32> = BTreeSet::new();
-    while !neighbours.iter().all(|n| present.contains(n)) {
+    let mut target_sim = false;
+    while !(target_sim && neighbours.iter().all(|n| present.contains(n))) {
         match rx.recv().ok() {
             Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => {
                 present.insert(j);
@@ -131,13 +135,15 @@ async fn run(args: Args) -> Result<()> {
             Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => {
                 present.remove(&j);
             }
+            Some(Input::Presence(Presence::Joined(Role::TargetSim, _))) => target_sim = true,
+            Some(Input::Presence(Presence::Left(Role::TargetSim, _))) => target_sim = false,
             Some(Input::Shutdown) | None => return Ok(()),
             // Neighbours that are already running may send their start-up rounds early.
             Some(Input::Neighbour(m)) => agent.on_neighbor_message(&m),
             Some(_) => {}
         }
     }
-    tracing::info!(agent = id, "all {} neighbours present", neighbours.len());
+    tracing::info!(agent = id, "all {} neighbours and the target-sim present", neighbours.len());
 
     let timeout = Duration::from_millis(deployment.round_timeout_ms);
     let last_tick = deployment.ticks;

@@ -247,7 +247,15 @@ fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let started = Instant::now();
-    let deployed = Deployed::up("lockstep", &[]);
+    let deployed = Deployed::written("lockstep", &[]);
+    // Containers start in any order: here every agent is up and done with its start-up before
+    // the target-sim exists (the other tests start everything at once).
+    let mut first: Vec<String> = ["router", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
+    first.extend((0..8).map(|i| format!("agent-{i}")));
+    deployed.start(&first);
+    deployed.wait_status("all 8 agents present before the target-sim", Duration::from_secs(60), |s| ids(&s["alive"]).len() == 8);
+    std::thread::sleep(Duration::from_secs(2));
+    deployed.start(&["target-sim".to_string()]);
     let results = deployed.results(Duration::from_secs(300));
     eprintln!("compose lockstep run: {:.1} s from image build to results", started.elapsed().as_secs_f64());
     // Every process but the router exited by itself, successfully.
