@@ -1,15 +1,14 @@
 //! `cotrack deploy`: a scenario as containers. `compose` writes a directory (compose.yaml,
 //! deployment.json, zenoh.json5, results.json, results/); `up`, `down`, `logs` and `status`
 //! wrap the compose tool on it. `cotrack status` and `cotrack attack` reach a deployment that
-//! is up through the router's port on the host's 127.0.0.1.
+//! is up through the router's port published on the host.
 
 use crate::cmd::collect::ResultsSpec;
 use crate::cmd::live::{self, UpState};
 use crate::compose::{self, ComposeSpec};
-use crate::scenario::Algorithm;
+use crate::cmd::one_run::OneRunArgs;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
-use cotrack_core::world::World;
 use cotrack_net::deployment::{Deployment, TickMode};
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
@@ -32,8 +31,8 @@ pub enum DeployArgs {
 
 #[derive(Args)]
 pub struct ComposeArgs {
-    /// A scenario file, e.g. scenarios/case4.toml.
-    pub scenario: PathBuf,
+    #[command(flatten)]
+    pub run: OneRunArgs,
     /// Number of agents (sets the scenario key `agents`).
     #[arg(long)]
     pub agents: Option<u32>,
@@ -41,14 +40,6 @@ pub struct ComposeArgs {
     /// (default: deployments/<scenario>-<N>/compose.yaml).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Override a scenario key; applied last.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
-    /// alg2 (detection, default) or alg1.
-    #[arg(long, default_value = "alg2")]
-    pub algorithm: String,
     /// lockstep: the scenario's ticks, then results and exit; realtime: a tick every dt.
     #[arg(long, default_value = "lockstep", value_parser = ["lockstep", "realtime"])]
     pub mode: String,
@@ -56,12 +47,12 @@ pub struct ComposeArgs {
     #[arg(long)]
     pub ticks: Option<u32>,
     /// The run id (default: <scenario>-<N>); the compose project is cotrack-<run>.
-    #[arg(long)]
-    pub run: Option<String>,
+    #[arg(long = "run", value_name = "RUN")]
+    pub run_id: Option<String>,
     /// The cotrack image (deploy/build-image.sh builds cotrack:local offline).
     #[arg(long, default_value = "cotrack:local")]
     pub image: String,
-    /// The router's port on the host's 127.0.0.1, for `cotrack status|attack` from the host.
+    /// The router's port on the host (see --bind), for `cotrack status|attack` from the host.
     #[arg(long, default_value_t = compose::ROUTER_PORT)]
     pub port: u16,
     /// The host address the router's port is published on: 0.0.0.0 lets agents and routers
@@ -153,18 +144,9 @@ fn project_name(run: &str) -> String {
 }
 
 fn write(args: ComposeArgs) -> Result<()> {
-    let mut set = args.set.clone();
-    if let Some(n) = args.agents {
-        set.push(format!("agents={n}"));
-    }
-    let plan = crate::cmd::sim::plan(&args.scenario, args.seed, None, None, &set)?;
-    if plan.recorded.is_some() {
-        bail!("{}: a deployment draws its world from the seed; replay recorded inputs with cotrack sim", args.scenario.display());
-    }
-    let algorithm = Algorithm::parse(&args.algorithm).filter(|a| *a != Algorithm::Ckf).with_context(|| format!("--algorithm {}: alg1 | alg2", args.algorithm))?;
-    let run = plan.runs.iter().find(|r| r.algorithm == algorithm).with_context(|| format!("{}: the scenario has no {} run", args.scenario.display(), algorithm.name()))?;
+    let agents: Vec<String> = args.agents.iter().map(|n| format!("agents={n}")).collect();
+    let (plan, run, world) = args.run.resolve(&agents)?;
     let n = run.config.agents;
-    let world = World::draw(&run.config, plan.seeds[0]).with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?;
     let (mode, ticks) = match args.mode.as_str() {
         "realtime" => (TickMode::Realtime, args.ticks),
         _ => {
@@ -174,17 +156,17 @@ fn write(args: ComposeArgs) -> Result<()> {
             (TickMode::Lockstep, Some(run.config.ticks))
         }
     };
-    let run_id = args.run.clone().unwrap_or_else(|| format!("{}-{n}", plan.name));
+    let run_id = args.run_id.clone().unwrap_or_else(|| format!("{}-{n}", plan.name));
     cotrack_net::keys::Keys::new(&run_id).map_err(|e| anyhow::anyhow!("--run {run_id}: {e}"))?;
     let project = project_name(&run_id);
     let file = args.out.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}", plan.name)).join("compose.yaml"));
     let dir = file.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf);
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let deployment = Deployment::of_world(&run_id, algorithm.name(), mode, ticks, args.round_timeout_ms, &run.config, &world)?;
+    let deployment = Deployment::of_world(&run_id, run.algorithm.name(), mode, ticks, args.round_timeout_ms, &run.config, &world)?;
     deployment.save(&dir.join("deployment.json"))?;
     let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
     write_file("zenoh.json5", compose::zenoh_config(args.lease_ms))?;
-    write_file("results.json", serde_json::to_string_pretty(&ResultsSpec::of(&plan, run))? + "\n")?;
+    write_file("results.json", serde_json::to_string_pretty(&ResultsSpec::of(&plan, &run))? + "\n")?;
     // Plain `docker compose` in the directory then finds the same project.
     write_file(".env", format!("COMPOSE_PROJECT_NAME={project}\n"))?;
     let results = ticks.is_some();

@@ -4,11 +4,9 @@
 
 use crate::launch;
 use crate::network;
-use crate::scenario::Algorithm;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use cotrack_core::config::{Level, Shape};
-use cotrack_core::world::World;
 use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::Keys;
 use cotrack_net::messages::{self, AttackCommand, Control, Status};
@@ -67,14 +65,8 @@ impl Target {
 
 #[derive(Args)]
 pub struct UpArgs {
-    pub scenario: PathBuf,
-    #[arg(long)]
-    pub seed: Option<u64>,
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
-    /// alg2 (detection, default) or alg1.
-    #[arg(long, default_value = "alg2")]
-    pub algorithm: String,
+    #[command(flatten)]
+    pub run: crate::cmd::one_run::OneRunArgs,
     /// The router's port on 127.0.0.1 (default: a free one).
     #[arg(long)]
     pub port: Option<u16>,
@@ -91,10 +83,8 @@ pub fn up(args: UpArgs) -> Result<()> {
             bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run);
         }
     }
-    let plan = crate::cmd::sim::plan(&args.scenario, args.seed, None, None, &args.set)?;
-    let algorithm = Algorithm::parse(&args.algorithm).filter(|a| *a != Algorithm::Ckf).with_context(|| format!("--algorithm {}: alg1 | alg2", args.algorithm))?;
-    let run = plan.runs.iter().find(|r| r.algorithm == algorithm).with_context(|| format!("the scenario has no {} run", algorithm.name()))?;
-    let world = World::draw(&run.config, plan.seeds[0])?;
+    let (plan, run, world) = args.run.resolve(&[])?;
+    let algorithm = run.algorithm;
     let run_id = format!("{}-up-{}", plan.name.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
     let deployment = Deployment::of_world(&run_id, algorithm.name(), TickMode::Realtime, None, args.round_timeout_ms, &run.config, &world)?;
     let dir = args.dir.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));

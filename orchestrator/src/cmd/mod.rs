@@ -4,6 +4,7 @@ pub mod collect;
 pub mod deploy;
 pub mod health;
 pub mod live;
+pub mod one_run;
 pub mod report;
 pub mod router;
 pub mod run;
