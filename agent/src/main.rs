@@ -43,10 +43,7 @@ enum Input {
 
 fn main() -> std::process::ExitCode {
     cotrack_net::small_zenoh_runtime();
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("COTRACK_LOG").unwrap_or_else(|_| "warn".into()))
-        .with_writer(std::io::stderr)
-        .init();
+    cotrack_net::logging::init("warn");
     let args = Args::parse();
     cotrack_net::process::run_main("cotrack-agent", args.process.die_with_parent, || run(args))
 }

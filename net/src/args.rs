@@ -38,6 +38,10 @@ pub struct ZenohArgs {
     /// Any zenoh config key as KEY:VALUE, VALUE in JSON5, e.g. --cfg 'transport/unicast/max_links:2'.
     #[arg(long, value_name = "KEY:VALUE")]
     pub cfg: Vec<String>,
+    /// This process's credential file (user, password, TLS identity), written by cotrack run,
+    /// up and deploy compose; a locked-down router refuses a session without one.
+    #[arg(long, value_name = "FILE", env = "COTRACK_CREDENTIALS")]
+    pub credentials: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -48,6 +52,8 @@ pub enum ArgsError {
     Key { key: String, message: String },
     #[error("--cfg {0}: expected KEY:VALUE")]
     Cfg(String),
+    #[error(transparent)]
+    Credential(#[from] crate::credentials::CredentialError),
 }
 
 fn set(config: &mut Config, key: &str, json5: &str) -> Result<(), ArgsError> {
@@ -62,6 +68,12 @@ impl ZenohArgs {
     /// Flags for a client connecting to `endpoint` (what the orchestrator passes its children).
     pub fn client_of(endpoint: &str) -> ZenohArgs {
         ZenohArgs { mode: Some(Mode::Client), connect: vec![endpoint.to_string()], ..ZenohArgs::default() }
+    }
+
+    /// The same flags with this credential file.
+    pub fn with_credentials(mut self, credentials: Option<&std::path::Path>) -> ZenohArgs {
+        self.credentials = credentials.map(std::path::Path::to_path_buf);
+        self
     }
 
     /// The same flags as a command line.
@@ -81,6 +93,9 @@ impl ZenohArgs {
         }
         for c in &self.cfg {
             out.extend(["--cfg".into(), c.clone()]);
+        }
+        if let Some(c) = &self.credentials {
+            out.extend(["--credentials".into(), c.display().to_string()]);
         }
         out
     }
@@ -105,12 +120,18 @@ impl ZenohArgs {
         // a moment late. Without scouting/delay 0 every open() sleeps about 500 ms.
         set(&mut config, "connect/timeout_ms", "{ router: -1, peer: -1, client: 10000 }")?;
         set(&mut config, "scouting/delay", "0")?;
-        set(&mut config, "scouting/gossip/enabled", "false")?;
+        if let Some(path) = &self.credentials {
+            let credential = crate::credentials::Credential::load(path)?;
+            let dir = path.parent().unwrap_or(std::path::Path::new("."));
+            credential.apply(&mut config, dir, mode == Mode::Router)?;
+        }
         for item in &self.cfg {
             let (key, value) = item.split_once(':').ok_or_else(|| ArgsError::Cfg(item.clone()))?;
             set(&mut config, key, value)?;
         }
-        // Last, so that no file or --cfg can turn it back on: only explicit endpoints.
+        // Last, so that no file or --cfg can turn them back on: only explicit endpoints, and no
+        // peer link that would bypass the router's access control.
+        set(&mut config, "scouting/gossip/enabled", "false")?;
         set(&mut config, "scouting/multicast/enabled", "false")?;
         Ok(config)
     }
@@ -137,11 +158,12 @@ mod tests {
     fn multicast_scouting_stays_off_whatever_the_flags_say() {
         let args = ZenohArgs {
             connect: vec!["tcp/127.0.0.1:7447".into()],
-            cfg: vec!["scouting/multicast/enabled:true".into()],
+            cfg: vec!["scouting/multicast/enabled:true".into(), "scouting/gossip/enabled:true".into()],
             ..ZenohArgs::default()
         };
         let config = args.to_config().expect("valid");
         assert_eq!(config.get_json("scouting/multicast/enabled").expect("key"), "false");
+        assert_eq!(config.get_json("scouting/gossip/enabled").expect("key"), "false");
         assert_eq!(config.get_json("mode").expect("key"), "\"client\"");
         assert!(config.get_json("connect/endpoints").expect("key").contains("tcp/127.0.0.1:7447"));
         // A router or peer without --listen stays on loopback, not every interface.

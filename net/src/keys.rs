@@ -95,6 +95,25 @@ impl Keys {
         self.key("alive/**")
     }
 
+    /// Every token of one role with ids (`alive/agent/*`).
+    pub fn alive_every(&self, role: Role) -> String {
+        self.key(&format!("alive/{}/*", role.name()))
+    }
+
+    /// `cotrack bench net`'s latency probe: `probe/ping`, `probe/pong`.
+    pub fn probe(&self, name: &str) -> String {
+        self.key(&format!("probe/{name}"))
+    }
+
+    pub fn probe_all(&self) -> String {
+        self.key("probe/*")
+    }
+
+    /// Every key of the run (what a router of the run may forward to another).
+    pub fn everything(&self) -> String {
+        self.key("**")
+    }
+
     /// Parses a liveliness key of this run back into (role, id).
     pub fn parse_alive(&self, key: &str) -> Option<(Role, Option<u32>)> {
         let rest = key.strip_prefix(&format!("cotrack/{}/alive/", self.run))?;

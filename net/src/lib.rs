@@ -1,7 +1,8 @@
 //! cotrack-net: what every cotrack process shares on the wire. zenoh config from zenoh's
 //! usual flags ([`args`]), the run's key expressions ([`keys`]), the runtime's messages and
 //! their strict decoding ([`messages`]), the deployment every process reads ([`deployment`]),
-//! liveliness ([`presence`]) and process hygiene ([`process`]).
+//! liveliness ([`presence`]), process hygiene ([`process`]), and the locked-down run's
+//! credentials ([`credentials`]) and router access control ([`access`]).
 //!
 //! ```
 //! let keys = cotrack_net::keys::Keys::new("demo").unwrap();
@@ -11,9 +12,12 @@
 //! assert_eq!(back.tick, 1);
 //! ```
 
+pub mod access;
 pub mod args;
+pub mod credentials;
 pub mod deployment;
 pub mod keys;
+pub mod logging;
 pub mod messages;
 pub mod presence;
 pub mod process;

@@ -1,0 +1,206 @@
+//! Who may do what on a run's router: the zenoh `access_control` section, generated from the
+//! deployment. Every process is an [`Identity`] with its own user name (and, with TLS, its own
+//! certificate common name); default deny; one subject and one policy per identity, with
+//! literal keys wherever the deployment knows them (agent i's neighbours, its own channels).
+//!
+//! zenoh checks a message against the rules of the link it arrives on (ingress) and of each
+//! link it leaves on (egress). So delivering agent 3's put on `agent/3` to agent 5 needs agent
+//! 3's ingress `put` on `agent/3`, agent 5's egress `put` on it, agent 5's ingress
+//! `declare_subscriber` and, because a client sends only what someone subscribed to, agent 3's
+//! egress `declare_subscriber` on it. A rule matches only keys it includes: a subscription to
+//! `report/*` needs a rule on `report/*`, not on `report/3`.
+
+use crate::deployment::Deployment;
+use crate::keys::{Keys, Role};
+use serde_json::{json, Value};
+
+/// One process of a run, as the router knows it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Identity {
+    /// A router of the run: another host's router connecting to this one (compose).
+    Router,
+    Agent(u32),
+    TargetSim,
+    /// The modelled threat: it may inject on every measurement channel, and nothing else.
+    Attacker,
+    /// Reports, truth and ground truth in; answers `status`.
+    Collector,
+    /// `cotrack status | attack | down`.
+    Cli,
+    /// `cotrack bench net`'s latency probe, on keys of its own.
+    Probe,
+}
+
+impl Identity {
+    /// The user name, certificate common name and file name of this identity.
+    pub fn name(self) -> String {
+        match self {
+            Identity::Router => "router".into(),
+            Identity::Agent(i) => format!("agent-{i}"),
+            Identity::TargetSim => "target-sim".into(),
+            Identity::Attacker => "attacker".into(),
+            Identity::Collector => "collector".into(),
+            Identity::Cli => "cli".into(),
+            Identity::Probe => "probe".into(),
+        }
+    }
+
+    /// The identities of a run of `deployment`: every process, the CLI, and `extra`.
+    pub fn of_run(deployment: &Deployment, extra: &[Identity]) -> Vec<Identity> {
+        let mut all = vec![Identity::TargetSim, Identity::Attacker, Identity::Collector, Identity::Cli];
+        all.extend((0..deployment.agents()).map(Identity::Agent));
+        all.extend_from_slice(extra);
+        all
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Flow {
+    In,
+    Out,
+}
+
+/// Messages a rule covers (zenoh's names).
+const PUT: &str = "put";
+const SUB: &str = "declare_subscriber";
+const QUERY: &str = "query";
+const REPLY: &str = "reply";
+const QUERYABLE: &str = "declare_queryable";
+const TOKEN: &str = "liveliness_token";
+const WATCH: &str = "declare_liveliness_subscriber";
+const LIVELINESS_QUERY: &str = "liveliness_query";
+
+struct Grant {
+    flow: Flow,
+    messages: &'static [&'static str],
+    keys: Vec<String>,
+}
+
+fn grant(flow: Flow, messages: &'static [&'static str], keys: Vec<String>) -> Grant {
+    Grant { flow, messages, keys }
+}
+
+/// What `identity` may send (In: to the router) and receive (Out: from it).
+fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: &[Vec<u32>], shutdown_by_collector: bool) -> Vec<Grant> {
+    use Flow::{In, Out};
+    let n = deployment.agents();
+    let every = |f: &dyn Fn(u32) -> String| (0..n).map(f).collect::<Vec<_>>();
+    // Its own token, for `cotrack health` of the process (a liveliness query and its answer).
+    let own_token = |role: Role, id: Option<u32>| {
+        vec![grant(In, &[TOKEN, LIVELINESS_QUERY], vec![keys.alive(role, id)]), grant(Out, &[TOKEN], vec![keys.alive(role, id)])]
+    };
+    match identity {
+        Identity::Router => vec![grant(In, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], vec![keys.everything()]), grant(Out, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], vec![keys.everything()])],
+        Identity::Agent(i) => {
+            let around = &neighbours[i as usize];
+            let from_neighbours: Vec<String> = around.iter().map(|&j| keys.neighbour(j)).collect();
+            let mut inbound = from_neighbours.clone();
+            inbound.extend([keys.measurement(i), keys.injection(i), keys.control()]);
+            let mut watched: Vec<String> = around.iter().map(|&j| keys.alive(Role::Agent, Some(j))).collect();
+            watched.push(keys.alive(Role::TargetSim, None));
+            let mut g = vec![
+                grant(In, &[PUT], vec![keys.neighbour(i), keys.report(i)]),
+                grant(In, &[SUB], inbound.clone()),
+                grant(Out, &[PUT], inbound),
+                // Who listens to what it publishes: its neighbours, the collector and the target-sim.
+                grant(Out, &[SUB], vec![keys.neighbour(i), keys.report(i), keys.all_reports()]),
+                grant(In, &[WATCH], vec![keys.alive_all()]),
+                grant(Out, &[TOKEN], watched),
+            ];
+            g.extend(own_token(Role::Agent, Some(i)));
+            g
+        }
+        Identity::TargetSim => {
+            let mut out = every(&|i| keys.measurement(i));
+            out.extend([keys.truth(), keys.tick()]);
+            let inbound = vec![keys.all_reports(), keys.announce(), keys.control()];
+            let mut g = vec![
+                grant(In, &[PUT], out.clone()),
+                grant(Out, &[SUB], out),
+                grant(In, &[SUB], inbound.clone()),
+                grant(Out, &[PUT], inbound),
+                grant(In, &[WATCH], vec![keys.alive_all()]),
+                grant(Out, &[TOKEN], vec![keys.alive_every(Role::Agent), keys.alive(Role::Attacker, None), keys.alive(Role::Collector, None)]),
+            ];
+            g.extend(own_token(Role::TargetSim, None));
+            g
+        }
+        Identity::Attacker => {
+            let mut out = every(&|i| keys.injection(i));
+            out.extend([keys.announce(), keys.attack_log()]);
+            let inbound = vec![keys.tick(), keys.attack_control(), keys.control()];
+            let mut g = vec![grant(In, &[PUT], out.clone()), grant(Out, &[SUB], out), grant(In, &[SUB], inbound.clone()), grant(Out, &[PUT], inbound)];
+            g.extend(own_token(Role::Attacker, None));
+            g
+        }
+        Identity::Collector => {
+            let inbound = vec![keys.all_reports(), keys.truth(), keys.attack_log(), keys.control()];
+            let mut g = vec![
+                grant(In, &[SUB], inbound.clone()),
+                grant(Out, &[PUT], inbound),
+                grant(In, &[QUERYABLE, REPLY], vec![keys.status()]),
+                grant(Out, &[QUERY], vec![keys.status()]),
+                grant(In, &[WATCH], vec![keys.alive_all()]),
+                grant(Out, &[TOKEN], vec![keys.alive_every(Role::Agent), keys.alive(Role::TargetSim, None)]),
+            ];
+            if shutdown_by_collector {
+                // A collector of a run with a fixed number of ticks ends it once the results are written.
+                g.extend([grant(In, &[PUT], vec![keys.control()]), grant(Out, &[SUB], vec![keys.control()])]);
+            }
+            g.extend(own_token(Role::Collector, None));
+            g
+        }
+        Identity::Cli => {
+            let commands = vec![keys.attack_control(), keys.control()];
+            vec![
+                grant(In, &[PUT], commands.clone()),
+                grant(Out, &[SUB], commands),
+                grant(In, &[QUERY], vec![keys.status()]),
+                grant(Out, &[QUERYABLE, REPLY], vec![keys.status()]),
+            ]
+        }
+        Identity::Probe => vec![grant(In, &[PUT, SUB], vec![keys.probe_all()]), grant(Out, &[PUT, SUB], vec![keys.probe_all()])],
+    }
+}
+
+/// The `access_control` section for `identities` of the run of `deployment`. With `tls`, a
+/// subject is its user name *and* its certificate's common name, over TLS links only.
+pub fn access_control(deployment: &Deployment, identities: &[Identity], tls: bool) -> anyhow::Result<Value> {
+    let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
+    let graph = deployment.graph()?;
+    let neighbours: Vec<Vec<u32>> = (0..graph.len()).map(|i| graph.neighbours(i).to_vec()).collect();
+    let shutdown_by_collector = deployment.ticks.is_some();
+    let (mut rules, mut subjects, mut policies) = (Vec::new(), Vec::new(), Vec::new());
+    for &identity in identities {
+        let name = identity.name();
+        let mut ids = Vec::new();
+        for (n, g) in grants(identity, deployment, &keys, &neighbours, shutdown_by_collector).into_iter().enumerate() {
+            let id = format!("{name}-{n}");
+            let flow = match g.flow {
+                Flow::In => "ingress",
+                Flow::Out => "egress",
+            };
+            rules.push(json!({ "id": id, "messages": g.messages, "flows": [flow], "permission": "allow", "key_exprs": g.keys }));
+            ids.push(id);
+        }
+        let mut subject = json!({ "id": name, "usernames": [name] });
+        if tls {
+            subject["cert_common_names"] = json!([name]);
+            subject["link_protocols"] = json!(["tls"]);
+        }
+        subjects.push(subject);
+        policies.push(json!({ "id": name, "rules": ids, "subjects": [name] }));
+    }
+    Ok(json!({ "enabled": true, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_what_the_dictionary_and_certificates_use() {
+        assert_eq!(Identity::Agent(7).name(), "agent-7");
+        assert_eq!(Identity::TargetSim.name(), "target-sim");
+    }
+}

@@ -1,0 +1,237 @@
+//! The generated access control on a real zenoh router (in this process, on loopback), with
+//! real user/password authentication: who can open a session, and which puts, subscriptions and
+//! tokens get through. Every check that something is *not* delivered has, in the same test, an
+//! allowed message on the same path that *is* delivered, so a check cannot pass by accident.
+
+use cotrack_core::config::Config as Scenario;
+use cotrack_core::world::World;
+use cotrack_net::access::{self, Identity};
+use cotrack_net::credentials::Credential;
+use cotrack_net::deployment::{Deployment, TickMode};
+use cotrack_net::keys::{Keys, Role};
+use cotrack_net::ZenohArgs;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+const WAIT: Duration = Duration::from_millis(400);
+
+struct Run {
+    deployment: Deployment,
+    keys: Keys,
+    dir: PathBuf,
+    endpoint: String,
+    _router: zenoh::Session,
+}
+
+fn deployment(run: &str) -> Deployment {
+    let mut config = Scenario::default();
+    config.agents = 6;
+    config.p = 0.5;
+    config.ticks = 10;
+    let world = World::draw(&config, 1).expect("world");
+    Deployment::of_world(run, "alg2", TickMode::Lockstep, Some(10), 100, &config, &world).expect("deployment")
+}
+
+fn password(identity: Identity) -> String {
+    format!("pw-{}-0123456789", identity.name())
+}
+
+impl Run {
+    async fn start(name: &str) -> Run {
+        let run = format!("{name}-{}", std::process::id());
+        let deployment = deployment(&run);
+        let keys = Keys::new(&run).expect("keys");
+        let dir = std::env::temp_dir().join(format!("cotrack-access-{run}"));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let identities = Identity::of_run(&deployment, &[]);
+        let dictionary: String = identities.iter().map(|i| format!("{}:{}\n", i.name(), password(*i))).collect();
+        cotrack_net::credentials::write_private(&dir.join("router.dict"), dictionary.as_bytes()).expect("dictionary");
+        for identity in &identities {
+            let c = Credential { user: identity.name(), password: password(*identity), tls: None, dictionary: None };
+            c.save(&dir.join(format!("{}.json", identity.name()))).expect("credential");
+        }
+        let router_cred = Credential { user: "router".into(), password: "router-pw-0123".into(), tls: None, dictionary: Some("router.dict".into()) };
+        router_cred.save(&dir.join("router.json")).expect("router credential");
+        let acl = access::access_control(&deployment, &identities, false).expect("acl");
+        std::fs::write(dir.join("router.json5"), serde_json::json!({ "access_control": acl }).to_string()).expect("router config");
+        let port = std::net::TcpListener::bind("127.0.0.1:0").expect("port").local_addr().expect("addr").port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let args = ZenohArgs {
+            config: Some(dir.join("router.json5").display().to_string()),
+            mode: Some(cotrack_net::args::Mode::Router),
+            listen: vec![endpoint.clone()],
+            credentials: Some(dir.join("router.json")),
+            ..ZenohArgs::default()
+        };
+        let router = tokio::time::timeout(Duration::from_secs(10), cotrack_net::open(&args)).await.expect("in time").expect("router opens");
+        Run { deployment, keys, dir, endpoint, _router: router }
+    }
+
+    fn credential(&self, identity: Identity) -> PathBuf {
+        self.dir.join(format!("{}.json", identity.name()))
+    }
+
+    async fn session(&self, identity: Identity) -> zenoh::Session {
+        self.open(Some(&self.credential(identity))).await.unwrap_or_else(|e| panic!("{identity:?} opens a session: {e:#}"))
+    }
+
+    async fn open(&self, credentials: Option<&Path>) -> anyhow::Result<zenoh::Session> {
+        let mut args = ZenohArgs::client_of(&self.endpoint).with_credentials(credentials);
+        args.cfg.push("connect/timeout_ms:{ router: -1, peer: -1, client: 2000 }".into());
+        tokio::time::timeout(Duration::from_secs(10), cotrack_net::open(&args)).await?
+    }
+
+    fn neighbours(&self, i: u32) -> Vec<u32> {
+        self.deployment.graph().expect("graph").neighbours(i as usize).to_vec()
+    }
+
+    /// An agent that is not a neighbour of `i`, and not `i`.
+    fn stranger(&self, i: u32) -> u32 {
+        (0..self.deployment.agents()).find(|j| *j != i && !self.neighbours(i).contains(j)).expect("a non-neighbour")
+    }
+}
+
+impl Drop for Run {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// A subscriber on `key`, counting what arrives.
+struct Listener {
+    count: Arc<AtomicUsize>,
+    _sub: zenoh::pubsub::Subscriber<()>,
+}
+
+async fn listen(session: &zenoh::Session, key: &str) -> Listener {
+    let count = Arc::new(AtomicUsize::new(0));
+    let c = count.clone();
+    let sub = session.declare_subscriber(key.to_string()).callback(move |_| {
+        c.fetch_add(1, Ordering::SeqCst);
+    });
+    let sub = tokio::time::timeout(Duration::from_secs(5), sub).await.expect("in time").expect("subscribes");
+    Listener { count, _sub: sub }
+}
+
+/// Declares a publisher on `key` and puts `n` times; returns how many `listener` saw.
+async fn put_seen(session: &zenoh::Session, key: &str, n: usize, listener: &Listener) -> usize {
+    let before = listener.count.load(Ordering::SeqCst);
+    let publisher = session.declare_publisher(key.to_string()).await.expect("publisher");
+    // The subscriber's declaration must reach the publisher first (a put nobody subscribed to is dropped at the source).
+    tokio::time::sleep(WAIT).await;
+    for _ in 0..n {
+        // A denied put still returns Ok: only delivery says anything.
+        publisher.put(b"probe".to_vec()).await.expect("put returns Ok");
+    }
+    tokio::time::sleep(WAIT).await;
+    listener.count.load(Ordering::SeqCst) - before
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_router_refuses_sessions_without_valid_credentials() {
+    let run = Run::start("auth").await;
+    let none = run.open(None).await;
+    assert!(none.is_err(), "a client without credentials opened a session: is zenoh's auth_usrpwd feature on?");
+    let wrong = run.dir.join("wrong.json");
+    Credential { user: "agent-3".into(), password: "not-the-password".into(), tls: None, dictionary: None }.save(&wrong).expect("save");
+    assert!(run.open(Some(&wrong)).await.is_err(), "a wrong password opened a session");
+    let unknown = run.dir.join("unknown.json");
+    Credential { user: "mallory".into(), password: password(Identity::Agent(3)), tls: None, dictionary: None }.save(&unknown).expect("save");
+    assert!(run.open(Some(&unknown)).await.is_err(), "an unknown user opened a session");
+    let ok = run.open(Some(&run.credential(Identity::Agent(3)))).await;
+    assert!(ok.is_ok(), "agent 3's own credential: {:?}", ok.err());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_agent_may_write_only_its_own_keys() {
+    let run = Run::start("agent-puts").await;
+    let (me, victim) = (3u32, run.neighbours(3)[0]);
+    let watcher_of_victim = *run.neighbours(victim).iter().find(|w| **w != me).unwrap_or(&me);
+    let me_session = run.session(Identity::Agent(me)).await;
+    // Agent 3 forging its neighbour's consensus messages: the victim's neighbours see nothing.
+    let watcher = run.session(Identity::Agent(watcher_of_victim)).await;
+    let on_victim = listen(&watcher, &run.keys.neighbour(victim)).await;
+    assert_eq!(put_seen(&me_session, &run.keys.neighbour(victim), 20, &on_victim).await, 0, "agent {me} forged agent/{victim}");
+    let victim_session = run.session(Identity::Agent(victim)).await;
+    assert_eq!(put_seen(&victim_session, &run.keys.neighbour(victim), 20, &on_victim).await, 20, "agent {victim}'s own messages arrive");
+    // Its own key reaches its neighbours.
+    let neighbour = run.session(Identity::Agent(victim)).await;
+    let on_me = listen(&neighbour, &run.keys.neighbour(me)).await;
+    assert_eq!(put_seen(&me_session, &run.keys.neighbour(me), 20, &on_me).await, 20, "agent {me}'s own messages arrive");
+    // Measurements, injections, control and attack commands are not an agent's to send.
+    let own = run.session(Identity::Agent(me)).await;
+    for (key, rightful) in [
+        (run.keys.measurement(me), Identity::TargetSim),
+        (run.keys.injection(me), Identity::Attacker),
+        (run.keys.control(), Identity::Cli),
+    ] {
+        let listener = listen(&own, &key).await;
+        let forger = run.session(Identity::Agent(run.stranger(me))).await;
+        assert_eq!(put_seen(&forger, &key, 20, &listener).await, 0, "an agent put on {key}");
+        assert_eq!(put_seen(&me_session, &key, 20, &listener).await, 0, "agent {me} put on {key}");
+        let sender = run.session(rightful).await;
+        assert_eq!(put_seen(&sender, &key, 20, &listener).await, 20, "{rightful:?} on {key}");
+    }
+    let attacker = run.session(Identity::Attacker).await;
+    let commands = listen(&attacker, &run.keys.attack_control()).await;
+    assert_eq!(put_seen(&me_session, &run.keys.attack_control(), 20, &commands).await, 0, "agent {me} started an attack");
+    let cli = run.session(Identity::Cli).await;
+    assert_eq!(put_seen(&cli, &run.keys.attack_control(), 20, &commands).await, 20, "the CLI's attack command arrives");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_agent_cannot_see_truth_attack_log_or_others_channels() {
+    let run = Run::start("agent-subs").await;
+    let me = 3u32;
+    let spy = run.session(Identity::Agent(me)).await;
+    let collector = run.session(Identity::Collector).await;
+    let stranger = run.stranger(me);
+    for (key, sender) in [
+        (run.keys.truth(), Identity::TargetSim),
+        (run.keys.attack_log(), Identity::Attacker),
+        (run.keys.announce(), Identity::Attacker),
+        (run.keys.measurement(stranger), Identity::TargetSim),
+        (run.keys.injection(stranger), Identity::Attacker),
+        (run.keys.neighbour(stranger), Identity::Agent(stranger)),
+    ] {
+        let spying = listen(&spy, &key).await;
+        let allowed_watcher = match sender {
+            Identity::Agent(s) => run.session(Identity::Agent(run.neighbours(s)[0])).await,
+            Identity::TargetSim if key == run.keys.truth() => collector.clone(),
+            Identity::Attacker if key == run.keys.attack_log() => collector.clone(),
+            Identity::Attacker if key == run.keys.announce() => run.session(Identity::TargetSim).await,
+            _ => run.session(Identity::Agent(stranger)).await,
+        };
+        let rightful = listen(&allowed_watcher, &key).await;
+        let from = run.session(sender).await;
+        let seen_rightful = put_seen(&from, &key, 10, &rightful).await;
+        assert_eq!(seen_rightful, 10, "{key} reaches its rightful subscriber");
+        assert_eq!(spying.count.load(Ordering::SeqCst), 0, "agent {me} read {key}");
+    }
+    // A wildcard subscription sees only what is the agent's own to see.
+    let everything = listen(&spy, &run.keys.everything()).await;
+    let sim = run.session(Identity::TargetSim).await;
+    let own = put_seen(&sim, &run.keys.measurement(me), 5, &everything).await;
+    assert_eq!(own, 0, "a subscription on ** is not covered by the agent's literal rules");
+    let _ = Role::Agent;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_attacker_may_inject_but_not_forge_agents_or_measurements() {
+    let run = Run::start("attacker").await;
+    let attacker = run.session(Identity::Attacker).await;
+    let (victim, watcher) = (2u32, run.neighbours(2)[0]);
+    let victim_session = run.session(Identity::Agent(victim)).await;
+    let watcher_session = run.session(Identity::Agent(watcher)).await;
+    let injected = listen(&victim_session, &run.keys.injection(victim)).await;
+    assert_eq!(put_seen(&attacker, &run.keys.injection(victim), 10, &injected).await, 10, "the modelled attack gets through");
+    let measured = listen(&victim_session, &run.keys.measurement(victim)).await;
+    assert_eq!(put_seen(&attacker, &run.keys.measurement(victim), 10, &measured).await, 0, "the attacker forged a measurement");
+    let on_victim = listen(&watcher_session, &run.keys.neighbour(victim)).await;
+    assert_eq!(put_seen(&attacker, &run.keys.neighbour(victim), 10, &on_victim).await, 0, "the attacker forged agent/{victim}");
+    assert_eq!(put_seen(&victim_session, &run.keys.neighbour(victim), 10, &on_victim).await, 10);
+    let sim = run.session(Identity::TargetSim).await;
+    assert_eq!(put_seen(&sim, &run.keys.measurement(victim), 10, &measured).await, 10);
+}
