@@ -42,11 +42,11 @@ enum Command {
 }
 
 pub fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("COTRACK_LOG").unwrap_or_else(|_| "warn".into()))
-        .with_writer(std::io::stderr)
-        .init();
     let cli = Cli::parse();
+    // Commands that talk to a run say themselves why a session failed; zenoh's own retries
+    // would only repeat it (COTRACK_LOG shows them).
+    let quiet_zenoh = matches!(cli.command, Command::Status(_) | Command::Attack(_) | Command::Down(_) | Command::Health(_));
+    cotrack_net::logging::init(if quiet_zenoh { "warn,zenoh=off,zenoh_transport=off,zenoh_link_tcp=off,zenoh_link_tls=off" } else { "warn" });
     // The router carries every message of the run: it keeps zenoh's default pools.
     if !matches!(cli.command, Command::Router(_)) {
         cotrack_net::small_zenoh_runtime();
@@ -69,7 +69,12 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {error:#}");
-            ExitCode::from(2)
+            // The run's router refused or could not be reached: 1, as for a failed healthcheck.
+            if error.chain().any(|e| e.is::<crate::cmd::live::Unreachable>()) {
+                ExitCode::from(1)
+            } else {
+                ExitCode::from(2)
+            }
         }
     }
 }

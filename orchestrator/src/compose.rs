@@ -1,7 +1,10 @@
 //! The compose file of a deployment: one container per process (a router, the target-sim, the
 //! attacker, a collector and N agents) on a private network of the project's own, every one a
 //! zenoh client of the router by service name with multicast scouting off. Written as JSON,
-//! which is YAML: Compose Specification, no `version:` key.
+//! which is YAML: Compose Specification, no `version:` key. Locked down, each container mounts
+//! its own credential file read-only at [`CREDENTIAL`] and nothing of anyone else's; the
+//! environment names only paths. A `cli` service (profile `cli`, never started by `up`) holds
+//! the CLI's credential for `docker compose run --rm cli status|attack|down` inside the network.
 
 use serde_json::{json, Map, Value};
 
@@ -11,23 +14,55 @@ pub const ROUTER_PORT: u16 = 7447;
 pub const ETC: &str = "/etc/cotrack";
 /// Where the collector writes its results inside its container.
 pub const RESULTS: &str = "/var/lib/cotrack/results";
+/// Where each container finds its own credential file.
+pub const CREDENTIAL: &str = "/run/secrets/cotrack.json";
+/// Where the router finds its dictionary (beside its credential, which names it relatively).
+pub const DICTIONARY: &str = "/run/secrets/router.dict";
 
 /// The zenoh settings every process of a compose deployment reads (`zenoh.json5`).
 /// The lease is short so that a partitioned or killed agent is declared gone within seconds
 /// instead of zenoh's default 10 s, during which a lockstep network would wait for it.
-pub fn zenoh_config(lease_ms: u64) -> String {
-    let value = json!({
+pub fn zenoh_settings(lease_ms: u64) -> Value {
+    json!({
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false }, "delay": 0 },
         "transport": { "link": { "tx": { "lease": lease_ms, "keep_alive": 4 } } },
         // A client cut off from the router retries at most a second apart (zenoh: 4 s), so a
         // healed partition is noticed within about a second.
         "connect": { "retry": { "period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2 } },
-    });
-    format!(
+    })
+}
+
+/// `zenoh.json5` of a deployment, every process's settings.
+pub fn zenoh_config(lease_ms: u64) -> anyhow::Result<String> {
+    Ok(format!(
         "// zenoh settings of every cotrack process of this deployment (client or router).\n\
          // Multicast scouting stays off: every process connects to the router by name.\n{}\n",
-        serde_json::to_string_pretty(&value).unwrap_or_default()
-    )
+        serde_json::to_string_pretty(&zenoh_settings(lease_ms))?
+    ))
+}
+
+/// `router.json5` of a locked-down deployment: the same settings, and the router's own
+/// (`security::router_settings`: access control, listener limits).
+pub fn router_config(lease_ms: u64, router: Value) -> anyhow::Result<String> {
+    let mut settings = zenoh_settings(lease_ms);
+    merge(&mut settings, router);
+    Ok(format!(
+        "// zenoh settings of this deployment's router: those of zenoh.json5, its access control\n\
+         // (default deny, one policy per process) and the limits of its listener. No secret.\n{}\n",
+        serde_json::to_string_pretty(&settings)?
+    ))
+}
+
+/// Adds `extra` into `base`, object by object.
+fn merge(base: &mut Value, extra: Value) {
+    match (base, extra) {
+        (Value::Object(b), Value::Object(e)) => {
+            for (key, value) in e {
+                merge(b.entry(key).or_insert(Value::Null), value);
+            }
+        }
+        (b, e) => *b = e,
+    }
 }
 
 pub struct ComposeSpec<'a> {
@@ -45,108 +80,156 @@ pub struct ComposeSpec<'a> {
     pub peer_routers: &'a [String],
     /// The collector writes results (a deployment with a fixed number of ticks).
     pub results: bool,
-    /// The collector's user (uid:gid), so its results belong to whoever deployed.
-    pub collector_user: Option<String>,
-}
-
-fn strings(items: &[&str]) -> Value {
-    Value::Array(items.iter().map(|s| Value::String((*s).to_string())).collect())
+    /// The user (uid:gid) every container runs as, so that the credentials and results of
+    /// whoever deployed are theirs (`None`: the image's own user, 10001).
+    pub user: Option<String>,
+    /// Credentials and access control (false: `--open`).
+    pub locked: bool,
+    /// Mutual TLS to the router.
+    pub tls: bool,
 }
 
 impl ComposeSpec<'_> {
+    fn scheme(&self) -> &'static str {
+        if self.tls {
+            "tls"
+        } else {
+            "tcp"
+        }
+    }
+
     fn router_endpoint(&self) -> String {
-        format!("tcp/router:{ROUTER_PORT}")
+        format!("{}/router:{ROUTER_PORT}", self.scheme())
     }
 
-    fn labels(&self, role: &str) -> Value {
-        json!({ "project": "cotrack", "cotrack.run": self.run, "cotrack.role": role })
+    /// The read-only mount of one identity's credential file (`secrets/<name>.json`).
+    fn credential_mount(&self, name: &str) -> Vec<Value> {
+        if self.locked {
+            vec![json!(format!("./secrets/{name}.json:{CREDENTIAL}:ro"))]
+        } else {
+            Vec::new()
+        }
     }
 
-    /// A service of one cotrack process: its program, its own flags, its healthcheck flags.
-    fn process(&self, role: &str, program: &str, own: &[String], health: &[&str], restart: &str) -> Value {
-        let deployment = format!("{ETC}/deployment.json");
-        let zenoh = format!("{ETC}/zenoh.json5");
-        let endpoint = self.router_endpoint();
-        let mut command: Vec<String> = own.to_vec();
-        command.extend(["--deployment".into(), deployment.clone(), "--config".into(), zenoh.clone(), "--connect".into(), endpoint.clone()]);
-        let mut check = vec!["CMD", "cotrack", "health", "--role"];
-        check.extend_from_slice(health);
-        check.extend(["--deployment", &deployment, "--config", &zenoh, "--connect", &endpoint]);
-        json!({
+    fn credential_flags(&self) -> Vec<String> {
+        if self.locked {
+            vec!["--credentials".into(), CREDENTIAL.into()]
+        } else {
+            Vec::new()
+        }
+    }
+
+    /// Settings every service has.
+    fn common(&self, role: &str, entrypoint: &str, command: Vec<String>, restart: &str, volumes: Vec<Value>) -> Value {
+        let mut service = json!({
             "image": self.image,
-            "entrypoint": [program],
+            "entrypoint": [entrypoint],
             "command": command,
             "init": true,
             "restart": restart,
             "networks": ["cotrack"],
             "labels": self.labels(role),
             "environment": self.environment(),
-            "volumes": ["./deployment.json:/etc/cotrack/deployment.json:ro", "./zenoh.json5:/etc/cotrack/zenoh.json5:ro"],
-            "depends_on": { "router": { "condition": "service_healthy" } },
-            // Cut off from the network, a lookup of `router` hangs for glibc's 5 s by default
-            // and holds up the reconnection after the partition heals (5.5 s measured; 1 s with this).
-            "dns_opt": ["timeout:1", "attempts:2"],
-            "healthcheck": { "test": strings(&check), "interval": "10s", "timeout": "5s", "retries": 3, "start_period": "20s" },
-        })
+            "volumes": volumes,
+        });
+        if let Some(user) = &self.user {
+            service["user"] = json!(user);
+        }
+        service
     }
 
-    /// Lets `docker compose exec <service> cotrack status` (and `attack`) find the run.
+    fn labels(&self, role: &str) -> Value {
+        json!({ "project": "cotrack", "cotrack.run": self.run, "cotrack.role": role })
+    }
+
+    /// A service of one cotrack process: its identity (credential name), program, own flags
+    /// and healthcheck flags.
+    fn process(&self, identity: &str, role: &str, program: &str, own: &[String], health: &[&str], restart: &str) -> Value {
+        let deployment = format!("{ETC}/deployment.json");
+        let zenoh = format!("{ETC}/zenoh.json5");
+        let endpoint = self.router_endpoint();
+        let mut command: Vec<String> = own.to_vec();
+        command.extend(["--deployment".into(), deployment.clone(), "--config".into(), zenoh.clone(), "--connect".into(), endpoint.clone()]);
+        command.extend(self.credential_flags());
+        let mut check: Vec<String> = ["CMD", "cotrack", "health", "--role"].iter().map(|s| s.to_string()).collect();
+        check.extend(health.iter().map(|s| s.to_string()));
+        check.extend(["--deployment".into(), deployment, "--config".into(), zenoh, "--connect".into(), endpoint]);
+        check.extend(self.credential_flags());
+        let mut volumes = vec![json!("./deployment.json:/etc/cotrack/deployment.json:ro"), json!("./zenoh.json5:/etc/cotrack/zenoh.json5:ro")];
+        volumes.extend(self.credential_mount(identity));
+        let mut service = self.common(role, program, command, restart, volumes);
+        service["depends_on"] = json!({ "router": { "condition": "service_healthy" } });
+        // Cut off from the network, a lookup of `router` hangs for glibc's 5 s by default
+        // and holds up the reconnection after the partition heals (5.5 s measured; 1 s with this).
+        service["dns_opt"] = json!(["timeout:1", "attempts:2"]);
+        service["healthcheck"] = json!({ "test": check, "interval": "10s", "timeout": "5s", "retries": 3, "start_period": "20s" });
+        service
+    }
+
+    /// Lets `docker compose run --rm cli status` (and `attack`) find the run; names the
+    /// credential's path, never its content.
     fn environment(&self) -> Value {
-        json!({ "COTRACK_RUN": self.run, "COTRACK_CONNECT": self.router_endpoint(), "COTRACK_LOG": "info" })
+        let mut env = json!({ "COTRACK_RUN": self.run, "COTRACK_CONNECT": self.router_endpoint(), "COTRACK_LOG": "info" });
+        if self.locked {
+            env["COTRACK_CREDENTIALS"] = json!(CREDENTIAL);
+        }
+        env
     }
 
     pub fn to_value(&self) -> Value {
         let mut services = Map::new();
-        let zenoh = format!("{ETC}/zenoh.json5");
-        let listen = format!("tcp/0.0.0.0:{ROUTER_PORT}");
-        let local = format!("tcp/127.0.0.1:{ROUTER_PORT}");
-        let mut router_command = vec!["router".to_string(), "--config".into(), zenoh.clone(), "--listen".into(), listen];
+        // A locked-down router reads its own file: the shared settings plus access control.
+        let (config_file, config_mount) = if self.locked {
+            (format!("{ETC}/router.json5"), "./router.json5:/etc/cotrack/router.json5:ro")
+        } else {
+            (format!("{ETC}/zenoh.json5"), "./zenoh.json5:/etc/cotrack/zenoh.json5:ro")
+        };
+        let listen = format!("{}/0.0.0.0:{ROUTER_PORT}", self.scheme());
+        let local = format!("{}/127.0.0.1:{ROUTER_PORT}", self.scheme());
+        let mut router_command = vec!["router".to_string(), "--config".into(), config_file.clone(), "--listen".into(), listen];
         for peer in self.peer_routers {
             router_command.extend(["--connect".into(), peer.clone()]);
         }
-        let mut router = json!({
-            "image": self.image,
-            "entrypoint": ["cotrack"],
-            "command": router_command,
-            "init": true,
-            "restart": "unless-stopped",
-            "networks": ["cotrack"],
-            "labels": self.labels("router"),
-            "environment": self.environment(),
-            "volumes": ["./zenoh.json5:/etc/cotrack/zenoh.json5:ro"],
-            "healthcheck": {
-                "test": ["CMD", "cotrack", "health", "--role", "router", "--config", zenoh, "--connect", local],
-                "interval": "2s", "timeout": "5s", "retries": 5, "start_period": "10s",
-            },
-        });
+        router_command.extend(self.credential_flags());
+        let mut volumes = vec![json!(config_mount)];
+        volumes.extend(self.credential_mount("router"));
+        if self.locked {
+            volumes.push(json!(format!("./secrets/router.dict:{DICTIONARY}:ro")));
+        }
+        let mut router = self.common("router", "cotrack", router_command, "unless-stopped", volumes);
+        let mut check: Vec<String> = ["CMD", "cotrack", "health", "--role", "router", "--config", &config_file, "--connect", &local].iter().map(|s| s.to_string()).collect();
+        check.extend(self.credential_flags());
+        router["healthcheck"] = json!({ "test": check, "interval": "2s", "timeout": "5s", "retries": 5, "start_period": "10s" });
         if let Some(port) = self.host_port {
             router["ports"] = json!([format!("{}:{port}:{ROUTER_PORT}", self.bind)]);
         }
         services.insert("router".into(), router);
-        services.insert("target-sim".into(), self.process("target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"));
-        services.insert("attacker".into(), self.process("attacker", "cotrack-attacker", &[], &["attacker"], "on-failure"));
+        services.insert("target-sim".into(), self.process("target-sim", "target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"));
+        services.insert("attacker".into(), self.process("attacker", "attacker", "cotrack-attacker", &[], &["attacker"], "on-failure"));
         let mut collect = vec!["collect".to_string()];
         if self.results {
             collect.extend(["--results".into(), RESULTS.into(), "--spec".into(), format!("{ETC}/results.json")]);
         }
         // A collector restarted half-way would write results missing the ticks before it.
-        let mut collector = self.process("collector", "cotrack", &collect, &["collector"], if self.results { "no" } else { "on-failure" });
+        let mut collector = self.process("collector", "collector", "cotrack", &collect, &["collector"], if self.results { "no" } else { "on-failure" });
         if self.results {
             if let Some(volumes) = collector["volumes"].as_array_mut() {
                 volumes.push(json!("./results.json:/etc/cotrack/results.json:ro"));
                 volumes.push(json!(format!("./results:{RESULTS}")));
             }
-            if let Some(user) = &self.collector_user {
-                collector["user"] = json!(user);
-            }
         }
         services.insert("collector".into(), collector);
         for i in 0..self.agents {
             let id = i.to_string();
-            services.insert(format!("agent-{i}"), self.process("agent", "cotrack-agent", &["--id".into(), id.clone()], &["agent", "--id", &id], "on-failure"));
+            let name = format!("agent-{i}");
+            services.insert(name.clone(), self.process(&name, "agent", "cotrack-agent", &["--id".into(), id.clone()], &["agent", "--id", &id], "on-failure"));
         }
+        // The CLI inside the network, with the CLI's credential: `docker compose run --rm cli status`.
+        let mut cli = self.common("cli", "cotrack", vec!["status".into()], "no", self.credential_mount("cli"));
+        cli["profiles"] = json!(["cli"]);
+        services.insert("cli".into(), cli);
         json!({
-            "x-cotrack": { "run": self.run, "project": self.project, "agents": self.agents, "router_port": self.host_port, "router_bind": self.bind },
+            "x-cotrack": { "run": self.run, "project": self.project, "agents": self.agents, "router_port": self.host_port, "router_bind": self.bind, "locked": self.locked, "tls": self.tls },
             "services": services,
             "networks": {
                 "cotrack": { "name": format!("{}-net", self.project), "driver": "bridge", "labels": { "project": "cotrack", "cotrack.run": self.run } }
@@ -160,7 +243,15 @@ mod tests {
     use super::*;
 
     fn spec() -> ComposeSpec<'static> {
-        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, collector_user: None }
+        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, user: None, locked: true, tls: false }
+    }
+
+    fn command(s: &Value) -> Vec<&str> {
+        s["command"].as_array().expect("command").iter().filter_map(Value::as_str).collect()
+    }
+
+    fn volumes(s: &Value) -> Vec<&str> {
+        s["volumes"].as_array().expect("volumes").iter().filter_map(Value::as_str).collect()
     }
 
     #[test]
@@ -169,21 +260,19 @@ mod tests {
         assert!(v.get("version").is_none(), "Compose Specification: no version key");
         let services = v["services"].as_object().expect("services");
         let names: Vec<&str> = services.keys().map(String::as_str).collect();
-        for name in ["router", "target-sim", "attacker", "collector", "agent-0", "agent-1", "agent-2"] {
+        for name in ["router", "target-sim", "attacker", "collector", "agent-0", "agent-1", "agent-2", "cli"] {
             assert!(names.contains(&name), "{name} missing from {names:?}");
         }
-        assert_eq!(services.len(), 7);
-        for (name, s) in services {
+        assert_eq!(services.len(), 8);
+        for (name, s) in services.iter().filter(|(n, _)| *n != "cli") {
             assert_eq!(s["networks"], json!(["cotrack"]), "{name}");
             assert_eq!(s["labels"]["project"], "cotrack", "{name}");
             assert!(s["healthcheck"]["test"][0] == "CMD", "{name} has a healthcheck");
             assert!(s["restart"].is_string(), "{name} has a restart policy");
+            let command = command(s);
             if name != "router" {
                 assert_eq!(s["dns_opt"], json!(["timeout:1", "attempts:2"]), "{name} does not hang on a lookup when cut off");
-            }
-            let command: Vec<&str> = s["command"].as_array().expect("command").iter().filter_map(Value::as_str).collect();
-            assert!(command.windows(2).any(|w| w == ["--config", "/etc/cotrack/zenoh.json5"]), "{name} reads the zenoh settings");
-            if name != "router" {
+                assert!(command.windows(2).any(|w| w == ["--config", "/etc/cotrack/zenoh.json5"]), "{name} reads the zenoh settings");
                 assert!(command.windows(2).any(|w| w == ["--connect", "tcp/router:7447"]), "{name}: {command:?}");
                 assert_eq!(s["depends_on"]["router"]["condition"], "service_healthy");
             }
@@ -191,23 +280,58 @@ mod tests {
         assert_eq!(services["agent-2"]["command"][1], "2");
         assert_eq!(v["networks"]["cotrack"]["name"], "cotrack-t-net");
         assert_eq!(services["router"]["ports"], json!(["127.0.0.1:7447:7447"]));
+        assert_eq!(services["cli"]["profiles"], json!(["cli"]), "the CLI service starts only when run");
+    }
+
+    #[test]
+    fn each_container_mounts_its_own_credential_and_no_other() {
+        let v = spec().to_value();
+        for (name, s) in v["services"].as_object().expect("services") {
+            let secrets: Vec<&str> = volumes(s).into_iter().filter(|m| m.starts_with("./secrets/")).collect();
+            let own = format!("./secrets/{name}.json:{CREDENTIAL}:ro");
+            assert!(secrets.contains(&own.as_str()), "{name} mounts {secrets:?}");
+            let expected = if name == "router" { 2 } else { 1 };
+            assert_eq!(secrets.len(), expected, "{name} mounts only its own: {secrets:?}");
+            assert_eq!(s["environment"]["COTRACK_CREDENTIALS"], CREDENTIAL, "{name}: the environment names a path");
+            if name != "cli" {
+                assert!(command(s).windows(2).any(|w| w == ["--credentials", CREDENTIAL]), "{name}");
+            }
+        }
+        let router = &v["services"]["router"];
+        assert!(command(router).windows(2).any(|w| w == ["--config", "/etc/cotrack/router.json5"]), "the router reads its access control");
+        let mut open = spec();
+        open.locked = false;
+        let v = open.to_value();
+        for (name, s) in v["services"].as_object().expect("services") {
+            assert!(!volumes(s).iter().any(|m| m.contains("secrets")), "{name} of an open deployment mounts no credential");
+        }
+    }
+
+    #[test]
+    fn with_tls_every_endpoint_is_tls() {
+        let mut s = spec();
+        s.tls = true;
+        let v = s.to_value();
+        assert!(command(&v["services"]["router"]).windows(2).any(|w| w == ["--listen", "tls/0.0.0.0:7447"]));
+        assert!(command(&v["services"]["agent-0"]).windows(2).any(|w| w == ["--connect", "tls/router:7447"]));
+        assert_eq!(v["services"]["cli"]["environment"]["COTRACK_CONNECT"], "tls/router:7447");
+        assert_eq!(v["x-cotrack"]["tls"], true);
     }
 
     #[test]
     fn a_router_of_a_deployment_over_several_hosts_connects_to_the_others() {
-        let peers = ["tcp/10.0.0.1:7447".to_string()];
+        let peers = ["tls/10.0.0.1:7447".to_string()];
         let mut s = spec();
         s.peer_routers = &peers;
         s.bind = "0.0.0.0";
         let v = s.to_value();
-        let command: Vec<&str> = v["services"]["router"]["command"].as_array().expect("command").iter().filter_map(Value::as_str).collect();
-        assert!(command.windows(2).any(|w| w == ["--connect", "tcp/10.0.0.1:7447"]), "{command:?}");
+        assert!(command(&v["services"]["router"]).windows(2).any(|w| w == ["--connect", "tls/10.0.0.1:7447"]));
         assert_eq!(v["services"]["router"]["ports"], json!(["0.0.0.0:7447:7447"]));
     }
 
     #[test]
     fn the_zenoh_settings_turn_multicast_off_and_shorten_the_lease() {
-        let text = zenoh_config(3000);
+        let text = zenoh_config(3000).expect("text");
         let body: String = text.lines().filter(|l| !l.starts_with("//")).collect::<Vec<_>>().join("\n");
         let v: Value = serde_json::from_str(&body).expect("json");
         assert_eq!(v["scouting"]["multicast"]["enabled"], false);
@@ -215,6 +339,10 @@ mod tests {
         assert_eq!(v["connect"]["retry"]["period_max_ms"], 1000);
         let mut config = zenoh::Config::from_json5(&text).expect("zenoh reads it");
         assert!(config.insert_json5("mode", "\"client\"").is_ok());
+        let router = router_config(3000, json!({ "transport": { "unicast": { "accept_timeout": 5000 } } })).expect("router");
+        let config = zenoh::Config::from_json5(&router).expect("zenoh reads it");
+        assert_eq!(config.get_json("transport/unicast/accept_timeout").expect("key"), "5000");
+        assert_eq!(config.get_json("transport/link/tx/lease").expect("key"), "3000", "merged, not replaced");
     }
 
     #[test]
@@ -222,10 +350,11 @@ mod tests {
         let mut s = spec();
         let v = s.to_value();
         assert_eq!(v["services"]["collector"]["restart"], "no");
-        assert!(v["services"]["collector"]["volumes"].as_array().expect("volumes").iter().any(|m| m.as_str().is_some_and(|m| m.ends_with(RESULTS))));
+        assert!(volumes(&v["services"]["collector"]).iter().any(|m| m.ends_with(RESULTS)));
         s.results = false;
+        s.locked = false;
         let v = s.to_value();
-        assert_eq!(v["services"]["collector"]["volumes"].as_array().expect("volumes").len(), 2);
+        assert_eq!(volumes(&v["services"]["collector"]).len(), 2);
         assert_eq!(v["services"]["collector"]["command"], json!(["collect", "--deployment", "/etc/cotrack/deployment.json", "--config", "/etc/cotrack/zenoh.json5", "--connect", "tcp/router:7447"]));
     }
 }

@@ -66,6 +66,8 @@ impl Launcher {
         let log = File::create(&log_path).with_context(|| format!("cannot create {}", log_path.display()))?;
         let mut command = Command::new(program);
         command.args(args).stdin(Stdio::null()).stdout(log.try_clone()?).stderr(log);
+        // Each child gets its own credential on its command line; none inherits ours.
+        command.env_remove("COTRACK_CREDENTIALS");
         if self.detached {
             command.process_group(0);
         } else {

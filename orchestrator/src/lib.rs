@@ -17,3 +17,5 @@ pub mod network;
 pub mod output;
 pub mod plots;
 pub mod scenario;
+pub mod secrets;
+pub mod security;

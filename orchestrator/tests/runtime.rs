@@ -280,6 +280,8 @@ fn a_restarted_agent_rejoins_the_run() {
     let log = std::fs::File::create(tmp.path().join("agent-7-again.log")).expect("log");
     let again = Command::new(agent_bin)
         .args(["--id", "7", "--deployment", net_dir.join("deployment.json").to_str().expect("utf-8"), "--connect", &endpoint])
+        // Its own credential: the run is locked down.
+        .args(["--credentials", net_dir.join("secrets").join("agent-7.json").to_str().expect("utf-8")])
         .stdout(log.try_clone().expect("log"))
         .stderr(log)
         .spawn()

@@ -1,14 +1,20 @@
-//! `cotrack bench net`: the distributed runtime's speed. Round times come from the agents
+//! `cotrack bench net`: the distributed runtime's speed, and what locking it down costs.
+//! One network per security mode (open, locked = passwords + access control, tls = that and
+//! mutual TLS), run back to back in this one invocation, so that the ratios between them are
+//! measured on the same machine under the same load. Round times come from the agents
 //! themselves (each times its rounds); CPU from the reaped children; the plain one-hop zenoh
 //! latency is measured through the same router while the network runs.
 
-use crate::cmd::run::network_run;
+use crate::cmd::run::{network_run, NetworkOptions, NetworkRun};
 use crate::scenario::{Algorithm, ResolvedRun};
-use anyhow::{Context, Result};
-use clap::Args;
+use crate::security::Security;
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
 use cotrack_core::config::{Config, Profile};
 use cotrack_core::world::World;
-use cotrack_net::ZenohArgs;
+use cotrack_net::access::Identity;
+use cotrack_net::keys::Keys;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 #[derive(Args)]
@@ -28,6 +34,32 @@ pub struct NetBench {
     /// Pings for the one-hop latency.
     #[arg(long, default_value_t = 300)]
     pub pings: u32,
+    /// The security modes to measure, in this order (the first is the baseline of the ratios).
+    #[arg(long, value_delimiter = ',', default_value = "open,locked,tls")]
+    pub modes: Vec<Mode>,
+    /// Runs of every mode, interleaved (open, locked, tls, open, ...); the median is reported.
+    #[arg(long, default_value_t = 1)]
+    pub repeat: u32,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// `--open`: no authentication, no access control.
+    Open,
+    /// The default: a password per process and the router's access control.
+    Locked,
+    /// `--tls`: that, and mutual TLS.
+    Tls,
+}
+
+impl Mode {
+    fn security(self) -> Security {
+        match self {
+            Mode::Open => Security::Open,
+            Mode::Locked => Security::Locked { tls: false },
+            Mode::Tls => Security::Locked { tls: true },
+        }
+    }
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
@@ -38,6 +70,12 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[index.min(sorted.len() - 1)]
 }
 
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    percentile(&v, 0.5)
+}
+
 fn children_cpu_s() -> f64 {
     nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_CHILDREN).map_or(0.0, |u| {
         let t = |tv: nix::sys::time::TimeVal| tv.tv_sec() as f64 + tv.tv_usec() as f64 * 1e-6;
@@ -45,11 +83,12 @@ fn children_cpu_s() -> f64 {
     })
 }
 
-/// Round trips through the router between two client sessions; returns one-way times (RTT / 2) in ms.
-async fn one_hop_latency(endpoint: &str, run: &str, pings: u32) -> Result<Vec<f64>> {
-    let a = cotrack_net::open(&ZenohArgs::client_of(endpoint)).await?;
-    let b = cotrack_net::open(&ZenohArgs::client_of(endpoint)).await?;
-    let (ping_key, pong_key) = (format!("cotrack/{run}/bench/ping"), format!("cotrack/{run}/bench/pong"));
+/// Round trips through the router between two client sessions (the probe's credential when
+/// locked down); returns one-way times (RTT / 2) in ms.
+async fn one_hop_latency(args: &cotrack_net::ZenohArgs, keys: &Keys, pings: u32) -> Result<Vec<f64>> {
+    let a = cotrack_net::open(args).await?;
+    let b = cotrack_net::open(args).await?;
+    let (ping_key, pong_key) = (keys.probe("ping"), keys.probe("pong"));
     let echo = b.declare_publisher(pong_key.clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let pings_in = b.declare_subscriber(ping_key.clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let pongs = a.declare_subscriber(pong_key).await.map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -78,7 +117,72 @@ async fn one_hop_latency(endpoint: &str, run: &str, pings: u32) -> Result<Vec<f6
     Ok(one_way)
 }
 
+/// The probe's client flags, once the network's router is up and has written its endpoint.
+async fn probe_args(dir: &Path, security: Security) -> Result<(cotrack_net::ZenohArgs, Keys)> {
+    let endpoint_file = dir.join("endpoint");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !endpoint_file.exists() {
+        if Instant::now() > deadline {
+            bail!("the network's router did not start within 60 s ({} missing)", endpoint_file.display());
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let endpoint = std::fs::read_to_string(&endpoint_file).with_context(|| format!("cannot read {}", endpoint_file.display()))?;
+    let deployment = cotrack_net::deployment::Deployment::load(&dir.join("deployment.json"))?;
+    let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
+    let credentials = (security != Security::Open).then(|| crate::secrets::RunSecrets::of(dir, security.tls()).credential(Identity::Probe));
+    Ok((cotrack_net::ZenohArgs::client_of(&endpoint).with_credentials(credentials.as_deref()), keys))
+}
+
+/// One mode's run, measured.
+struct Measured {
+    mode: Mode,
+    round_ms: Vec<f64>,
+    ticks_per_s: f64,
+    startup_s: f64,
+    cpu_s: f64,
+    wall_s: f64,
+    rss_mib: Vec<f64>,
+    latency_ms: Vec<f64>,
+    net: NetworkRun,
+}
+
+fn measure(b: &NetBench, run: &ResolvedRun, world: &World, mode: Mode, index: u32) -> Result<Measured> {
+    let dir = std::env::temp_dir().join(format!("cotrack-bench-net-{}-{index}", std::process::id()));
+    let security = mode.security();
+    let runtime = cotrack_net::runtime()?;
+    let cpu_before = children_cpu_s();
+    let (net, latency) = runtime.block_on(async {
+        let options = NetworkOptions { round_timeout_ms: 5000, timeout: Duration::from_secs(1800), quiet: false, security, extra: &[Identity::Probe] };
+        let network = network_run(run, world, "bench", &dir, options);
+        let probe = async {
+            let (args, keys) = probe_args(&dir, security).await?;
+            // Start-up over, the network is ticking.
+            tokio::time::sleep(Duration::from_millis(1500)).await;
+            one_hop_latency(&args, &keys, b.pings).await
+        };
+        tokio::join!(network, probe)
+    });
+    let cpu_s = children_cpu_s() - cpu_before;
+    let _ = std::fs::remove_dir_all(&dir);
+    let net = net?;
+    let mut latency_ms = latency.with_context(|| format!("{mode:?}: the latency probe"))?;
+    latency_ms.sort_by(f64::total_cmp);
+    let mut round_ms: Vec<f64> = net.collected.reports.values().flat_map(|r| r.round_us.iter().map(|u| f64::from(*u) / 1e3)).collect();
+    round_ms.sort_by(f64::total_cmp);
+    let mut rss_mib: Vec<f64> = net.collected.reports.values().map(|r| r.max_rss_kib as f64 / 1024.0).collect();
+    rss_mib.sort_by(f64::total_cmp);
+    let ticking_s = match (net.collected.first_truth_at, net.collected.last_report_at) {
+        (Some(a), Some(z)) if z > a => (z - a).as_secs_f64(),
+        _ => net.wall_s,
+    };
+    Ok(Measured { mode, round_ms, ticks_per_s: f64::from(b.ticks) / ticking_s, startup_s: net.startup_s, cpu_s, wall_s: net.wall_s, rss_mib, latency_ms, net })
+}
+
 pub fn run(b: NetBench) -> Result<()> {
+    if b.modes.is_empty() {
+        bail!("--modes: name at least one of open, locked, tls");
+    }
     let mut config = Config::default();
     config.agents = b.agents;
     config.p = b.p;
@@ -88,56 +192,49 @@ pub fn run(b: NetBench) -> Result<()> {
     config.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
     let world = World::draw(&config, b.seed).context("drawing the network")?;
     let run = ResolvedRun { label: "bench".into(), variant: None, algorithm: Algorithm::Alg2, config, profile: Profile::Stable };
-    let dir = std::env::temp_dir().join(format!("cotrack-bench-net-{}", std::process::id()));
-    let runtime = cotrack_net::runtime()?;
-    let cpu_before = children_cpu_s();
-    let (net, latency) = runtime.block_on(async {
-        let network = network_run(&run, &world, "bench", &dir, 5000, Duration::from_secs(1800), false);
-        // The latency probe needs the router's endpoint: the network writes it once the router is up.
-        let probe = async {
-            let (deployment, endpoint_file) = (dir.join("deployment.json"), dir.join("endpoint"));
-            let deadline = Instant::now() + Duration::from_secs(60);
-            while !endpoint_file.exists() && Instant::now() < deadline {
-                tokio::time::sleep(Duration::from_millis(50)).await;
-            }
-            tokio::time::sleep(Duration::from_millis(1500)).await;
-            let endpoint = std::fs::read_to_string(&endpoint_file).unwrap_or_default();
-            let run_id = serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&deployment).unwrap_or_default())
-                .ok()
-                .and_then(|d| d["run"].as_str().map(str::to_string))
-                .unwrap_or_default();
-            one_hop_latency(&endpoint, &run_id, b.pings).await
-        };
-        let (net, latency) = tokio::join!(network, probe);
-        (net, latency)
-    });
-    let net = net?;
-    let cpu = children_cpu_s() - cpu_before;
-    let _ = std::fs::remove_dir_all(&dir);
-    let mut rounds: Vec<f64> = net.collected.reports.values().flat_map(|r| r.round_us.iter().map(|u| f64::from(*u) / 1e3)).collect();
-    rounds.sort_by(f64::total_cmp);
-    let mut rss: Vec<f64> = net.collected.reports.values().map(|r| r.max_rss_kib as f64 / 1024.0).collect();
-    rss.sort_by(f64::total_cmp);
-    let ticking_s = match (net.collected.first_truth_at, net.collected.last_report_at) {
-        (Some(a), Some(z)) if z > a => (z - a).as_secs_f64(),
-        _ => net.wall_s,
-    };
-    let mut latency = latency.unwrap_or_default();
-    latency.sort_by(f64::total_cmp);
     println!(
-        "N = {}, p = {}, L = {}, {} ticks; {} edges, max degree {}; {} agent processes + router, target-sim, attacker",
-        b.agents, b.p, b.rounds, b.ticks, world.graph.edge_count(), world.graph.max_degree(), b.agents
+        "N = {}, p = {}, L = {}, {} ticks; {} edges, max degree {}; {} agent processes + router, target-sim, attacker; modes {:?} x {}",
+        b.agents, b.p, b.rounds, b.ticks, world.graph.edge_count(), world.graph.max_degree(), b.agents, b.modes, b.repeat
     );
-    println!("round time (per agent, start to close): median {:.3} ms, p99 {:.3} ms over {} rounds", percentile(&rounds, 0.5), percentile(&rounds, 0.99), rounds.len());
-    println!("ticks per second: {:.2} ({} ticks in {:.2} s after start-up; {:.1} s wall with start-up)", f64::from(b.ticks) / ticking_s, b.ticks, ticking_s, net.wall_s);
-    println!("CPU: {:.1} core-seconds, {:.2} cores on average over the run", cpu, cpu / net.wall_s);
-    println!("agent RSS: median {:.1} MiB, max {:.1} MiB", percentile(&rss, 0.5), percentile(&rss, 1.0));
-    println!(
-        "zenoh one-hop latency (client -> router -> client, RTT/2, during the run): median {:.3} ms, p99 {:.3} ms over {} pings",
-        percentile(&latency, 0.5),
-        percentile(&latency, 0.99),
-        latency.len()
-    );
-    println!("dead agents: {:?}; dropped messages: {}", net.dead, net.dropped);
+    let mut all: Vec<Measured> = Vec::new();
+    for r in 0..b.repeat {
+        for (m, &mode) in b.modes.iter().enumerate() {
+            let one = measure(&b, &run, &world, mode, r * 10 + m as u32)?;
+            println!(
+                "{:<6} round median {:.3} ms, p99 {:.3} ms ({} rounds); {:.2} ticks/s; start-up {:.2} s; CPU {:.1} core-s ({:.2} cores); agent RSS median {:.1} MiB; one-hop latency median {:.3} ms, p99 {:.3} ms; dead {:?}, dropped {}",
+                format!("{mode:?}").to_lowercase(),
+                percentile(&one.round_ms, 0.5),
+                percentile(&one.round_ms, 0.99),
+                one.round_ms.len(),
+                one.ticks_per_s,
+                one.startup_s,
+                one.cpu_s,
+                one.cpu_s / one.wall_s,
+                percentile(&one.rss_mib, 0.5),
+                percentile(&one.latency_ms, 0.5),
+                percentile(&one.latency_ms, 0.99),
+                one.net.dead,
+                one.net.dropped
+            );
+            all.push(one);
+        }
+    }
+    let per_mode = |mode: Mode, f: &dyn Fn(&Measured) -> f64| median(&all.iter().filter(|m| m.mode == mode).map(f).collect::<Vec<_>>());
+    let base = b.modes[0];
+    let base_round = per_mode(base, &|m| percentile(&m.round_ms, 0.5));
+    println!("against {}, medians over {} run(s) each:", format!("{base:?}").to_lowercase(), b.repeat);
+    for &mode in &b.modes[1..] {
+        let round = per_mode(mode, &|m| percentile(&m.round_ms, 0.5));
+        println!(
+            "  {:<6} median round {:.3} ms / {:.3} ms = {:.3}; ticks/s ratio {:.3}; start-up {:.2} s against {:.2} s",
+            format!("{mode:?}").to_lowercase(),
+            round,
+            base_round,
+            round / base_round,
+            per_mode(mode, &|m| m.ticks_per_s) / per_mode(base, &|m| m.ticks_per_s),
+            per_mode(mode, &|m| m.startup_s),
+            per_mode(base, &|m| m.startup_s)
+        );
+    }
     Ok(())
 }

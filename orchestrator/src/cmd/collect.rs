@@ -130,6 +130,7 @@ pub fn collect(args: CollectArgs) -> Result<()> {
                 label: run.label.clone(),
                 run_id: deployment.run.clone(),
                 wall_s: started.elapsed().as_secs_f64(),
+                startup_s: collected.first_truth_at.map_or(f64::NAN, |t| (t - started).as_secs_f64()),
                 dead: run::dead_agents(&collected, *ticks),
                 dropped: collector.drops.total(),
                 collected,

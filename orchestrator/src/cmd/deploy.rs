@@ -7,8 +7,11 @@ use crate::cmd::collect::ResultsSpec;
 use crate::cmd::live::{self, UpState};
 use crate::compose::{self, ComposeSpec};
 use crate::cmd::one_run::OneRunArgs;
+use crate::secrets::{self, RunSecrets};
+use crate::security;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
+use cotrack_net::access::Identity;
 use cotrack_net::deployment::{Deployment, TickMode};
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
@@ -71,6 +74,39 @@ pub struct ComposeArgs {
     /// zenoh's lease: how soon a silent process (killed, cut off) counts as gone.
     #[arg(long, default_value_t = 3000)]
     pub lease_ms: u64,
+    /// Mutual TLS between every container and the router, with a private CA made for this
+    /// deployment. The default when the router is reachable beyond loopback (--bind other than
+    /// 127.0.0.1, or --peer-router).
+    #[arg(long, conflicts_with_all = ["open", "insecure"])]
+    pub tls: bool,
+    /// Plaintext (still with passwords and access control) although the router is reachable
+    /// beyond loopback.
+    #[arg(long, conflicts_with = "open")]
+    pub insecure: bool,
+    /// No authentication, no access control, no TLS: for debugging only.
+    #[arg(long)]
+    pub open: bool,
+    /// Another name (DNS name or IP address) the router's certificate is valid for: the
+    /// address other hosts reach it at, e.g. 10.0.0.1 (repeatable).
+    #[arg(long = "tls-name", value_name = "NAME")]
+    pub tls_names: Vec<String>,
+    /// Keep the credentials already in the directory (the same run written again, e.g. with
+    /// --peer-router on a second host) instead of making fresh ones.
+    #[arg(long)]
+    pub keep_credentials: bool,
+}
+
+impl ComposeArgs {
+    /// Open; locked in plaintext; or locked with TLS, which a router reachable beyond loopback
+    /// gets unless `--insecure`.
+    fn security(&self) -> security::Security {
+        let beyond_loopback = (!self.no_port && !matches!(self.bind.as_str(), "127.0.0.1" | "::1" | "localhost")) || !self.peer_router.is_empty();
+        if self.open {
+            security::Security::Open
+        } else {
+            security::Security::Locked { tls: self.tls || (beyond_loopback && !self.insecure) }
+        }
+    }
 }
 
 #[derive(Args)]
@@ -123,8 +159,8 @@ pub fn run(args: DeployArgs) -> Result<()> {
             let w = Written::find(f.compose.as_deref())?;
             w.compose(&["ps".into()])?;
             let status = match w.endpoint() {
-                Some(endpoint) => live::status(live::StatusArgs { target: live::Target { run: Some(w.run.clone()), connect: Some(endpoint) }, json: false }),
-                None => w.compose(&["exec".into(), "-T".into(), "collector".into(), "cotrack".into(), "status".into()]),
+                Some(endpoint) => live::status(live::StatusArgs { target: live::Target { run: Some(w.run.clone()), connect: Some(endpoint), credentials: w.credentials() }, json: false }),
+                None => w.compose(&["run".into(), "--rm".into(), "-T".into(), "cli".into(), "status".into()]),
             };
             let summary = w.dir.join("results").join("summary.json");
             match status {
@@ -165,7 +201,30 @@ fn write(args: ComposeArgs) -> Result<()> {
     let deployment = Deployment::of_world(&run_id, run.algorithm.name(), mode, ticks, args.round_timeout_ms, &run.config, &world)?;
     deployment.save(&dir.join("deployment.json"))?;
     let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
-    write_file("zenoh.json5", compose::zenoh_config(args.lease_ms))?;
+    write_file("zenoh.json5", compose::zenoh_config(args.lease_ms)?)?;
+    let security = args.security();
+    // A second host's router connects to this one with the router's credential.
+    let identities = Identity::of_run(&deployment, &[Identity::Router]);
+    let locked = match security {
+        security::Security::Open => {
+            let _ = std::fs::remove_file(dir.join("router.json5"));
+            RunSecrets::of(&dir, false).remove();
+            None
+        }
+        security::Security::Locked { tls } => {
+            let mut names = args.tls_names.clone();
+            if !matches!(args.bind.as_str(), "0.0.0.0" | "::") {
+                names.push(args.bind.clone());
+            }
+            let secrets = if args.keep_credentials {
+                secrets::existing(&dir, &identities, tls)?
+            } else {
+                secrets::generate(&dir, &run_id, &identities, tls.then_some(names.as_slice()))?
+            };
+            write_file("router.json5", compose::router_config(args.lease_ms, security::router_settings(&deployment, &identities, tls)?)?)?;
+            Some(secrets)
+        }
+    };
     write_file("results.json", serde_json::to_string_pretty(&ResultsSpec::of(&plan, &run))? + "\n")?;
     // Plain `docker compose` in the directory then finds the same project.
     write_file(".env", format!("COMPOSE_PROJECT_NAME={project}\n"))?;
@@ -174,7 +233,7 @@ fn write(args: ComposeArgs) -> Result<()> {
     if earlier.is_file() {
         eprintln!("warning: {} holds the results of an earlier run; this run overwrites them when it finishes", earlier.display());
     }
-    let collector_user = if results { results_owner(&dir)? } else { None };
+    let user = container_user(&dir, results, locked.as_ref())?;
     let spec = ComposeSpec {
         project: &project,
         run: &run_id,
@@ -184,27 +243,46 @@ fn write(args: ComposeArgs) -> Result<()> {
         bind: &args.bind,
         peer_routers: &args.peer_router,
         results,
-        collector_user,
+        user,
+        locked: locked.is_some(),
+        tls: security.tls(),
     };
     let text = serde_json::to_string_pretty(&spec.to_value())? + "\n";
     std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))?;
-    println!("{}: {} agents, {} services, project {project}, {} {}", file.display(), n, n + 4, args.mode, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
+    let how = match security {
+        security::Security::Open => "OPEN (no credentials, no access control)".to_string(),
+        security::Security::Locked { tls } => format!("a credential per container in {}{}", dir.join(secrets::SECRETS).display(), if tls { ", mutual TLS" } else { "" }),
+    };
+    println!("{}: {} agents, {} services, project {project}, {} {}, {how}", file.display(), n, n + 4, args.mode, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
+    security.warn_if_open(&format!("the router's port {}:{}", args.bind, args.port));
     println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline)", file.display(), args.image);
     Ok(())
 }
 
-/// The collector writes results into `dir/results` as the user who deployed; as root, as the
-/// image's own non-root user (10001), who then owns the directory.
-fn results_owner(dir: &Path) -> Result<Option<String>> {
-    let results = dir.join("results");
-    std::fs::create_dir_all(&results).with_context(|| format!("cannot create {}", results.display()))?;
-    let meta = std::fs::metadata(&results)?;
-    if meta.uid() == 0 {
-        std::os::unix::fs::chown(&results, Some(10001), Some(10001)).with_context(|| format!("cannot give {} to uid 10001", results.display()))?;
-        Ok(None)
-    } else {
-        Ok(Some(format!("{}:{}", meta.uid(), meta.gid())))
+/// The image's own non-root user.
+const IMAGE_UID: u32 = 10001;
+
+/// Who the containers run as. Deployed by a user, as that user, so that the credential files
+/// (0600) and the results are theirs and nobody else's. Deployed as root, as the image's own
+/// user, who is then given the results directory and each credential file (still 0600; root
+/// reads them anyway).
+fn container_user(dir: &Path, results: bool, secrets: Option<&RunSecrets>) -> Result<Option<String>> {
+    let meta = std::fs::metadata(dir).with_context(|| format!("cannot read {}", dir.display()))?;
+    let results_dir = dir.join("results");
+    if results {
+        std::fs::create_dir_all(&results_dir).with_context(|| format!("cannot create {}", results_dir.display()))?;
     }
+    if meta.uid() != 0 {
+        return Ok(Some(format!("{}:{}", meta.uid(), meta.gid())));
+    }
+    let mut owned: Vec<PathBuf> = if results { vec![results_dir] } else { Vec::new() };
+    if let Some(s) = secrets {
+        owned.extend(s.files()?);
+    }
+    for path in owned {
+        std::os::unix::fs::chown(&path, Some(IMAGE_UID), Some(IMAGE_UID)).with_context(|| format!("cannot give {} to uid {IMAGE_UID}", path.display()))?;
+    }
+    Ok(None)
 }
 
 /// A deployment directory written by `deploy compose`.
@@ -218,6 +296,9 @@ pub struct Written {
     /// The host address the router's port is published on.
     pub bind: String,
     pub image: String,
+    /// Credentials and access control (false: written with --open).
+    pub locked: bool,
+    pub tls: bool,
 }
 
 impl Written {
@@ -239,6 +320,8 @@ impl Written {
             port: meta["router_port"].as_u64().and_then(|p| u16::try_from(p).ok()),
             bind: meta["router_bind"].as_str().unwrap_or("127.0.0.1").to_string(),
             image: value["services"]["router"]["image"].as_str().unwrap_or("cotrack:local").to_string(),
+            locked: meta["locked"].as_bool().unwrap_or(false),
+            tls: meta["tls"].as_bool().unwrap_or(false),
         })
     }
 
@@ -256,7 +339,13 @@ impl Written {
     /// Where this host reaches the router.
     pub fn endpoint(&self) -> Option<String> {
         let host = if self.bind == "0.0.0.0" { "127.0.0.1" } else { self.bind.as_str() };
-        self.port.map(|p| format!("tcp/{host}:{p}"))
+        let scheme = if self.tls { "tls" } else { "tcp" };
+        self.port.map(|p| format!("{scheme}/{host}:{p}"))
+    }
+
+    /// The CLI's credential file of this deployment (none if it was written with --open).
+    pub fn credentials(&self) -> Option<PathBuf> {
+        self.locked.then(|| RunSecrets::of(&self.dir, self.tls).credential(Identity::Cli))
     }
 
     /// Runs the compose tool on this deployment, its output going to ours.
@@ -306,11 +395,12 @@ fn up(w: &Written, services: &[String]) -> Result<()> {
     args.extend(services.iter().cloned());
     w.compose(&args)?;
     if let Some(endpoint) = w.endpoint() {
-        let state = UpState { run: w.run.clone(), endpoint, dir: w.dir.clone(), agents: w.agents, pids: Vec::new(), compose: Some(w.file.clone()) };
+        let state = UpState { run: w.run.clone(), endpoint, dir: w.dir.clone(), agents: w.agents, pids: Vec::new(), compose: Some(w.file.clone()), credentials: w.credentials() };
         std::fs::write(live::state_path(), serde_json::to_string_pretty(&state)?)?;
     }
     println!("deployment {} is up: {} agent containers (project {})", w.run, w.agents, w.project);
     println!("  cotrack status | cotrack attack start --agents 1,2 --level high | cotrack deploy logs | cotrack deploy down");
+    println!("  inside the network: docker compose run --rm cli status (the CLI's credential, nobody else's)");
     println!("  results (lockstep): {}", w.dir.join("results").display());
     Ok(())
 }

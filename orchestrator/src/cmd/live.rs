@@ -4,13 +4,14 @@
 
 use crate::launch;
 use crate::network;
+use crate::security::SecurityArgs;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use cotrack_core::config::{Level, Shape};
+use cotrack_net::access::Identity;
 use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::Keys;
 use cotrack_net::messages::{self, AttackCommand, Control, Status};
-use cotrack_net::ZenohArgs;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -26,6 +27,9 @@ pub struct UpState {
     /// A compose deployment's file (`cotrack deploy up`), which owns no PIDs of ours.
     #[serde(default)]
     pub compose: Option<PathBuf>,
+    /// The CLI's credential file (a path: the state file holds no secret); `None` for `--open`.
+    #[serde(default)]
+    pub credentials: Option<PathBuf>,
 }
 
 /// `COTRACK_STATE`, or `cotrack-up.json` in the temporary directory.
@@ -49,18 +53,65 @@ pub struct Target {
     /// The router to connect to (default: from the state file).
     #[arg(short = 'e', long = "connect", value_name = "ENDPOINT", env = "COTRACK_CONNECT")]
     pub connect: Option<String>,
+    /// The CLI's credential file of the run (default: from the state file; it is the run's
+    /// secrets/cli.json).
+    #[arg(long, value_name = "FILE", env = "COTRACK_CREDENTIALS")]
+    pub credentials: Option<PathBuf>,
+}
+
+/// A network to talk to, resolved.
+pub struct Reached {
+    pub run: String,
+    pub endpoint: String,
+    pub credentials: Option<PathBuf>,
 }
 
 impl Target {
-    fn resolve(&self) -> Result<(String, String)> {
+    pub fn resolve(&self) -> Result<Reached> {
         match (&self.run, &self.connect) {
-            (Some(run), Some(endpoint)) => Ok((run.clone(), endpoint.clone())),
+            (Some(run), Some(endpoint)) => Ok(Reached { run: run.clone(), endpoint: endpoint.clone(), credentials: self.credentials.clone() }),
             _ => {
                 let state = load_state()?;
-                Ok((self.run.clone().unwrap_or(state.run), self.connect.clone().unwrap_or(state.endpoint)))
+                // The state's credential belongs to the state's run and router only.
+                let same = self.run.as_ref().is_none_or(|r| *r == state.run) && self.connect.as_ref().is_none_or(|c| *c == state.endpoint);
+                let credentials = self.credentials.clone().or(if same { state.credentials } else { None });
+                Ok(Reached { run: self.run.clone().unwrap_or(state.run), endpoint: self.connect.clone().unwrap_or(state.endpoint), credentials })
             }
         }
     }
+}
+
+/// A live command could not get a session with the run's router (exit code 1).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct Unreachable(String);
+
+/// A session with the router of `target`, as the CLI; a refusal says what to do about it.
+pub async fn connect(target: &Reached) -> Result<zenoh::Session> {
+    let mut args = cotrack_net::ZenohArgs::client_of(&target.endpoint).with_credentials(target.credentials.as_deref());
+    // The router of a running network is there: a refused session need not be retried for long.
+    args.cfg.push("connect/timeout_ms:{ router: -1, peer: -1, client: 3000 }".into());
+    let config = args.to_config()?;
+    zenoh::open(config).await.map_err(|_refused| {
+        let (run, endpoint) = (&target.run, &target.endpoint);
+        let why = if !listening(endpoint) {
+            format!("nothing listens at {endpoint} (is run {run} up? cotrack status shows what the state file names)")
+        } else {
+            match &target.credentials {
+                None => format!("the router at {endpoint} refused a session without credentials: run {run} is locked down; pass the CLI's credential with --credentials FILE (the run's secrets/cli.json; cotrack up and deploy up record it in the state file)"),
+                Some(file) => format!("the router at {endpoint} refused the credential {} (wrong, or of another run)", file.display()),
+            }
+        };
+        anyhow::Error::new(Unreachable(why))
+    })
+}
+
+/// Whether something accepts TCP connections at a `tcp/` or `tls/` endpoint (others: assumed so).
+fn listening(endpoint: &str) -> bool {
+    use std::net::ToSocketAddrs;
+    let Some(address) = endpoint.strip_prefix("tcp/").or_else(|| endpoint.strip_prefix("tls/")) else { return true };
+    let address = address.split('#').next().unwrap_or(address);
+    address.to_socket_addrs().is_ok_and(|mut all| all.any(|a| std::net::TcpStream::connect_timeout(&a, Duration::from_secs(1)).is_ok()))
 }
 
 #[derive(Args)]
@@ -75,6 +126,8 @@ pub struct UpArgs {
     pub dir: Option<PathBuf>,
     #[arg(long, default_value_t = 200)]
     pub round_timeout_ms: u64,
+    #[command(flatten)]
+    pub security: SecurityArgs,
 }
 
 pub fn up(args: UpArgs) -> Result<()> {
@@ -88,16 +141,18 @@ pub fn up(args: UpArgs) -> Result<()> {
     let run_id = format!("{}-up-{}", plan.name.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
     let deployment = Deployment::of_world(&run_id, algorithm.name(), TickMode::Realtime, None, args.round_timeout_ms, &run.config, &world)?;
     let dir = args.dir.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
-    let net = network::start(&dir, &deployment, true, args.port, true)?;
+    let net = network::start(&dir, &deployment, true, args.port, true, args.security.security(), &[])?;
     let endpoint = net.endpoint.clone();
-    let state = UpState { run: run_id.clone(), endpoint: endpoint.clone(), dir: dir.clone(), agents: deployment.agents(), pids: net.launcher.pids(), compose: None };
+    let credentials = net.locked.as_ref().map(|l| l.credential(Identity::Cli));
+    let state = UpState { run: run_id.clone(), endpoint: endpoint.clone(), dir: dir.clone(), agents: deployment.agents(), pids: net.launcher.pids(), compose: None, credentials: credentials.clone() };
     std::fs::write(state_path(), serde_json::to_string_pretty(&state)?)?;
+    let target = Reached { run: run_id.clone(), endpoint: endpoint.clone(), credentials };
     // Wait for the first ticks, so that `up` returning means the network runs.
     let runtime = cotrack_net::runtime()?;
     let ticking = runtime.block_on(async {
         let deadline = Instant::now() + Duration::from_secs(60);
         while Instant::now() < deadline {
-            if let Ok(status) = query_status(&run_id, &endpoint).await {
+            if let Ok(status) = query_status(&target).await {
                 if status.tick >= 1 {
                     return Ok(status);
                 }
@@ -117,14 +172,16 @@ pub fn up(args: UpArgs) -> Result<()> {
         Err(e) => {
             drop(net);
             let _ = std::fs::remove_file(state_path());
+            crate::secrets::RunSecrets::of(&dir, false).remove();
             Err(e)
         }
     }
 }
 
-async fn query_status(run: &str, endpoint: &str) -> Result<Status> {
+pub async fn query_status(target: &Reached) -> Result<Status> {
+    let run = target.run.as_str();
     let keys = Keys::new(run).map_err(anyhow::Error::msg)?;
-    let session = cotrack_net::open(&ZenohArgs::client_of(endpoint)).await?;
+    let session = connect(target).await?;
     let replies = session.get(keys.status()).timeout(Duration::from_secs(2)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut status = None;
     while let Ok(reply) = replies.recv_async().await {
@@ -133,7 +190,7 @@ async fn query_status(run: &str, endpoint: &str) -> Result<Status> {
         }
     }
     let _ = session.close().await;
-    status.with_context(|| format!("no collector of run {run} answered on {endpoint}"))
+    status.with_context(|| format!("no collector of run {run} answered on {}", target.endpoint))
 }
 
 #[derive(Args)]
@@ -146,8 +203,8 @@ pub struct StatusArgs {
 }
 
 pub fn status(args: StatusArgs) -> Result<()> {
-    let (run, endpoint) = args.target.resolve()?;
-    let status = cotrack_net::runtime()?.block_on(query_status(&run, &endpoint))?;
+    let target = args.target.resolve()?;
+    let status = cotrack_net::runtime()?.block_on(query_status(&target))?;
     if args.json {
         println!("{}", serde_json::to_string(&status)?);
         return Ok(());
@@ -207,10 +264,11 @@ pub fn attack(args: AttackArgs) -> Result<()> {
         }
         AttackArgs::Stop { agents, target } => (AttackCommand::Stop { agents }, target),
     };
-    let (run, endpoint) = target.resolve()?;
+    let target = target.resolve()?;
+    let run = target.run.clone();
     cotrack_net::runtime()?.block_on(async {
         let keys = Keys::new(&run).map_err(anyhow::Error::msg)?;
-        let session = cotrack_net::open(&ZenohArgs::client_of(&endpoint)).await?;
+        let session = connect(&target).await?;
         session.put(keys.attack_control(), messages::encode(&run, &command)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
         // Let the put leave before the session closes.
         tokio::time::sleep(Duration::from_millis(100)).await;
@@ -231,10 +289,11 @@ pub fn down(args: DownArgs) -> Result<()> {
     if let Some(file) = state.as_ref().and_then(|s| s.compose.clone()).filter(|_| args.target.run.is_none()) {
         return crate::cmd::deploy::down(&crate::cmd::deploy::Written::load(&file)?);
     }
-    let (run, endpoint) = args.target.resolve()?;
+    let target = args.target.resolve()?;
+    let run = target.run.clone();
     let sent = cotrack_net::runtime()?.block_on(async {
         let keys = Keys::new(&run).map_err(anyhow::Error::msg)?;
-        let session = cotrack_net::open(&ZenohArgs::client_of(&endpoint)).await?;
+        let session = connect(&target).await?;
         session.put(keys.control(), messages::encode(&run, &Control::Shutdown)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
         tokio::time::sleep(Duration::from_millis(200)).await;
         let _ = session.close().await;
@@ -266,6 +325,7 @@ pub fn down(args: DownArgs) -> Result<()> {
         }
     }
     let _ = std::fs::remove_file(state_path());
+    crate::secrets::RunSecrets::of(&state.dir, false).remove();
     if killed.is_empty() {
         println!("network {run} is down ({} processes stopped)", state.pids.len());
     } else {

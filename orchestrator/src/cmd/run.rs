@@ -6,14 +6,15 @@ use crate::collect::{Collected, Collector};
 use crate::experiment::{self, AgentTick, RunResults, SeedResult};
 use crate::network;
 use crate::scenario::{Algorithm, ResolvedRun};
+use crate::security::{Security, SecurityArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use cotrack_core::config::Profile;
 use cotrack_core::world::World;
 use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::Keys;
+use cotrack_net::access::Identity;
 use cotrack_net::messages::{self, Control};
-use cotrack_net::ZenohArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -43,6 +44,8 @@ pub struct RunArgs {
     pub no_plots: bool,
     #[arg(long, short)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub security: SecurityArgs,
 }
 
 /// What one network run left behind, besides its results.
@@ -50,6 +53,8 @@ pub struct NetworkRun {
     pub label: String,
     pub run_id: String,
     pub wall_s: f64,
+    /// From the start of the first process to the first tick's log.
+    pub startup_s: f64,
     pub dead: Vec<(u32, u32)>,
     pub dropped: u64,
     pub collected: Collected,
@@ -61,15 +66,30 @@ fn unique_run_id(scenario: &str, label: &str) -> String {
     format!("{}-{}-{}-{:x}", clean(scenario), clean(label), std::process::id(), nanos)
 }
 
-/// Runs one consensus run as a network of processes and collects it.
-pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: &Path, round_timeout_ms: u64, timeout: Duration, quiet: bool) -> Result<NetworkRun> {
+/// How a network run is started, besides its run and world.
+#[derive(Clone, Copy, Debug)]
+pub struct NetworkOptions<'a> {
+    pub round_timeout_ms: u64,
+    pub timeout: Duration,
+    pub quiet: bool,
+    pub security: Security,
+    /// Identities besides the run's processes that may use the router (a latency probe).
+    pub extra: &'a [Identity],
+}
+
+/// Runs one consensus run as a network of processes and collects it (this process's session
+/// is the run's collector).
+pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: &Path, options: NetworkOptions<'_>) -> Result<NetworkRun> {
+    let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra } = options;
     let run_id = unique_run_id(scenario, &run.label);
     let ticks = run.config.ticks;
     let deployment = Deployment::of_world(&run_id, run.algorithm.name(), TickMode::Lockstep, Some(ticks), round_timeout_ms, &run.config, world)?;
     let started = Instant::now();
-    let mut net = network::start(dir, &deployment, false, None, false)?;
+    let mut net = network::start(dir, &deployment, false, None, false, security, extra)?;
+    // However the run ends, its credentials are of no further use.
+    let _secrets = crate::secrets::RemoveOnDrop(net.locked.as_ref().map(|l| l.secrets.clone()));
     let keys = Keys::new(&run_id).map_err(anyhow::Error::msg)?;
-    let session = cotrack_net::open(&ZenohArgs::client_of(&net.endpoint)).await?;
+    let session = cotrack_net::open(&net.client(Identity::Collector)).await?;
     let collector = Collector::start(&session, &keys, None).await?;
     let progress = if quiet { ProgressBar::hidden() } else { ProgressBar::new(u64::from(ticks)) };
     progress.set_style(
@@ -115,7 +135,8 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     let _ = session.close().await;
     // Agents leave after their last tick; those that left before it died.
     let dead = dead_agents(&collected, ticks);
-    Ok(NetworkRun { label: run.label.clone(), run_id, wall_s: started.elapsed().as_secs_f64(), dead, dropped, collected })
+    let startup_s = collected.first_truth_at.map_or(f64::NAN, |t| (t - started).as_secs_f64());
+    Ok(NetworkRun { label: run.label.clone(), run_id, wall_s: started.elapsed().as_secs_f64(), startup_s, dead, dropped, collected })
 }
 
 /// What runtime.json says of one network run.
@@ -219,7 +240,8 @@ async fn run_plan(plan: &Plan, out: &Path, args: &RunArgs) -> Result<(Vec<RunRes
         if !args.quiet {
             eprintln!("{}: starting {} agent processes, the target-sim, the attacker and a router", run.label, world.agents());
         }
-        let net = network_run(run, &world, &plan.name, &dir, args.round_timeout_ms, Duration::from_secs(args.timeout_s), args.quiet).await?;
+        let options = NetworkOptions { round_timeout_ms: args.round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[] };
+        let net = network_run(run, &world, &plan.name, &dir, options).await?;
         let result = network_result(run, &world, &net)?;
         if first_logged.is_none() {
             first_logged = Some(logged_world(&world, &net.collected)?);
