@@ -164,7 +164,9 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
 }
 
 /// The `access_control` section for `identities` of the run of `deployment`. With `tls`, a
-/// subject is its user name *and* its certificate's common name, over TLS links only.
+/// subject is its user name *and* its certificate's common name, over TLS links only (a
+/// router: its common name only). Without TLS a router cannot identify a router it connects to,
+/// so routers of a run connect to each other over TLS only.
 pub fn access_control(deployment: &Deployment, identities: &[Identity], tls: bool) -> anyhow::Result<Value> {
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let graph = deployment.graph()?;
@@ -187,6 +189,12 @@ pub fn access_control(deployment: &Deployment, identities: &[Identity], tls: boo
         if tls {
             subject["cert_common_names"] = json!([name]);
             subject["link_protocols"] = json!(["tls"]);
+            if identity == Identity::Router {
+                // zenoh's password proves only the side that opens a link: a router that
+                // connects to another knows that one by its certificate alone (only the run's
+                // router certificate has this common name).
+                subject.as_object_mut().map(|s| s.remove("usernames"));
+            }
         }
         subjects.push(subject);
         policies.push(json!({ "id": name, "rules": ids, "subjects": [name] }));
@@ -202,5 +210,22 @@ mod tests {
     fn names_are_what_the_dictionary_and_certificates_use() {
         assert_eq!(Identity::Agent(7).name(), "agent-7");
         assert_eq!(Identity::TargetSim.name(), "target-sim");
+    }
+
+    #[test]
+    fn with_tls_a_subject_needs_name_and_certificate_but_a_router_its_certificate() {
+        let mut config = cotrack_core::config::Config::default();
+        config.agents = 4;
+        let world = cotrack_core::world::World::draw(&config, 1).expect("world");
+        let d = Deployment::of_world("t", "alg2", crate::deployment::TickMode::Lockstep, Some(5), 100, &config, &world).expect("deployment");
+        let acl = access_control(&d, &Identity::of_run(&d, &[Identity::Router]), true).expect("acl");
+        let subject = |id: &str| acl["subjects"].as_array().expect("subjects").iter().find(|s| s["id"] == id).cloned().expect("subject");
+        assert_eq!(subject("agent-2")["usernames"], json!(["agent-2"]));
+        assert_eq!(subject("agent-2")["cert_common_names"], json!(["agent-2"]));
+        assert!(subject("router").get("usernames").is_none());
+        assert_eq!(subject("router")["cert_common_names"], json!(["router"]));
+        let plain = access_control(&d, &Identity::of_run(&d, &[]), false).expect("acl");
+        assert!(plain["subjects"].as_array().expect("subjects").iter().all(|s| s.get("cert_common_names").is_none()));
+        assert_eq!(plain["default_permission"], "deny");
     }
 }

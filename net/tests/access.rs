@@ -26,9 +26,8 @@ struct Run {
 }
 
 fn deployment(run: &str) -> Deployment {
+    // The default scenario's size: 20 agents, G(20, 0.5).
     let mut config = Scenario::default();
-    config.agents = 6;
-    config.p = 0.5;
     config.ticks = 10;
     let world = World::draw(&config, 1).expect("world");
     Deployment::of_world(run, "alg2", TickMode::Lockstep, Some(10), 100, &config, &world).expect("deployment")
@@ -125,8 +124,21 @@ async fn put_seen(session: &zenoh::Session, key: &str, n: usize, listener: &List
         // A denied put still returns Ok: only delivery says anything.
         publisher.put(b"probe".to_vec()).await.expect("put returns Ok");
     }
-    tokio::time::sleep(WAIT).await;
-    listener.count.load(Ordering::SeqCst) - before
+    settle(listener).await - before
+}
+
+/// Waits until the count stops moving (bounded), and returns it.
+async fn settle(listener: &Listener) -> usize {
+    let mut last = usize::MAX;
+    for _ in 0..50 {
+        tokio::time::sleep(WAIT).await;
+        let now = listener.count.load(Ordering::SeqCst);
+        if now == last {
+            return now;
+        }
+        last = now;
+    }
+    last
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -215,7 +227,6 @@ async fn an_agent_cannot_see_truth_attack_log_or_others_channels() {
     let sim = run.session(Identity::TargetSim).await;
     let own = put_seen(&sim, &run.keys.measurement(me), 5, &everything).await;
     assert_eq!(own, 0, "a subscription on ** is not covered by the agent's literal rules");
-    let _ = Role::Agent;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -234,4 +245,49 @@ async fn the_attacker_may_inject_but_not_forge_agents_or_measurements() {
     assert_eq!(put_seen(&victim_session, &run.keys.neighbour(victim), 10, &on_victim).await, 10);
     let sim = run.session(Identity::TargetSim).await;
     assert_eq!(put_seen(&sim, &run.keys.measurement(victim), 10, &measured).await, 10);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn of_twenty_agents_putting_on_agent_0_only_agent_0_gets_through() {
+    let run = Run::start("many").await;
+    let key = run.keys.neighbour(0);
+    let watcher = run.session(Identity::Agent(run.neighbours(0)[0])).await;
+    let seen = listen(&watcher, &key).await;
+    let mut sessions = Vec::new();
+    for i in 0..run.deployment.agents() {
+        sessions.push(run.session(Identity::Agent(i)).await);
+    }
+    let mut publishers = Vec::new();
+    for s in &sessions {
+        publishers.push(s.declare_publisher(key.clone()).await.expect("publisher"));
+    }
+    tokio::time::sleep(WAIT).await;
+    for _ in 0..1000 {
+        for p in &publishers {
+            p.put(b"probe".to_vec()).await.expect("put returns Ok");
+        }
+    }
+    assert_eq!(settle(&seen).await, 1000, "exactly agent 0's 1000 puts arrive, none of the other 19 agents' 19 000");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_agent_can_announce_only_itself() {
+    let run = Run::start("tokens").await;
+    let sim = run.session(Identity::TargetSim).await;
+    let seen = Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let s = seen.clone();
+    let _watch = sim
+        .liveliness()
+        .declare_subscriber(run.keys.alive_all())
+        .callback(move |sample| s.lock().expect("lock").push(sample.key_expr().to_string()))
+        .await
+        .expect("watch");
+    let liar = run.session(Identity::Agent(3)).await;
+    // A dead agent kept alive by a forged token would hold a lockstep run forever.
+    let _forged = liar.liveliness().declare_token(run.keys.alive(Role::Agent, Some(4))).await.expect("token call");
+    let _attacker = liar.liveliness().declare_token(run.keys.alive(Role::Attacker, None)).await.expect("token call");
+    let _own = liar.liveliness().declare_token(run.keys.alive(Role::Agent, Some(3))).await.expect("token");
+    tokio::time::sleep(WAIT * 3).await;
+    let seen = seen.lock().expect("lock").clone();
+    assert_eq!(seen, vec![run.keys.alive(Role::Agent, Some(3))], "only agent 3's own token is seen");
 }

@@ -70,6 +70,8 @@ struct Deployed {
     dir: PathBuf,
     image: String,
     port: u16,
+    /// `tls` for a deployment written with --tls, else `tcp`.
+    scheme: &'static str,
     tmp: tempfile::TempDir,
 }
 
@@ -94,7 +96,8 @@ impl Deployed {
         let port = free_port();
         let dir = tmp.path().join("deployment");
         // From here on, whatever happens, drop removes what was made.
-        let deployed = Deployed { run: run.clone(), project, dir: dir.clone(), image: image.clone(), port, tmp };
+        let scheme = if extra.contains(&"--tls") { "tls" } else { "tcp" };
+        let deployed = Deployed { run: run.clone(), project, dir: dir.clone(), image: image.clone(), port, scheme, tmp };
         let mut build = Command::new("bash");
         build.current_dir(workspace()).args(["deploy/build-image.sh", &image]);
         let out = bounded(build, Duration::from_secs(600));
@@ -137,10 +140,20 @@ impl Deployed {
         format!("{}-net", self.project)
     }
 
-    /// The collector's status, through the router's port on the host's loopback.
+    /// The router's endpoint on the host's loopback.
+    fn endpoint(&self) -> String {
+        format!("{}/127.0.0.1:{}", self.scheme, self.port)
+    }
+
+    /// The credential file of one of the deployment's identities (`cli`, `agent-3`, ...).
+    fn credential(&self, name: &str) -> PathBuf {
+        self.dir.join("secrets").join(format!("{name}.json"))
+    }
+
+    /// The collector's status, through the router's port on the host's loopback, as the CLI.
     fn status(&self) -> Option<Value> {
-        let endpoint = format!("tcp/127.0.0.1:{}", self.port);
-        let out = bounded(cotrack(&["status", "--json", "--run", &self.run, "--connect", &endpoint]), Duration::from_secs(20));
+        let (endpoint, cli) = (self.endpoint(), self.credential("cli"));
+        let out = bounded(cotrack(&["status", "--json", "--run", &self.run, "--connect", &endpoint, "--credentials", cli.to_str().expect("utf-8")]), Duration::from_secs(20));
         out.status.success().then(|| serde_json::from_slice(&out.stdout).ok()).flatten()
     }
 
@@ -358,33 +371,38 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     }
 }
 
-/// A deployment over several hosts, emulated on this one: the compose project runs the router,
-/// the world and agents 0..5; agent 6 runs on the host and connects to that router by address;
-/// agent 7 connects to a second router on the host, which connects to the first. The results
-/// are still those of `cotrack sim`.
+/// A deployment over several hosts, emulated on this one, with mutual TLS: the compose project
+/// runs the router, the world and agents 0..5; agent 6 runs on the host and connects to that
+/// router by address; agent 7 connects to a second router on the host, which connects to the
+/// first with the run's router credential. The results are still those of `cotrack sim`.
 #[test]
 fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
     if skip() {
         return;
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let deployed = Deployed::written("hosts", &[]);
+    let deployed = Deployed::written("hosts", &["--tls"]);
     let mut services: Vec<String> = ["router", "target-sim", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
     services.extend((0..6).map(|i| format!("agent-{i}")));
     deployed.start(&services);
     let bin = |name: &str| Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(name);
     let file = |name: &str| deployed.dir.join(name).to_str().expect("utf-8").to_string();
-    let first = format!("tcp/127.0.0.1:{}", deployed.port);
-    let second = format!("tcp/127.0.0.1:{}", free_port());
+    let first = deployed.endpoint();
+    let second = format!("tls/127.0.0.1:{}", free_port());
     let log = |name: &str| std::fs::File::create(deployed.tmp.path().join(name)).expect("log");
     let spawn = |program: PathBuf, args: Vec<String>, name: &str| {
         let l = log(name);
         Command::new(program).args(args).stdout(l.try_clone().expect("log")).stderr(l).spawn().expect("spawns")
     };
     let mut host = KillOnDrop(Vec::new());
-    host.0.push(spawn(bin("cotrack"), vec!["router".into(), "--config".into(), file("zenoh.json5"), "--listen".into(), second.clone(), "--connect".into(), first.clone()], "router-2.log"));
+    // The second router authenticates to the first as the run's router, and enforces the same
+    // access control on its own clients.
+    let router_credential = deployed.credential("router").to_str().expect("utf-8").to_string();
+    let router_args = vec!["router".into(), "--config".into(), file("router.json5"), "--listen".into(), second.clone(), "--connect".into(), first.clone(), "--credentials".into(), router_credential];
+    host.0.push(spawn(bin("cotrack"), router_args, "router-2.log"));
     for (id, endpoint) in [(6, &first), (7, &second)] {
-        let args = vec!["--deployment".into(), file("deployment.json"), "--id".into(), id.to_string(), "--config".into(), file("zenoh.json5"), "--connect".into(), endpoint.clone()];
+        let credential = deployed.credential(&format!("agent-{id}")).to_str().expect("utf-8").to_string();
+        let args = vec!["--deployment".into(), file("deployment.json"), "--id".into(), id.to_string(), "--config".into(), file("zenoh.json5"), "--connect".into(), endpoint.clone(), "--credentials".into(), credential];
         host.0.push(spawn(bin("cotrack-agent"), args, &format!("agent-{id}.log")));
     }
     let results = deployed.results(Duration::from_secs(300));
@@ -401,9 +419,28 @@ fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
     }
 }
 
+/// Opens a client session with the router at `endpoint`, giving up after a few seconds.
+fn try_session(endpoint: &str, credentials: Option<&Path>) -> Result<(), String> {
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().expect("runtime");
+    rt.block_on(async {
+        let mut args = cotrack_net::ZenohArgs::client_of(endpoint).with_credentials(credentials);
+        args.cfg.push("connect/timeout_ms:{ router: -1, peer: -1, client: 2000 }".into());
+        match tokio::time::timeout(Duration::from_secs(10), cotrack_net::open(&args)).await {
+            Ok(Ok(session)) => {
+                let _ = session.close().await;
+                Ok(())
+            }
+            Ok(Err(e)) => Err(format!("{e:#}")),
+            Err(_) => Err("timed out".into()),
+        }
+    })
+}
+
 /// A realtime compose deployment driven live: `cotrack status` and `cotrack attack` from the
-/// host (through the state file `deploy up` writes), and from inside the network with
-/// `docker compose exec`; `cotrack deploy down` removes it.
+/// host (through the state file `deploy up` writes), and from inside the network with the
+/// `cli` service; outsiders refused at the published port; each container holding its own
+/// credential and nobody else's; no password in any file or log; `cotrack deploy down`
+/// removes it all.
 #[test]
 fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() {
     if skip() {
@@ -425,6 +462,31 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     let s = deployed.wait_status("every agent present and ticking", long, |s| ids(&s["alive"]).len() == 8 && tick(s) >= 20);
     assert_eq!(s["mode"], "realtime");
     assert!(ids(&s["flagged"]).is_empty(), "no attack, no flag: {s}");
+
+    // Outsiders at the published port: no session without the right password.
+    let wrong = deployed.tmp.path().join("wrong.json");
+    cotrack_net::credentials::Credential { user: "cli".into(), password: "0".repeat(64), tls: None, dictionary: None }.save(&wrong).expect("save");
+    assert!(try_session(&deployed.endpoint(), None).is_err(), "a client without credentials opened a session with the compose router");
+    assert!(try_session(&deployed.endpoint(), Some(&wrong)).is_err(), "a wrong password opened a session with the compose router");
+    assert_eq!(try_session(&deployed.endpoint(), Some(&deployed.credential("cli"))), Ok(()));
+
+    // Inside each container: its own credential only, 0600 and its user's.
+    for service in ["agent-3", "router", "collector"] {
+        let out = deployed.compose(&["exec", "-T", service, "sh", "-c", "id -u; stat -c '%a %u' /run/secrets/cotrack.json; ls /run/secrets"]);
+        assert!(out.status.success(), "exec {service}: {}", text(&out));
+        let lines: Vec<String> = String::from_utf8_lossy(&out.stdout).lines().map(String::from).collect();
+        assert_eq!(lines[1], format!("600 {}", lines[0]), "{service}: the credential is 0600 and its user's: {lines:?}");
+        let files: Vec<&str> = lines[2..].iter().map(String::as_str).collect();
+        let expected: &[&str] = if service == "router" { &["cotrack.json", "router.dict"] } else { &["cotrack.json"] };
+        assert_eq!(files, expected, "{service} holds only its own credential");
+    }
+    // An agent's credential cannot start an attack: the router drops its command.
+    let out = deployed.compose(&["exec", "-T", "agent-3", "cotrack", "attack", "start", "--agents", "2"]);
+    assert!(out.status.success(), "{}", text(&out));
+    std::thread::sleep(Duration::from_secs(2));
+    let s = deployed.status().expect("status");
+    assert!(ids(&s["attacked"]).is_empty() && ids(&s["flagged"]).is_empty(), "agent 3's attack command got through: {s}");
+
     host(&["attack", "start", "--agents", "1,4", "--level", "high"]);
     let sent_at = tick(&status(&host(&["status", "--json"])));
     let flagged = deployed.wait_status("agents 1 and 4 flagged", long, |s| {
@@ -433,20 +495,37 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     });
     eprintln!("live attack sent at tick {sent_at}, both flagged by tick {}", tick(&flagged));
     assert!(tick(&flagged) <= sent_at + 5, "flagged at tick {}, sent at {sent_at}", tick(&flagged));
-    // From inside the network: the services' environment names the run and the router.
-    let out = deployed.compose(&["exec", "-T", "collector", "cotrack", "attack", "stop"]);
-    assert!(out.status.success(), "exec attack stop: {}", text(&out));
-    let deadline = Instant::now() + long;
-    loop {
-        let out = deployed.compose(&["exec", "-T", "collector", "cotrack", "status", "--json"]);
-        assert!(out.status.success(), "exec status: {}", text(&out));
-        let s = status(&out);
-        if ids(&s["flagged"]).is_empty() && ids(&s["attacked"]).is_empty() {
-            break;
+    // From inside the network: the cli service holds the CLI's credential, its environment
+    // names the run and the router.
+    let out = deployed.compose(&["run", "--rm", "-T", "cli", "attack", "stop"]);
+    assert!(out.status.success(), "run cli attack stop: {}", text(&out));
+    deployed.wait_status("flags clear", long, |s| ids(&s["flagged"]).is_empty() && ids(&s["attacked"]).is_empty());
+    let out = deployed.compose(&["run", "--rm", "-T", "cli", "status", "--json"]);
+    assert!(out.status.success(), "run cli status: {}", text(&out));
+    let inside = String::from_utf8_lossy(&out.stdout);
+    let inside: Value = serde_json::from_str(inside.lines().last().unwrap_or_default()).expect("status JSON from inside");
+    assert_eq!(ids(&inside["alive"]).len(), 8, "{inside}");
+
+    // No password in any file of the deployment but its secrets, nor in the logs.
+    let passwords: Vec<String> = std::fs::read_dir(deployed.dir.join("secrets"))
+        .expect("secrets")
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+        .map(|e| cotrack_net::credentials::Credential::load(&e.path()).expect("credential").password)
+        .collect();
+    assert_eq!(passwords.len(), 8 + 5, "agents, target-sim, attacker, collector, cli, router");
+    let mut texts: Vec<(String, String)> = ["compose.yaml", ".env", "deployment.json", "router.json5", "zenoh.json5", "results.json", "state.json"]
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read_to_string(deployed.dir.join(f)).unwrap_or_default()))
+        .collect();
+    texts.push(("the containers' logs".into(), text(&deployed.compose(&["logs", "--no-color"]))));
+    for (name, text) in &texts {
+        assert!(!text.is_empty() || name == "results.json", "{name} is empty");
+        for p in &passwords {
+            assert!(!text.contains(p.as_str()), "a password appears in {name}");
         }
-        assert!(Instant::now() < deadline, "flags did not clear: {s}");
-        std::thread::sleep(Duration::from_millis(200));
     }
+
     host(&["deploy", "down"]);
     let label = format!("label=cotrack.run={}", deployed.run);
     assert!(docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(), "deploy down leaves no container");

@@ -1,99 +1,12 @@
 //! The distributed runtime end to end: real processes on loopback, talking over zenoh.
 //! Every test bounds its time and stops what it started, by PID, also when it fails.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+mod common;
+
+use common::{all_pids, alive, assert_all_gone, cotrack, ids, pids_in, run_bounded, serial, stderr, KillOnDrop, UpNetwork};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// One network at a time: three networks of 23 processes on two cores would let a round
-/// deadline fire and make the comparison with the simulator meaningless.
-static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
-}
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
-}
-
-fn cotrack() -> Command {
-    for name in ["cotrack-agent", "cotrack-target-sim", "cotrack-attacker"] {
-        let path = Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(name);
-        assert!(path.is_file(), "{} is missing: these tests start the binaries; run `cargo build --release --workspace` first", path.display());
-    }
-    let mut c = Command::new(env!("CARGO_BIN_EXE_cotrack"));
-    c.current_dir(workspace());
-    c
-}
-
-/// Runs to completion within `limit`, or is killed.
-fn run_bounded(mut command: Command, limit: Duration) -> Output {
-    let mut child = command.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawns");
-    let guard = KillOnDrop(vec![child.id()]);
-    let deadline = Instant::now() + limit;
-    while Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    if matches!(child.try_wait(), Ok(None)) {
-        let _ = child.kill();
-    }
-    drop(guard);
-    child.wait_with_output().expect("output")
-}
-
-/// Kills these PIDs (processes the test started) when dropped.
-struct KillOnDrop(Vec<u32>);
-
-impl Drop for KillOnDrop {
-    fn drop(&mut self) {
-        for pid in &self.0 {
-            if alive(*pid) {
-                let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
-            }
-        }
-    }
-}
-
-fn alive(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map(|s| s.rsplit(')').next().and_then(|r| r.split_whitespace().next()) != Some("Z"))
-        .unwrap_or(false)
-}
-
-fn pids_in(processes_json: &Path) -> Vec<(String, u32)> {
-    let text = std::fs::read_to_string(processes_json).unwrap_or_default();
-    let list: Vec<serde_json::Value> = serde_json::from_str(&text).unwrap_or_default();
-    list.iter()
-        .filter_map(|p| Some((p["name"].as_str()?.to_string(), p["pid"].as_u64()? as u32)))
-        .collect()
-}
-
-fn all_pids(out: &Path) -> Vec<u32> {
-    let mut pids = Vec::new();
-    if let Ok(dirs) = std::fs::read_dir(out.join("processes")) {
-        for dir in dirs.flatten() {
-            pids.extend(pids_in(&dir.path().join("processes.json")).into_iter().map(|(_, p)| p));
-        }
-    }
-    pids
-}
-
-fn assert_all_gone(pids: &[u32]) {
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < deadline && pids.iter().any(|p| alive(*p)) {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let left: Vec<_> = pids.iter().filter(|p| alive(**p)).collect();
-    assert!(left.is_empty(), "processes of the run left behind: {left:?}");
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// `cotrack run` and `cotrack sim` give the same per-tick estimates, statistics and flags for
 /// every agent, bit for bit (byte-identical ticks.csv and summary.json).
@@ -172,48 +85,14 @@ fn a_killed_agent_does_not_stop_the_run() {
     assert_eq!(alg1_rows, 19 * 200 + last);
 }
 
-struct Network {
-    state: PathBuf,
-    pids: Vec<u32>,
-}
-
-impl Network {
-    fn cotrack(&self, args: &[&str]) -> Output {
-        let mut c = cotrack();
-        c.args(args).env("COTRACK_STATE", &self.state);
-        run_bounded(c, Duration::from_secs(30))
-    }
-
-    fn status(&self) -> serde_json::Value {
-        let out = self.cotrack(&["status", "--json"]);
-        assert!(out.status.success(), "status: {}", stderr(&out));
-        serde_json::from_slice(&out.stdout).expect("status JSON")
-    }
-}
-
-impl Drop for Network {
-    fn drop(&mut self) {
-        let _ = KillOnDrop(self.pids.clone());
-    }
-}
-
-fn ids(v: &serde_json::Value) -> Vec<u64> {
-    v.as_array().map(|a| a.iter().filter_map(|x| x.as_u64()).collect()).unwrap_or_default()
-}
-
 /// `cotrack up`, a live attack on two agents flagged within 5 ticks, stopped, flags clear,
 /// `cotrack down`, no process left.
 #[test]
 fn live_attack_on_a_running_network() {
     let _one = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
-    let state = tmp.path().join("up.json");
-    let mut up = cotrack();
-    up.args(["up", "scenarios/default.toml", "--dir", tmp.path().join("up").to_str().expect("utf-8")]).env("COTRACK_STATE", &state);
-    let out = run_bounded(up, Duration::from_secs(90));
-    let state_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&state).unwrap_or_default()).unwrap_or_default();
-    let pids: Vec<u32> = state_json["pids"].as_array().map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect()).unwrap_or_default();
-    let net = Network { state: state.clone(), pids };
+    let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &[]);
+    let state = net.state.clone();
     assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
     assert_eq!(net.pids.len(), 24, "router, attacker, target-sim, 20 agents, collector");
     let before = net.status();

@@ -80,7 +80,7 @@ pub struct ComposeArgs {
     #[arg(long, conflicts_with_all = ["open", "insecure"])]
     pub tls: bool,
     /// Plaintext (still with passwords and access control) although the router is reachable
-    /// beyond loopback.
+    /// beyond loopback (not with --peer-router: routers connect to each other over TLS).
     #[arg(long, conflicts_with = "open")]
     pub insecure: bool,
     /// No authentication, no access control, no TLS: for debugging only.
@@ -203,6 +203,9 @@ fn write(args: ComposeArgs) -> Result<()> {
     let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
     write_file("zenoh.json5", compose::zenoh_config(args.lease_ms)?)?;
     let security = args.security();
+    if args.insecure && !args.peer_router.is_empty() {
+        bail!("--insecure with --peer-router: a router knows a router it connects to only by its TLS certificate (zenoh's password proves only the side that connects); routers of a run connect over TLS: drop --insecure");
+    }
     // A second host's router connects to this one with the router's credential.
     let identities = Identity::of_run(&deployment, &[Identity::Router]);
     let locked = match security {

@@ -190,7 +190,7 @@ pub async fn query_status(target: &Reached) -> Result<Status> {
         }
     }
     let _ = session.close().await;
-    status.with_context(|| format!("no collector of run {run} answered on {}", target.endpoint))
+    status.with_context(|| format!("no collector of run {run} answered on {} (is its collector up? a credential other than the CLI's may not ask)", target.endpoint))
 }
 
 #[derive(Args)]
