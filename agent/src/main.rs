@@ -61,9 +61,15 @@ where
     .await
 }
 
-/// Peak resident set size of this process, KiB (Linux reports ru_maxrss in KiB).
+/// Peak resident set size of this process, KiB: Linux's VmHWM. Not getrusage's ru_maxrss,
+/// which a child inherits from its parent at fork (it reported the growing memory of a long
+/// `cotrack bench net` as the agents'); ru_maxrss where /proc is missing.
 fn max_rss_kib() -> u64 {
-    nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_SELF).map_or(0, |u| u.max_rss() as u64)
+    let high_water = std::fs::read_to_string("/proc/self/status").ok().and_then(|status| {
+        let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+        line.split_whitespace().nth(1)?.parse().ok()
+    });
+    high_water.unwrap_or_else(|| nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_SELF).map_or(0, |u| u.max_rss() as u64))
 }
 
 async fn run(args: Args) -> Result<()> {

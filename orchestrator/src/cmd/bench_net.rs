@@ -37,8 +37,9 @@ pub struct NetBench {
     /// The security modes to measure, in this order (the first is the baseline of the ratios).
     #[arg(long, value_delimiter = ',', default_value = "open,locked,tls")]
     pub modes: Vec<Mode>,
-    /// Runs of every mode, interleaved (open, locked, tls, open, ...); the median is reported.
-    #[arg(long, default_value_t = 1)]
+    /// Runs of every mode, interleaved (open, locked, tls, open, ...); medians are reported,
+    /// and the ratios of runs made side by side.
+    #[arg(long, default_value_t = 3)]
     pub repeat: u32,
 }
 
@@ -220,17 +221,24 @@ pub fn run(b: NetBench) -> Result<()> {
         }
     }
     let per_mode = |mode: Mode, f: &dyn Fn(&Measured) -> f64| median(&all.iter().filter(|m| m.mode == mode).map(f).collect::<Vec<_>>());
+    let round_of = |m: &Measured| percentile(&m.round_ms, 0.5);
     let base = b.modes[0];
-    let base_round = per_mode(base, &|m| percentile(&m.round_ms, 0.5));
-    println!("against {}, medians over {} run(s) each:", format!("{base:?}").to_lowercase(), b.repeat);
-    for &mode in &b.modes[1..] {
-        let round = per_mode(mode, &|m| percentile(&m.round_ms, 0.5));
+    let base_round = per_mode(base, &round_of);
+    println!("against {}, over {} run(s) of each:", format!("{base:?}").to_lowercase(), b.repeat);
+    for (index, &mode) in b.modes.iter().enumerate().skip(1) {
+        let round = per_mode(mode, &round_of);
+        // Each repeat ran the modes back to back: their ratio there is the least noisy figure.
+        let mut paired: Vec<f64> = all.chunks(b.modes.len()).map(|r| round_of(&r[index]) / round_of(&r[0])).collect();
+        paired.sort_by(f64::total_cmp);
         println!(
-            "  {:<6} median round {:.3} ms / {:.3} ms = {:.3}; ticks/s ratio {:.3}; start-up {:.2} s against {:.2} s",
+            "  {:<6} median round {:.3} ms / {:.3} ms = {:.3}; side by side: median {:.3} (from {:.3} to {:.3}); ticks/s ratio {:.3}; start-up {:.2} s against {:.2} s",
             format!("{mode:?}").to_lowercase(),
             round,
             base_round,
             round / base_round,
+            percentile(&paired, 0.5),
+            paired[0],
+            paired[paired.len() - 1],
             per_mode(mode, &|m| m.ticks_per_s) / per_mode(base, &|m| m.ticks_per_s),
             per_mode(mode, &|m| m.startup_s),
             per_mode(base, &|m| m.startup_s)
