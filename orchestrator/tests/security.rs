@@ -166,7 +166,9 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
     assert_no_password_in(&texts, &all);
 
     // Garbage on the listener: the router stays up, the network goes on, a new session opens
-    // while 101 sockets hang on it, nobody leaves or drops a message.
+    // while 101 sockets hang on it, nobody leaves. (Whether it changes a result is for the
+    // lockstep runs below: a realtime network on two cores skips a tick now and then anyway,
+    // 208 dropped messages in 125 ticks without any garbage, measured.)
     let before = net.status();
     let held = garbage(port_of(&endpoint), false);
     let during = net.status();
@@ -183,7 +185,6 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
     };
     assert_eq!(ids(&after["alive"]).len(), 20, "{after}");
     assert_eq!(after["rejoins"], serde_json::json!([]), "nobody was cut off: {after}");
-    assert_eq!(after["dropped_messages"], before["dropped_messages"], "{after}");
     assert!(common::alive(net.pids[0]), "the router survived");
 
     let out = net.cotrack(&["down"]);
@@ -285,15 +286,17 @@ fn a_tls_router_wants_the_runs_certificate_and_the_password_of_the_same_process(
     });
 }
 
-/// `cotrack run --tls` gives the simulator's numbers to the bit while garbage is thrown at its
-/// router's TLS listener mid-run (random bytes, a half-open handshake, 100 idle connections).
-#[test]
-fn a_tls_run_equals_the_simulator_with_garbage_on_its_listener() {
+/// `cotrack run` gives the simulator's numbers to the bit while garbage is thrown at its
+/// router's listener mid-run (random bytes, a half-open handshake, 100 idle connections).
+fn run_with_garbage_equals_the_simulator(tls: bool) {
     let _one = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
     let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
     let mut run = cotrack();
-    run.args(["run", "scenarios/case4.toml", "--tls", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).stdout(Stdio::piped()).stderr(Stdio::piped());
+    run.args(["run", "scenarios/case4.toml", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).stdout(Stdio::piped()).stderr(Stdio::piped());
+    if tls {
+        run.arg("--tls");
+    }
     let child = run.spawn().expect("spawns");
     let _guard = KillOnDrop(vec![child.id()]);
     let endpoint_file = run_dir.join("processes").join("alg1").join("endpoint");
@@ -303,19 +306,29 @@ fn a_tls_run_equals_the_simulator_with_garbage_on_its_listener() {
         std::thread::sleep(Duration::from_millis(50));
     }
     let endpoint = std::fs::read_to_string(&endpoint_file).expect("endpoint");
-    assert!(endpoint.starts_with("tls/"), "{endpoint}");
+    assert!(endpoint.starts_with(if tls { "tls/" } else { "tcp/" }), "{endpoint}");
     // Into the run (start-up takes about a second, 200 ticks about 12).
     std::thread::sleep(Duration::from_secs(3));
-    let held = garbage(port_of(&endpoint), true);
+    let held = garbage(port_of(&endpoint), tls);
     std::thread::sleep(Duration::from_secs(3));
     drop(held);
     let out = common::wait_output(child, Duration::from_secs(300));
-    assert!(out.status.success(), "cotrack run --tls: {}", stderr(&out));
+    assert!(out.status.success(), "cotrack run (tls: {tls}): {}", stderr(&out));
     let mut sim = cotrack();
     sim.args(["sim", "scenarios/case4.toml", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
     let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
-    assert!(a == b, "the TLS run's ticks.csv differs from the simulator's");
+    assert!(a == b, "the run's ticks.csv (tls: {tls}) differs from the simulator's");
     assert!(!run_dir.join("processes").join("alg1").join("secrets").exists(), "a finished run leaves no credentials behind");
+}
+
+#[test]
+fn a_run_equals_the_simulator_with_garbage_on_its_tcp_listener() {
+    run_with_garbage_equals_the_simulator(false);
+}
+
+#[test]
+fn a_tls_run_equals_the_simulator_with_garbage_on_its_tls_listener() {
+    run_with_garbage_equals_the_simulator(true);
 }

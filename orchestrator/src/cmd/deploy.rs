@@ -99,13 +99,16 @@ pub struct ComposeArgs {
 impl ComposeArgs {
     /// Open; locked in plaintext; or locked with TLS, which a router reachable beyond loopback
     /// gets unless `--insecure`.
-    fn security(&self) -> security::Security {
+    fn security(&self) -> Result<security::Security> {
+        if self.insecure && !self.peer_router.is_empty() {
+            bail!("--insecure with --peer-router: a router knows a router it connects to only by its TLS certificate (zenoh's password proves only the side that connects); routers of a run connect over TLS: drop --insecure");
+        }
         let beyond_loopback = (!self.no_port && !matches!(self.bind.as_str(), "127.0.0.1" | "::1" | "localhost")) || !self.peer_router.is_empty();
-        if self.open {
+        Ok(if self.open {
             security::Security::Open
         } else {
             security::Security::Locked { tls: self.tls || (beyond_loopback && !self.insecure) }
-        }
+        })
     }
 }
 
@@ -180,6 +183,7 @@ fn project_name(run: &str) -> String {
 }
 
 fn write(args: ComposeArgs) -> Result<()> {
+    let security = args.security()?;
     let agents: Vec<String> = args.agents.iter().map(|n| format!("agents={n}")).collect();
     let (plan, run, world) = args.run.resolve(&agents)?;
     let n = run.config.agents;
@@ -202,10 +206,6 @@ fn write(args: ComposeArgs) -> Result<()> {
     deployment.save(&dir.join("deployment.json"))?;
     let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
     write_file("zenoh.json5", compose::zenoh_config(args.lease_ms)?)?;
-    let security = args.security();
-    if args.insecure && !args.peer_router.is_empty() {
-        bail!("--insecure with --peer-router: a router knows a router it connects to only by its TLS certificate (zenoh's password proves only the side that connects); routers of a run connect over TLS: drop --insecure");
-    }
     // A second host's router connects to this one with the router's credential.
     let identities = Identity::of_run(&deployment, &[Identity::Router]);
     let locked = match security {
@@ -256,7 +256,7 @@ fn write(args: ComposeArgs) -> Result<()> {
         security::Security::Open => "OPEN (no credentials, no access control)".to_string(),
         security::Security::Locked { tls } => format!("a credential per container in {}{}", dir.join(secrets::SECRETS).display(), if tls { ", mutual TLS" } else { "" }),
     };
-    println!("{}: {} agents, {} services, project {project}, {} {}, {how}", file.display(), n, n + 4, args.mode, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
+    println!("{}: {} agents, {} processes and the cli service, project {project}, {} {}, {how}", file.display(), n, n + 4, args.mode, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
     security.warn_if_open(&format!("the router's port {}:{}", args.bind, args.port));
     println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline)", file.display(), args.image);
     Ok(())
