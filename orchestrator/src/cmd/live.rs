@@ -167,6 +167,10 @@ pub fn up(args: UpArgs) -> Result<()> {
             println!("network {run_id} is up: {} agent processes on {endpoint}, tick {}", status.agents, status.tick);
             println!("  cotrack status | cotrack attack start --agents 5,17 --level high | cotrack attack stop | cotrack down");
             println!("  logs: {}", dir.join("logs").display());
+            match &target.credentials {
+                Some(cli) => println!("  locked down{}: one credential per process in {} (the CLI's: {})", if args.security.tls { ", mutual TLS" } else { "" }, dir.join(crate::secrets::SECRETS).display(), cli.display()),
+                None => println!("  OPEN: no credentials, no access control"),
+            }
             Ok(())
         }
         Err(e) => {
