@@ -70,7 +70,7 @@ pub fn main() -> ExitCode {
         Err(error) => {
             eprintln!("error: {error:#}");
             // The run's router refused or could not be reached: 1, as for a failed healthcheck.
-            if error.chain().any(|e| e.is::<crate::cmd::live::Unreachable>()) {
+            if error.chain().any(|e| e.is::<cotrack_runtime::client::Unreachable>()) {
                 ExitCode::from(1)
             } else {
                 ExitCode::from(2)

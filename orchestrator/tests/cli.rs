@@ -58,12 +58,12 @@ fn ticks_csv_floats_read_back_to_the_same_bits() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let out = sim_to(tmp.path(), &["--no-plots", "--set", "ticks=60"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let (_, table) = cotrack::output::read_ticks_csv(&tmp.path().join("ticks.csv")).expect("reads");
+    let (_, table) = cotrack_experiment::output::read_ticks_csv(&tmp.path().join("ticks.csv")).expect("reads");
     let rows = &table["alg2"][&1];
     assert_eq!(rows.len(), 60 * 20);
     // The plotted seed's rows are what the simulator computed, to the bit.
-    let plan = cotrack::cmd::sim::plan(&workspace().join("scenarios/case4.toml"), Some(1), None, None, &["ticks=60".into()]).expect("plan");
-    let direct = cotrack::experiment::run_seed(&plan.runs[1], 1, None).expect("runs");
+    let plan = cotrack_experiment::plan::plan(&workspace().join("scenarios/case4.toml"), Some(1), None, None, &["ticks=60".into()]).expect("plan");
+    let direct = cotrack_experiment::runs::run_seed(&plan.runs[1], 1, None).expect("runs");
     assert_eq!(&direct.rows, rows);
 }
 

@@ -1,51 +1,9 @@
-//! `cotrack collect`: the collector process of a network that runs without the orchestrator's
-//! own process in the loop (`cotrack up`, a compose deployment). It answers `cotrack status`;
-//! with `--results` and a deployment of a fixed number of ticks it keeps every tick, writes
-//! the same result files as `cotrack run` when the last tick is in, and shuts the run down.
+//! `cotrack collect`: the collector process of `cotrack up` and of compose deployments.
 
-use crate::cmd::run::{self, NetworkRun};
-use crate::cmd::sim::{self, Plan};
-use crate::collect::{Collected, Collector};
-use crate::experiment::RunResults;
-use crate::scenario::{Algorithm, ResolvedRun};
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use clap::Args;
-use cotrack_core::config::Profile;
-use cotrack_core::world::World;
-use cotrack_net::deployment::{Deployment, TickMode};
-use cotrack_net::keys::Keys;
-use cotrack_net::messages::{self, Control};
-use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
-
-/// What the collector needs, besides the deployment, to name its results as `cotrack sim`
-/// names the same run: the scenario and the run's label. `cotrack deploy compose` writes it.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct ResultsSpec {
-    pub scenario: String,
-    pub description: String,
-    pub label: String,
-    pub variant: Option<String>,
-    pub profile: String,
-}
-
-impl ResultsSpec {
-    pub fn of(plan: &Plan, run: &ResolvedRun) -> ResultsSpec {
-        ResultsSpec {
-            scenario: plan.name.clone(),
-            description: plan.description.clone(),
-            label: run.label.clone(),
-            variant: run.variant.clone(),
-            profile: run.profile.name().to_string(),
-        }
-    }
-
-    pub fn load(path: &Path) -> Result<ResultsSpec> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("{} is not a cotrack results spec", path.display()))
-    }
-}
+use cotrack_runtime::collector_process::{self, CollectOptions};
+use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct CollectArgs {
@@ -69,106 +27,6 @@ pub fn collect(args: CollectArgs) -> Result<()> {
     if args.process.die_with_parent {
         cotrack_net::process::die_with_parent();
     }
-    let deployment = Deployment::load(&args.process.deployment)?;
-    let results = match &args.results {
-        Some(dir) => {
-            let Some(ticks) = deployment.ticks else {
-                bail!("--results needs a deployment with a fixed number of ticks; this one runs until shut down");
-            };
-            let spec_path = args.spec.clone().unwrap_or_else(|| args.process.deployment.with_file_name("results.json"));
-            let spec = ResultsSpec::load(&spec_path)?;
-            let (run, world) = resolve(&deployment, &spec)?;
-            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-            Some((dir.clone(), ticks, spec, run, world))
-        }
-        None => None,
-    };
-    let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
-    let mode = match deployment.mode {
-        TickMode::Lockstep => "lockstep",
-        TickMode::Realtime => "realtime",
-    };
-    let started = Instant::now();
-    let deadline = started + Duration::from_secs(args.timeout_s);
-    cotrack_net::runtime()?.block_on(async {
-        let session = cotrack_net::open(&args.process.zenoh).await?;
-        let window = if results.is_some() { None } else { Some(200) };
-        let collector = Collector::start(&session, &keys, window).await?;
-        let queryable = session.declare_queryable(keys.status()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-        let (stop_tx, mut stop_rx) = tokio::sync::mpsc::unbounded_channel();
-        let _control = cotrack_net::subscribe(&session, keys.control(), deployment.run.clone(), collector.drops.clone(), move |c: Control, _| {
-            let _ = stop_tx.send(c);
-            Ok(())
-        })
-        .await?;
-        let last_tick = results.as_ref().map(|(_, ticks, ..)| *ticks);
-        let finished = |c: &Collected| last_tick.is_some_and(|t| c.tick_complete(t) || (c.target_sim_seen && !c.target_sim_present));
-        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-        let outcome: Result<bool> = loop {
-            if finished(&collector.data.lock().unwrap_or_else(|p| p.into_inner())) {
-                break Ok(true);
-            }
-            if last_tick.is_some() && Instant::now() > deadline {
-                break Err(anyhow::anyhow!("the run did not finish within {} s", args.timeout_s));
-            }
-            tokio::select! {
-                _ = stop_rx.recv() => break Ok(false),
-                _ = tokio::signal::ctrl_c() => break Ok(false),
-                _ = term.recv() => break Ok(false),
-                _ = collector.changed.notified() => {}
-                _ = tokio::time::sleep(Duration::from_millis(200)) => {}
-                query = queryable.recv_async() => {
-                    let Ok(query) = query else { break Ok(false) };
-                    let status = collector.data.lock().unwrap_or_else(|p| p.into_inner()).status(&deployment.run, mode, deployment.agents(), collector.drops.total());
-                    let _ = query.reply(keys.status(), messages::encode(&deployment.run, &status)).await;
-                }
-            }
-        };
-        if let (Ok(true), Some((dir, ticks, spec, run, world))) = (&outcome, &results) {
-            let collected = std::mem::take(&mut *collector.data.lock().unwrap_or_else(|p| p.into_inner()));
-            let net = NetworkRun {
-                label: run.label.clone(),
-                run_id: deployment.run.clone(),
-                wall_s: started.elapsed().as_secs_f64(),
-                startup_s: collected.first_truth_at.map_or(f64::NAN, |t| (t - started).as_secs_f64()),
-                dead: run::dead_agents(&collected, *ticks),
-                dropped: collector.drops.total(),
-                collected,
-            };
-            let written = write_results(dir, spec, run, world, &net, args.no_plots);
-            // The run is over either way: every process of it exits.
-            let _ = session.put(keys.control(), messages::encode(&deployment.run, &Control::Shutdown)).await;
-            tokio::time::sleep(Duration::from_millis(200)).await;
-            let _ = session.close().await;
-            written?;
-            eprintln!("results of {}: {}", deployment.run, dir.display());
-            return Ok(());
-        }
-        let _ = session.close().await;
-        outcome.map(|_| ())
-    })
-}
-
-/// The run as `cotrack sim` resolves it, and its world redrawn from the seed: it must be the
-/// deployment's, or the results would describe another network.
-fn resolve(deployment: &Deployment, spec: &ResultsSpec) -> Result<(ResolvedRun, World)> {
-    let config = deployment.config()?;
-    let algorithm = Algorithm::parse(&deployment.algorithm).with_context(|| format!("algorithm {}", deployment.algorithm))?;
-    let profile = Profile::parse(&spec.profile).with_context(|| format!("profile {:?}: stable | literal", spec.profile))?;
-    let world = World::draw(&config, deployment.seed)?;
-    let drawn = Deployment::of_world(&deployment.run, &deployment.algorithm, deployment.mode, deployment.ticks, deployment.round_timeout_ms, &config, &world)?;
-    if drawn.positions != deployment.positions || drawn.adjacency != deployment.adjacency || drawn.x0 != deployment.x0 {
-        bail!("the deployment's network is not the one its seed {} and keys draw: results would not match `cotrack sim`", deployment.seed);
-    }
-    Ok((ResolvedRun { label: spec.label.clone(), variant: spec.variant.clone(), algorithm, config, profile }, world))
-}
-
-fn write_results(dir: &Path, spec: &ResultsSpec, run: &ResolvedRun, world: &World, net: &NetworkRun, no_plots: bool) -> Result<()> {
-    let result = run::network_result(run, world, net)?;
-    let plan = Plan { name: spec.scenario.clone(), description: spec.description.clone(), runs: vec![run.clone()], seeds: vec![world.seed], recorded: None };
-    let mut runtime = serde_json::Map::new();
-    runtime.insert(run.label.clone(), run::runtime_entry(net, run.config.ticks));
-    crate::output::write_json(&dir.join("runtime.json"), &runtime)?;
-    sim::write_results(dir, &plan, &[RunResults { run: run.clone(), seeds: vec![result] }], if no_plots { None } else { Some(world.seed) })?;
-    Ok(())
+    let options = CollectOptions { results: args.results, spec: args.spec, no_plots: args.no_plots, timeout_s: args.timeout_s };
+    collector_process::collect(&args.process.deployment, &args.process.zenoh, options)
 }

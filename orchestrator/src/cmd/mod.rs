@@ -1,10 +1,8 @@
 pub mod bench;
-pub mod bench_net;
 pub mod collect;
 pub mod deploy;
 pub mod health;
 pub mod live;
-pub mod one_run;
 pub mod report;
 pub mod router;
 pub mod run;

@@ -1,11 +1,9 @@
 //! `cotrack report DIR`: redraws the figures of a results directory from its files alone.
 
-use crate::output;
-use crate::plots::{self, PlotRun};
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use clap::Args;
-use serde_json::Value;
-use std::path::{Path, PathBuf};
+use cotrack_experiment::report::{draw, first_seed};
+use std::path::PathBuf;
 
 #[derive(Args)]
 pub struct ReportArgs {
@@ -25,58 +23,4 @@ pub fn run(args: ReportArgs) -> Result<()> {
         println!("figure: {}", f.display());
     }
     Ok(())
-}
-
-fn read_summary(dir: &Path) -> Result<Value> {
-    let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
-}
-
-fn first_seed(dir: &Path) -> Result<u64> {
-    read_summary(dir)?["seeds"][0].as_u64().with_context(|| format!("{}/summary.json lists no seeds", dir.display()))
-}
-
-/// Draws every figure for `seed` from the files in `dir`.
-pub fn draw(dir: &Path, seed: u64) -> Result<Vec<PathBuf>> {
-    let summary = read_summary(dir)?;
-    let scenario = summary["scenario"].as_str().unwrap_or("scenario").to_string();
-    let runs = summary["runs"].as_object().with_context(|| format!("{}/summary.json has no runs", dir.display()))?;
-    let (order, table) = output::read_ticks_csv(&dir.join("ticks.csv"))?;
-    let networks_path = dir.join("network.json");
-    let networks: output::Networks = serde_json::from_str(
-        &std::fs::read_to_string(&networks_path).with_context(|| format!("cannot read {}", networks_path.display()))?,
-    )
-    .with_context(|| format!("{} is not a network file", networks_path.display()))?;
-    let mut variants: Vec<String> = Vec::new();
-    for label in &order {
-        let variant = runs.get(label).and_then(|r| r["variant"].as_str()).unwrap_or("").to_string();
-        if !variants.contains(&variant) {
-            variants.push(variant);
-        }
-    }
-    let mut written = Vec::new();
-    for variant in &variants {
-        let mut plot_runs = Vec::new();
-        for label in &order {
-            let info = runs.get(label);
-            let run_variant = info.and_then(|r| r["variant"].as_str()).unwrap_or("");
-            if run_variant != variant {
-                continue;
-            }
-            let algorithm = info.and_then(|r| r["algorithm"].as_str()).unwrap_or("");
-            let Some(rows) = table.get(label).and_then(|seeds| seeds.get(&seed)) else {
-                bail!("{}/ticks.csv has no rows for run {label}, seed {seed}", dir.display());
-            };
-            plot_runs.push(PlotRun {
-                label: label.rsplit('/').next().unwrap_or(label),
-                rows: rows.as_slice(),
-                detecting: algorithm == "alg2",
-                is_ckf: algorithm == "ckf",
-            });
-        }
-        let view = networks.get(variant).and_then(|v| v.get(&seed));
-        written.extend(plots::draw_all(dir, &scenario, variant, seed, &plot_runs, view)?);
-    }
-    Ok(written)
 }

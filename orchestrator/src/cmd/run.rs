@@ -1,23 +1,14 @@
 //! `cotrack run`: a scenario as a real distributed system on loopback, one process per agent,
 //! lockstep, once per consensus run; the same result files as `cotrack sim`.
 
-use crate::cmd::sim::{self, Plan};
-use crate::collect::{Collected, Collector};
-use crate::experiment::{self, AgentTick, RunResults, SeedResult};
-use crate::network;
-use crate::scenario::{Algorithm, ResolvedRun};
-use crate::security::{Security, SecurityArgs};
+use crate::args::SecurityArgs;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use cotrack_core::config::Profile;
-use cotrack_core::world::World;
-use cotrack_net::deployment::{Deployment, TickMode};
-use cotrack_net::keys::Keys;
-use cotrack_net::access::Identity;
-use cotrack_net::messages::{self, Control};
-use indicatif::{ProgressBar, ProgressStyle};
-use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use cotrack_experiment::plan;
+use cotrack_runtime::lockstep::{self, NetworkOptions};
+use std::path::PathBuf;
+use std::time::Duration;
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -48,175 +39,27 @@ pub struct RunArgs {
     pub security: SecurityArgs,
 }
 
-/// What one network run left behind, besides its results.
-pub struct NetworkRun {
-    pub label: String,
-    pub run_id: String,
-    pub wall_s: f64,
-    /// From the start of the first process to the first tick's log.
-    pub startup_s: f64,
-    pub dead: Vec<(u32, u32)>,
-    pub dropped: u64,
-    pub collected: Collected,
-}
-
-fn unique_run_id(scenario: &str, label: &str) -> String {
-    let clean = |s: &str| s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '-' }).collect::<String>();
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
-    format!("{}-{}-{}-{:x}", clean(scenario), clean(label), std::process::id(), nanos)
-}
-
-/// How a network run is started, besides its run and world.
-#[derive(Clone, Copy, Debug)]
-pub struct NetworkOptions<'a> {
-    pub round_timeout_ms: u64,
-    pub timeout: Duration,
-    pub quiet: bool,
-    pub security: Security,
-    /// Identities besides the run's processes that may use the router (a latency probe).
-    pub extra: &'a [Identity],
-}
-
-/// Runs one consensus run as a network of processes and collects it (this process's session
-/// is the run's collector).
-pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: &Path, options: NetworkOptions<'_>) -> Result<NetworkRun> {
-    let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra } = options;
-    let run_id = unique_run_id(scenario, &run.label);
-    let ticks = run.config.ticks;
-    let deployment = Deployment::of_world(&run_id, run.algorithm.name(), TickMode::Lockstep, Some(ticks), round_timeout_ms, &run.config, world)?;
-    let started = Instant::now();
-    let mut net = network::start(dir, &deployment, false, None, false, security, extra)?;
-    // However the run ends, its credentials are of no further use.
-    let _secrets = crate::secrets::RemoveOnDrop(net.locked.as_ref().map(|l| l.secrets.clone()));
-    let keys = Keys::new(&run_id).map_err(anyhow::Error::msg)?;
-    let session = cotrack_net::open(&net.client(Identity::Collector)).await?;
-    let collector = Collector::start(&session, &keys, None).await?;
-    let progress = if quiet { ProgressBar::hidden() } else { ProgressBar::new(u64::from(ticks)) };
-    progress.set_style(
-        ProgressStyle::with_template(&format!("{{spinner}} {}: {{bar:40}} tick {{pos}}/{{len}} {{per_sec}} {{msg}}", run.label))
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let deadline = Instant::now() + timeout;
-    let outcome: Result<()> = loop {
-        let finished = collector
-            .wait_for(Duration::from_millis(250), |c| c.tick_complete(ticks) || (c.target_sim_seen && !c.target_sim_present))
-            .await;
-        let (tick, gone) = {
-            let c = collector.data.lock().unwrap_or_else(|p| p.into_inner());
-            let tick = (1..=ticks).take_while(|k| c.tick_complete(*k)).last().unwrap_or(0);
-            (tick, c.left.len())
-        };
-        progress.set_position(u64::from(tick));
-        if gone > 0 {
-            progress.set_message(format!("{gone} agent(s) gone"));
-        }
-        if finished {
-            break Ok(());
-        }
-        if let Some((name, status)) = net.launcher.exited().into_iter().find(|(name, st)| !st.success() && !name.starts_with("agent-")) {
-            break Err(anyhow::anyhow!("{name} exited with {status}; see {}", dir.join("logs").join(format!("{name}.log")).display()));
-        }
-        if Instant::now() > deadline {
-            break Err(anyhow::anyhow!("the network did not finish {ticks} ticks in {timeout:?}"));
-        }
-        tokio::select! {
-            _ = tokio::signal::ctrl_c() => break Err(anyhow::anyhow!("interrupted")),
-            _ = tokio::time::sleep(Duration::from_millis(1)) => {}
-        }
-    };
-    progress.finish_and_clear();
-    // Stop everything, also on failure: a shutdown message first, then by PID.
-    let _ = session.put(keys.control(), messages::encode(&run_id, &Control::Shutdown)).await;
-    net.launcher.stop_all(Duration::from_secs(3));
-    outcome?;
-    let collected = std::mem::take(&mut *collector.data.lock().unwrap_or_else(|p| p.into_inner()));
-    let dropped = collector.drops.total();
-    drop(collector);
-    let _ = session.close().await;
-    // Agents leave after their last tick; those that left before it died.
-    let dead = dead_agents(&collected, ticks);
-    let startup_s = collected.first_truth_at.map_or(f64::NAN, |t| (t - started).as_secs_f64());
-    Ok(NetworkRun { label: run.label.clone(), run_id, wall_s: started.elapsed().as_secs_f64(), startup_s, dead, dropped, collected })
-}
-
-/// What runtime.json says of one network run.
-pub fn runtime_entry(r: &NetworkRun, ticks: u32) -> serde_json::Value {
-    serde_json::json!({
-        "run_id": r.run_id,
-        "wall_s": r.wall_s,
-        "ticks_per_s": f64::from(ticks) / r.wall_s,
-        "dead_agents": r.dead.iter().map(|(a, t)| serde_json::json!({"agent": a, "last_tick": t})).collect::<Vec<_>>(),
-        "rejoins": r.collected.rejoins,
-        "dropped_messages": r.dropped,
-    })
-}
-
-/// Agents that left before the last tick and did not come back, with the last tick they reported.
-pub fn dead_agents(collected: &Collected, ticks: u32) -> Vec<(u32, u32)> {
-    collected.left.iter().filter(|(_, t)| **t < ticks).map(|(a, t)| (*a, *t)).collect()
-}
-
-/// The drawn world with the run's logged truth and measurements in place of the drawn ones.
-pub fn logged_world(world: &World, collected: &Collected) -> Result<World> {
-    let mut logged = world.clone();
-    let ticks = world.ticks() as u32;
-    let mut truth = vec![world.truth[0]];
-    let mut measurements = Vec::with_capacity(ticks as usize);
-    for k in 1..=ticks {
-        let t = collected.truth.get(&k).with_context(|| format!("the target-sim's log of tick {k} is missing"))?;
-        truth.push(t.state.into());
-        measurements.push(t.measurements.clone());
-    }
-    logged.truth = truth;
-    logged.measurements = measurements;
-    Ok(logged)
-}
-
-/// Rows and metrics of a network run, from what was collected.
-pub fn network_result(run: &ResolvedRun, world: &World, net: &NetworkRun) -> Result<SeedResult> {
-    let logged = logged_world(world, &net.collected)?;
-    let n = world.agents();
-    let ticks = world.ticks() as u32;
-    let reports: Vec<Vec<Option<AgentTick>>> = (1..=ticks)
-        .map(|k| {
-            (0..n as u32)
-                .map(|i| {
-                    net.collected.reports.get(&(k, i)).map(|r| AgentTick { estimate: r.estimate, statistic: r.statistic, threshold: r.threshold, flagged: r.flagged })
-                })
-                .collect()
-        })
-        .collect();
-    let attacked: Vec<Vec<bool>> = (1..=ticks)
-        .map(|k| {
-            let list = net.collected.attacked.get(&k).cloned().unwrap_or_default();
-            (0..n as u32).map(|i| list.contains(&i)).collect()
-        })
-        .collect();
-    let mut result = experiment::consensus_result(run, &logged, &reports, &attacked);
-    result.dead_agents = net.dead.clone();
-    Ok(result)
-}
-
 pub fn run(args: RunArgs) -> Result<()> {
-    let plan = sim::plan(&args.scenario, args.seed, None, args.profile, &args.set)?;
+    let plan = plan::plan(&args.scenario, args.seed, None, args.profile, &args.set)?;
     if plan.recorded.is_some() {
         bail!("{}: cotrack run draws its world from the seed; replay recorded inputs with cotrack sim", args.scenario.display());
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-run", plan.name)));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let runtime = cotrack_net::runtime()?;
-    let (results, runs) = runtime.block_on(run_plan(&plan, &out, &args))?;
+    let options = NetworkOptions { round_timeout_ms: args.round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[] };
+    let (results, runs) = runtime.block_on(lockstep::run_plan(&plan, &out, options))?;
     let runtime_info: serde_json::Map<String, serde_json::Value> = runs
         .iter()
         .map(|r| {
             let ticks = plan.runs.iter().find(|p| p.label == r.label).map_or(0, |p| p.config.ticks);
-            (r.label.clone(), runtime_entry(r, ticks))
+            (r.label.clone(), lockstep::runtime_entry(r, ticks))
         })
         .collect();
-    crate::output::write_json(&out.join("runtime.json"), &runtime_info)?;
-    let figures = sim::write_results(&out, &plan, &results, if args.no_plots { None } else { Some(plan.seeds[0]) })?;
+    cotrack_experiment::output::write_json(&out.join("runtime.json"), &runtime_info)?;
+    let figures = plan::write_results(&out, &plan, &results, if args.no_plots { None } else { Some(plan.seeds[0]) })?;
     if !args.quiet {
-        sim::print_table(&plan, &results);
+        print!("{}", plan::table(&plan, &results));
         for r in &runs {
             let dead = if r.dead.is_empty() { String::new() } else { format!(", agents gone (agent, last tick): {:?}", r.dead) };
             println!("{}: {} processes, {:.1} s{dead}", r.label, plan.runs[0].config.agents + 3, r.wall_s);
@@ -229,35 +72,3 @@ pub fn run(args: RunArgs) -> Result<()> {
     Ok(())
 }
 
-async fn run_plan(plan: &Plan, out: &Path, args: &RunArgs) -> Result<(Vec<RunResults>, Vec<NetworkRun>)> {
-    let seed = plan.seeds[0];
-    let mut results = Vec::new();
-    let mut runs = Vec::new();
-    let mut first_logged: Option<World> = None;
-    for run in plan.runs.iter().filter(|r| r.algorithm != Algorithm::Ckf) {
-        let world = World::draw(&run.config, seed).with_context(|| format!("{}: seed {seed}", run.label))?;
-        let dir = out.join("processes").join(run.label.replace('/', "_"));
-        if !args.quiet {
-            eprintln!("{}: starting {} agent processes, the target-sim, the attacker and a router", run.label, world.agents());
-        }
-        let options = NetworkOptions { round_timeout_ms: args.round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[] };
-        let net = network_run(run, &world, &plan.name, &dir, options).await?;
-        let result = network_result(run, &world, &net)?;
-        if first_logged.is_none() {
-            first_logged = Some(logged_world(&world, &net.collected)?);
-        }
-        results.push(RunResults { run: run.clone(), seeds: vec![result] });
-        runs.push(net);
-    }
-    // The CKF is the centralised reference: computed here, after the run, from the logged measurements.
-    for run in plan.runs.iter().filter(|r| r.algorithm == Algorithm::Ckf) {
-        let world = match &first_logged {
-            Some(w) => w.clone(),
-            None => World::draw(&run.config, seed)?,
-        };
-        results.push(RunResults { run: run.clone(), seeds: vec![experiment::ckf_result(run, &world)] });
-    }
-    // Same order as the scenario lists them (and as `cotrack sim` writes them).
-    results.sort_by_key(|r| plan.runs.iter().position(|p| p.label == r.run.label));
-    Ok((results, runs))
-}

@@ -121,7 +121,7 @@ impl Deployed {
     }
 
     pub fn compose(&self, args: &[&str]) -> Output {
-        let mut c = cotrack::cmd::deploy::compose_tool().expect("a compose tool (docker-compose or docker compose)");
+        let mut c = cotrack_compose::project::compose_tool().expect("a compose tool (docker-compose or docker compose)");
         c.arg("--project-name").arg(&self.project).arg("--project-directory").arg(&self.dir).arg("--file").arg(self.dir.join("compose.yaml")).args(args);
         bounded(c, Duration::from_secs(120))
     }

@@ -2,7 +2,7 @@
 //! estimate, statistic and flag), `network.json` (the graphs the figures draw). Floats are
 //! written so that they read back to the same bits.
 
-use crate::experiment::{NetworkView, RunResults, TickRow};
+use crate::runs::{NetworkView, RunResults, TickRow};
 use anyhow::{bail, Context, Result};
 use cotrack_core::metrics::Summary;
 use serde::Serialize;
@@ -35,7 +35,7 @@ pub fn summary(scenario: &str, description: &str, results: &[RunResults]) -> Val
     let profile = results.first().map_or("stable", |r| r.run.profile.name());
     let mut runs = Map::new();
     for result in results {
-        let collect = |f: &dyn Fn(&crate::experiment::SeedResult) -> Option<f64>| -> Vec<f64> {
+        let collect = |f: &dyn Fn(&crate::runs::SeedResult) -> Option<f64>| -> Vec<f64> {
             result.seeds.iter().filter_map(f).collect()
         };
         let mut run = Map::new();

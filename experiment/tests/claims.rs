@@ -1,7 +1,7 @@
 //! The paper's claims, each over 20 seeds, through the same code path as `cotrack sim`.
 
-use cotrack::cmd::sim::plan;
-use cotrack::experiment::{run_all, RunResults};
+use cotrack_experiment::plan::plan;
+use cotrack_experiment::runs::{run_all, RunResults};
 use cotrack_core::config::Profile;
 use std::path::Path;
 

@@ -5,34 +5,10 @@
 
 use crate::secrets::{self, RunSecrets};
 use anyhow::{Context, Result};
-use clap::Args;
 use cotrack_net::access::{self, Identity};
 use cotrack_net::deployment::Deployment;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
-
-/// The flags `cotrack run`, `up` and `bench net` share.
-#[derive(Args, Clone, Debug, Default)]
-pub struct SecurityArgs {
-    /// Mutual TLS between every process and the router, with a private CA and a certificate
-    /// per process made for this run (on top of the passwords and access control).
-    #[arg(long, conflicts_with = "open")]
-    pub tls: bool,
-    /// No authentication, no access control, no TLS: anyone who reaches the router can read
-    /// every message, forge any process's and stop the run. For debugging only.
-    #[arg(long)]
-    pub open: bool,
-}
-
-impl SecurityArgs {
-    pub fn security(&self) -> Security {
-        if self.open {
-            Security::Open
-        } else {
-            Security::Locked { tls: self.tls }
-        }
-    }
-}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Security {

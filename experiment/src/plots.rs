@@ -2,7 +2,7 @@
 //! MSEE over time (Algorithm 1 vs 2 vs the CKF), the innovation statistic against the
 //! threshold, and the detection map. Drawn from `ticks.csv` and `network.json`, for one seed.
 
-use crate::experiment::{NetworkView, TickRow};
+use crate::runs::{NetworkView, TickRow};
 use anyhow::{anyhow, Result};
 use cotrack_core::metrics::running_mean;
 use plotters::coord::combinators::LogCoord;

@@ -5,9 +5,9 @@
 //! themselves (each times its rounds); CPU from the reaped children; the plain one-hop zenoh
 //! latency is measured through the same router while the network runs.
 
-use crate::cmd::run::{network_run, NetworkOptions, NetworkRun};
-use crate::scenario::{Algorithm, ResolvedRun};
-use crate::security::Security;
+use cotrack_experiment::scenario::{Algorithm, ResolvedRun};
+use cotrack_runtime::lockstep::{network_run, NetworkOptions, NetworkRun};
+use cotrack_runtime::security::Security;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use cotrack_core::config::{Config, Profile};
@@ -131,7 +131,7 @@ async fn probe_args(dir: &Path, security: Security) -> Result<(cotrack_net::Zeno
     let endpoint = std::fs::read_to_string(&endpoint_file).with_context(|| format!("cannot read {}", endpoint_file.display()))?;
     let deployment = cotrack_net::deployment::Deployment::load(&dir.join("deployment.json"))?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
-    let credentials = (security != Security::Open).then(|| crate::secrets::RunSecrets::of(dir, security.tls()).credential(Identity::Probe));
+    let credentials = (security != Security::Open).then(|| cotrack_runtime::secrets::RunSecrets::of(dir, security.tls()).credential(Identity::Probe));
     Ok((cotrack_net::ZenohArgs::client_of(&endpoint).with_credentials(credentials.as_deref()), keys))
 }
 

@@ -1,4 +1,7 @@
-//! `cotrack bench sim`: agent-rounds per second of the in-process simulator.
+//! `cotrack bench sim`: agent-rounds per second of the in-process simulator; `cotrack bench
+//! net` (in `net.rs`): the distributed runtime.
+
+pub mod net;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
@@ -18,7 +21,7 @@ pub enum BenchWhat {
     /// The in-process simulator: the presets, or one custom size.
     Sim(SimBench),
     /// The distributed runtime: one agent process per agent on loopback, lockstep.
-    Net(crate::cmd::bench_net::NetBench),
+    Net(net::NetBench),
 }
 
 #[derive(Args)]
@@ -60,7 +63,7 @@ fn case(name: &str, agents: u32, p: f64, rounds: u32, ticks: u32, eps: f64) -> C
 pub fn run(args: BenchArgs) -> Result<()> {
     let b = match args.what {
         BenchWhat::Sim(b) => b,
-        BenchWhat::Net(n) => return crate::cmd::bench_net::run(n),
+        BenchWhat::Net(n) => return net::run(n),
     };
     let cases = match b.agents {
         Some(n) => vec![case("custom", n, b.p, b.rounds, b.ticks, b.eps)],

@@ -1,0 +1,12 @@
+//! cotrack-compose: a scenario as containers. [`spec`] is the compose file (one container per
+//! process on a private network, each a zenoh client of the router by service name, each with
+//! only its own credential); [`project`] writes a deployment directory, finds it again and runs
+//! the compose tool on it.
+//!
+//! ```no_run
+//! let written = cotrack_compose::project::Written::find(None).unwrap();
+//! cotrack_compose::project::down(&written).unwrap();
+//! ```
+
+pub mod project;
+pub mod spec;

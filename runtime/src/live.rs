@@ -1,0 +1,114 @@
+//! A network of processes that keeps running (`cotrack up`): start it detached, record it in
+//! the state file, return once it ticks; and stop it again (`cotrack down`): a shutdown over
+//! zenoh, then SIGTERM to the router, then SIGKILL by PID to whatever is left.
+
+use crate::client::{self, RunAddress};
+use crate::launch;
+use crate::network;
+use crate::running::Running;
+use crate::secrets::RunSecrets;
+use crate::security::Security;
+use anyhow::{bail, Result};
+use cotrack_core::world::World;
+use cotrack_experiment::scenario::ResolvedRun;
+use cotrack_net::access::Identity;
+use cotrack_net::deployment::{Deployment, TickMode};
+use cotrack_net::messages::Status;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// How `cotrack up` starts its network.
+#[derive(Clone, Debug)]
+pub struct UpOptions {
+    /// Where the deployment, the secrets and the logs go.
+    pub dir: PathBuf,
+    /// The router's port on 127.0.0.1 (`None`: a free one).
+    pub port: Option<u16>,
+    pub round_timeout_ms: u64,
+    pub security: Security,
+}
+
+/// Starts a realtime network of `run` on `world`, records it as the running network and
+/// returns once it ticks (with the state and its first status).
+pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions) -> Result<(Running, Status)> {
+    if let Ok(state) = Running::load() {
+        if state.has_live_processes() {
+            bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run());
+        }
+    }
+    let run_id = format!("{}-up-{}", scenario.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
+    let deployment = Deployment::of_world(&run_id, run.algorithm.name(), TickMode::Realtime, None, options.round_timeout_ms, &run.config, world)?;
+    let dir = options.dir.clone();
+    let net = network::start(&dir, &deployment, true, options.port, true, options.security, &[])?;
+    let credentials = net.locked.as_ref().map(|l| l.credential(Identity::Cli));
+    let state = Running::Processes { run: run_id.clone(), endpoint: net.endpoint.clone(), dir: dir.clone(), agents: deployment.agents(), pids: net.launcher.pids(), credentials: credentials.clone() };
+    state.save()?;
+    let target = RunAddress { run: run_id, endpoint: net.endpoint.clone(), credentials };
+    // Wait for the first ticks, so that `up` returning means the network runs.
+    let ticking = cotrack_net::runtime()?.block_on(async {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while Instant::now() < deadline {
+            if let Ok(status) = client::query_status(&target).await {
+                if status.tick >= 1 {
+                    return Ok(status);
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        bail!("the network did not start ticking within 60 s; see {}", dir.join("logs").display())
+    });
+    match ticking {
+        Ok(status) => {
+            net.launcher.detach();
+            Ok((state, status))
+        }
+        Err(e) => {
+            drop(net);
+            Running::forget();
+            RunSecrets::of(&dir, false).remove();
+            Err(e)
+        }
+    }
+}
+
+/// What `down` did.
+pub struct Stopped {
+    pub processes: usize,
+    /// Processes that had to be killed.
+    pub killed: Vec<String>,
+}
+
+/// Shuts down the run at `target`; with `state` (the network of ours at that address) also
+/// stops its processes by PID, forgets it and deletes its credentials. `Ok(None)` when there
+/// were no processes of ours to stop.
+pub fn down(target: &RunAddress, state: Option<&Running>) -> Result<Option<Stopped>> {
+    let sent = cotrack_net::runtime()?.block_on(client::send_shutdown(target));
+    if let Err(e) = &sent {
+        eprintln!("could not send the shutdown over zenoh ({e:#}); stopping by PID");
+    }
+    let Some(Running::Processes { pids, dir, .. }) = state else {
+        sent?;
+        return Ok(None);
+    };
+    // Everything but the router exits on the shutdown message; the router gets SIGTERM.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < deadline && pids.iter().any(|(name, pid)| name != "router" && launch::alive(*pid)) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for (name, pid) in pids {
+        if name == "router" {
+            launch::terminate(*pid);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let mut killed = Vec::new();
+    for (name, pid) in pids {
+        if launch::alive(*pid) {
+            launch::kill(*pid);
+            killed.push(name.clone());
+        }
+    }
+    Running::forget();
+    RunSecrets::of(dir, false).remove();
+    Ok(Some(Stopped { processes: pids.len(), killed }))
+}
