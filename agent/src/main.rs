@@ -168,7 +168,7 @@ async fn run(args: Args) -> Result<()> {
         }
         // Hand over what the core emitted, and what it can take now.
         while let Some(message) = agent.next_outgoing() {
-            out.put(cotrack_net::messages::encode(&run_id, &message)).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+            out.put(cotrack_net::messages::encode(&run_id, &message)?).wait().map_err(|e| anyhow::anyhow!("agent {id} publishing tick {}: {e}", message.tick.0))?;
         }
         while let Some(event) = agent.next_event() {
             let report = match event {
@@ -190,7 +190,7 @@ async fn run(args: Args) -> Result<()> {
                     max_rss_kib: max_rss_kib(),
                 }),
             };
-            reports.put(messages::encode(&run_id, &report)).wait().map_err(|e| anyhow::anyhow!("{e}"))?;
+            reports.put(messages::encode(&run_id, &report)?).wait().map_err(|e| anyhow::anyhow!("agent {id} reporting: {e}"))?;
         }
         if last_tick.is_some_and(|k| agent.tick().0 > k) {
             // Give the last puts a moment to leave before the session closes.

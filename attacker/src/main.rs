@@ -140,13 +140,13 @@ async fn run(args: Args) -> Result<()> {
                 attacked.push(i);
             }
             injection_out[i as usize]
-                .put(messages::encode(&run_id, &InjectionMsg { agent: i, tick: k, values }))
+                .put(messages::encode(&run_id, &InjectionMsg { agent: i, tick: k, values })?)
                 .await
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+                .map_err(|e| anyhow::anyhow!("publishing tick {k}'s injection for agent {i}: {e}"))?;
             counts.push((i, 1));
         }
-        announce_out.put(messages::encode(&run_id, &Announce { tick: k, counts })).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-        log_out.put(messages::encode(&run_id, &AttackLogMsg { tick: k, attacked })).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        announce_out.put(messages::encode(&run_id, &Announce { tick: k, counts })?).await.map_err(|e| anyhow::anyhow!("announcing tick {k}: {e}"))?;
+        log_out.put(messages::encode(&run_id, &AttackLogMsg { tick: k, attacked })?).await.map_err(|e| anyhow::anyhow!("logging tick {k}'s attacks: {e}"))?;
         live.episodes.retain(|e| e.last >= k);
     }
     Ok(())

@@ -254,7 +254,7 @@ impl Written {
         command.arg("--project-name").arg(&self.project).arg("--project-directory").arg(&self.dir).arg("--file").arg(&self.file).args(args);
         let status = command.status().context("running the compose tool")?;
         if !status.success() {
-            bail!("{:?} {} failed: {status}", command.get_program(), args.join(" "));
+            return Err(cotrack_runtime::failure(format!("{:?} {} failed: {status}", command.get_program(), args.join(" "))));
         }
         Ok(())
     }

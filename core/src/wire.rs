@@ -58,11 +58,14 @@ pub enum WireError {
     Malformed(String),
     #[error("{0} trailing bytes after the message")]
     TrailingBytes(usize),
+    #[error("cannot encode the message: {0}")]
+    Encode(String),
 }
 
-pub fn encode<T: Serialize>(value: &T) -> Vec<u8> {
-    // Serialising plain data into a growable buffer cannot fail.
-    postcard::to_stdvec(value).unwrap_or_default()
+/// Encodes one value. Plain data into a growable buffer does not fail, but a type postcard
+/// cannot write (a map of unknown length, say) is an error, never an empty message.
+pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, WireError> {
+    postcard::to_stdvec(value).map_err(|e| WireError::Encode(e.to_string()))
 }
 
 /// Decodes exactly one value: trailing bytes are an error, not ignored.
@@ -86,7 +89,7 @@ mod tests {
             tick: Tick(7),
             body: Body::Ranges { range: Some(1.5), previous: [0.0; 6] },
         };
-        let mut bytes = encode(&m);
+        let mut bytes = encode(&m).expect("encodes");
         assert_eq!(decode::<NeighborMessage>(&bytes), Ok(m));
         bytes.push(0);
         assert_eq!(decode::<NeighborMessage>(&bytes), Err(WireError::TrailingBytes(1)));

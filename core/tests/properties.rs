@@ -82,21 +82,21 @@ proptest! {
             _ => Body::Consensus { round: Round(round), estimate: a, hull: with_hull.then(|| Box::new(hull)) },
         };
         let message = NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body };
-        let bytes = wire::encode(&message);
+        let bytes = wire::encode(&message).expect("encodes");
         let back: NeighborMessage = wire::decode(&bytes).expect("decodes");
-        prop_assert_eq!(wire::encode(&back), bytes);
+        prop_assert_eq!(wire::encode(&back).expect("encodes"), bytes);
         for m in [Measurement::Toa { emitted_s: a[0], arrival_s: a[1] }, Measurement::Range { metres: a[2] }] {
-            let bytes = wire::encode(&m);
+            let bytes = wire::encode(&m).expect("encodes");
             let back: Measurement = wire::decode(&bytes).expect("decodes");
-            prop_assert_eq!(wire::encode(&back), bytes);
+            prop_assert_eq!(wire::encode(&back).expect("encodes"), bytes);
         }
         let plan = AttackPlan { seed: u64::from(sender), episodes: vec![Episode {
             agent: sender, first: tick, last: round, magnitude: a[3], direction: [a[0], a[1], a[2]],
             shape: [Shape::Bias, Shape::Ramp, Shape::Random][usize::from(kind % 3)], ramp_ticks: round,
         }] };
-        let bytes = wire::encode(&plan);
+        let bytes = wire::encode(&plan).expect("encodes");
         let back: AttackPlan = wire::decode(&bytes).expect("decodes");
-        prop_assert_eq!(wire::encode(&back), bytes);
+        prop_assert_eq!(wire::encode(&back).expect("encodes"), bytes);
     }
 
     /// Random bytes never make the decoder panic; they decode or are an error.

@@ -6,7 +6,7 @@
 
 use anyhow::{bail, Context, Result};
 use cotrack_core::agent::{AgentParams, AgentSetup};
-use cotrack_core::config::Config;
+use cotrack_core::config::{Config, FMode};
 use cotrack_core::graph::Graph;
 use cotrack_core::ids::AgentId;
 use cotrack_core::ncv::State;
@@ -45,9 +45,19 @@ pub struct Deployment {
     pub x0: Vec<[f64; 6]>,
 }
 
+/// `f_mode = exact` hands every agent the true f(k-1) of the whole network, which only the
+/// in-process simulator knows: no process of a distributed run can (no message carries it).
+fn refuse_exact(config: &Config) -> Result<()> {
+    if config.f_mode == FMode::Exact {
+        bail!("f_mode = exact needs the whole network's f(k-1) at every agent, which only the in-process simulator has (cotrack sim); a distributed run learns it by max/min consensus: f_mode = distributed (the default)");
+    }
+    Ok(())
+}
+
 impl Deployment {
     /// The deployment of `world` (drawn from `config` and `seed`).
     pub fn of_world(run: &str, algorithm: &str, mode: TickMode, ticks: Option<u32>, round_timeout_ms: u64, config: &Config, world: &World) -> Result<Deployment> {
+        refuse_exact(config)?;
         Ok(Deployment {
             run: run.to_string(),
             algorithm: algorithm.to_string(),
@@ -75,6 +85,7 @@ impl Deployment {
     }
 
     fn check(&self) -> Result<()> {
+        refuse_exact(&self.config()?)?;
         let n = self.positions.len();
         if self.adjacency.len() != n || self.x0.len() != n {
             bail!("positions ({n}), adjacency ({}) and x0 ({}) must list the same agents", self.adjacency.len(), self.x0.len());

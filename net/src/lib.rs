@@ -7,7 +7,7 @@
 //! ```
 //! let keys = cotrack_net::keys::Keys::new("demo").unwrap();
 //! assert_eq!(keys.measurement(3), "cotrack/demo/measurement/3");
-//! let bytes = cotrack_net::messages::encode("demo", &cotrack_net::messages::TickStart { tick: 1 });
+//! let bytes = cotrack_net::messages::encode("demo", &cotrack_net::messages::TickStart { tick: 1 }).unwrap();
 //! let back: cotrack_net::messages::TickStart = cotrack_net::messages::decode("demo", &bytes).unwrap();
 //! assert_eq!(back.tick, 1);
 //! ```

@@ -177,8 +177,15 @@ impl DecodeError {
     }
 }
 
-pub fn encode<T: Serialize + Clone>(run: &str, body: &T) -> Vec<u8> {
-    cotrack_core::wire::encode(&Envelope::V1 { run: run.to_string(), body: body.clone() })
+/// The borrowed form of [`Envelope`], for encoding without a copy: the same bytes.
+#[derive(Serialize)]
+enum EnvelopeRef<'a, T> {
+    V1 { run: &'a str, body: &'a T },
+}
+
+/// `Envelope::V1 { run, body }`, postcard-encoded.
+pub fn encode<T: Serialize>(run: &str, body: &T) -> Result<Vec<u8>, cotrack_core::wire::WireError> {
+    cotrack_core::wire::encode(&EnvelopeRef::V1 { run, body })
 }
 
 /// Strict: exactly one envelope, of this run.
@@ -232,7 +239,7 @@ mod tests {
     #[test]
     fn run_and_sender_are_checked() {
         let m = TickStart { tick: 4 };
-        let bytes = encode("a", &m);
+        let bytes = encode("a", &m).expect("encodes");
         assert_eq!(decode::<TickStart>("a", &bytes), Ok(m));
         assert!(matches!(decode::<TickStart>("b", &bytes), Err(DecodeError::WrongRun { .. })));
         assert!(check_sender(Some(3), 4).is_err() && check_sender(Some(3), 3).is_ok());
@@ -261,12 +268,19 @@ mod tests {
         /// A valid envelope with random bytes appended or cut is an error, not a panic.
         #[test]
         fn damaged_envelopes_are_errors(tick in any::<u32>(), cut in 0usize..12, tail in proptest::collection::vec(any::<u8>(), 1..8)) {
-            let bytes = encode("run-1", &AgentReport::Started { agent: 3, f_hat: f64::from(tick) });
+            let bytes = encode("run-1", &AgentReport::Started { agent: 3, f_hat: f64::from(tick) }).expect("encodes");
             let mut longer = bytes.clone();
             longer.extend(&tail);
             prop_assert!(decode::<AgentReport>("run-1", &longer).is_err());
             let shorter = &bytes[..bytes.len().saturating_sub(cut + 1)];
             prop_assert!(decode::<AgentReport>("run-1", shorter).is_err());
         }
+    }
+
+    #[test]
+    fn the_borrowed_envelope_writes_the_same_bytes_as_the_owned_one() {
+        let body = TickStart { tick: 42 };
+        let owned = cotrack_core::wire::encode(&Envelope::V1 { run: "r-1".to_string(), body: body.clone() }).expect("encodes");
+        assert_eq!(encode("r-1", &body).expect("encodes"), owned);
     }
 }

@@ -69,8 +69,9 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {error:#}");
-            // The run's router refused or could not be reached: 1, as for a failed healthcheck.
-            if error.chain().any(|e| e.is::<cotrack_runtime::client::Unreachable>()) {
+            // A run that failed, or a router that refused or could not be reached: 1. A wrong
+            // flag, scenario or file: 2.
+            if error.chain().any(|e| e.is::<cotrack_runtime::client::Unreachable>() || e.is::<cotrack_runtime::Failure>()) {
                 ExitCode::from(1)
             } else {
                 ExitCode::from(2)

@@ -129,6 +129,16 @@ fn bad_input_is_a_clear_error_naming_the_key() {
     fails_with(&["sim", &write("unknown.toml", "rounds = 10\nbogus = 1\n")], &["`bogus`"]);
     fails_with(&["sim", &write("type.toml", "[attack]\nvictims = \"two\"\n")], &["attack.victims", "whole number"]);
     fails_with(&["sim", "scenarios/nope.toml"], &["nope.toml"]);
+    // Only the simulator knows the whole network's f(k-1): a distributed run refuses it at once.
+    let exact = tmp.path().join("exact");
+    for args in [
+        vec!["run", "scenarios/case4.toml", "--set", "f_mode=exact", "--set", "ticks=8", "--set", "attack.onset=3", "--out", exact.to_str().expect("utf-8")],
+        vec!["up", "scenarios/case4.toml", "--set", "f_mode=exact", "--dir", exact.to_str().expect("utf-8")],
+        vec!["deploy", "compose", "scenarios/case4.toml", "--set", "f_mode=exact", "--out", exact.to_str().expect("utf-8")],
+    ] {
+        fails_with(&args, &["f_mode = exact", "cotrack sim"]);
+    }
+    assert!(!exact.join("processes").exists() && !exact.join("logs").exists(), "nothing was started");
     fails_with(&["sim", "scenarios/case4.toml", "--seeds", "5..2"], &["--seeds"]);
     let inputs = r#"{"positions": [[0,0,0],[10,0,0],[0,10,0]], "adjacency": [[0,1,0],[1,0,0],[0,0,0]],
         "x0": [[0,0,0,0,0,0],[0,0,0,0,0,0],[0,0,0,0,0,0]], "x_true": [[0,0,0,0,0,0],[0,0,0,0,0,0]], "ranges": [[1,2,3]]}"#;

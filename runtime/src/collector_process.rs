@@ -87,7 +87,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
         let session = cotrack_net::open(zenoh).await?;
         let window = if results.is_some() { None } else { Some(200) };
         let collector = Collector::start(&session, &keys, window).await?;
-        let queryable = session.declare_queryable(keys.status()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        let queryable = session.declare_queryable(keys.status()).await.map_err(|e| anyhow::anyhow!("declaring the status queryable {}: {e}", keys.status()))?;
         let (stop_tx, mut stop_rx) = tokio::sync::mpsc::unbounded_channel();
         let _control = cotrack_net::subscribe(&session, keys.control(), deployment.run.clone(), collector.drops.clone(), move |c: Control, _| {
             let _ = stop_tx.send(c);
@@ -113,7 +113,12 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
                 query = queryable.recv_async() => {
                     let Ok(query) = query else { break Ok(false) };
                     let status = collector.data.lock().unwrap_or_else(|p| p.into_inner()).status(&deployment.run, mode, deployment.agents(), collector.drops.total());
-                    let _ = query.reply(keys.status(), messages::encode(&deployment.run, &status)).await;
+                    match messages::encode(&deployment.run, &status) {
+                        Ok(bytes) => {
+                            let _ = query.reply(keys.status(), bytes).await;
+                        }
+                        Err(e) => tracing::warn!("cannot answer a status query: {e}"),
+                    }
                 }
             }
         };
@@ -130,7 +135,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
             };
             let written = write_results(dir, spec, run, world, &net, args.no_plots);
             // The run is over either way: every process of it exits.
-            let _ = session.put(keys.control(), messages::encode(&deployment.run, &Control::Shutdown)).await;
+            let _ = session.put(keys.control(), messages::encode(&deployment.run, &Control::Shutdown)?).await;
             tokio::time::sleep(Duration::from_millis(200)).await;
             let _ = session.close().await;
             written?;

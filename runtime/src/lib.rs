@@ -18,6 +18,17 @@
 //! # Ok(()) }
 //! ```
 
+/// A run that went wrong while it ran (a process died, the network stalled, the compose tool
+/// failed), as opposed to a wrong flag or scenario: the CLI exits 1 on it, 2 on the others.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct Failure(pub String);
+
+/// An [`anyhow::Error`] of a [`Failure`].
+pub fn failure(message: impl Into<String>) -> anyhow::Error {
+    anyhow::Error::new(Failure(message.into()))
+}
+
 pub mod client;
 pub mod collector;
 pub mod collector_process;

@@ -55,7 +55,7 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
             }
             tokio::time::sleep(Duration::from_millis(200)).await;
         }
-        bail!("the network did not start ticking within 60 s; see {}", dir.join("logs").display())
+        Err(crate::failure(format!("the network did not start ticking within 60 s; see {}", dir.join("logs").display())))
     });
     match ticking {
         Ok(status) => {

@@ -85,19 +85,19 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
             break Ok(());
         }
         if let Some((name, status)) = net.launcher.exited().into_iter().find(|(name, st)| !st.success() && !name.starts_with("agent-")) {
-            break Err(anyhow::anyhow!("{name} exited with {status}; see {}", dir.join("logs").join(format!("{name}.log")).display()));
+            break Err(crate::failure(format!("{name} exited with {status}; see {}", dir.join("logs").join(format!("{name}.log")).display())));
         }
         if Instant::now() > deadline {
-            break Err(anyhow::anyhow!("the network did not finish {ticks} ticks in {timeout:?}"));
+            break Err(crate::failure(format!("the network did not finish {ticks} ticks in {timeout:?}")));
         }
         tokio::select! {
-            _ = tokio::signal::ctrl_c() => break Err(anyhow::anyhow!("interrupted")),
+            _ = tokio::signal::ctrl_c() => break Err(crate::failure("interrupted")),
             _ = tokio::time::sleep(Duration::from_millis(1)) => {}
         }
     };
     progress.finish_and_clear();
     // Stop everything, also on failure: a shutdown message first, then by PID.
-    let _ = session.put(keys.control(), messages::encode(&run_id, &Control::Shutdown)).await;
+    let _ = session.put(keys.control(), messages::encode(&run_id, &Control::Shutdown)?).await;
     net.launcher.stop_all(Duration::from_secs(3));
     outcome?;
     let collected = std::mem::take(&mut *collector.data.lock().unwrap_or_else(|p| p.into_inner()));

@@ -184,7 +184,7 @@ async fn run(args: Args) -> Result<()> {
                 return Ok(());
             }
         }
-        tick_out.put(messages::encode(&run_id, &TickStart { tick: k })).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        tick_out.put(messages::encode(&run_id, &TickStart { tick: k })?).await.map_err(|e| anyhow::anyhow!("starting tick {k}: {e}"))?;
         // The attacker publishes tick k's injections, then announces their counts.
         let wait_until = Instant::now() + if deployment.mode == TickMode::Realtime { dt / 2 } else { announce_timeout };
         while net.attacker && !net.announced.contains_key(&k) {
@@ -207,10 +207,10 @@ async fn run(args: Args) -> Result<()> {
         for (i, (publisher, measurement)) in measurement_out.iter().zip(&measurements).enumerate() {
             let i = i as u32;
             let message = MeasurementMsg { agent: i, tick: k, measurement: *measurement, injections_expected: counts.get(&i).copied().unwrap_or(0) };
-            publisher.put(messages::encode(&run_id, &message)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+            publisher.put(messages::encode(&run_id, &message)?).await.map_err(|e| anyhow::anyhow!("publishing agent {i}'s measurement of tick {k}: {e}"))?;
         }
         let truth = TruthMsg { tick: k, state: (*target.state()).into(), measurements };
-        truth_out.put(messages::encode(&run_id, &truth)).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        truth_out.put(messages::encode(&run_id, &truth)?).await.map_err(|e| anyhow::anyhow!("logging tick {k}: {e}"))?;
     }
     // Lockstep: stay until the last tick is reported, so late reporters still get measured.
     while deployment.mode == TickMode::Lockstep && !net.all_reported(k) {

@@ -73,7 +73,7 @@ fn check(args: &HealthArgs) -> Result<()> {
         let found = match &key {
             None => true,
             Some(key) => {
-                let replies = session.liveliness().get(key).timeout(timeout).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+                let replies = session.liveliness().get(key).timeout(timeout).await.map_err(|e| anyhow::anyhow!("asking for the liveliness token {key}: {e}"))?;
                 let mut found = false;
                 while let Ok(reply) = replies.recv_async().await {
                     found |= reply.result().is_ok();

@@ -90,10 +90,10 @@ async fn one_hop_latency(args: &cotrack_net::ZenohArgs, keys: &Keys, pings: u32)
     let a = cotrack_net::open(args).await?;
     let b = cotrack_net::open(args).await?;
     let (ping_key, pong_key) = (keys.probe("ping"), keys.probe("pong"));
-    let echo = b.declare_publisher(pong_key.clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let pings_in = b.declare_subscriber(ping_key.clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let pongs = a.declare_subscriber(pong_key).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    let ping = a.declare_publisher(ping_key).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    let echo = b.declare_publisher(pong_key.clone()).await.map_err(|e| anyhow::anyhow!("the probe's publisher on {pong_key}: {e}"))?;
+    let pings_in = b.declare_subscriber(ping_key.clone()).await.map_err(|e| anyhow::anyhow!("the probe's subscriber on {ping_key}: {e}"))?;
+    let pongs = a.declare_subscriber(pong_key.clone()).await.map_err(|e| anyhow::anyhow!("the probe's subscriber on {pong_key}: {e}"))?;
+    let ping = a.declare_publisher(ping_key.clone()).await.map_err(|e| anyhow::anyhow!("the probe's publisher on {ping_key}: {e}"))?;
     let echo_task = tokio::spawn(async move {
         while let Ok(sample) = pings_in.recv_async().await {
             if echo.put(sample.payload().to_bytes().to_vec()).await.is_err() {
@@ -106,7 +106,7 @@ async fn one_hop_latency(args: &cotrack_net::ZenohArgs, keys: &Keys, pings: u32)
     let mut one_way = Vec::new();
     for i in 0..pings {
         let sent = Instant::now();
-        ping.put(i.to_le_bytes().to_vec()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        ping.put(i.to_le_bytes().to_vec()).await.map_err(|e| anyhow::anyhow!("ping {i} on {ping_key}: {e}"))?;
         if let Ok(Ok(_)) = tokio::time::timeout(Duration::from_secs(1), pongs.recv_async()).await {
             one_way.push(sent.elapsed().as_secs_f64() * 1e3 / 2.0);
         }
@@ -190,7 +190,7 @@ pub fn run(b: NetBench) -> Result<()> {
     config.rounds = b.rounds;
     config.ticks = b.ticks;
     config.eps = b.eps;
-    config.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    config.validate().map_err(|e| anyhow::anyhow!("the benchmark's network: {e}"))?;
     let world = World::draw(&config, b.seed).context("drawing the network")?;
     let run = ResolvedRun { label: "bench".into(), variant: None, algorithm: Algorithm::Alg2, config, profile: Profile::Stable };
     println!(
