@@ -27,8 +27,8 @@ fn project_name(run: &str) -> String {
 /// How a deployment is written (the flags of `cotrack deploy compose`).
 #[derive(Clone, Debug)]
 pub struct ComposeOptions {
-    /// The compose file; its directory gets the deployment's other files.
-    pub file: Option<PathBuf>,
+    /// The deployment's directory (default: deployments/<scenario>-<N>).
+    pub dir: Option<PathBuf>,
     pub mode: TickMode,
     /// Realtime only: stop after this many ticks.
     pub ticks: Option<u32>,
@@ -42,7 +42,8 @@ pub struct ComposeOptions {
     /// Do not publish the router on the host.
     pub no_port: bool,
     pub peer_routers: Vec<String>,
-    pub round_timeout_ms: u64,
+    /// `None`: the mode's default (`cotrack_net::deployment`).
+    pub round_timeout_ms: Option<u64>,
     pub lease_ms: u64,
     pub tls: bool,
     pub insecure: bool,
@@ -93,10 +94,14 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     let run_id = options.run_id.clone().unwrap_or_else(|| format!("{}-{n}", plan.name));
     cotrack_net::keys::Keys::new(&run_id).map_err(|e| anyhow::anyhow!("--run {run_id}: {e}"))?;
     let project = project_name(&run_id);
-    let file = options.file.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}", plan.name)).join("compose.yaml"));
-    let dir = file.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    let dir = options.dir.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}", plan.name)));
+    let file = dir.join("compose.yaml");
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let deployment = Deployment::of_world(&run_id, run.algorithm.name(), mode, ticks, options.round_timeout_ms, &run.config, world)?;
+    let round_timeout_ms = options.round_timeout_ms.unwrap_or_else(|| match mode {
+        TickMode::Lockstep => cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS,
+        TickMode::Realtime => cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt),
+    });
+    let deployment = Deployment::of_world(&run_id, run.algorithm.name(), mode, ticks, round_timeout_ms, &run.config, world)?;
     deployment.save(&dir.join("deployment.json"))?;
     let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
     write_file("zenoh.json5", spec::zenoh_config(options.lease_ms)?)?;

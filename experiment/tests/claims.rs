@@ -5,7 +5,7 @@ use cotrack_experiment::runs::{run_all, RunResults};
 use cotrack_core::config::Profile;
 use std::path::Path;
 
-const SEEDS: &str = "1..20";
+const SEEDS: &str = "1..=20";
 
 fn run(case: &str, profile: Option<Profile>) -> Vec<RunResults> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{case}.toml"));

@@ -45,6 +45,16 @@ pub struct Deployment {
     pub x0: Vec<[f64; 6]>,
 }
 
+/// The round deadline of a lockstep run: far above a round's milliseconds, so that a loaded
+/// machine never closes a stage early, which would change the numbers.
+pub const LOCKSTEP_ROUND_TIMEOUT_MS: u64 = 2000;
+
+/// The round deadline of a realtime run: two ticks, so that a silent neighbour costs at most
+/// the next tick (200 ms at the usual dt of 0.1 s).
+pub fn realtime_round_timeout_ms(dt: f64) -> u64 {
+    (2000.0 * dt).round().max(1.0) as u64
+}
+
 /// `f_mode = exact` hands every agent the true f(k-1) of the whole network, which only the
 /// in-process simulator knows: no process of a distributed run can (no message carries it).
 fn refuse_exact(config: &Config) -> Result<()> {

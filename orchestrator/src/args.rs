@@ -4,7 +4,9 @@
 //! import this.
 
 use anyhow::{bail, Context, Result};
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::Args;
+use cotrack_core::config::Profile;
 use cotrack_core::world::World;
 use cotrack_experiment::plan::{self, Plan};
 use cotrack_experiment::scenario::{Algorithm, ResolvedRun};
@@ -13,32 +15,66 @@ use cotrack_runtime::running::Running;
 use cotrack_runtime::security::Security;
 use std::path::PathBuf;
 
-#[derive(Args)]
-pub struct OneRunArgs {
-    /// A scenario file, e.g. scenarios/case4.toml.
+/// The scenario flags of `sim`, `run`, `up` and `deploy compose`.
+#[derive(Args, Clone, Debug)]
+pub struct ScenarioArgs {
+    /// A scenario file, e.g. scenarios/case4.toml (for sim, also a recorded-inputs JSON file).
     pub scenario: PathBuf,
-    /// The seed (default: the scenario's `seed` key).
-    #[arg(long)]
+    /// One seed (default: the scenario's `seed` key, 1 unless set).
+    #[arg(long, conflicts_with = "seeds")]
     pub seed: Option<u64>,
-    /// Override a scenario key; applied last.
+    /// Seeds A..=B, both ends included (`1..=20` is twenty seeds). The older `1..20` means the
+    /// same, twenty seeds, as it always has here (a note says so).
+    #[arg(long, value_name = "A..=B")]
+    pub seeds: Option<String>,
+    /// stable (default) or literal (the paper's equations as written).
+    #[arg(long, value_parser = PossibleValuesParser::new(["stable", "literal"]).map(|s| Profile::parse(&s).unwrap_or(Profile::Stable)))]
+    pub profile: Option<Profile>,
+    /// Override a scenario key, e.g. `--set p=0.3 --set attack.victims=3`; applied last.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// alg2 (detection, default) or alg1.
-    #[arg(long, default_value = "alg2")]
-    pub algorithm: String,
+    /// Only the runs of these algorithms, e.g. alg2 or alg1,ckf (default: every run of the
+    /// scenario; for up and deploy compose, which run one network: alg2).
+    #[arg(long, value_delimiter = ',', value_parser = PossibleValuesParser::new(["alg1", "alg2", "ckf"]).map(|s| Algorithm::parse(&s).unwrap_or(Algorithm::Alg2)))]
+    pub algorithm: Vec<Algorithm>,
 }
 
-impl OneRunArgs {
-    /// The plan, its run of the chosen algorithm, and the world drawn for it; `extra` keys
-    /// apply after `--set`.
-    pub fn resolve(&self, extra: &[String]) -> Result<(Plan, ResolvedRun, World)> {
+impl ScenarioArgs {
+    /// The plan of the scenario with these flags, `extra` keys after `--set`, only the runs of
+    /// the chosen algorithms.
+    pub fn plan(&self, extra: &[String]) -> Result<Plan> {
         let mut set = self.set.clone();
         set.extend_from_slice(extra);
-        let plan = plan::plan(&self.scenario, self.seed, None, None, &set)?;
+        if let Some(text) = self.seeds.as_deref().filter(|t| t.contains("..") && !t.contains("..=")) {
+            eprintln!("note: --seeds {text} includes both ends, as it always has here; {} says so", text.replacen("..", "..=", 1));
+        }
+        let mut plan = plan::plan(&self.scenario, self.seed, self.seeds.as_deref(), self.profile, &set)?;
+        if !self.algorithm.is_empty() {
+            plan.runs.retain(|r| self.algorithm.contains(&r.algorithm));
+            if plan.runs.is_empty() {
+                let names: Vec<&str> = self.algorithm.iter().map(|a| a.name()).collect();
+                bail!("{}: the scenario has no run of --algorithm {}", self.scenario.display(), names.join(","));
+            }
+        }
+        Ok(plan)
+    }
+
+    /// For a network that runs one consensus run on one seed (`up`, `deploy compose`): the
+    /// plan, its run of the chosen algorithm (alg2 unless told) and the world drawn for it.
+    pub fn one_run(&self, extra: &[String]) -> Result<(Plan, ResolvedRun, World)> {
+        let algorithm = match self.algorithm.as_slice() {
+            [] => Algorithm::Alg2,
+            [Algorithm::Ckf] => bail!("--algorithm ckf: the centralised filter is no network; alg1 | alg2"),
+            [one] => *one,
+            _ => bail!("--algorithm: one network runs one algorithm, alg1 or alg2"),
+        };
+        let plan = self.plan(extra)?;
         if plan.recorded.is_some() {
             bail!("{}: a network draws its world from the seed; replay recorded inputs with cotrack sim", self.scenario.display());
         }
-        let algorithm = Algorithm::parse(&self.algorithm).filter(|a| *a != Algorithm::Ckf).with_context(|| format!("--algorithm {}: alg1 | alg2", self.algorithm))?;
+        if plan.seeds.len() > 1 {
+            bail!("--seeds: a network runs one seed (--seed N); cotrack sim runs many");
+        }
         let run = plan.runs.iter().find(|r| r.algorithm == algorithm).cloned().with_context(|| format!("{}: the scenario has no {} run", self.scenario.display(), algorithm.name()))?;
         let world = World::draw(&run.config, plan.seeds[0]).with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?;
         Ok((plan, run, world))

@@ -1,7 +1,33 @@
 //! The command line: one subcommand per file under `cmd/`.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
+
+/// How `cotrack --help` groups the commands: by where a run happens. Every visible command is
+/// in exactly one group (tested).
+const GROUPS: [(&str, &[&str]); 3] = [
+    ("Experiments in this process", &["sim", "report", "bench"]),
+    ("A network of processes on this machine", &["run", "up", "status", "attack", "down"]),
+    ("Containers and other machines", &["deploy", "router", "health"]),
+];
+
+/// The root command with its subcommands listed under [`GROUPS`]; the one-line descriptions
+/// are the commands' own doc comments, so they cannot drift from `cotrack <COMMAND> --help`.
+fn command() -> clap::Command {
+    let root = Cli::command();
+    let width = GROUPS.iter().flat_map(|(_, names)| names.iter()).map(|n| n.len()).max().unwrap_or(0);
+    let mut listing = String::new();
+    for (heading, names) in GROUPS {
+        listing.push_str(&format!("{heading}:\n"));
+        for name in names {
+            let about = root.find_subcommand(name).and_then(|c| c.get_about()).map(ToString::to_string).unwrap_or_default();
+            listing.push_str(&format!("  {name:<width$}  {about}\n"));
+        }
+        listing.push('\n');
+    }
+    root.help_template(format!("{{about-with-newline}}\n{{usage-heading}} {{usage}}\n\n{listing}Options:\n{{options}}{{after-help}}"))
+        .after_help("`cotrack <COMMAND> --help` gives a command's flags. First run: cotrack run scenarios/case4.toml")
+}
 
 #[derive(Parser)]
 #[command(name = "cotrack", version, about = "Resilient consensus-based target tracking under false data injection: simulate, run as processes or containers, attack live, report, benchmark.")]
@@ -42,7 +68,10 @@ enum Command {
 }
 
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::from_arg_matches(&command().get_matches()) {
+        Ok(cli) => cli,
+        Err(error) => error.exit(),
+    };
     // Commands that talk to a run say themselves why a session failed; zenoh's own retries
     // would only repeat it (COTRACK_LOG shows them).
     let quiet_zenoh = matches!(cli.command, Command::Status(_) | Command::Attack(_) | Command::Down(_) | Command::Health(_));
@@ -77,5 +106,25 @@ pub fn main() -> ExitCode {
                 ExitCode::from(2)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_visible_command_is_in_one_help_group() {
+        let root = Cli::command();
+        let visible: Vec<&str> = root.get_subcommands().filter(|c| !c.is_hide_set()).map(|c| c.get_name()).collect();
+        for name in &visible {
+            let groups = GROUPS.iter().filter(|(_, names)| names.contains(name)).count();
+            assert_eq!(groups, 1, "{name} is in {groups} help groups");
+        }
+        for name in GROUPS.iter().flat_map(|(_, names)| names.iter()) {
+            assert!(visible.contains(name), "help lists {name}, which is no visible command");
+        }
+        let help = command().render_help().to_string();
+        assert!(help.contains("Containers and other machines:") && help.contains("  deploy  Deploy a scenario"), "{help}");
     }
 }

@@ -133,7 +133,7 @@ fn bad_input_is_a_clear_error_naming_the_key() {
     let exact = tmp.path().join("exact");
     for args in [
         vec!["run", "scenarios/case4.toml", "--set", "f_mode=exact", "--set", "ticks=8", "--set", "attack.onset=3", "--out", exact.to_str().expect("utf-8")],
-        vec!["up", "scenarios/case4.toml", "--set", "f_mode=exact", "--dir", exact.to_str().expect("utf-8")],
+        vec!["up", "scenarios/case4.toml", "--set", "f_mode=exact", "--out", exact.to_str().expect("utf-8")],
         vec!["deploy", "compose", "scenarios/case4.toml", "--set", "f_mode=exact", "--out", exact.to_str().expect("utf-8")],
     ] {
         fails_with(&args, &["f_mode = exact", "cotrack sim"]);
@@ -150,8 +150,9 @@ fn bad_input_is_a_clear_error_naming_the_key() {
 #[test]
 fn deploy_compose_writes_a_self_contained_directory_of_one_service_per_process() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let file = tmp.path().join("d").join("compose.yaml");
-    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "5", "--run", "t1", "--out", file.to_str().expect("utf-8")]);
+    let dir = tmp.path().join("d");
+    let file = dir.join("compose.yaml");
+    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "5", "--run", "t1", "--out", dir.to_str().expect("utf-8")]);
     assert!(out.status.success(), "{}", stderr(&out));
     let dir = file.parent().expect("dir");
     for name in ["deployment.json", "zenoh.json5", "router.json5", "results.json", ".env", "secrets/cli.json", "secrets/router.dict"] {
@@ -177,8 +178,9 @@ fn deploy_compose_writes_a_self_contained_directory_of_one_service_per_process()
 fn deploy_compose_locks_down_by_default_and_uses_tls_beyond_loopback() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let write = |name: &str, extra: &[&str]| {
-        let file = tmp.path().join(name).join("compose.yaml");
-        let mut args = vec!["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", name, "--out", file.to_str().expect("utf-8")];
+        let dir = tmp.path().join(name);
+        let file = dir.join("compose.yaml");
+        let mut args = vec!["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", name, "--out", dir.to_str().expect("utf-8")];
         args.extend_from_slice(extra);
         let out = cotrack(&args);
         assert!(out.status.success(), "{args:?}: {}", stderr(&out));
@@ -200,18 +202,20 @@ fn deploy_compose_locks_down_by_default_and_uses_tls_beyond_loopback() {
     assert_eq!(cli("wide"), first, "--keep-credentials keeps them");
     write("wide", &["--bind", "0.0.0.0"]);
     assert_ne!(cli("wide"), first, "written again, the deployment gets fresh credentials");
-    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", "wide", "--insecure", "--keep-credentials", "--out", tmp.path().join("wide").join("compose.yaml").to_str().expect("utf-8")]);
+    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", "wide", "--insecure", "--keep-credentials", "--out", tmp.path().join("wide").to_str().expect("utf-8")]);
     assert!(!out.status.success() && stderr(&out).contains("TLS"), "kept credentials must match the TLS choice: {}", stderr(&out));
-    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", "peers", "--peer-router", "tcp/10.0.0.1:7447", "--insecure", "--out", tmp.path().join("peers").join("compose.yaml").to_str().expect("utf-8")]);
+    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", "peers", "--peer-router", "tcp/10.0.0.1:7447", "--insecure", "--out", tmp.path().join("peers").to_str().expect("utf-8")]);
     assert!(!out.status.success() && stderr(&out).contains("drop --insecure"), "routers connect over TLS: {}", stderr(&out));
 }
 
 #[test]
 fn deploy_errors_say_what_is_wrong() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let file = tmp.path().join("compose.yaml");
-    let f = file.to_str().expect("utf-8");
-    let cases: [(&[&str], &str); 5] = [
+    let dir = tmp.path().join("d");
+    let f = dir.to_str().expect("utf-8");
+    let file = dir.join("compose.yaml");
+    let cases: [(&[&str], &str); 6] = [
+        (&["deploy", "compose", "scenarios/case4.toml", "--out", file.to_str().expect("utf-8")], "--out is the deployment's directory"),
         (&["deploy", "compose", "scenarios/case4.toml", "--ticks", "5", "--out", f], "--ticks is for --mode realtime"),
         (&["deploy", "compose", "scenarios/case4.toml", "--algorithm", "ckf", "--out", f], "alg1 | alg2"),
         (&["deploy", "compose", "scenarios/case4.toml", "--run", "a/b", "--out", f], "--run a/b"),

@@ -288,7 +288,7 @@ fn deploy_up_without_the_image_says_how_to_build_it() {
     let image = format!("cotrack:missing-{}", std::process::id());
     let run = format!("test-missing-{}", std::process::id());
     let file = tmp.path().join("compose.yaml");
-    let out = bounded(cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", &run, "--image", &image, "--out", file.to_str().expect("utf-8")]), Duration::from_secs(30));
+    let out = bounded(cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", &run, "--image", &image, "--out", tmp.path().to_str().expect("utf-8")]), Duration::from_secs(30));
     assert!(out.status.success(), "{}", text(&out));
     let mut up = cotrack(&["deploy", "up", file.to_str().expect("utf-8")]);
     up.env("COTRACK_STATE", tmp.path().join("state.json"));

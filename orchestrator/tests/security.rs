@@ -221,9 +221,8 @@ fn start_router(dir: &Path, scheme: &str) -> Router {
 
 fn compose_dir(tmp: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let dir = tmp.join(name);
-    let file = dir.join("compose.yaml");
     let mut c = cotrack();
-    c.args(["deploy", "compose", "scenarios/case4.toml", "--agents", "8", "--run", name, "--out", file.to_str().expect("utf-8")]).args(extra);
+    c.args(["deploy", "compose", "scenarios/case4.toml", "--agents", "8", "--run", name, "--out", dir.to_str().expect("utf-8")]).args(extra);
     let out = run_bounded(c, Duration::from_secs(30));
     assert!(out.status.success(), "deploy compose: {}", stderr(&out));
     dir

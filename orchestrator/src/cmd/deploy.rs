@@ -2,8 +2,8 @@
 //! deployment.json, zenoh.json5, router.json5, results.json, secrets/, results/); `up`, `down`,
 //! `logs` and `status` wrap the compose tool on it (cotrack-compose does the work).
 
-use crate::args::OneRunArgs;
-use anyhow::Result;
+use crate::args::ScenarioArgs;
+use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use cotrack_compose::project::{self, ComposeOptions, Written};
 use cotrack_compose::spec;
@@ -29,13 +29,13 @@ pub enum DeployArgs {
 #[derive(Args)]
 pub struct ComposeArgs {
     #[command(flatten)]
-    pub run: OneRunArgs,
+    pub scenario: ScenarioArgs,
     /// Number of agents (sets the scenario key `agents`).
     #[arg(long)]
     pub agents: Option<u32>,
-    /// The compose file to write; its directory gets the deployment's other files
-    /// (default: deployments/<scenario>-<N>/compose.yaml).
-    #[arg(long)]
+    /// The deployment's directory: compose.yaml and the other files go there
+    /// (default: deployments/<scenario>-<N>).
+    #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// lockstep: the scenario's ticks, then results and exit; realtime: a tick every dt.
     #[arg(long, value_enum, default_value_t = TickMode::Lockstep)]
@@ -62,9 +62,11 @@ pub struct ComposeArgs {
     /// A router on another host for this deployment's router to connect to (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     pub peer_router: Vec<String>,
-    /// How long a consensus stage waits for a live neighbour that stays silent.
-    #[arg(long, default_value_t = 2000)]
-    pub round_timeout_ms: u64,
+    /// How long a consensus stage waits for a live neighbour that stays silent [default: 2000
+    /// in lockstep, far above a round's milliseconds, so that a loaded machine never closes a
+    /// stage early and changes the numbers; two ticks, 2 dt, in realtime].
+    #[arg(long)]
+    pub round_timeout_ms: Option<u64>,
     /// zenoh's lease: how soon a silent process (killed, cut off) counts as gone.
     #[arg(long, default_value_t = 3000)]
     pub lease_ms: u64,
@@ -163,8 +165,11 @@ pub fn run(args: DeployArgs) -> Result<()> {
 fn write(args: ComposeArgs) -> Result<()> {
     let agents: Vec<String> = args.agents.iter().map(|n| format!("agents={n}")).collect();
     // Refuse contradictory security flags before anything is resolved or written.
+    if let Some(out) = args.out.as_deref().filter(|o| o.extension().is_some_and(|e| e == "yaml" || e == "yml" || e == "json")) {
+        bail!("--out {}: --out is the deployment's directory (compose.yaml goes inside it): --out {}", out.display(), out.parent().map_or_else(|| ".".to_string(), |p| p.display().to_string()));
+    }
     let options = ComposeOptions {
-        file: args.out.clone(),
+        dir: args.out.clone(),
         mode: args.mode,
         ticks: args.ticks,
         run_id: args.run_id.clone(),
@@ -182,7 +187,7 @@ fn write(args: ComposeArgs) -> Result<()> {
         keep_credentials: args.keep_credentials,
     };
     options.security()?;
-    let (plan, run, world) = args.run.resolve(&agents)?;
+    let (plan, run, world) = args.scenario.one_run(&agents)?;
     let report = project::write(&plan, &run, &world, &options)?;
     println!("{}", report.summary);
     println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline)", report.written.file.display(), args.image);

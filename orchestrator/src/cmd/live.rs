@@ -1,7 +1,7 @@
 //! A network that keeps running: `cotrack up` starts it (realtime ticks), `cotrack status`,
 //! `cotrack attack start|stop` and `cotrack down` talk to it over zenoh from another terminal.
 
-use crate::args::{OneRunArgs, SecurityArgs, Target};
+use crate::args::{ScenarioArgs, SecurityArgs, Target};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use cotrack_core::config::{Level, Shape};
@@ -14,23 +14,26 @@ use std::path::PathBuf;
 #[derive(Args)]
 pub struct UpArgs {
     #[command(flatten)]
-    pub run: OneRunArgs,
+    pub scenario: ScenarioArgs,
     /// The router's port on 127.0.0.1 (default: a free one).
     #[arg(long)]
     pub port: Option<u16>,
-    /// Where the deployment and the logs go (default: results/<scenario>-up).
+    /// Where the deployment, the credentials and the logs go (default: results/<scenario>-up).
+    #[arg(long, alias = "dir", value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// How long a consensus stage waits for a live neighbour that stays silent [default: two
+    /// ticks, 2 dt: a silent neighbour costs at most the next tick].
     #[arg(long)]
-    pub dir: Option<PathBuf>,
-    #[arg(long, default_value_t = 200)]
-    pub round_timeout_ms: u64,
+    pub round_timeout_ms: Option<u64>,
     #[command(flatten)]
     pub security: SecurityArgs,
 }
 
 pub fn up(args: UpArgs) -> Result<()> {
-    let (plan, run, world) = args.run.resolve(&[])?;
-    let dir = args.dir.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
-    let options = UpOptions { dir: dir.clone(), port: args.port, round_timeout_ms: args.round_timeout_ms, security: args.security.security() };
+    let (plan, run, world) = args.scenario.one_run(&[])?;
+    let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
+    let round_timeout_ms = args.round_timeout_ms.unwrap_or_else(|| cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt));
+    let options = UpOptions { dir: dir.clone(), port: args.port, round_timeout_ms, security: args.security.security() };
     let (state, status) = live::up(&plan.name, &run, &world, &options)?;
     println!("network {} is up: {} agent processes on {}, tick {}", state.run(), status.agents, state.endpoint(), status.tick);
     println!("  cotrack status | cotrack attack start --agents 5,17 --level high | cotrack attack stop | cotrack down");

@@ -1,10 +1,9 @@
 //! `cotrack run`: a scenario as a real distributed system on loopback, one process per agent,
 //! lockstep, once per consensus run; the same result files as `cotrack sim`.
 
-use crate::args::SecurityArgs;
+use crate::args::{ScenarioArgs, SecurityArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use cotrack_core::config::Profile;
 use cotrack_experiment::plan;
 use cotrack_runtime::lockstep::{self, NetworkOptions};
 use std::path::PathBuf;
@@ -12,22 +11,16 @@ use std::time::Duration;
 
 #[derive(Args)]
 pub struct RunArgs {
-    /// A scenario file, e.g. scenarios/case4.toml.
-    pub scenario: PathBuf,
-    /// The seed (default: the scenario's `seed` key).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    #[arg(long, value_parser = |s: &str| Profile::parse(s).ok_or_else(|| format!("expected stable or literal, found {s}")))]
-    pub profile: Option<Profile>,
-    /// Override a scenario key; applied last.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
     /// Results directory (default: results/<scenario name>-run).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// How long a consensus stage waits for a live neighbour that stays silent.
-    #[arg(long, default_value_t = 2000)]
-    pub round_timeout_ms: u64,
+    /// How long a consensus stage waits for a live neighbour that stays silent [default: 2000,
+    /// far above a round's milliseconds, so that a loaded machine never closes a stage early
+    /// and changes the numbers].
+    #[arg(long)]
+    pub round_timeout_ms: Option<u64>,
     /// Give up on a network run after this long.
     #[arg(long, default_value_t = 900)]
     pub timeout_s: u64,
@@ -40,14 +33,18 @@ pub struct RunArgs {
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
-    let plan = plan::plan(&args.scenario, args.seed, None, args.profile, &args.set)?;
+    let plan = args.scenario.plan(&[])?;
     if plan.recorded.is_some() {
-        bail!("{}: cotrack run draws its world from the seed; replay recorded inputs with cotrack sim", args.scenario.display());
+        bail!("{}: cotrack run draws its world from the seed; replay recorded inputs with cotrack sim", args.scenario.scenario.display());
+    }
+    if plan.seeds.len() > 1 {
+        bail!("--seeds: cotrack run runs one seed (--seed N); cotrack sim runs many");
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-run", plan.name)));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let runtime = cotrack_net::runtime()?;
-    let options = NetworkOptions { round_timeout_ms: args.round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[] };
+    let round_timeout_ms = args.round_timeout_ms.unwrap_or(cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS);
+    let options = NetworkOptions { round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[] };
     let (results, runs) = runtime.block_on(lockstep::run_plan(&plan, &out, options))?;
     let runtime_info: serde_json::Map<String, serde_json::Value> = runs
         .iter()

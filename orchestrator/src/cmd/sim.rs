@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use cotrack_core::config::Profile;
+use crate::args::ScenarioArgs;
 use cotrack_experiment::plan::{self, Plan};
 use cotrack_experiment::runs;
 use std::path::PathBuf;
@@ -12,20 +12,8 @@ const SIM_HELP: &str = "Scenario keys (top level of a scenario file, or --set KE
 #[derive(Args)]
 #[command(after_help = SIM_HELP)]
 pub struct SimArgs {
-    /// A scenario file (scenarios/case4.toml) or a recorded-inputs JSON file.
-    pub scenario: PathBuf,
-    /// One seed (default: the scenario's `seed` key, 1 unless set).
-    #[arg(long, conflicts_with = "seeds")]
-    pub seed: Option<u64>,
-    /// A range of seeds, both ends included: `1..20` is twenty seeds.
-    #[arg(long, value_name = "A..B")]
-    pub seeds: Option<String>,
-    /// `stable` (default) or `literal` (the paper's equations as written).
-    #[arg(long, value_parser = parse_profile)]
-    pub profile: Option<Profile>,
-    /// Override a scenario key, e.g. `--set p=0.3 --set attack.victims=3`; applied last.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
     /// Results directory (default: results/<scenario name>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -43,12 +31,8 @@ pub struct SimArgs {
     pub quiet: bool,
 }
 
-fn parse_profile(text: &str) -> Result<Profile, String> {
-    Profile::parse(text).ok_or_else(|| format!("expected stable or literal, found {text}"))
-}
-
 pub fn run(args: SimArgs) -> Result<()> {
-    let plan: Plan = plan::plan(&args.scenario, args.seed, args.seeds.as_deref(), args.profile, &args.set)?;
+    let plan: Plan = args.scenario.plan(&[])?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&plan.name));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     if !args.quiet {

@@ -116,7 +116,7 @@ impl UpNetwork {
         let state = tmp.join("up.json");
         let dir = tmp.join("up");
         let mut up = cotrack();
-        up.args(["up", scenario, "--dir", dir.to_str().expect("utf-8")]).args(extra).env("COTRACK_STATE", &state);
+        up.args(["up", scenario, "--out", dir.to_str().expect("utf-8")]).args(extra).env("COTRACK_STATE", &state);
         let out = run_bounded(up, Duration::from_secs(90));
         let state_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&state).unwrap_or_default()).unwrap_or_default();
         let pids: Vec<u32> = state_json["pids"].as_array().map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect()).unwrap_or_default();

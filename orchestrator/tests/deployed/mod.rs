@@ -99,10 +99,9 @@ impl Deployed {
         build.current_dir(workspace()).args(["deploy/build-image.sh", &image]);
         let out = bounded(build, Duration::from_secs(600));
         assert!(out.status.success(), "building {image}: {}", text(&out));
-        let file = dir.join("compose.yaml");
         let port_text = port.to_string();
         let mut args = vec!["deploy", "compose", "scenarios/case4.toml", "--agents", "8", "--run", &run, "--image", &image, "--port", &port_text];
-        args.extend(["--out", file.to_str().expect("utf-8")]);
+        args.extend(["--out", dir.to_str().expect("utf-8")]);
         args.extend_from_slice(extra);
         let out = bounded(cotrack(&args), Duration::from_secs(30));
         assert!(out.status.success(), "deploy compose: {}", text(&out));

@@ -154,7 +154,7 @@ fn measure(b: &NetBench, run: &ResolvedRun, world: &World, mode: Mode, index: u3
     let runtime = cotrack_net::runtime()?;
     let cpu_before = children_cpu_s();
     let (net, latency) = runtime.block_on(async {
-        let options = NetworkOptions { round_timeout_ms: 5000, timeout: Duration::from_secs(1800), quiet: false, security, extra: &[Identity::Probe] };
+        let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security, extra: &[Identity::Probe] };
         let network = network_run(run, world, "bench", &dir, options);
         let probe = async {
             let (args, keys) = probe_args(&dir, security).await?;
