@@ -1,13 +1,15 @@
 //! cotrack-agent: one agent of the network as its own process. A thin zenoh shell around
 //! `cotrack_core::agent::Agent`: it subscribes to its measurement, its injection channel and its
-//! neighbours, feeds what arrives to the core, publishes what the core hands back, and supplies
-//! the round deadline. It computes nothing itself.
+//! neighbours, feeds what arrives to the core's `Node` with the clock's reading, publishes what
+//! it hands back, and wakes it when it asks. Deadlines, buffering, rejoining and faults are the
+//! node's: the simulator runs the same code. This file computes and decides nothing itself.
 //!
 //! `cotrack-agent --id 5 --deployment run/deployment.json -e tcp/127.0.0.1:7447`
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use cotrack_core::agent::{Agent, Event};
+use cotrack_core::node::{MeasurementInput, Node, Notice};
 use cotrack_core::ids::{AgentId, Tick};
 use cotrack_core::wire::NeighborMessage;
 use cotrack_net::deployment::Deployment;
@@ -16,7 +18,6 @@ use cotrack_net::messages::{self, AgentReport, Drops, InjectionMsg, MeasurementM
 use cotrack_net::presence::{self, Presence};
 use cotrack_net::ProcessArgs;
 use serde::de::DeserializeOwned;
-use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::time::Duration;
 use std::sync::mpsc::{channel, RecvTimeoutError, Sender};
@@ -78,10 +79,18 @@ async fn run(args: Args) -> Result<()> {
     let id = args.id;
     let setup = deployment.agent_setup(id)?;
     let neighbours: Vec<u32> = setup.neighbours.iter().map(|(n, _)| n.0).collect();
-    let mut agent = Agent::new(setup).with_context(|| format!("agent {id}"))?;
+    let agent = Agent::new(setup).with_context(|| format!("agent {id}"))?;
+    let faults = deployment.config()?.faults.plan(deployment.seed);
+    let mut node = Node::new(agent, Duration::from_millis(deployment.round_timeout_ms), faults);
+    let epoch = Instant::now();
+    let now = || epoch.elapsed();
     let session = cotrack_net::open(&args.process.zenoh).await?;
     let drops = Arc::new(Drops::default());
     let (tx, rx) = channel();
+    let stop = tx.clone();
+    cotrack_net::process::on_terminate(move || {
+        let _ = stop.send(Input::Shutdown);
+    })?;
     let run_id = deployment.run.clone();
     let mut subscribers = Vec::new();
     for &j in &neighbours {
@@ -127,152 +136,101 @@ async fn run(args: Args) -> Result<()> {
     // announces itself only after subscribing. The same holds for the target-sim, which
     // starts tick 1 only once it has every agent's one `Started` report: containers start in
     // any order, and an agent done with start-up before the target-sim subscribed would hold
-    // the run at tick 0 for good.
-    let mut present: BTreeSet<u32> = BTreeSet::new();
-    let mut target_sim = false;
-    while !(target_sim && neighbours.iter().all(|n| present.contains(n))) {
-        match rx.recv().ok() {
-            Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => {
-                present.insert(j);
+    // the run at tick 0 for good. (A transport matter: the node's messages wait in it.)
+    let outcome: Result<()> = 'serve: {
+        let mut target_sim = false;
+        while !(target_sim && node.all_neighbours_present()) {
+            match rx.recv().ok() {
+                Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => node.handle_presence(now(), AgentId(j), true),
+                Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => node.handle_presence(now(), AgentId(j), false),
+                Some(Input::Presence(Presence::Joined(Role::TargetSim, _))) => target_sim = true,
+                Some(Input::Presence(Presence::Left(Role::TargetSim, _))) => target_sim = false,
+                Some(Input::Shutdown) | None => break 'serve Ok(()),
+                // Neighbours that are already running may send their start-up rounds early.
+                Some(Input::Neighbour(m)) => node.handle_neighbour(now(), &m),
+                Some(_) => {}
             }
-            Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => {
-                present.remove(&j);
-            }
-            Some(Input::Presence(Presence::Joined(Role::TargetSim, _))) => target_sim = true,
-            Some(Input::Presence(Presence::Left(Role::TargetSim, _))) => target_sim = false,
-            Some(Input::Shutdown) | None => return Ok(()),
-            // Neighbours that are already running may send their start-up rounds early.
-            Some(Input::Neighbour(m)) => agent.on_neighbor_message(&m),
-            Some(_) => {}
         }
-    }
-    tracing::info!(agent = id, "all {} neighbours and the target-sim present", neighbours.len());
+        while node.poll_notice().is_some() {}
+        tracing::info!(agent = id, "all {} neighbours and the target-sim present", neighbours.len());
+        node.start(now());
 
-    let timeout = Duration::from_millis(deployment.round_timeout_ms);
-    let last_tick = deployment.ticks;
-    let mut pending_measurements: BTreeMap<u32, MeasurementMsg> = BTreeMap::new();
-    let mut pending_injections: BTreeMap<u32, Vec<Vec<f64>>> = BTreeMap::new();
-    let mut stage = (agent.tick(), agent.stage());
-    let mut stage_started = Instant::now();
-    let mut round_us: Vec<u32> = Vec::new();
-    loop {
-        // Time each consensus round from its start to its close.
-        let now_stage = (agent.tick(), agent.stage());
-        if now_stage != stage {
-            let now = Instant::now();
-            if stage.0 .0 >= 1 && stage.1 >= 1 {
-                round_us.push(u32::try_from((now - stage_started).as_micros()).unwrap_or(u32::MAX));
+        let last_tick = deployment.ticks;
+        loop {
+            // Hand over what the node emitted.
+            while let Some(message) = node.poll_transmit() {
+                out.put(cotrack_net::messages::encode(&run_id, &message)?).wait().map_err(|e| anyhow::anyhow!("agent {id} publishing tick {}: {e}", message.tick.0))?;
             }
-            stage = now_stage;
-            stage_started = now;
-        }
-        // Hand over what the core emitted, and what it can take now.
-        while let Some(message) = agent.next_outgoing() {
-            out.put(cotrack_net::messages::encode(&run_id, &message)?).wait().map_err(|e| anyhow::anyhow!("agent {id} publishing tick {}: {e}", message.tick.0))?;
-        }
-        while let Some(event) = agent.next_event() {
-            let report = match event {
-                Event::Started { f_hat } => AgentReport::Started { agent: id, f_hat },
-                Event::Tick(r) => AgentReport::Tick(TickReportMsg {
-                    agent: id,
-                    tick: r.tick.0,
-                    estimate: r.estimate.into(),
-                    statistic: r.statistic,
-                    threshold: r.threshold,
-                    flagged: r.flagged,
-                    gain: r.gain,
-                    mismatch_used: r.mismatch_used,
-                    error_bound: r.error_bound,
-                    messages_missed: r.messages_missed,
-                    dropped: agent.stats().dropped_total() + drops.total(),
-                    stages_short: agent.stats().stages_timed_out,
-                    round_us: std::mem::take(&mut round_us),
-                    max_rss_kib: max_rss_kib(),
-                }),
-            };
-            reports.put(messages::encode(&run_id, &report)?).wait().map_err(|e| anyhow::anyhow!("agent {id} reporting: {e}"))?;
-        }
-        if last_tick.is_some_and(|k| agent.tick().0 > k) {
-            // Give the last puts a moment to leave before the session closes.
-            std::thread::sleep(Duration::from_millis(200));
-            return Ok(());
-        }
-        if agent.needs_measurement() {
-            let k = agent.tick().0;
-            if let Some(m) = pending_measurements.remove(&k) {
-                for values in pending_injections.remove(&k).unwrap_or_default() {
-                    agent.on_injection(Tick(k), &values);
-                }
-                agent.on_measurement(Tick(k), m.measurement, m.injections_expected);
-                continue;
+            while let Some(event) = node.poll_event() {
+                let report = match event {
+                    Event::Started { f_hat } => AgentReport::Started { agent: id, f_hat },
+                    Event::Tick(r) => AgentReport::Tick(TickReportMsg {
+                        agent: id,
+                        tick: r.tick.0,
+                        estimate: r.estimate.into(),
+                        statistic: r.statistic,
+                        threshold: r.threshold,
+                        flagged: r.flagged,
+                        gain: r.gain,
+                        mismatch_used: r.mismatch_used,
+                        error_bound: r.error_bound,
+                        messages_missed: r.messages_missed,
+                        dropped: node.stats().dropped_total() + drops.total(),
+                        stages_short: node.stats().stages_timed_out,
+                        round_us: node.take_round_us(),
+                        max_rss_kib: max_rss_kib(),
+                        missed_total: node.stats().messages_missed,
+                        fault_lost: node.fault_stats().lost,
+                        fault_delayed: node.fault_stats().delayed,
+                    }),
+                };
+                reports.put(messages::encode(&run_id, &report)?).wait().map_err(|e| anyhow::anyhow!("agent {id} reporting: {e}"))?;
             }
-        }
-        // In lockstep the measurement comes only when everyone is done: no deadline for it.
-        let deadline = if agent.needs_measurement() { None } else { Some(stage_started + timeout) };
-        // The loop blocks this thread (block_on's, not the runtime's worker): a callback's
-        // message reaches the core with no task wake-up in between.
-        let input = match deadline {
-            Some(at) => match rx.recv_timeout(at.saturating_duration_since(Instant::now())) {
-                Ok(input) => Some(input),
-                Err(RecvTimeoutError::Timeout) => {
-                    tracing::warn!(agent = id, tick = agent.tick().0, stage = agent.stage(), "stage deadline: closing without {:?}", agent.waiting().neighbours);
-                    agent.on_deadline();
-                    stage_started = Instant::now();
-                    continue;
-                }
-                Err(RecvTimeoutError::Disconnected) => None,
-            },
-            None => rx.recv().ok(),
-        };
-        match input {
-            None | Some(Input::Shutdown) => return Ok(()),
-            Some(Input::Neighbour(m)) => agent.on_neighbor_message(&m),
-            Some(Input::Measurement(m)) => {
-                // The target-sim measures tick k only when every agent in step has finished
-                // k-1: a measurement ahead of this agent means the run went on without it (it
-                // was restarted, or cut off). It joins again at that tick.
-                let behind = agent.tick().0 == 0 || m.tick > agent.tick().0;
-                if behind {
-                    tracing::warn!(agent = id, at = agent.tick().0, to = m.tick, "the run is ahead: joining it at tick {}", m.tick);
-                    agent.rejoin(Tick(m.tick));
-                    // Cut off, it saw its neighbours leave; those present now are waited for
-                    // again from the rejoined tick on.
-                    for &j in &neighbours {
-                        agent.set_neighbour_alive(AgentId(j), present.contains(&j));
+            while let Some(notice) = node.poll_notice() {
+                log_notice(id, &notice);
+            }
+            if last_tick.is_some_and(|k| node.tick().0 > k) {
+                break 'serve Ok(());
+            }
+            // The loop blocks this thread (block_on's, not the runtime's worker): a callback's
+            // message reaches the node with no task wake-up in between. Whatever is queued is
+            // handled before a deadline: recv_timeout returns it at once.
+            let input = match node.poll_timeout() {
+                Some(at) => match rx.recv_timeout(at.saturating_sub(now())) {
+                    Ok(input) => Some(input),
+                    Err(RecvTimeoutError::Timeout) => {
+                        node.handle_timeout(now());
+                        continue;
                     }
-                    pending_measurements.retain(|t, _| *t >= m.tick);
-                    pending_injections.retain(|t, _| *t >= m.tick);
+                    Err(RecvTimeoutError::Disconnected) => None,
+                },
+                None => rx.recv().ok(),
+            };
+            match input {
+                None | Some(Input::Shutdown) => break 'serve Ok(()),
+                Some(Input::Neighbour(m)) => node.handle_neighbour(now(), &m),
+                Some(Input::Measurement(m)) => {
+                    node.handle_measurement(now(), MeasurementInput { tick: Tick(m.tick), measurement: m.measurement, injections_expected: m.injections_expected });
                 }
-                if m.tick >= agent.tick().0 {
-                    pending_measurements.insert(m.tick, m);
-                } else {
-                    drops.record("late measurement", &format_args!("tick {} while at tick {}", m.tick, agent.tick()));
-                }
+                Some(Input::Injection(i)) => node.handle_injection(now(), Tick(i.tick), &i.values),
+                Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => node.handle_presence(now(), AgentId(j), false),
+                Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => node.handle_presence(now(), AgentId(j), true),
+                Some(Input::Presence(_)) => {}
             }
-            Some(Input::Injection(i)) => {
-                if i.tick == agent.tick().0 && agent.stage() == 0 && !agent.needs_measurement() {
-                    agent.on_injection(Tick(i.tick), &i.values);
-                } else if i.tick >= agent.tick().0 {
-                    pending_injections.entry(i.tick).or_default().push(i.values);
-                } else {
-                    drops.record("late injection", &format_args!("tick {} while at tick {}", i.tick, agent.tick()));
-                }
-            }
-            Some(Input::Presence(Presence::Left(Role::Agent, Some(j)))) => {
-                present.remove(&j);
-                if neighbours.contains(&j) {
-                    tracing::info!(agent = id, neighbour = j, tick = agent.tick().0, "neighbour left");
-                    agent.set_neighbour_alive(AgentId(j), false);
-                }
-            }
-            // A neighbour that comes back is waited for again once its messages are in step
-            // (the core sees to that); its token alone says nothing about where it is.
-            Some(Input::Presence(Presence::Joined(Role::Agent, Some(j)))) => {
-                if present.insert(j) && neighbours.contains(&j) {
-                    tracing::info!(agent = id, neighbour = j, tick = agent.tick().0, "neighbour present again");
-                }
-            }
-            Some(Input::Presence(_)) => {}
         }
+    };
+    // Closing writes what is still queued onto the wire (zenoh drains its transmission
+    // pipeline on close): the last reports reach the router without a sleep.
+    drop(subscribers);
+    session.close().await.map_err(|e| anyhow::anyhow!("agent {id}: closing the session: {e}"))?;
+    outcome
+}
+
+fn log_notice(id: u32, notice: &Notice) {
+    match notice {
+        Notice::StageDeadline { tick, stage, without } => tracing::warn!(agent = id, tick = tick.0, stage, "stage deadline: closing without {without:?}"),
+        Notice::Rejoined { from, to } => tracing::warn!(agent = id, at = from.0, to = to.0, "the run is ahead: joining it at tick {}", to.0),
+        Notice::NeighbourLeft { neighbour, tick } => tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour left"),
+        Notice::NeighbourPresent { neighbour, tick } => tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour present"),
     }
 }

@@ -77,16 +77,30 @@ fn apply(command: AttackCommand, tick: u32, agents: u32, seed: u64, live: &mut V
 
 async fn run(args: Args) -> Result<()> {
     let deployment = Deployment::load(&args.process.deployment)?;
+    let session = cotrack_net::open(&args.process.zenoh).await?;
+    let outcome = serve(&deployment, &session).await;
+    // Closing writes what is still queued onto the wire (zenoh drains its transmission
+    // pipeline on close): no sleep before it.
+    session.close().await.map_err(|e| anyhow::anyhow!("closing the session: {e}"))?;
+    outcome
+}
+
+/// Everything between opening the session and closing it; returns on the run's end, its
+/// shutdown message, SIGTERM or SIGINT.
+async fn serve(deployment: &Deployment, session: &zenoh::Session) -> Result<()> {
     let config = deployment.config()?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let n = deployment.agents();
     let scripted = AttackPlan::draw(&config, deployment.seed);
     let mut live = AttackPlan { seed: deployment.seed, episodes: Vec::new() };
     let geometries = (0..n).map(|i| deployment.geometry(i)).collect::<Result<Vec<_>>>()?;
-    let session = cotrack_net::open(&args.process.zenoh).await?;
     let drops = Arc::new(Drops::default());
     let run_id = deployment.run.clone();
     let (tx, mut rx) = unbounded_channel();
+    let stop = tx.clone();
+    cotrack_net::process::on_terminate(move || {
+        let _ = stop.send(Input::Shutdown);
+    })?;
     let t = tx.clone();
     let _ticks = cotrack_net::subscribe(&session, keys.tick(), run_id.clone(), drops.clone(), move |m: TickStart, _| {
         let _ = t.send(Input::Tick(m.tick));

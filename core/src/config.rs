@@ -351,6 +351,8 @@ keys!(
         /// Ticks up to and including this one are warm-up for `fpr_after_warmup`.
         "warmup" => warmup: u32 = 20,
         "attack" => attack: AttackConfig = AttackConfig::default(),
+        /// The network's seeded faults (`[faults]`); none by default.
+        "faults" => faults: crate::faults::FaultConfig = crate::faults::FaultConfig::default(),
     }
 );
 
@@ -386,6 +388,21 @@ impl Config {
                     format!("unknown key; attack keys are {}", AttackConfig::KEYS.join(", ")),
                 )),
             };
+        }
+        if let Some(fault_key) = key.strip_prefix("faults.") {
+            return match self.faults.set_known(fault_key, value) {
+                Some(result) => result.map_err(|m| ConfigError::new(key, m)),
+                None => Err(ConfigError::new(key, format!("unknown key; fault keys are {}", crate::faults::FaultConfig::KEYS.join(", ")))),
+            };
+        }
+        if key == "faults" {
+            let Value::Table(table) = value else {
+                return Err(ConfigError::new(key, format!("expected a table, found {}", type_name(value))));
+            };
+            for (fault_key, item) in table {
+                self.set(&format!("faults.{fault_key}"), item)?;
+            }
+            return Ok(());
         }
         if key == "attack" {
             // A table merges into the current attack rather than replacing it.
@@ -465,6 +482,7 @@ impl Config {
                 format!("D = {} exceeds rounds L = {}: the max/min consensus needs D of the L rounds", self.diameter_bound, self.rounds),
             ));
         }
+        self.faults.validate(self.agents).map_err(|(key, message)| ConfigError::new(key, message))?;
         self.validate_attack()
     }
 

@@ -16,6 +16,7 @@ pub enum Stream {
     InitialEstimates = 6,
     AttackPlan = 7,
     AttackNoise = 8,
+    Faults = 9,
 }
 
 /// SplitMix64's finaliser: spreads nearby seeds far apart.
@@ -35,4 +36,12 @@ pub fn stream(seed: u64, stream: Stream) -> ChaCha8Rng {
 /// so that a separate attacker process draws the same values without sharing state.
 pub fn cell(seed: u64, which: Stream, a: u64, b: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(mix(mix(mix(seed) ^ which as u64) ^ a) ^ mix(b))
+}
+
+/// Two uniform draws in [0, 1) for one (stream, a, b) cell, without a generator: the network's
+/// faults draw one pair per message and receiver.
+pub fn units(seed: u64, which: Stream, a: u64, b: u64) -> [f64; 2] {
+    let z = mix(mix(mix(seed) ^ which as u64) ^ a) ^ mix(b);
+    let unit = |x: u64| (x >> 11) as f64 / (1u64 << 53) as f64;
+    [unit(mix(z)), unit(mix(z ^ 0x5851_F42D_4C95_7F2D))]
 }

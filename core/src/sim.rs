@@ -1,9 +1,11 @@
 //! The in-process simulator: N core `Agent`s joined by an in-memory network that carries
 //! exactly the messages they emit, fed by the world's measurements and the attack source.
 //! Nothing here reads one agent's state on another's behalf; the only central computation is
-//! the exact `f(k)` of `f_mode = exact`, which exists for comparison and says so.
+//! the exact `f(k)` of `f_mode = exact`, which exists for comparison and says so. Each agent
+//! is a [`Node`], as in the agent process, on a virtual clock.
 
 use crate::agent::{Agent, AgentParams, AgentSetup, AgentStats, Event, SetupError, TickReport, Waiting};
+use crate::node::{FaultStats, MeasurementInput, Node, DEFAULT_SLOT};
 use crate::config::{Config, FMode};
 use crate::consensus;
 use crate::ids::{AgentId, Tick};
@@ -14,6 +16,7 @@ use crate::world::{World, WorldError};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
+use std::time::Duration;
 use thiserror::Error;
 
 /// Algorithm 1 (no detection) or Algorithm 2 (detection and isolation).
@@ -56,6 +59,8 @@ pub struct RunOutput {
     /// Each agent's `f^(0)` from the start-up phase (or the exact `f(0)`).
     pub startup_mismatch: Vec<f64>,
     pub stats: Vec<AgentStats>,
+    /// What the `[faults]` did to each agent's incoming messages.
+    pub faults: Vec<FaultStats>,
     /// The D used for the distributed f^.
     pub hull_rounds: u32,
     /// Messages the network carried (one broadcast counts once per receiving neighbour).
@@ -92,20 +97,23 @@ struct Network<'w> {
     in_flight: VecDeque<NeighborMessage>,
     order: Option<ChaCha8Rng>,
     deliveries: u64,
+    /// The virtual clock: it moves only when nothing is in flight and a node waits for a
+    /// deadline (or a delayed message), so a perfect network never reaches one.
+    now: Duration,
 }
 
 impl Network<'_> {
-    fn collect(&mut self, agents: &mut [Agent]) {
-        for agent in agents.iter_mut() {
-            while let Some(message) = agent.next_outgoing() {
+    fn collect(&mut self, nodes: &mut [Node]) {
+        for node in nodes.iter_mut() {
+            while let Some(message) = node.poll_transmit() {
                 self.in_flight.push_back(message);
             }
         }
     }
 
     /// Delivers until nothing is in flight.
-    fn drain(&mut self, agents: &mut [Agent]) {
-        self.collect(agents);
+    fn drain(&mut self, nodes: &mut [Node]) {
+        self.collect(nodes);
         while !self.in_flight.is_empty() {
             let message = match self.order.as_mut() {
                 None => self.in_flight.pop_front(),
@@ -117,21 +125,45 @@ impl Network<'_> {
             let Some(message) = message else { break };
             let sender = message.sender.index();
             for &j in self.world.graph.neighbours(sender) {
-                let receiver = &mut agents[j as usize];
-                receiver.on_neighbor_message(&message);
+                let receiver = &mut nodes[j as usize];
+                receiver.handle_neighbour(self.now, &message);
                 self.deliveries += 1;
-                while let Some(reply) = receiver.next_outgoing() {
+                while let Some(reply) = receiver.poll_transmit() {
                     self.in_flight.push_back(reply);
+                }
+            }
+        }
+    }
+
+    /// Delivers, and moves the clock to the next deadline while some node is not yet at
+    /// `expected` (ready for that tick's measurement).
+    fn settle(&mut self, nodes: &mut [Node], expected: Tick) -> Result<(), SimError> {
+        loop {
+            self.drain(nodes);
+            let Some(behind) = nodes.iter().find(|n| n.tick() != expected) else { return Ok(()) };
+            let Some(next) = nodes.iter().filter(|n| n.tick() != expected).filter_map(Node::poll_timeout).min() else {
+                return Err(SimError::Stalled { tick: behind.tick().0, agent: behind.agent().id(), waiting: behind.waiting() });
+            };
+            self.now = self.now.max(next);
+            for node in nodes.iter_mut() {
+                if node.poll_timeout().is_some_and(|t| t <= self.now) {
+                    node.handle_timeout(self.now);
                 }
             }
         }
     }
 }
 
-/// Runs Algorithm 1 or 2 over `world` with the config's estimator keys.
+/// Runs Algorithm 1 or 2 over `world` with the config's estimator keys (and its `[faults]`).
 pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, delivery: Delivery) -> Result<RunOutput, SimError> {
-    let (mut agents, hull_rounds) = build_agents(world, config, algorithm)?;
-    let n = agents.len();
+    let (agents, hull_rounds) = build_agents(world, config, algorithm)?;
+    let faults = config.faults.plan(world.seed);
+    let delivery = match (&faults, delivery) {
+        (Some(f), Delivery::Fifo) if f.reorder() => Delivery::Shuffled(f.seed()),
+        (_, d) => d,
+    };
+    let mut nodes: Vec<Node> = agents.into_iter().map(|a| Node::new(a, DEFAULT_SLOT, faults.clone())).collect();
+    let n = nodes.len();
     let mut network = Network {
         world,
         in_flight: VecDeque::new(),
@@ -140,12 +172,14 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
             Delivery::Shuffled(seed) => Some(rng::cell(seed, rng::Stream::AttackNoise, u64::MAX, 0)),
         },
         deliveries: 0,
+        now: Duration::ZERO,
     };
     let exact = config.f_mode == FMode::Exact;
     let mut startup_mismatch = vec![f64::NAN; n];
-    network.drain(&mut agents);
-    for (i, agent) in agents.iter_mut().enumerate() {
-        while let Some(event) = agent.next_event() {
+    nodes.iter_mut().for_each(|node| node.start(Duration::ZERO));
+    network.settle(&mut nodes, Tick(1))?;
+    for (i, node) in nodes.iter_mut().enumerate() {
+        while let Some(event) = node.poll_event() {
             if let Event::Started { f_hat } = event {
                 startup_mismatch[i] = f_hat;
             }
@@ -154,28 +188,27 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
     if exact {
         let f0 = consensus::global_mismatch(&world.initial_estimates);
         startup_mismatch.iter_mut().for_each(|f| *f = f0);
-        agents.iter_mut().for_each(|a| a.on_exact_mismatch(Tick(0), f0));
+        nodes.iter_mut().for_each(|a| a.handle_exact_mismatch(network.now, Tick(0), f0));
     }
-    check_progress(&agents, Tick(1))?;
     // The attacker's view of each victim; built once, only for agents that are ever attacked.
     let geometries: Vec<Option<Geometry>> = (0..n)
         .map(|i| (1..=world.ticks() as u32).any(|k| world.attacked(i, k)).then(|| world.normalised_geometry(i)))
         .collect();
     let mut reports = Vec::with_capacity(world.ticks());
     for k in 1..=world.ticks() as u32 {
-        for (i, agent) in agents.iter_mut().enumerate() {
+        for (i, node) in nodes.iter_mut().enumerate() {
             let injection = geometries[i].as_ref().and_then(|g| world.injection(i, k, g));
             let expected = u32::from(injection.is_some());
             if let Some(values) = injection {
-                agent.on_injection(Tick(k), &values);
+                node.handle_injection(network.now, Tick(k), &values);
             }
-            agent.on_measurement(Tick(k), world.measurements[k as usize - 1][i], expected);
+            let input = MeasurementInput { tick: Tick(k), measurement: world.measurements[k as usize - 1][i], injections_expected: expected };
+            node.handle_measurement(network.now, input);
         }
-        network.drain(&mut agents);
-        check_progress(&agents, Tick(k + 1))?;
+        network.settle(&mut nodes, Tick(k + 1))?;
         let mut tick_reports = Vec::with_capacity(n);
-        for agent in agents.iter_mut() {
-            while let Some(event) = agent.next_event() {
+        for node in nodes.iter_mut() {
+            while let Some(event) = node.poll_event() {
                 if let Event::Tick(report) = event {
                     tick_reports.push(report);
                 }
@@ -184,22 +217,16 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
         if exact {
             let finals: Vec<_> = tick_reports.iter().map(|r| r.estimate).collect();
             let f = consensus::global_mismatch(&finals);
-            agents.iter_mut().for_each(|a| a.on_exact_mismatch(Tick(k), f));
+            nodes.iter_mut().for_each(|a| a.handle_exact_mismatch(network.now, Tick(k), f));
         }
         reports.push(tick_reports);
     }
     Ok(RunOutput {
         reports,
         startup_mismatch,
-        stats: agents.iter().map(|a| a.stats().clone()).collect(),
+        stats: nodes.iter().map(|a| a.stats().clone()).collect(),
+        faults: nodes.iter().map(|a| a.fault_stats().clone()).collect(),
         hull_rounds,
         deliveries: network.deliveries,
     })
-}
-
-fn check_progress(agents: &[Agent], expected: Tick) -> Result<(), SimError> {
-    match agents.iter().find(|a| a.tick() != expected) {
-        None => Ok(()),
-        Some(agent) => Err(SimError::Stalled { tick: agent.tick().0, agent: agent.id(), waiting: agent.waiting() }),
-    }
 }

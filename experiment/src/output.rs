@@ -65,6 +65,18 @@ pub fn summary(scenario: &str, description: &str, results: &[RunResults]) -> Val
                 .collect();
             run.insert("dead_agents".into(), to_value(&dead));
         }
+        if result.seeds.iter().any(|s| s.links.is_some()) {
+            let l = |f: fn(&crate::runs::LinkCounts) -> u64| summary_value(&collect(&|s| s.links.as_ref().map(|l| f(l) as f64)));
+            run.insert(
+                "faults".into(),
+                json!({
+                    "lost": l(|l| l.lost),
+                    "delayed": l(|l| l.delayed),
+                    "stages_closed_by_deadline": l(|l| l.stages_closed_by_deadline),
+                    "messages_missed": l(|l| l.messages_missed),
+                }),
+            );
+        }
         let attacked: Vec<_> = result.seeds.iter().map(|s| s.network.attacked_agents.clone()).collect();
         run.insert("attacked_agents".into(), to_value(&attacked));
         run.insert("config".into(), to_value(&result.run.config));

@@ -47,6 +47,20 @@ pub struct SeedResult {
     pub network: NetworkView,
     /// Distributed runs only: agents that left before the end, with the last tick they reported.
     pub dead_agents: Vec<(u32, u32)>,
+    /// With `[faults]`: what they did, summed over the agents.
+    pub links: Option<LinkCounts>,
+}
+
+/// What a faulty network did to one run, summed over its agents.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct LinkCounts {
+    /// Messages the faults lost (one per message and receiver).
+    pub lost: u64,
+    pub delayed: u64,
+    /// Stages closed by their deadline with a neighbour's message missing.
+    pub stages_closed_by_deadline: u64,
+    /// Neighbour messages those stages did without.
+    pub messages_missed: u64,
 }
 
 /// All seeds of one resolved run.
@@ -113,7 +127,16 @@ pub fn run_on_world(run: &ResolvedRun, world: &World) -> Result<SeedResult> {
                         .collect()
                 })
                 .collect();
-            Ok(consensus_result(run, world, &reports, &attacked_grid(world)))
+            let mut result = consensus_result(run, world, &reports, &attacked_grid(world));
+            if run.config.faults.any() {
+                result.links = Some(LinkCounts {
+                    lost: output.faults.iter().map(|f| f.lost).sum(),
+                    delayed: output.faults.iter().map(|f| f.delayed).sum(),
+                    stages_closed_by_deadline: output.stats.iter().map(|s| s.stages_timed_out).sum(),
+                    messages_missed: output.stats.iter().map(|s| s.messages_missed).sum(),
+                });
+            }
+            Ok(result)
         }
     }
 }
@@ -133,7 +156,7 @@ pub fn ckf_result(run: &ResolvedRun, world: &World) -> SeedResult {
         .collect();
     let per_tick: Vec<Vec<State>> = estimates.iter().map(|x| vec![*x]).collect();
     let (msee_pos, msee_full) = metrics::average_msee(&per_tick, &world.truth);
-    SeedResult { seed: world.seed, rows, msee_pos, msee_full, detection: None, network: network_view(world), dead_agents: Vec::new() }
+    SeedResult { seed: world.seed, rows, msee_pos, msee_full, detection: None, network: network_view(world), dead_agents: Vec::new(), links: None }
 }
 
 /// Rows and metrics of a consensus run from its reports, `reports[k - 1][i]` (`None` where an
@@ -168,7 +191,7 @@ pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<
     let mut network = network_view(world);
     network.attacked_agents = (0..world.agents() as u32).filter(|&i| attacked.iter().any(|row| row[i as usize])).collect();
     let mean = |sum: f64| if count > 0 { sum / count as f64 } else { f64::NAN };
-    SeedResult { seed: world.seed, rows, msee_pos: mean(sum_pos), msee_full: mean(sum_full), detection, network, dead_agents: Vec::new() }
+    SeedResult { seed: world.seed, rows, msee_pos: mean(sum_pos), msee_full: mean(sum_full), detection, network, dead_agents: Vec::new(), links: None }
 }
 
 /// Every run on every seed, seeds in parallel.

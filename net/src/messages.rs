@@ -79,6 +79,11 @@ pub struct TickReportMsg {
     pub round_us: Vec<u32>,
     /// The agent process's peak resident set size, KiB.
     pub max_rss_kib: u64,
+    /// Totals so far, start-up included: neighbour messages closed stages did without, and
+    /// what the run's `[faults]` lost and delayed on their way to this agent.
+    pub missed_total: u64,
+    pub fault_lost: u64,
+    pub fault_delayed: u64,
 }
 
 /// target-sim -> attacker: tick `tick` is next.

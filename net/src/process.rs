@@ -18,6 +18,23 @@ pub fn run_main<F: Future<Output = anyhow::Result<()>>>(name: &str, die_with_par
     }
 }
 
+/// Calls `stop` once on SIGTERM (`docker stop`, `kill`) or SIGINT (Ctrl-C), so that a process
+/// leaves as on the run's shutdown message: its loop ends, its session closes (which writes
+/// what is still queued onto the wire), and it exits 0. Call it inside the runtime.
+pub fn on_terminate(stop: impl FnOnce() + Send + 'static) -> anyhow::Result<()> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut term = signal(SignalKind::terminate()).map_err(|e| anyhow::anyhow!("cannot handle SIGTERM: {e}"))?;
+    let mut interrupt = signal(SignalKind::interrupt()).map_err(|e| anyhow::anyhow!("cannot handle SIGINT: {e}"))?;
+    tokio::spawn(async move {
+        tokio::select! {
+            _ = term.recv() => tracing::warn!("SIGTERM: shutting down"),
+            _ = interrupt.recv() => tracing::warn!("SIGINT: shutting down"),
+        }
+        stop();
+    });
+    Ok(())
+}
+
 /// Asks the kernel to kill this process when its parent dies, so that a killed launcher leaves
 /// no orphans (`cotrack run` passes `--die-with-parent`). Returns false where unsupported.
 pub fn die_with_parent() -> bool {

@@ -35,6 +35,37 @@ fn distributed_run_equals_in_process_simulation_case4_and_case5() {
     }
 }
 
+/// The same `[faults]` seed loses and delays the same messages in the agents' receive path as
+/// in the simulator's network, and deadlines close the same stages: byte-identical results,
+/// the fault counts included. (A short slot keeps the test short: 10% loss closes most stages
+/// by their deadline.)
+#[test]
+fn a_lossy_distributed_run_equals_the_lossy_simulation() {
+    let _one = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
+    let keys = ["agents=8", "rounds=5", "ticks=8", "attack.onset=4", "faults.loss=0.1", "faults.delay=0.1", "faults.delay_ms=40"];
+    let sets: Vec<&str> = keys.iter().flat_map(|k| ["--set", *k]).collect();
+    let mut run = cotrack();
+    run.args(["run", "scenarios/case4.toml", "--round-timeout-ms", "250", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
+    let out = run_bounded(run, Duration::from_secs(180));
+    assert!(out.status.success(), "cotrack run failed: {}", stderr(&out));
+    assert_all_gone(&all_pids(&run_dir));
+    let mut sim = cotrack();
+    sim.args(["sim", "scenarios/case4.toml", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
+    let out = run_bounded(sim, Duration::from_secs(60));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(sim_dir.join("summary.json")).expect("sim")).expect("json");
+    let faults = &summary["runs"]["alg2"]["faults"];
+    for key in ["lost", "delayed", "stages_closed_by_deadline"] {
+        assert!(faults[key]["mean"].as_f64().is_some_and(|v| v > 0.0), "the faults did nothing: {faults}");
+    }
+    let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
+    assert!(a == b, "the lossy distributed run's ticks.csv differs from the simulator's");
+    let (a, b) = (std::fs::read(run_dir.join("summary.json")).expect("run"), std::fs::read(sim_dir.join("summary.json")).expect("sim"));
+    assert!(a == b, "summary.json (with the fault counts) differs");
+}
+
 /// `kill -9` of one agent mid-run: the others go on, their MSEE stays bounded, the results
 /// name the dead agent, and nothing is left running.
 #[test]
@@ -121,6 +152,28 @@ fn live_attack_on_a_running_network() {
             break;
         }
         assert!(Instant::now() < deadline, "flags did not clear: {s}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // SIGTERM (what `docker stop` and `kill` send) makes an agent leave as on a shutdown: it
+    // says so, exits without an error, and the others go on without it.
+    let agent_3 = net.state()["pids"].as_array().expect("pids").iter().find(|p| p[0] == "agent-3").and_then(|p| p[1].as_u64()).expect("agent-3") as u32;
+    let tick_before = net.status()["tick"].as_u64().expect("tick");
+    assert!(Command::new("kill").args(["-TERM", &agent_3.to_string()]).status().expect("kill").success());
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while alive(agent_3) {
+        assert!(Instant::now() < deadline, "agent 3 still running 5 s after SIGTERM");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let log = std::fs::read_to_string(net.dir.join("logs").join("agent-3.log")).expect("agent-3.log");
+    assert!(log.contains("SIGTERM: shutting down") && !log.contains("cotrack-agent: error"), "agent 3's log: {log}");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let s = net.status();
+        if !ids(&s["alive"]).contains(&3) && s["tick"].as_u64().expect("tick") >= tick_before + 10 {
+            assert_eq!(ids(&s["alive"]).len(), 19, "{s}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "the network did not go on without agent 3: {s}");
         std::thread::sleep(Duration::from_millis(50));
     }
     let out = net.cotrack(&["down"]);

@@ -71,9 +71,8 @@ pub async fn send_attack(target: &RunAddress, command: &AttackCommand) -> Result
     let keys = Keys::new(&target.run).map_err(anyhow::Error::msg)?;
     let session = connect(target).await?;
     session.put(keys.attack_control(), messages::encode(&target.run, command)?).await.map_err(|e| anyhow::anyhow!("sending the attack command to {}: {e}", target.run))?;
-    // Let the put leave before the session closes.
-    tokio::time::sleep(Duration::from_millis(100)).await;
-    let _ = session.close().await;
+    // Closing writes the queued put onto the wire (zenoh drains its pipeline on close).
+    session.close().await.map_err(|e| anyhow::anyhow!("closing the session after the attack command: {e}"))?;
     Ok(())
 }
 
@@ -82,7 +81,6 @@ pub async fn send_shutdown(target: &RunAddress) -> Result<()> {
     let keys = Keys::new(&target.run).map_err(anyhow::Error::msg)?;
     let session = connect(target).await?;
     session.put(keys.control(), messages::encode(&target.run, &Control::Shutdown)?).await.map_err(|e| anyhow::anyhow!("sending the shutdown to {}: {e}", target.run))?;
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    let _ = session.close().await;
+    session.close().await.map_err(|e| anyhow::anyhow!("closing the session after the shutdown: {e}"))?;
     Ok(())
 }

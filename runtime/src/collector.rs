@@ -60,6 +60,12 @@ impl Collected {
                 if let Some(rejoin) = self.rejoins.iter_mut().find(|j| j.agent == agent && j.reported_at.is_none() && tick > j.left_after) {
                     rejoin.reported_at = Some(tick);
                 }
+                // An agent that closes its session at the end removes its liveliness token in
+                // the same breath as it sends its last report, and the token can overtake the
+                // report: what it reported after "leaving" still counts as reported.
+                if let Some(last) = self.left.get_mut(&agent) {
+                    *last = (*last).max(tick);
+                }
                 self.latest.insert(agent, r.clone());
                 self.reports.insert((tick, agent), r);
                 self.pair(tick, agent);
@@ -208,5 +214,45 @@ impl Collector {
             }
             let _ = tokio::time::timeout(Duration::from_millis(100), notified).await;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(agent: u32, tick: u32) -> AgentReport {
+        AgentReport::Tick(TickReportMsg {
+            agent,
+            tick,
+            estimate: [0.0; 6],
+            statistic: None,
+            threshold: 0.0,
+            flagged: false,
+            gain: None,
+            mismatch_used: 0.0,
+            error_bound: 0.0,
+            messages_missed: 0,
+            dropped: 0,
+            stages_short: 0,
+            round_us: Vec::new(),
+            max_rss_kib: 0,
+            missed_total: 0,
+            fault_lost: 0,
+            fault_delayed: 0,
+        })
+    }
+
+    #[test]
+    fn a_last_report_overtaken_by_the_token_still_counts() {
+        let mut c = Collected::default();
+        c.on_presence(Presence::Joined(Role::Agent, Some(4)));
+        c.on_report(report(4, 199));
+        c.on_presence(Presence::Left(Role::Agent, Some(4)));
+        assert_eq!(c.left.get(&4), Some(&199));
+        c.on_report(report(4, 200));
+        assert_eq!(c.left.get(&4), Some(&200), "it left after reporting tick 200");
+        assert!(crate::lockstep::dead_agents(&c, 200).is_empty());
+        assert_eq!(crate::lockstep::dead_agents(&c, 300), vec![(4, 200)], "gone before the end of a longer run");
     }
 }

@@ -136,7 +136,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
             let written = write_results(dir, spec, run, world, &net, args.no_plots);
             // The run is over either way: every process of it exits.
             let _ = session.put(keys.control(), messages::encode(&deployment.run, &Control::Shutdown)?).await;
-            tokio::time::sleep(Duration::from_millis(200)).await;
+            // Closing writes the shutdown onto the wire first.
             let _ = session.close().await;
             written?;
             eprintln!("results of {}: {}", deployment.run, dir.display());

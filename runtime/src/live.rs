@@ -100,7 +100,11 @@ pub fn down(target: &RunAddress, state: Option<&Running>) -> Result<Option<Stopp
             launch::terminate(*pid);
         }
     }
-    std::thread::sleep(Duration::from_millis(300));
+    // The router closes its session on SIGTERM and exits; give it a bounded moment.
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < deadline && pids.iter().any(|(_, pid)| launch::alive(*pid)) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let mut killed = Vec::new();
     for (name, pid) in pids {
         if launch::alive(*pid) {

@@ -165,6 +165,19 @@ pub fn network_result(run: &ResolvedRun, world: &World, net: &NetworkRun) -> Res
         .collect();
     let mut result = runs::consensus_result(run, &logged, &reports, &attacked);
     result.dead_agents = net.dead.clone();
+    if run.config.faults.any() {
+        // Each agent's totals as of its last report: the same counters the simulator sums.
+        let mut last: std::collections::BTreeMap<u32, &cotrack_net::messages::TickReportMsg> = std::collections::BTreeMap::new();
+        for ((_, agent), report) in &net.collected.reports {
+            last.insert(*agent, report);
+        }
+        result.links = Some(runs::LinkCounts {
+            lost: last.values().map(|r| r.fault_lost).sum(),
+            delayed: last.values().map(|r| r.fault_delayed).sum(),
+            stages_closed_by_deadline: last.values().map(|r| r.stages_short).sum(),
+            messages_missed: last.values().map(|r| r.missed_total).sum(),
+        });
+    }
     Ok(result)
 }
 

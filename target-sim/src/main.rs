@@ -104,14 +104,28 @@ impl Network {
 
 async fn run(args: Args) -> Result<()> {
     let deployment = Deployment::load(&args.process.deployment)?;
+    let session = cotrack_net::open(&args.process.zenoh).await?;
+    let outcome = serve(&args, &deployment, &session).await;
+    // Closing writes what is still queued onto the wire (zenoh drains its transmission
+    // pipeline on close): no sleep before it.
+    session.close().await.map_err(|e| anyhow::anyhow!("closing the session: {e}"))?;
+    outcome
+}
+
+/// Everything between opening the session and closing it; returns on the run's end, its
+/// shutdown message, SIGTERM or SIGINT.
+async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -> Result<()> {
     let config = deployment.config()?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let positions = deployment.positions();
     let n = deployment.agents();
-    let session = cotrack_net::open(&args.process.zenoh).await?;
     let drops = Arc::new(Drops::default());
     let run_id = deployment.run.clone();
     let (tx, mut rx) = unbounded_channel();
+    let stop = tx.clone();
+    cotrack_net::process::on_terminate(move || {
+        let _ = stop.send(Input::Shutdown);
+    })?;
     let t = tx.clone();
     let _reports = cotrack_net::subscribe(&session, keys.all_reports(), run_id.clone(), drops.clone(), move |r: AgentReport, key| {
         messages::check_sender(Keys::agent_of(key), r.agent())?;
@@ -221,6 +235,5 @@ async fn run(args: Args) -> Result<()> {
     if net.agents.is_empty() {
         bail!("every agent left before the last tick");
     }
-    tokio::time::sleep(Duration::from_millis(200)).await;
     Ok(())
 }

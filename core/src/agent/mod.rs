@@ -347,6 +347,11 @@ impl Agent {
         self.release_buffered();
     }
 
+    /// Counts an input its driver could not use (a measurement for a tick long past, say).
+    pub(crate) fn count_drop(&mut self, why: Dropped) {
+        self.stats.drop(why);
+    }
+
     /// The driver's deadline for the current stage passed: close it with what is in.
     pub fn on_deadline(&mut self) {
         self.advance(true);

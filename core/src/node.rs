@@ -1,0 +1,293 @@
+//! An agent with the policy that needs time, sans-IO in the manner of quinn-proto's
+//! `Connection`: the driver passes `now` with every input, asks [`Node::poll_timeout`] when to
+//! wake it and calls [`Node::handle_timeout`] then; it takes messages, reports and notices out
+//! as data. The node owns the round deadlines, buffers measurements and injections that arrive
+//! ahead of the agent, decides when to rejoin a run that went on without it, applies the
+//! network's seeded faults on receipt and times its consensus rounds. The agent process drives
+//! it with the wall clock, the simulator with a virtual one: both run this code.
+//!
+//! Deadlines are slots anchored at the tick's start (its measurement's arrival; the start-up
+//! phase at [`Node::start`]): stage s of a tick closes by `anchor + (s + 1) * slot` (start-up
+//! round s by `anchor + s * slot`). Anchored, not counted from each stage's start, so that a
+//! neighbour held up by its own deadline sends its next message a whole slot before the
+//! receiver's deadline: which messages a closed stage used never depends on a race between
+//! two clocks, and a run with lost messages gives the simulator's bits. A perfect network
+//! never reaches a deadline.
+
+use crate::agent::{Agent, AgentStats, Dropped, Event, Waiting};
+use crate::faults::{Fate, FaultPlan};
+use crate::ids::{AgentId, Tick};
+use crate::toa::Measurement;
+use crate::wire::NeighborMessage;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::time::Duration;
+
+/// The default slot: far above a round's milliseconds on a loaded machine, so that a lockstep
+/// run never closes a stage early and changes the numbers.
+pub const DEFAULT_SLOT: Duration = Duration::from_millis(2000);
+
+/// An agent's own observation of a tick, as the target-sim sends it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeasurementInput {
+    pub tick: Tick,
+    pub measurement: Measurement,
+    /// How many injected samples the attacker announced for this agent and tick.
+    pub injections_expected: u32,
+}
+
+/// A decision of the node that its driver may want to log.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Notice {
+    /// A stage's slot ended with these neighbours' messages missing.
+    StageDeadline { tick: Tick, stage: u32, without: Vec<AgentId> },
+    /// A measurement ahead of the agent: the run went on without it, and it joins at `to`.
+    Rejoined { from: Tick, to: Tick },
+    NeighbourLeft { neighbour: AgentId, tick: Tick },
+    NeighbourPresent { neighbour: AgentId, tick: Tick },
+}
+
+/// What the network's faults did to this node's incoming messages.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct FaultStats {
+    pub lost: u64,
+    pub delayed: u64,
+}
+
+pub struct Node {
+    agent: Agent,
+    slot: Duration,
+    faults: Option<FaultPlan>,
+    /// The start of the current tick's slots; `None` while its measurement has not come.
+    anchor: Option<Duration>,
+    at: (u32, u32),
+    stage_began: Duration,
+    round_us: Vec<u32>,
+    measurements: BTreeMap<u32, MeasurementInput>,
+    injections: BTreeMap<u32, Vec<Vec<f64>>>,
+    /// Neighbours whose processes the driver reported present (the simulator reports none:
+    /// its agents never leave, so it never rejoins).
+    present: BTreeSet<AgentId>,
+    /// Delayed messages by (release time, arrival order).
+    delayed: BTreeMap<(Duration, u64), NeighborMessage>,
+    arrivals: u64,
+    notices: VecDeque<Notice>,
+    fault_stats: FaultStats,
+}
+
+impl Node {
+    pub fn new(agent: Agent, slot: Duration, faults: Option<FaultPlan>) -> Node {
+        let at = (agent.tick().0, agent.stage());
+        Node {
+            agent,
+            slot,
+            faults,
+            anchor: None,
+            at,
+            stage_began: Duration::ZERO,
+            round_us: Vec::new(),
+            measurements: BTreeMap::new(),
+            injections: BTreeMap::new(),
+            present: BTreeSet::new(),
+            delayed: BTreeMap::new(),
+            arrivals: 0,
+            notices: VecDeque::new(),
+            fault_stats: FaultStats::default(),
+        }
+    }
+
+    /// The start-up phase begins now (its first round's messages are already queued).
+    pub fn start(&mut self, now: Duration) {
+        self.anchor = Some(now);
+        self.stage_began = now;
+    }
+
+    pub fn agent(&self) -> &Agent {
+        &self.agent
+    }
+
+    pub fn tick(&self) -> Tick {
+        self.agent.tick()
+    }
+
+    pub fn stats(&self) -> &AgentStats {
+        self.agent.stats()
+    }
+
+    pub fn fault_stats(&self) -> &FaultStats {
+        &self.fault_stats
+    }
+
+    pub fn waiting(&self) -> Waiting {
+        self.agent.waiting()
+    }
+
+    /// Whether every neighbour is present (the driver's start-up barrier).
+    pub fn all_neighbours_present(&self) -> bool {
+        self.agent.neighbours().iter().all(|n| self.present.contains(n))
+    }
+
+    pub fn poll_transmit(&mut self) -> Option<NeighborMessage> {
+        self.agent.next_outgoing()
+    }
+
+    pub fn poll_event(&mut self) -> Option<Event> {
+        self.agent.next_event()
+    }
+
+    pub fn poll_notice(&mut self) -> Option<Notice> {
+        self.notices.pop_front()
+    }
+
+    /// The durations of the consensus rounds closed since the last call, microseconds.
+    pub fn take_round_us(&mut self) -> Vec<u32> {
+        std::mem::take(&mut self.round_us)
+    }
+
+    /// When the node wants [`Node::handle_timeout`]: the current stage's deadline or a
+    /// delayed message's release. `None` while it waits for its measurement (in lockstep that
+    /// comes when the whole network is ready, so it has no deadline).
+    pub fn poll_timeout(&self) -> Option<Duration> {
+        let release = self.delayed.keys().next().map(|(t, _)| *t);
+        [release, self.deadline()].into_iter().flatten().min()
+    }
+
+    fn deadline(&self) -> Option<Duration> {
+        if self.agent.needs_measurement() {
+            return None;
+        }
+        let anchor = self.anchor?;
+        let stage = self.agent.stage();
+        let slots = if self.agent.tick().0 == 0 { stage } else { stage + 1 };
+        Some(anchor + self.slot * slots)
+    }
+
+    /// Releases the delayed messages due by `now`, then closes the current stage if its
+    /// deadline has passed. One stage at most: inputs that came meanwhile go first.
+    pub fn handle_timeout(&mut self, now: Duration) {
+        while let Some(entry) = self.delayed.first_entry() {
+            if entry.key().0 > now {
+                break;
+            }
+            let message = entry.remove();
+            self.agent.on_neighbor_message(&message);
+        }
+        if self.deadline().is_some_and(|d| d <= now) {
+            let waiting = self.agent.waiting();
+            self.notices.push_back(Notice::StageDeadline { tick: waiting.tick, stage: waiting.stage, without: waiting.neighbours });
+            self.agent.on_deadline();
+        }
+        self.settle(now);
+    }
+
+    pub fn handle_neighbour(&mut self, now: Duration, message: &NeighborMessage) {
+        match self.faults.as_ref().map_or(Fate::Delivered, |f| f.fate(message, self.agent.id())) {
+            Fate::Delivered => self.agent.on_neighbor_message(message),
+            Fate::Lost => self.fault_stats.lost += 1,
+            Fate::Delayed(by) => {
+                self.fault_stats.delayed += 1;
+                self.arrivals += 1;
+                self.delayed.insert((now + by, self.arrivals), message.clone());
+            }
+        }
+        self.settle(now);
+    }
+
+    pub fn handle_measurement(&mut self, now: Duration, input: MeasurementInput) {
+        let (k, at) = (input.tick.0, self.agent.tick());
+        // The target-sim measures tick k only when every agent in step has finished k-1: a
+        // measurement ahead of this agent means the run went on without it (it was restarted,
+        // or cut off). It joins again at that tick.
+        if at.0 == 0 || k > at.0 {
+            self.notices.push_back(Notice::Rejoined { from: at, to: input.tick });
+            self.agent.rejoin(input.tick);
+            // Cut off, it saw its neighbours leave; those present now are waited for again.
+            for &j in self.agent.neighbours().to_vec().iter() {
+                self.agent.set_neighbour_alive(j, self.present.contains(&j));
+            }
+            self.measurements.retain(|t, _| *t >= k);
+            self.injections.retain(|t, _| *t >= k);
+        }
+        if k >= self.agent.tick().0 {
+            self.measurements.insert(k, input);
+        } else {
+            self.agent.count_drop(Dropped::WrongTick);
+        }
+        self.settle(now);
+    }
+
+    pub fn handle_injection(&mut self, now: Duration, tick: Tick, values: &[f64]) {
+        let at = self.agent.tick();
+        if tick == at && self.agent.stage() == 0 && !self.agent.needs_measurement() {
+            self.agent.on_injection(tick, values);
+        } else if tick >= at {
+            self.injections.entry(tick.0).or_default().push(values.to_vec());
+        } else {
+            self.agent.count_drop(Dropped::WrongTick);
+        }
+        self.settle(now);
+    }
+
+    /// `f_mode = exact` (the in-process simulator only).
+    pub fn handle_exact_mismatch(&mut self, now: Duration, tick: Tick, mismatch: f64) {
+        self.agent.on_exact_mismatch(tick, mismatch);
+        self.settle(now);
+    }
+
+    /// A neighbour's process appeared or went away (its liveliness token).
+    pub fn handle_presence(&mut self, now: Duration, neighbour: AgentId, present: bool) {
+        if !self.agent.neighbours().contains(&neighbour) {
+            return;
+        }
+        let tick = self.agent.tick();
+        if present {
+            // Waited for again once its messages are in step (the agent sees to that); its
+            // token alone says nothing about where it is.
+            if self.present.insert(neighbour) {
+                self.notices.push_back(Notice::NeighbourPresent { neighbour, tick });
+            }
+        } else {
+            if self.present.remove(&neighbour) {
+                self.notices.push_back(Notice::NeighbourLeft { neighbour, tick });
+            }
+            self.agent.set_neighbour_alive(neighbour, false);
+        }
+        self.settle(now);
+    }
+
+    /// Hands the agent a buffered measurement (with its injections first) once it can take
+    /// it, and keeps the slot anchor and the round timings in step with the agent.
+    fn settle(&mut self, now: Duration) {
+        loop {
+            self.follow(now);
+            if !self.agent.needs_measurement() {
+                return;
+            }
+            let k = self.agent.tick().0;
+            let Some(input) = self.measurements.remove(&k) else { return };
+            for values in self.injections.remove(&k).unwrap_or_default() {
+                self.agent.on_injection(Tick(k), &values);
+            }
+            self.anchor = Some(now);
+            self.agent.on_measurement(input.tick, input.measurement, input.injections_expected);
+        }
+    }
+
+    fn follow(&mut self, now: Duration) {
+        let at = (self.agent.tick().0, self.agent.stage());
+        if at == self.at {
+            return;
+        }
+        if self.at.0 >= 1 && self.at.1 >= 1 {
+            self.round_us.push(u32::try_from(now.saturating_sub(self.stage_began).as_micros()).unwrap_or(u32::MAX));
+        }
+        if at.1 == 0 {
+            // Between ticks: no deadline until the next measurement sets the anchor.
+            self.anchor = None;
+        }
+        self.at = at;
+        self.stage_began = now;
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,151 @@
+//! The node's timing policy on a two-agent line, driven by hand.
+
+use super::*;
+use crate::agent::{AgentParams, AgentSetup};
+use crate::config::Config;
+use crate::faults::{FaultConfig, Silence};
+use crate::ids::Tick;
+use nalgebra::Vector3;
+
+const SLOT: Duration = Duration::from_millis(100);
+
+fn config() -> Config {
+    let mut c = Config::default();
+    c.rounds = 3;
+    c
+}
+
+fn node(id: u32, faults: Option<FaultPlan>) -> Node {
+    let c = config();
+    let other = 1 - id;
+    let position = |i: u32| Vector3::new(f64::from(i) * 10.0, 0.0, 0.0);
+    let agent = Agent::new(AgentSetup {
+        id: AgentId(id),
+        position: position(id),
+        neighbours: vec![(AgentId(other), position(other))],
+        initial_estimate: crate::ncv::State::zeros(),
+        params: AgentParams::new(&c, true, 1),
+    })
+    .expect("agent");
+    Node::new(agent, SLOT, faults)
+}
+
+fn measurement(tick: u32) -> MeasurementInput {
+    MeasurementInput { tick: Tick(tick), measurement: Measurement::Range { metres: 10.0 }, injections_expected: 0 }
+}
+
+/// Delivers each node's messages to the other until neither has any.
+fn exchange(nodes: &mut [Node; 2], now: Duration) {
+    loop {
+        let mut any = false;
+        for from in 0..2 {
+            while let Some(m) = nodes[from].poll_transmit() {
+                nodes[1 - from].handle_neighbour(now, &m);
+                any = true;
+            }
+        }
+        if !any {
+            return;
+        }
+    }
+}
+
+#[test]
+fn a_perfect_exchange_never_reaches_a_deadline_and_times_its_rounds() {
+    let mut nodes = [node(0, None), node(1, None)];
+    nodes.iter_mut().for_each(|n| n.start(Duration::ZERO));
+    exchange(&mut nodes, Duration::ZERO);
+    for k in 1..=3 {
+        let now = Duration::from_millis(10 * u64::from(k));
+        for n in nodes.iter_mut() {
+            assert_eq!(n.poll_timeout(), None, "waiting for its measurement: no deadline");
+            n.handle_measurement(now, measurement(k));
+        }
+        exchange(&mut nodes, now);
+        assert!(nodes.iter().all(|n| n.tick() == Tick(k + 1)));
+    }
+    assert_eq!(nodes[0].stats().stages_timed_out, 0);
+    assert_eq!(nodes[0].take_round_us().len(), 3 * 3, "one timing per consensus round");
+}
+
+#[test]
+fn a_silent_neighbour_closes_each_stage_at_its_slot_from_the_tick_start() {
+    let silent = FaultConfig { silent: vec![Silence { agent: 1, ticks: [2, 2] }], ..FaultConfig::default() };
+    let plan = silent.plan(1);
+    let mut nodes = [node(0, plan.clone()), node(1, plan)];
+    nodes.iter_mut().for_each(|n| n.start(Duration::ZERO));
+    exchange(&mut nodes, Duration::ZERO);
+    for n in nodes.iter_mut() {
+        n.handle_measurement(Duration::ZERO, measurement(1));
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    let anchor = Duration::from_secs(1);
+    nodes[0].handle_measurement(anchor, measurement(2));
+    exchange(&mut nodes, anchor);
+    // Stage s of tick 2 closes at anchor + (s + 1) slots, whenever the previous one closed.
+    for stage in 0..=3u32 {
+        let due = anchor + SLOT * (stage + 1);
+        assert_eq!(nodes[0].poll_timeout(), Some(due), "stage {stage}");
+        nodes[0].handle_timeout(due - Duration::from_millis(1));
+        assert_eq!(nodes[0].agent().stage(), stage, "not before its slot ends");
+        nodes[0].handle_timeout(due);
+        let notice = nodes[0].poll_notice();
+        assert!(matches!(notice, Some(Notice::StageDeadline { stage: s, .. }) if s == stage), "{notice:?}");
+    }
+    assert_eq!(nodes[0].tick(), Tick(3));
+    assert_eq!(nodes[0].stats().stages_timed_out, 4);
+    assert_eq!(nodes[0].stats().messages_missed, 4);
+}
+
+#[test]
+fn an_injection_ahead_of_its_tick_waits_for_its_measurement() {
+    let mut nodes = [node(0, None), node(1, None)];
+    nodes.iter_mut().for_each(|n| n.start(Duration::ZERO));
+    exchange(&mut nodes, Duration::ZERO);
+    let now = Duration::ZERO;
+    // Tick 2's injection reaches agent 0 while tick 1 is still open: kept, not dropped.
+    nodes[0].handle_injection(now, Tick(2), &[0.5]);
+    for n in nodes.iter_mut() {
+        n.handle_measurement(now, measurement(1));
+    }
+    exchange(&mut nodes, now);
+    assert_eq!(nodes[0].tick(), Tick(2));
+    assert!(nodes[0].agent().needs_measurement());
+    nodes[0].handle_measurement(now, MeasurementInput { injections_expected: 1, ..measurement(2) });
+    let waiting = nodes[0].waiting();
+    assert!(!waiting.measurement && waiting.injections == 0, "the measurement went in with its injection: {waiting:?}");
+    assert_eq!(nodes[0].stats().dropped_total(), 0);
+}
+
+#[test]
+fn a_measurement_ahead_of_the_agent_makes_it_rejoin_there() {
+    let mut nodes = [node(0, None), node(1, None)];
+    nodes[0].start(Duration::ZERO);
+    nodes[0].handle_presence(Duration::ZERO, AgentId(1), true);
+    assert_eq!(nodes[0].poll_notice(), Some(Notice::NeighbourPresent { neighbour: AgentId(1), tick: Tick(0) }));
+    nodes[0].handle_measurement(Duration::ZERO, measurement(7));
+    assert_eq!(nodes[0].poll_notice(), Some(Notice::Rejoined { from: Tick(0), to: Tick(7) }));
+    assert_eq!(nodes[0].tick(), Tick(7));
+    assert!(!nodes[0].agent().needs_measurement(), "the measurement it joined with is in");
+    // Too late for anything: counted.
+    nodes[0].handle_measurement(Duration::ZERO, measurement(3));
+    assert_eq!(nodes[0].stats().dropped_total(), 1);
+    let _ = &mut nodes[1];
+}
+
+#[test]
+fn a_delayed_message_is_released_at_its_time() {
+    let delay = FaultConfig { delay: 1.0, delay_ms: 30, ..FaultConfig::default() }.plan(1);
+    let mut nodes = [node(0, delay), node(1, None)];
+    nodes.iter_mut().for_each(|n| n.start(Duration::ZERO));
+    exchange(&mut nodes, Duration::ZERO);
+    assert_eq!(nodes[0].tick(), Tick(0), "agent 1's start-up message is on its way");
+    assert_eq!(nodes[0].poll_timeout(), Some(Duration::from_millis(30)), "the release comes before the deadline");
+    nodes[0].handle_timeout(Duration::from_millis(29));
+    assert_eq!(nodes[0].agent().stage(), 1, "not before its time");
+    nodes[0].handle_timeout(Duration::from_millis(30));
+    // Agent 1's rounds 1 and 2 were both on their way; round 3 needs agent 0's round 2.
+    assert_eq!(nodes[0].fault_stats().delayed, 2);
+    assert_eq!(nodes[0].agent().stage(), 3);
+    assert_eq!(nodes[0].stats().stages_timed_out, 0);
+}
