@@ -1,8 +1,15 @@
-//! The paper's claims, each over 20 seeds, through the same code path as `cotrack sim`.
+//! The paper's claims, each over 20 seeds, through the same code path as `cotrack sim`, each
+//! held to the effect measured today.
+//!
+//! The margin: an effect is computed per seed, and the test asks its mean over the 20 seeds
+//! to stay within 3 standard errors (sd / sqrt(20)) of the value measured on 2026-12-13. The
+//! draws are fixed, so today's code gives the measured value exactly; a change that moves the
+//! mean by more than 3 standard errors is more than another draw of seeds would plausibly do,
+//! so it is a real change of the effect, not noise.
 
-use cotrack_experiment::plan::plan;
-use cotrack_experiment::runs::{run_all, RunResults};
 use cotrack_core::config::Profile;
+use cotrack_experiment::plan::plan;
+use cotrack_experiment::runs::{run_all, RunResults, SeedResult};
 use std::path::Path;
 
 const SEEDS: &str = "1..=20";
@@ -18,23 +25,58 @@ fn by_label<'a>(results: &'a [RunResults], label: &str) -> &'a RunResults {
     results.iter().find(|r| r.run.label == label).unwrap_or_else(|| panic!("no run {label}"))
 }
 
-fn mean_msee(results: &[RunResults], label: &str) -> f64 {
-    let r = by_label(results, label);
-    r.seeds.iter().map(|s| s.msee_pos).sum::<f64>() / r.seeds.len() as f64
+/// `effect(a_s, b_s)` for each seed s of runs `a` and `b`.
+fn paired(results: &[RunResults], a: &str, b: &str, effect: impl Fn(&SeedResult, &SeedResult) -> f64) -> Vec<f64> {
+    by_label(results, a).seeds.iter().zip(&by_label(results, b).seeds).map(|(x, y)| effect(x, y)).collect()
+}
+
+/// The relative reduction of position MSEE from `a` to `b`, per seed.
+fn reduction(results: &[RunResults], a: &str, b: &str) -> Vec<f64> {
+    paired(results, a, b, |x, y| 1.0 - y.msee_pos / x.msee_pos)
+}
+
+fn mean_and_error(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+/// The mean effect is at least the measured one less 3 standard errors.
+fn holds_at_least(what: &str, values: &[f64], measured: f64) {
+    let (mean, se) = mean_and_error(values);
+    eprintln!("{what}: mean {mean:.4}, standard error {se:.4}, measured {measured}");
+    assert!(mean >= measured - 3.0 * se, "{what}: mean {mean:.4} < measured {measured} - 3 x {se:.4}; per seed {values:.3?}");
+}
+
+/// The mean is within 3 standard errors of the measured value, either way.
+fn holds_near(what: &str, values: &[f64], measured: f64) {
+    let (mean, se) = mean_and_error(values);
+    eprintln!("{what}: mean {mean:.4}, standard error {se:.4}, measured {measured}");
+    assert!((mean - measured).abs() <= 3.0 * se, "{what}: mean {mean:.4} vs measured {measured} +- 3 x {se:.4}; per seed {values:.3?}");
 }
 
 #[test]
 fn case1_denser_graph_has_lower_msee() {
     let results = run("case1", None);
-    let (sparse, dense) = (mean_msee(&results, "p0.3/alg1"), mean_msee(&results, "p0.7/alg1"));
-    assert!(dense < sparse, "p = 0.7: {dense}, p = 0.3: {sparse}");
+    holds_at_least("case 1: MSEE reduction p = 0.3 -> 0.7 (alg1)", &reduction(&results, "p0.3/alg1", "p0.7/alg1"), MEASURED_CASE1);
 }
 
 #[test]
 fn case2_more_consensus_rounds_lower_msee() {
     let results = run("case2", None);
-    let (few, many) = (mean_msee(&results, "L10/alg1"), mean_msee(&results, "L100/alg1"));
-    assert!(many < few, "L = 100: {many}, L = 10: {few}");
+    holds_at_least("case 2: MSEE reduction L = 10 -> 100 (alg1)", &reduction(&results, "L10/alg1", "L100/alg1"), MEASURED_CASE2);
+}
+
+#[test]
+fn case3_harsher_saturation_and_detection_both_help_against_outliers() {
+    let results = run("case3", None);
+    holds_at_least("case 3: MSEE reduction xi = 4 -> 2 (alg1)", &reduction(&results, "xi4/alg1", "xi2/alg1"), MEASURED_CASE3_XI);
+    holds_at_least("case 3: MSEE reduction alg1 -> alg2 (xi = 4)", &reduction(&results, "xi4/alg1", "xi4/alg2"), MEASURED_CASE3_DETECTION);
+    // Not a claim of the paper but what the detector does here: it isolates the outlier-hit
+    // ranges like faults. A change in either direction is a change of the detector.
+    let fpr: Vec<f64> = by_label(&results, "xi4/alg2").seeds.iter().map(|s| s.detection.as_ref().and_then(|d| d.fpr_after_warmup).expect("benign ticks")).collect();
+    holds_near("case 3: alg2 flags outlier-hit pairs (FPR after warm-up, xi = 4)", &fpr, MEASURED_CASE3_FPR);
 }
 
 #[test]
@@ -51,24 +93,26 @@ fn case4_flags_both_victims_from_onset_with_few_false_alarms() {
         assert!(fpr < 0.01, "seed {}: false-positive rate after warm-up {fpr}", s2.seed);
         assert!(s2.msee_pos < s1.msee_pos, "seed {}: alg2 {} vs alg1 {}", s2.seed, s2.msee_pos, s1.msee_pos);
     }
+    holds_at_least("case 4: MSEE reduction alg1 -> alg2", &reduction(&results, "alg1", "alg2"), MEASURED_CASE4);
 }
 
 #[test]
-fn case5_detection_cuts_average_msee_by_at_least_65_percent() {
+fn case5_detection_cuts_average_msee() {
     let results = run("case5", None);
-    let (alg1, alg2) = (mean_msee(&results, "alg1"), mean_msee(&results, "alg2"));
-    let reduction = 1.0 - alg2 / alg1;
-    assert!(reduction >= 0.65, "alg2 {alg2} vs alg1 {alg1}: reduction {:.1}%", 100.0 * reduction);
+    holds_at_least("case 5: MSEE reduction alg1 -> alg2", &reduction(&results, "alg1", "alg2"), MEASURED_CASE5);
+    let tpr: Vec<f64> = by_label(&results, "alg2").seeds.iter().map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs")).collect();
+    holds_at_least("case 5: TPR", &tpr, MEASURED_CASE5_TPR);
 }
 
 #[test]
-fn case6_every_burst_flagged_within_one_tick() {
+fn case6_every_burst_flagged_at_its_first_tick() {
     let results = run("case6", None);
     for seed in &by_label(&results, "alg2").seeds {
         let d = seed.detection.as_ref().expect("alg2 detects");
         assert_eq!(d.episodes, 8, "seed {}: 4 victims x 2 bursts", seed.seed);
         assert_eq!(d.episodes_missed, 0, "seed {}", seed.seed);
-        assert!(d.delay_max.is_some_and(|m| m <= 1), "seed {}: worst delay {:?}", seed.seed, d.delay_max);
+        assert_eq!(d.delay_max, Some(0), "seed {}: worst delay", seed.seed);
+        assert_eq!(d.tpr, Some(1.0), "seed {}: flagged at every attacked tick", seed.seed);
     }
 }
 
@@ -77,7 +121,21 @@ fn literal_profile_is_orders_of_magnitude_worse() {
     let stable = run("case4", Some(Profile::Stable));
     let literal = run("case4", Some(Profile::Literal));
     for label in ["alg1", "alg2"] {
-        let (s, l) = (mean_msee(&stable, label), mean_msee(&literal, label));
-        assert!(l > 100.0 * s, "{label}: literal {l} vs stable {s}");
+        let orders: Vec<f64> = by_label(&stable, label).seeds.iter().zip(&by_label(&literal, label).seeds).map(|(s, l)| (l.msee_pos / s.msee_pos).log10()).collect();
+        holds_at_least(&format!("literal / stable MSEE, orders of magnitude ({label})"), &orders, if label == "alg1" { MEASURED_LITERAL_ALG1 } else { MEASURED_LITERAL_ALG2 });
     }
 }
+
+// Measured on 2026-12-13: means over seeds 1..=20 of the per-seed effects (standard errors in
+// brackets; the test prints both). Case 3's saturation effect (0.150 [0.051]) is the weakest:
+// its seeds disagree, so 3 standard errors reach down to no effect at all.
+const MEASURED_CASE1: f64 = 0.3483; // [0.0306]
+const MEASURED_CASE2: f64 = 0.3033; // [0.0242]
+const MEASURED_CASE3_XI: f64 = 0.1504; // [0.0508]
+const MEASURED_CASE3_DETECTION: f64 = 0.3025; // [0.0231]
+const MEASURED_CASE3_FPR: f64 = 0.0988; // [0.0046]
+const MEASURED_CASE4: f64 = 0.5136; // [0.0374]
+const MEASURED_CASE5: f64 = 0.9414; // [0.0110]
+const MEASURED_CASE5_TPR: f64 = 0.8017; // [0.0294]
+const MEASURED_LITERAL_ALG1: f64 = 5.9393; // [0.0383]
+const MEASURED_LITERAL_ALG2: f64 = 6.0579; // [0.0380]

@@ -2,12 +2,12 @@
 //! test's own, built offline from a local base image (deploy/base-image.sh builds it the first
 //! time and leaves it as a cache). Each test builds its own image of the workspace's binaries,
 //! names every image, container and network it makes after cotrack, and removes them all when
-//! it ends, also when it fails. Needs a Docker engine and a compose tool; set
-//! COTRACK_SKIP_DOCKER_TESTS=1 to skip them on a machine without.
+//! it ends, also when it fails. Needs a Docker engine and a compose tool, hence `#[ignore]`:
+//! the README's test command (and CI) runs them with `--include-ignored`.
 
 mod deployed;
 
-use deployed::{bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, skip, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
+use deployed::{bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -16,10 +16,8 @@ use std::time::{Duration, Instant};
 /// Compose up of case 4 for 8 agents in lockstep gives, bit for bit, what `cotrack sim` gives
 /// on the same inputs, and the two attacked agents are flagged.
 #[test]
+#[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
 fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
-    if skip() {
-        return;
-    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let started = Instant::now();
     let deployed = Deployed::written("lockstep", &[]);
@@ -56,10 +54,8 @@ fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
 /// `docker kill` of one agent container and `docker network disconnect` of another for 20
 /// ticks: the others go on, each comes back and reports within 5 ticks, the error stays bounded.
 #[test]
+#[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
 fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
-    if skip() {
-        return;
-    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let deployed = Deployed::up("faults", &["--set", "ticks=1400"]);
     let long = Duration::from_secs(90);
@@ -138,10 +134,8 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
 /// router by address; agent 7 connects to a second router on the host, which connects to the
 /// first with the run's router credential. The results are still those of `cotrack sim`.
 #[test]
+#[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
 fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
-    if skip() {
-        return;
-    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let deployed = Deployed::written("hosts", &["--tls"]);
     let mut services: Vec<String> = ["router", "target-sim", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
@@ -187,10 +181,8 @@ fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
 /// credential and nobody else's; no password in any file or log; `cotrack deploy down`
 /// removes it all.
 #[test]
+#[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
 fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() {
-    if skip() {
-        return;
-    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let deployed = Deployed::written("live", &["--mode", "realtime", "--set", "attack.victims=0"]);
     deployed.start(&[]);
@@ -280,10 +272,8 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
 /// `deploy up` of a deployment whose image does not exist says how to build it, and starts
 /// nothing (offline, compose would try a registry).
 #[test]
+#[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
 fn deploy_up_without_the_image_says_how_to_build_it() {
-    if skip() {
-        return;
-    }
     let tmp = tempfile::tempdir().expect("tempdir");
     let image = format!("cotrack:missing-{}", std::process::id());
     let run = format!("test-missing-{}", std::process::id());

@@ -15,14 +15,6 @@ pub fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
 }
 
-pub fn skip() -> bool {
-    if std::env::var_os("COTRACK_SKIP_DOCKER_TESTS").is_some_and(|v| v == "1") {
-        eprintln!("COTRACK_SKIP_DOCKER_TESTS=1: compose tests skipped");
-        return true;
-    }
-    false
-}
-
 /// Runs to completion within `limit`, or is killed (it is ours: we just started it).
 pub fn bounded(mut command: Command, limit: Duration) -> Output {
     let mut child = command.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap_or_else(|e| panic!("cannot start {command:?}: {e}"));
@@ -84,7 +76,7 @@ impl Deployed {
     pub fn written(name: &str, extra: &[&str]) -> Deployed {
         assert!(
             docker(&["info", "--format", "{{.ServerVersion}}"]).status.success(),
-            "no Docker engine answers (these tests need one; COTRACK_SKIP_DOCKER_TESTS=1 skips them)"
+            "no Docker engine answers (these tests need one; without --include-ignored they do not run)"
         );
         let tmp = tempfile::tempdir().expect("tempdir");
         let run = format!("test-{name}-{}", std::process::id());
