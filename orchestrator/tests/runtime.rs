@@ -66,6 +66,11 @@ fn a_lossy_distributed_run_equals_the_lossy_simulation() {
     assert!(a == b, "summary.json (with the fault counts) differs");
 }
 
+/// How far the others' MSEE after a `kill -9` may be from the simulator's with the agent
+/// silent: measured 0.9975, 0.9990 and 1.0005 in three runs (2026-12-13), the difference being
+/// the messages 7 did or did not send in the tick it died in.
+const RATIO_TOLERANCE: f64 = 0.01;
+
 /// `kill -9` of one agent mid-run: the others go on, their MSEE stays bounded, the results
 /// name the dead agent, and nothing is left running.
 #[test]
@@ -108,12 +113,31 @@ fn a_killed_agent_does_not_stop_the_run() {
     let entry = dead.as_array().and_then(|d| d.iter().find(|e| e["agent"] == 7)).unwrap_or_else(|| panic!("agent 7 not recorded dead: {dead}"));
     let last = entry["last_tick"].as_u64().expect("last tick");
     assert!(last > 0 && last < 200, "agent 7 died mid-run, not at tick {last}");
-    let msee = summary["runs"]["alg1"]["msee_pos"]["mean"].as_f64().expect("msee");
-    assert!(msee.is_finite() && msee < 1.0, "MSEE of the others {msee} m²");
     // The others reported every tick.
     let csv = std::fs::read_to_string(out_dir.join("ticks.csv")).expect("csv");
     let alg1_rows = csv.lines().filter(|l| l.starts_with("alg1,")).count() as u64;
     assert_eq!(alg1_rows, 19 * 200 + last);
+    // Against the simulator with agent 7 silent from the tick after its last report: the same
+    // messages but those of 7 in the tick it died in (sent or not, depending on when the
+    // signal came), so the others' estimates are equal up to that tick and close after it.
+    let sim_dir = tmp.path().join("sim");
+    let silent = format!("faults.silent=[{{agent = 7, ticks = [{}, 200]}}]", last + 1);
+    let mut sim = cotrack();
+    sim.args(["sim", "scenarios/case4.toml", "--algorithm", "alg1", "--set", "ticks=200", "--set", &silent, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    let out = run_bounded(sim, Duration::from_secs(60));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let sim_csv = std::fs::read_to_string(sim_dir.join("ticks.csv")).expect("sim csv");
+    let others = |text: &str, upto: u64| -> Vec<String> {
+        text.lines().filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7") && l.split(',').nth(2).and_then(|t| t.parse::<u64>().ok()).is_some_and(|t| t <= upto)).map(String::from).collect()
+    };
+    assert_eq!(others(&csv, last), others(&sim_csv, last), "the others' rows up to tick {last}, bit for bit");
+    let msee_others = |text: &str| {
+        let errors: Vec<f64> = others(text, 200).iter().filter_map(|l| l.split(',').nth(10)?.parse().ok()).collect();
+        errors.iter().sum::<f64>() / errors.len() as f64
+    };
+    let (run_msee, sim_msee) = (msee_others(&csv), msee_others(&sim_csv));
+    eprintln!("the others' position MSEE: run {run_msee:.6} m², simulator with 7 silent {sim_msee:.6} m², ratio {:.4}", run_msee / sim_msee);
+    assert!((run_msee / sim_msee - 1.0).abs() < RATIO_TOLERANCE, "the others' MSEE {run_msee} m², the simulator's {sim_msee} m²");
 }
 
 /// `cotrack up`, a live attack on two agents flagged within 5 ticks, stopped, flags clear,
