@@ -101,7 +101,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         TickMode::Lockstep => cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS,
         TickMode::Realtime => cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt),
     });
-    let deployment = Deployment::of_world(&run_id, run.algorithm.name(), mode, ticks, round_timeout_ms, &run.config, world)?;
+    let deployment = Deployment::of_world(&run_id, run.algorithm, mode, ticks, round_timeout_ms, &run.config, world)?;
     deployment.save(&dir.join("deployment.json"))?;
     let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
     write_file("zenoh.json5", spec::zenoh_config(options.lease_ms)?)?;

@@ -16,6 +16,7 @@
 //! ```
 
 pub mod agent;
+pub mod algorithm;
 pub mod attack;
 pub mod ckf;
 pub mod config;

@@ -19,18 +19,7 @@ use std::collections::VecDeque;
 use std::time::Duration;
 use thiserror::Error;
 
-/// Algorithm 1 (no detection) or Algorithm 2 (detection and isolation).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Algorithm {
-    Alg1,
-    Alg2,
-}
-
-impl Algorithm {
-    pub fn detects(self) -> bool {
-        self == Algorithm::Alg2
-    }
-}
+pub use crate::algorithm::Algorithm;
 
 /// In which order the network hands over messages in flight.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -47,6 +36,8 @@ pub enum SimError {
     World(#[from] WorldError),
     #[error(transparent)]
     Setup(#[from] SetupError),
+    #[error("{0:?} is no network of agents: the centralised filter runs in ckf::run_ckf")]
+    NotDistributed(Algorithm),
     #[error("tick {tick}: agent {agent} is stuck waiting for {waiting:?} with no message in flight")]
     Stalled { tick: u32, agent: AgentId, waiting: Waiting },
 }
@@ -69,6 +60,9 @@ pub struct RunOutput {
 
 /// Builds the agents of `world` for `algorithm`.
 pub fn build_agents(world: &World, config: &Config, algorithm: Algorithm) -> Result<(Vec<Agent>, u32), SimError> {
+    if !algorithm.is_distributed() {
+        return Err(SimError::NotDistributed(algorithm));
+    }
     world.check_runnable(config)?;
     let hull_rounds = world.hull_rounds(config)?;
     let params = AgentParams::new(config, algorithm.detects(), hull_rounds);

@@ -115,8 +115,7 @@ pub fn run_on_world(run: &ResolvedRun, world: &World) -> Result<SeedResult> {
     match run.algorithm {
         Algorithm::Ckf => Ok(ckf_result(run, world)),
         Algorithm::Alg1 | Algorithm::Alg2 => {
-            let algorithm = if run.algorithm == Algorithm::Alg1 { sim::Algorithm::Alg1 } else { sim::Algorithm::Alg2 };
-            let output = sim::run_consensus(world, &run.config, algorithm, Delivery::Fifo)
+            let output = sim::run_consensus(world, &run.config, run.algorithm, Delivery::Fifo)
                 .with_context(|| format!("{}: seed {}", run.label, world.seed))?;
             let reports: Vec<Vec<Option<AgentTick>>> = output
                 .reports

@@ -10,35 +10,7 @@ use cotrack_core::config::{Config, ConfigError, KeyValue, Profile};
 use std::path::{Path, PathBuf};
 use toml::{Table, Value};
 
-/// What a run computes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Algorithm {
-    /// Algorithm 1: saturated consensus filter, no detection.
-    Alg1,
-    /// Algorithm 2: Algorithm 1 with detection and isolation.
-    Alg2,
-    /// The centralised Kalman filter over every agent's range: the accuracy floor.
-    Ckf,
-}
-
-impl Algorithm {
-    pub fn parse(text: &str) -> Option<Algorithm> {
-        match text {
-            "alg1" => Some(Algorithm::Alg1),
-            "alg2" => Some(Algorithm::Alg2),
-            "ckf" => Some(Algorithm::Ckf),
-            _ => None,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Algorithm::Alg1 => "alg1",
-            Algorithm::Alg2 => "alg2",
-            Algorithm::Ckf => "ckf",
-        }
-    }
-}
+pub use cotrack_core::algorithm::Algorithm;
 
 #[derive(Clone, Debug)]
 pub struct RunSpec {

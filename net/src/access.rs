@@ -217,7 +217,7 @@ mod tests {
         let mut config = cotrack_core::config::Config::default();
         config.agents = 4;
         let world = cotrack_core::world::World::draw(&config, 1).expect("world");
-        let d = Deployment::of_world("t", "alg2", crate::deployment::TickMode::Lockstep, Some(5), 100, &config, &world).expect("deployment");
+        let d = Deployment::of_world("t", cotrack_core::algorithm::Algorithm::Alg2, crate::deployment::TickMode::Lockstep, Some(5), 100, &config, &world).expect("deployment");
         let acl = access_control(&d, &Identity::of_run(&d, &[Identity::Router]), true).expect("acl");
         let subject = |id: &str| acl["subjects"].as_array().expect("subjects").iter().find(|s| s["id"] == id).cloned().expect("subject");
         assert_eq!(subject("agent-2")["usernames"], json!(["agent-2"]));

@@ -6,6 +6,7 @@
 
 use anyhow::{bail, Context, Result};
 use cotrack_core::agent::{AgentParams, AgentSetup};
+use cotrack_core::algorithm::Algorithm;
 use cotrack_core::config::{Config, FMode};
 use cotrack_core::graph::Graph;
 use cotrack_core::ids::AgentId;
@@ -28,8 +29,8 @@ pub enum TickMode {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Deployment {
     pub run: String,
-    /// `alg1` or `alg2`.
-    pub algorithm: String,
+    /// `alg1` or `alg2` (the CKF is no network).
+    pub algorithm: Algorithm,
     pub mode: TickMode,
     pub seed: u64,
     /// Ticks to run; `None` runs until shut down (`cotrack up`).
@@ -66,11 +67,11 @@ fn refuse_exact(config: &Config) -> Result<()> {
 
 impl Deployment {
     /// The deployment of `world` (drawn from `config` and `seed`).
-    pub fn of_world(run: &str, algorithm: &str, mode: TickMode, ticks: Option<u32>, round_timeout_ms: u64, config: &Config, world: &World) -> Result<Deployment> {
+    pub fn of_world(run: &str, algorithm: Algorithm, mode: TickMode, ticks: Option<u32>, round_timeout_ms: u64, config: &Config, world: &World) -> Result<Deployment> {
         refuse_exact(config)?;
         Ok(Deployment {
             run: run.to_string(),
-            algorithm: algorithm.to_string(),
+            algorithm,
             mode,
             seed: world.seed,
             ticks,
@@ -100,8 +101,8 @@ impl Deployment {
         if self.adjacency.len() != n || self.x0.len() != n {
             bail!("positions ({n}), adjacency ({}) and x0 ({}) must list the same agents", self.adjacency.len(), self.x0.len());
         }
-        if !matches!(self.algorithm.as_str(), "alg1" | "alg2") {
-            bail!("algorithm {:?} is not alg1 | alg2", self.algorithm);
+        if !self.algorithm.is_distributed() {
+            bail!("algorithm {}: the centralised filter is no network; alg1 | alg2", self.algorithm.name());
         }
         self.graph()?;
         self.config()?;
@@ -138,7 +139,7 @@ impl Deployment {
             position: positions[i],
             neighbours: graph.neighbours(i).iter().map(|&j| (AgentId(j), positions[j as usize])).collect(),
             initial_estimate: State::from(self.x0[i]),
-            params: AgentParams::new(&config, self.algorithm == "alg2", self.hull_rounds),
+            params: AgentParams::new(&config, self.algorithm.detects(), self.hull_rounds),
         })
     }
 

@@ -30,7 +30,7 @@ fn deployment(run: &str) -> Deployment {
     let mut config = Scenario::default();
     config.ticks = 10;
     let world = World::draw(&config, 1).expect("world");
-    Deployment::of_world(run, "alg2", TickMode::Lockstep, Some(10), 100, &config, &world).expect("deployment")
+    Deployment::of_world(run, cotrack_core::algorithm::Algorithm::Alg2, TickMode::Lockstep, Some(10), 100, &config, &world).expect("deployment")
 }
 
 fn password(identity: Identity) -> String {

@@ -15,6 +15,12 @@ use cotrack_runtime::running::Running;
 use cotrack_runtime::security::Security;
 use std::path::PathBuf;
 
+/// A flag whose value is one of the core's names (a profile, an algorithm, an attack shape):
+/// typed, with the names in `--help` and in the error for any other value.
+pub fn named<T: Clone + Send + Sync + 'static>(names: &'static [&'static str], parse: fn(&str) -> Option<T>) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(names).try_map(move |s| parse(&s).ok_or_else(|| format!("unknown name {s}")))
+}
+
 /// The scenario flags of `sim`, `run`, `up` and `deploy compose`.
 #[derive(Args, Clone, Debug)]
 pub struct ScenarioArgs {
@@ -28,14 +34,14 @@ pub struct ScenarioArgs {
     #[arg(long, value_name = "A..=B")]
     pub seeds: Option<String>,
     /// stable (default) or literal (the paper's equations as written).
-    #[arg(long, value_parser = PossibleValuesParser::new(["stable", "literal"]).map(|s| Profile::parse(&s).unwrap_or(Profile::Stable)))]
+    #[arg(long, value_parser = named(Profile::NAMES, Profile::parse))]
     pub profile: Option<Profile>,
     /// Override a scenario key, e.g. `--set p=0.3 --set attack.victims=3`; applied last.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Only the runs of these algorithms, e.g. alg2 or alg1,ckf (default: every run of the
     /// scenario; for up and deploy compose, which run one network: alg2).
-    #[arg(long, value_delimiter = ',', value_parser = PossibleValuesParser::new(["alg1", "alg2", "ckf"]).map(|s| Algorithm::parse(&s).unwrap_or(Algorithm::Alg2)))]
+    #[arg(long, value_delimiter = ',', value_parser = named(Algorithm::NAMES, Algorithm::parse))]
     pub algorithm: Vec<Algorithm>,
 }
 

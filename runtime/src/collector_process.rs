@@ -8,7 +8,7 @@ use crate::collector::{Collected, Collector};
 use crate::lockstep::{self as run, NetworkRun};
 use cotrack_experiment::plan::{self as sim, Plan};
 use cotrack_experiment::runs::RunResults;
-use cotrack_experiment::scenario::{Algorithm, ResolvedRun};
+use cotrack_experiment::scenario::ResolvedRun;
 use anyhow::{bail, Context, Result};
 use cotrack_core::config::Profile;
 use cotrack_core::world::World;
@@ -151,10 +151,10 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
 /// deployment's, or the results would describe another network.
 fn resolve(deployment: &Deployment, spec: &ResultsSpec) -> Result<(ResolvedRun, World)> {
     let config = deployment.config()?;
-    let algorithm = Algorithm::parse(&deployment.algorithm).with_context(|| format!("algorithm {}", deployment.algorithm))?;
+    let algorithm = deployment.algorithm;
     let profile = Profile::parse(&spec.profile).with_context(|| format!("profile {:?}: stable | literal", spec.profile))?;
     let world = World::draw(&config, deployment.seed)?;
-    let drawn = Deployment::of_world(&deployment.run, &deployment.algorithm, deployment.mode, deployment.ticks, deployment.round_timeout_ms, &config, &world)?;
+    let drawn = Deployment::of_world(&deployment.run, deployment.algorithm, deployment.mode, deployment.ticks, deployment.round_timeout_ms, &config, &world)?;
     if drawn.positions != deployment.positions || drawn.adjacency != deployment.adjacency || drawn.x0 != deployment.x0 {
         bail!("the deployment's network is not the one its seed {} and keys draw: results would not match `cotrack sim`", deployment.seed);
     }

@@ -37,7 +37,7 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
         }
     }
     let run_id = format!("{}-up-{}", scenario.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
-    let deployment = Deployment::of_world(&run_id, run.algorithm.name(), TickMode::Realtime, None, options.round_timeout_ms, &run.config, world)?;
+    let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Realtime, None, options.round_timeout_ms, &run.config, world)?;
     let dir = options.dir.clone();
     let net = network::start(&dir, &deployment, true, options.port, true, options.security, &[])?;
     let credentials = net.locked.as_ref().map(|l| l.credential(Identity::Cli));

@@ -54,7 +54,7 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra } = options;
     let run_id = unique_run_id(scenario, &run.label);
     let ticks = run.config.ticks;
-    let deployment = Deployment::of_world(&run_id, run.algorithm.name(), TickMode::Lockstep, Some(ticks), round_timeout_ms, &run.config, world)?;
+    let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Lockstep, Some(ticks), round_timeout_ms, &run.config, world)?;
     let started = Instant::now();
     let mut net = network::start(dir, &deployment, false, None, false, security, extra)?;
     // However the run ends, its credentials are of no further use.

@@ -88,7 +88,7 @@ pub enum AttackArgs {
         /// low (3 m), medium (8 m), high (25 m), or metres.
         #[arg(long, default_value = "high")]
         level: String,
-        #[arg(long, default_value = "bias", value_parser = |s: &str| Shape::parse(s).ok_or_else(|| format!("expected bias | ramp | random, found {s}")))]
+        #[arg(long, default_value = "bias", value_parser = crate::args::named(Shape::NAMES, Shape::parse))]
         shape: Shape,
         /// The spoofed direction x,y,z (default: a random one).
         #[arg(long, value_delimiter = ',', num_args = 3, allow_hyphen_values = true)]
