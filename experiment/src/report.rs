@@ -4,25 +4,41 @@
 use crate::output;
 use crate::plots::{self, PlotRun};
 use anyhow::{bail, Context, Result};
-use serde_json::Value;
+use cotrack_core::algorithm::Algorithm;
+use serde::Deserialize;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-fn read_summary(dir: &Path) -> Result<Value> {
+/// What figures need of a summary.json (its other keys are for people and other tools).
+#[derive(Debug, Deserialize)]
+pub struct SummaryFile {
+    pub scenario: String,
+    pub seeds: Vec<u64>,
+    pub runs: BTreeMap<String, RunEntry>,
+}
+
+#[derive(Debug, Deserialize)]
+pub struct RunEntry {
+    pub algorithm: Algorithm,
+    pub variant: Option<String>,
+}
+
+pub fn read_summary(dir: &Path) -> Result<SummaryFile> {
     let path = dir.join("summary.json");
     let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
+    // serde_json's message names the field and the line.
+    serde_json::from_str(&text).with_context(|| format!("{} is not a cotrack summary", path.display()))
 }
 
 /// The first seed a results directory holds.
 pub fn first_seed(dir: &Path) -> Result<u64> {
-    read_summary(dir)?["seeds"][0].as_u64().with_context(|| format!("{}/summary.json lists no seeds", dir.display()))
+    read_summary(dir)?.seeds.first().copied().with_context(|| format!("{}/summary.json lists no seeds", dir.display()))
 }
 
 /// Draws every figure for `seed` from the files in `dir`.
 pub fn draw(dir: &Path, seed: u64) -> Result<Vec<PathBuf>> {
     let summary = read_summary(dir)?;
-    let scenario = summary["scenario"].as_str().unwrap_or("scenario").to_string();
-    let runs = summary["runs"].as_object().with_context(|| format!("{}/summary.json has no runs", dir.display()))?;
+    let (scenario, runs) = (summary.scenario, summary.runs);
     let (order, table) = output::read_ticks_csv(&dir.join("ticks.csv"))?;
     let networks_path = dir.join("network.json");
     let networks: output::Networks = serde_json::from_str(
@@ -31,7 +47,7 @@ pub fn draw(dir: &Path, seed: u64) -> Result<Vec<PathBuf>> {
     .with_context(|| format!("{} is not a network file", networks_path.display()))?;
     let mut variants: Vec<String> = Vec::new();
     for label in &order {
-        let variant = runs.get(label).and_then(|r| r["variant"].as_str()).unwrap_or("").to_string();
+        let variant = runs.get(label).and_then(|r| r.variant.clone()).unwrap_or_default();
         if !variants.contains(&variant) {
             variants.push(variant);
         }
@@ -41,19 +57,19 @@ pub fn draw(dir: &Path, seed: u64) -> Result<Vec<PathBuf>> {
         let mut plot_runs = Vec::new();
         for label in &order {
             let info = runs.get(label);
-            let run_variant = info.and_then(|r| r["variant"].as_str()).unwrap_or("");
+            let run_variant = info.and_then(|r| r.variant.as_deref()).unwrap_or("");
             if run_variant != variant {
                 continue;
             }
-            let algorithm = info.and_then(|r| r["algorithm"].as_str()).unwrap_or("");
+            let algorithm = info.map(|r| r.algorithm).with_context(|| format!("{}/summary.json has no run {label}", dir.display()))?;
             let Some(rows) = table.get(label).and_then(|seeds| seeds.get(&seed)) else {
                 bail!("{}/ticks.csv has no rows for run {label}, seed {seed}", dir.display());
             };
             plot_runs.push(PlotRun {
                 label: label.rsplit('/').next().unwrap_or(label),
                 rows: rows.as_slice(),
-                detecting: algorithm == "alg2",
-                is_ckf: algorithm == "ckf",
+                detecting: algorithm.detects(),
+                is_ckf: algorithm == Algorithm::Ckf,
             });
         }
         let view = networks.get(variant).and_then(|v| v.get(&seed));
