@@ -84,7 +84,12 @@ impl Deployment {
         })
     }
 
+    /// Reads and checks a deployment file; any problem is [`crate::process::BadInput`].
     pub fn load(path: &Path) -> Result<Deployment> {
+        Deployment::read(path).map_err(|e| crate::process::BadInput(format!("{e:#}")).into())
+    }
+
+    fn read(path: &Path) -> Result<Deployment> {
         let text = std::fs::read_to_string(path).with_context(|| format!("cannot read deployment {}", path.display()))?;
         let deployment: Deployment = serde_json::from_str(&text).with_context(|| format!("deployment {} is not valid", path.display()))?;
         deployment.check().with_context(|| format!("deployment {}", path.display()))?;

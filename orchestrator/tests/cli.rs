@@ -228,3 +228,21 @@ fn deploy_errors_say_what_is_wrong() {
         assert!(stderr(&out).contains(expected), "{args:?}: {}", stderr(&out));
     }
 }
+
+/// A process binary given a broken deployment exits 2 (bad input) and says which file.
+#[test]
+fn a_process_with_a_broken_deployment_exits_2_naming_the_file() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let file = tmp.path().join("deployment.json");
+    std::fs::write(&file, "{\"run\": \"x\"}").expect("write");
+    for binary in ["cotrack-agent", "cotrack-target-sim", "cotrack-attacker"] {
+        let path = std::path::Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(binary);
+        let mut args = vec!["--deployment", file.to_str().expect("utf-8"), "-e", "tcp/127.0.0.1:9"];
+        if binary == "cotrack-agent" {
+            args.extend(["--id", "0"]);
+        }
+        let out = Command::new(&path).args(&args).output().expect("runs");
+        assert_eq!(out.status.code(), Some(2), "{binary}: {}", stderr(&out));
+        assert!(stderr(&out).contains("deployment.json"), "{binary}: {}", stderr(&out));
+    }
+}
