@@ -106,7 +106,8 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     assert!(out.status.success(), "{}", text(&out));
     let clean = read_json(&sim_dir.join("summary.json"))["runs"]["alg2"]["msee_pos"]["mean"].as_f64().expect("msee");
     eprintln!("position MSEE with the faults {msee:.4} m², without (cotrack sim) {clean:.4} m²");
-    assert!(msee.is_finite() && msee <= 2.0 * clean, "MSEE {msee} m² with the faults, {clean} m² without");
+    // Measured 2026-12-13: 0.5199 against 0.5121 m² (1.015).
+    assert!(msee.is_finite() && msee <= 1.25 * clean, "MSEE {msee} m² with the faults, {clean} m² without");
     let csv = std::fs::read_to_string(results.join("ticks.csv")).expect("ticks.csv");
     let rows: Vec<(u64, u64, f64)> = csv
         .lines()
@@ -125,7 +126,8 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
         };
         let (own, others) = (window(true), window(false));
         eprintln!("agent {agent} after its return: squared position error {own:.4} m², the others {others:.4} m²");
-        assert!(own <= 3.0 * others + 0.05, "agent {agent} after rejoining: {own} m² against the others' {others} m²");
+        // Measured 2026-12-13: 0.1187 against 0.1161 m² (agent 3), 0.1029 against 0.1100 (6).
+        assert!(own <= 1.5 * others, "agent {agent} after rejoining: {own} m² against the others' {others} m²");
     }
 }
 
