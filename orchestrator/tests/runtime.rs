@@ -267,7 +267,39 @@ fn a_restarted_agent_rejoins_the_run() {
     assert!(gap.1 - gap.0 < 100, "agent 7 was out from tick {} to {}", gap.0, gap.1);
     let others = csv.lines().filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7")).count();
     assert_eq!(others, 19 * 300, "the other agents reported every tick");
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).expect("summary")).expect("json");
-    let msee = summary["runs"]["alg1"]["msee_pos"]["mean"].as_f64().expect("msee");
-    assert!(msee.is_finite() && msee < 1.0, "MSEE {msee} m²");
+    // The others against the simulator with agent 7 silent while it was away. Not bit for bit:
+    // the simulator's 7 goes on estimating while silent, the restarted one starts from its
+    // neighbours' mean; so the others' MSEE is compared, and 7's own error after its return
+    // with theirs.
+    let sim_dir = tmp.path().join("sim");
+    let silent = format!("faults.silent=[{{agent = 7, ticks = [{}, {}]}}]", gap.0 + 1, gap.1 - 1);
+    let mut sim = cotrack();
+    sim.args(["sim", "scenarios/case4.toml", "--algorithm", "alg1", "--set", "ticks=300", "--set", &silent, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    let out = run_bounded(sim, Duration::from_secs(60));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let sim_csv = std::fs::read_to_string(sim_dir.join("ticks.csv")).expect("sim csv");
+    let mean_error = |text: &str, keep: &dyn Fn(u64, &str) -> bool| {
+        let errors: Vec<f64> = text
+            .lines()
+            .filter(|l| l.starts_with("alg1,"))
+            .filter_map(|l| {
+                let c: Vec<&str> = l.split(',').collect();
+                keep(c[2].parse().ok()?, c[3]).then(|| c[10].parse().ok()).flatten()
+            })
+            .collect();
+        errors.iter().sum::<f64>() / errors.len().max(1) as f64
+    };
+    let others_all = |_: u64, agent: &str| agent != "7";
+    let (run_msee, sim_msee) = (mean_error(&csv, &others_all), mean_error(&sim_csv, &others_all));
+    let after = gap.1 + 5;
+    let own = mean_error(&csv, &|t, agent| agent == "7" && t >= after && t < after + 50);
+    let others_after = mean_error(&csv, &|t, agent| agent != "7" && t >= after && t < after + 50);
+    eprintln!("the others' MSEE: run {run_msee:.5}, simulator with 7 silent {sim_msee:.5} (ratio {:.4}); agent 7 after its return {own:.4} m², the others {others_after:.4}", run_msee / sim_msee);
+    assert!((run_msee / sim_msee - 1.0).abs() < REJOIN_TOLERANCE, "the others' MSEE {run_msee} m², the simulator's {sim_msee} m²");
+    assert!(own <= 1.5 * others_after, "agent 7 after its return: {own} m² against the others' {others_after} m²");
 }
+
+/// How far the others' MSEE around a restart may be from the simulator's with the agent silent
+/// while it was away: measured 0.9996 and 0.9994 in two runs (2026-12-13; agent 7 after its
+/// return 0.0726 against the others' 0.0732 m², and 0.0807 against 0.0813).
+const REJOIN_TOLERANCE: f64 = 0.01;
