@@ -101,8 +101,19 @@ async fn one_hop_latency(args: &cotrack_net::ZenohArgs, keys: &Keys, pings: u32)
             }
         }
     });
-    // Let the declarations reach the router.
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    // Warm up until a ping comes back, i.e. both subscriptions reached the router: a put
+    // before that is lost and would count as a missed ping.
+    let warm_until = Instant::now() + Duration::from_secs(5);
+    loop {
+        ping.put(u32::MAX.to_le_bytes().to_vec()).await.map_err(|e| anyhow::anyhow!("warm-up ping on {ping_key}: {e}"))?;
+        if let Ok(Ok(_)) = tokio::time::timeout(Duration::from_millis(50), pongs.recv_async()).await {
+            break;
+        }
+        if Instant::now() > warm_until {
+            bail!("no ping came back through the router within 5 s ({ping_key} -> {pong_key})");
+        }
+    }
+    while pongs.try_recv().ok().flatten().is_some() {}
     let mut one_way = Vec::new();
     for i in 0..pings {
         let sent = Instant::now();
@@ -160,7 +171,11 @@ fn measure(b: &NetBench, run: &ResolvedRun, world: &World, mode: Mode, index: u3
             let (args, keys) = probe_args(&dir, security).await?;
             // Start-up over, the network is ticking.
             tokio::time::sleep(Duration::from_millis(1500)).await;
-            one_hop_latency(&args, &keys, b.pings).await
+            // Bounded: a run shorter than the probe ends with its router, and the probe's
+            // session would wait for a router that is gone.
+            tokio::time::timeout(Duration::from_secs(60), one_hop_latency(&args, &keys, b.pings))
+                .await
+                .map_err(|_| anyhow::anyhow!("no latency within 60 s: the run probably ended first (more --ticks or --rounds)"))?
         };
         tokio::join!(network, probe)
     });
