@@ -190,6 +190,7 @@ async fn run(args: Args) -> Result<()> {
                 log_notice(id, &notice);
             }
             if last_tick.is_some_and(|k| node.tick().0 > k) {
+                linger(&rx, &neighbours);
                 break 'serve Ok(());
             }
             // The loop blocks this thread (block_on's, not the runtime's worker): a callback's
@@ -224,6 +225,24 @@ async fn run(args: Args) -> Result<()> {
     drop(subscribers);
     session.close().await.map_err(|e| anyhow::anyhow!("agent {id}: closing the session: {e}"))?;
     outcome
+}
+
+/// After its last tick an agent stays until the run's shutdown, until every neighbour has gone,
+/// or 10 s: a neighbour still in that tick would otherwise see this agent's liveliness token
+/// vanish before its last round messages arrive (the token can overtake them, through another
+/// router most of all), stop waiting for it and close a stage without them.
+fn linger(rx: &std::sync::mpsc::Receiver<Input>, neighbours: &[u32]) {
+    let until = Instant::now() + Duration::from_secs(10);
+    let mut gone = std::collections::BTreeSet::new();
+    while gone.len() < neighbours.len() {
+        match rx.recv_timeout(until.saturating_duration_since(Instant::now())) {
+            Ok(Input::Shutdown) | Err(_) => return,
+            Ok(Input::Presence(Presence::Left(Role::Agent, Some(j)))) if neighbours.contains(&j) => {
+                gone.insert(j);
+            }
+            Ok(_) => {}
+        }
+    }
 }
 
 fn log_notice(id: u32, notice: &Notice) {
