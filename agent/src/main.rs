@@ -80,7 +80,7 @@ async fn run(args: Args) -> Result<()> {
     let setup = deployment.agent_setup(id)?;
     let neighbours: Vec<u32> = setup.neighbours.iter().map(|(n, _)| n.0).collect();
     let agent = Agent::new(setup).with_context(|| format!("agent {id}"))?;
-    let faults = deployment.config()?.faults.plan(deployment.seed);
+    let faults = deployment.config.faults.plan(deployment.seed);
     let mut node = Node::new(agent, Duration::from_millis(deployment.round_timeout_ms), faults);
     let epoch = Instant::now();
     let now = || epoch.elapsed();

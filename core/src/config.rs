@@ -1,10 +1,10 @@
-//! Scenario keys (DESIGN section 2): one flat set of named values with defaults, set one key at
-//! a time from TOML values, so that a scenario file, a variant, `--set key=value` and a
-//! recorded-inputs file's `config` all go through the same checks and name the key on error.
+//! Scenario keys (DESIGN section 2): one flat set of named values with defaults, deserialised
+//! with serde from any self-describing format (the experiment layer merges a scenario file's
+//! layers and `--set` into one tree; a distributed run's processes read the resolved keys as
+//! JSON), so every source goes through the same types and checks and errors name the key.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
-use toml::Value;
 
 /// A key that could not be set or a combination of values that cannot run.
 #[derive(Debug, Error, PartialEq)]
@@ -21,8 +21,7 @@ impl ConfigError {
 }
 
 mod values;
-pub use values::KeyValue;
-use values::type_name;
+pub use values::Finite;
 
 /// A key whose value is one of a fixed set of names.
 macro_rules! named_values {
@@ -41,16 +40,7 @@ macro_rules! named_values {
             }
         }
 
-        impl KeyValue for $name {
-            fn from_value(value: &Value) -> Result<$name, String> {
-                let expected = || Self::NAMES.iter().map(|n| format!("\"{n}\"")).collect::<Vec<_>>().join(" | ");
-                match value {
-                    Value::String(s) => $name::parse(s)
-                        .ok_or_else(|| format!("expected {}, found \"{s}\"", expected())),
-                    other => Err(format!("expected {}, found {}", expected(), type_name(other))),
-                }
-            }
-        }
+        impl Finite for $name {}
     };
 }
 
@@ -99,22 +89,6 @@ impl Level {
     }
 }
 
-impl KeyValue for Level {
-    fn from_value(value: &Value) -> Result<Level, String> {
-        match value {
-            Value::String(s) => Level::parse(s)
-                .ok_or_else(|| format!("expected \"low\" | \"medium\" | \"high\" or metres, found \"{s}\"")),
-            other => {
-                let metres = f64::from_value(other)?;
-                if metres < 0.0 {
-                    return Err(format!("an attack level is metres >= 0, found {metres}"));
-                }
-                Ok(Level(metres))
-            }
-        }
-    }
-}
-
 /// The spoofed direction of an attack.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Direction {
@@ -137,28 +111,12 @@ impl Serialize for Direction {
     }
 }
 
-impl KeyValue for Direction {
-    fn from_value(value: &Value) -> Result<Direction, String> {
-        match value {
-            Value::String(s) if s == "common" => Ok(Direction::Common),
-            Value::String(s) if s == "per_episode" => Ok(Direction::PerEpisode),
-            Value::String(s) => Err(format!("expected \"common\" | \"per_episode\" | [x, y, z], found \"{s}\"")),
-            other => {
-                let d = <[f64; 3]>::from_value(other)?;
-                if d.iter().all(|c| *c == 0.0) {
-                    return Err("a direction must not be [0, 0, 0]".into());
-                }
-                Ok(Direction::Fixed(d))
-            }
-        }
-    }
-}
-
 /// Declares a struct of keys with their defaults and a by-name setter.
 macro_rules! keys {
     ($(#[$meta:meta])* $name:ident { $($(#[$doc:meta])* $key:literal => $field:ident : $ty:ty = $default:expr),+ $(,)? }) => {
         $(#[$meta])*
-        #[derive(Clone, Debug, PartialEq, Serialize)]
+        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+        #[serde(default, deny_unknown_fields)]
         pub struct $name { $($(#[$doc])* #[serde(rename = $key)] pub $field: $ty,)+ }
 
         impl Default for $name {
@@ -169,12 +127,14 @@ macro_rules! keys {
             /// Every key, in declaration order.
             pub const KEYS: &'static [&'static str] = &[$($key),+];
 
-            /// `None` if `key` is not one of `KEYS`.
-            fn set_known(&mut self, key: &str, value: &Value) -> Option<Result<(), String>> {
-                match key {
-                    $($key => Some(<$ty as KeyValue>::from_value(value).map(|v| self.$field = v)),)+
-                    _ => None,
-                }
+        }
+
+        impl Finite for $name {
+            fn non_finite(&self) -> Option<String> {
+                $(if let Some(inner) = self.$field.non_finite() {
+                    return Some(if inner.is_empty() { $key.to_string() } else { format!("{}.{inner}", $key) });
+                })+
+                None
             }
         }
     };
@@ -254,68 +214,14 @@ keys!(
     }
 );
 
-impl KeyValue for AttackConfig {
-    fn from_value(value: &Value) -> Result<AttackConfig, String> {
-        let mut attack = AttackConfig::default();
-        match value {
-            Value::Table(table) => {
-                for (key, item) in table {
-                    match attack.set_known(key, item) {
-                        Some(result) => result.map_err(|e| format!("attack.{key}: {e}"))?,
-                        None => return Err(format!("unknown key `attack.{key}`; known: {}", AttackConfig::KEYS.join(", "))),
-                    }
-                }
-                Ok(attack)
-            }
-            other => Err(format!("expected a table, found {}", type_name(other))),
-        }
-    }
-}
-
 /// The keys that `profile = "literal"` sets (DESIGN section 2, "Two profiles").
 pub const LITERAL_PRESETS: &[&str] = &["row_norm", "step", "beta", "rho_mode", "statistic"];
 
 impl Config {
-    /// Sets one key, e.g. `("p", 0.3)` or `("attack.onset", 41)`.
-    pub fn set(&mut self, key: &str, value: &Value) -> Result<(), ConfigError> {
-        if let Some(attack_key) = key.strip_prefix("attack.") {
-            return match self.attack.set_known(attack_key, value) {
-                Some(result) => result.map_err(|m| ConfigError::new(key, m)),
-                None => Err(ConfigError::new(
-                    key,
-                    format!("unknown key; attack keys are {}", AttackConfig::KEYS.join(", ")),
-                )),
-            };
-        }
-        if let Some(fault_key) = key.strip_prefix("faults.") {
-            return match self.faults.set_known(fault_key, value) {
-                Some(result) => result.map_err(|m| ConfigError::new(key, m)),
-                None => Err(ConfigError::new(key, format!("unknown key; fault keys are {}", crate::faults::FaultConfig::KEYS.join(", ")))),
-            };
-        }
-        if key == "faults" {
-            let Value::Table(table) = value else {
-                return Err(ConfigError::new(key, format!("expected a table, found {}", type_name(value))));
-            };
-            for (fault_key, item) in table {
-                self.set(&format!("faults.{fault_key}"), item)?;
-            }
-            return Ok(());
-        }
-        if key == "attack" {
-            // A table merges into the current attack rather than replacing it.
-            let Value::Table(table) = value else {
-                return Err(ConfigError::new(key, format!("expected a table, found {}", type_name(value))));
-            };
-            for (attack_key, item) in table {
-                self.set(&format!("attack.{attack_key}"), item)?;
-            }
-            return Ok(());
-        }
-        match self.set_known(key, value) {
-            Some(result) => result.map_err(|m| ConfigError::new(key, m)),
-            None => Err(ConfigError::new(key, format!("unknown key; known keys are profile, {}", Config::KEYS.join(", ")))),
-        }
+    /// The keys `keys` holds over the stable defaults, e.g. a JSON object or a TOML table;
+    /// the error names the key, as `attack.onset` or `faults.silent[0].ticks`. Not validated.
+    pub fn from_keys<'de, D: serde::Deserializer<'de>>(keys: D) -> Result<Config, ConfigError> {
+        values::deserialize(keys)
     }
 
     /// Sets the keys a profile presets.
@@ -345,6 +251,9 @@ impl Config {
         let non_negative = |key: &str, v: f64| {
             if v >= 0.0 { Ok(()) } else { Err(ConfigError::new(key, format!("must be >= 0, found {v}"))) }
         };
+        if let Some(key) = self.non_finite() {
+            return Err(ConfigError::new(key, "expected a finite number, found NaN or an infinity"));
+        }
         if self.agents < 2 {
             return Err(ConfigError::new("agents", format!("at least 2 agents are needed, found {}", self.agents)));
         }
@@ -443,37 +352,6 @@ impl Config {
             self.attack.victim_ids.len() as u32
         }
     }
-}
-
-impl Config {
-    /// A config from the JSON object `serde_json::to_value(&config)` writes (nulls are unset
-    /// keys): how a resolved config travels to the processes of a distributed run.
-    pub fn from_json(value: &serde_json::Value) -> Result<Config, ConfigError> {
-        let mut config = Config::default();
-        let object = value.as_object().ok_or_else(|| ConfigError::new("config", "expected an object of keys"))?;
-        for (key, item) in object {
-            if item.is_null() {
-                continue;
-            }
-            let toml_value: Value = serde_json::from_value(item.clone()).map_err(|e| ConfigError::new(key.as_str(), e.to_string()))?;
-            config.set(key, &toml_value)?;
-        }
-        Ok(config)
-    }
-}
-
-/// Parses `key=value` as `--set` gives it: the value as a TOML value, or as a bare string.
-pub fn parse_assignment(text: &str) -> Result<(String, Value), ConfigError> {
-    let Some((key, raw)) = text.split_once('=') else {
-        return Err(ConfigError::new(text, "expected key=value"));
-    };
-    let key = key.trim();
-    let raw = raw.trim();
-    let value = match format!("v = {raw}").parse::<toml::Table>() {
-        Ok(mut table) => table.remove("v").unwrap_or(Value::String(raw.to_string())),
-        Err(_) => Value::String(raw.to_string()),
-    };
-    Ok((key.to_string(), value))
 }
 
 #[cfg(test)]

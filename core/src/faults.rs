@@ -4,18 +4,17 @@
 //! the simulator's network and the agent process's receive path (both through
 //! [`crate::node::Node`]) lose and delay exactly the same messages.
 
-use crate::config::KeyValue;
 use crate::ids::AgentId;
 use crate::rng::{self, Stream};
 use crate::wire::{Body, NeighborMessage};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Duration;
-use toml::Value;
 
 /// Agents cut off from the rest for ticks `ticks[0]..=ticks[1]`: no message crosses the cut
 /// either way (messages within each side still pass). Their liveliness is not touched, so the
 /// stages on both sides close by the round deadline, as when a link fails but no lease ends.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Partition {
     pub agents: Vec<u32>,
     pub ticks: [u32; 2],
@@ -23,14 +22,16 @@ pub struct Partition {
 
 /// An agent whose messages reach no neighbour for ticks `ticks[0]..=ticks[1]`, while it keeps
 /// receiving and stays present: a hung sender, not a dead process.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Silence {
     pub agent: u32,
     pub ticks: [u32; 2],
 }
 
 /// The `[faults]` keys. All zero or empty (the default) is a perfect network.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct FaultConfig {
     /// The fault draws' seed; 0 = the run's seed.
     pub seed: u64,
@@ -60,81 +61,9 @@ pub enum Fate {
     Delayed(Duration),
 }
 
-fn ticks_of(value: &Value, key: &str) -> Result<[u32; 2], String> {
-    let [first, last] = <[u32; 2]>::from_value(value).map_err(|e| format!("{key}: {e}"))?;
-    if last < first {
-        return Err(format!("{key}: [{first}, {last}] is empty (the last tick is before the first)"));
-    }
-    Ok([first, last])
-}
-
-fn table<'v>(value: &'v Value, what: &str) -> Result<&'v toml::Table, String> {
-    value.as_table().ok_or_else(|| format!("{what}: expected a table like {{ agent = 3, ticks = [50, 80] }}"))
-}
-
-impl KeyValue for Silence {
-    fn from_value(value: &Value) -> Result<Silence, String> {
-        let t = table(value, "silent")?;
-        if let Some(unknown) = t.keys().find(|k| *k != "agent" && *k != "ticks") {
-            return Err(format!("unknown key `{unknown}`; a silence has agent and ticks"));
-        }
-        let agent = t.get("agent").ok_or("a silence needs agent")?;
-        let ticks = t.get("ticks").ok_or("a silence needs ticks = [first, last]")?;
-        Ok(Silence { agent: u32::from_value(agent)?, ticks: ticks_of(ticks, "ticks")? })
-    }
-}
-
-impl KeyValue for Partition {
-    fn from_value(value: &Value) -> Result<Partition, String> {
-        let t = table(value, "partitions")?;
-        if let Some(unknown) = t.keys().find(|k| *k != "agents" && *k != "ticks") {
-            return Err(format!("unknown key `{unknown}`; a partition has agents and ticks"));
-        }
-        let agents = t.get("agents").ok_or("a partition needs agents = [ids]")?;
-        let ticks = t.get("ticks").ok_or("a partition needs ticks = [first, last]")?;
-        Ok(Partition { agents: Vec::<u32>::from_value(agents)?, ticks: ticks_of(ticks, "ticks")? })
-    }
-}
-
-impl KeyValue for FaultConfig {
-    fn from_value(value: &Value) -> Result<FaultConfig, String> {
-        let mut faults = FaultConfig::default();
-        let table = value.as_table().ok_or("expected a table of fault keys")?;
-        for (key, item) in table {
-            match faults.set_known(key, item) {
-                Some(result) => result.map_err(|e| format!("faults.{key}: {e}"))?,
-                None => return Err(format!("unknown key `faults.{key}`; known: {}", FaultConfig::KEYS.join(", "))),
-            }
-        }
-        Ok(faults)
-    }
-}
-
 impl FaultConfig {
     pub const KEYS: &'static [&'static str] =
         &["seed", "loss", "loss_startup", "loss_ranges", "loss_consensus", "delay", "delay_ms", "reorder", "silent", "partitions"];
-
-    /// Sets `faults.<key>`; `None` if the key is unknown.
-    pub fn set_known(&mut self, key: &str, value: &Value) -> Option<Result<(), String>> {
-        let probability = |v: &Value| {
-            let p = f64::from_value(v)?;
-            if (0.0..=1.0).contains(&p) { Ok(p) } else { Err(format!("a probability in [0, 1], found {p}")) }
-        };
-        let result = match key {
-            "seed" => u64::from_value(value).map(|v| self.seed = v),
-            "loss" => probability(value).map(|v| self.loss = v),
-            "loss_startup" => probability(value).map(|v| self.loss_startup = Some(v)),
-            "loss_ranges" => probability(value).map(|v| self.loss_ranges = Some(v)),
-            "loss_consensus" => probability(value).map(|v| self.loss_consensus = Some(v)),
-            "delay" => probability(value).map(|v| self.delay = v),
-            "delay_ms" => u64::from_value(value).map(|v| self.delay_ms = v),
-            "reorder" => bool::from_value(value).map(|v| self.reorder = v),
-            "silent" => Vec::<Silence>::from_value(value).map(|v| self.silent = v),
-            "partitions" => Vec::<Partition>::from_value(value).map(|v| self.partitions = v),
-            _ => return None,
-        };
-        Some(result)
-    }
 
     /// Whether any fault is configured.
     pub fn any(&self) -> bool {
@@ -148,6 +77,24 @@ impl FaultConfig {
 
     /// The checks that need the number of agents: `(key, message)` on failure.
     pub fn validate(&self, agents: u32) -> Result<(), (String, String)> {
+        let probabilities = [
+            ("loss", Some(self.loss)),
+            ("loss_startup", self.loss_startup),
+            ("loss_ranges", self.loss_ranges),
+            ("loss_consensus", self.loss_consensus),
+            ("delay", Some(self.delay)),
+        ];
+        for (key, p) in probabilities {
+            if let Some(p) = p.filter(|p| !(0.0..=1.0).contains(p)) {
+                return Err((format!("faults.{key}"), format!("a probability in [0, 1], found {p}")));
+            }
+        }
+        let ticks = self.silent.iter().map(|s| ("silent", s.ticks)).chain(self.partitions.iter().map(|p| ("partitions", p.ticks)));
+        for (key, [first, last]) in ticks {
+            if last < first {
+                return Err((format!("faults.{key}"), format!("ticks [{first}, {last}] is empty (the last tick is before the first)")));
+            }
+        }
         for s in &self.silent {
             if s.agent >= agents {
                 return Err(("faults.silent".into(), format!("agent {} does not exist (agents are 0..{agents})", s.agent)));
@@ -269,11 +216,14 @@ mod tests {
 
     #[test]
     fn keys_are_checked_and_named() {
-        let mut c = FaultConfig::default();
-        assert!(c.set_known("loss", &Value::Float(1.5)).expect("known").is_err());
-        assert!(c.set_known("nope", &Value::Integer(1)).is_none());
-        let silence: Value = toml::from_str::<toml::Table>("s = [{ agent = 3, ticks = [9, 2] }]").expect("toml")["s"].clone();
-        assert!(c.set_known("silent", &silence).expect("known").expect_err("empty window").contains("empty"));
+        let read = |text: &str| crate::config::Config::from_keys(toml::from_str::<toml::Table>(text).expect("toml")).and_then(|c| c.validate().map(|()| c));
+        assert_eq!(read("[faults]\nloss = 1.5").expect_err("p > 1").key, "faults.loss");
+        assert_eq!(read("[faults]\nnope = 1").expect_err("unknown").key, "faults.nope");
+        let empty = read("[faults]\nsilent = [{ agent = 3, ticks = [9, 2] }]").expect_err("empty window");
+        assert!(empty.key == "faults.silent" && empty.message.contains("empty"), "{empty}");
+        let unknown = read("[faults]\nsilent = [{ agent = 3, tick = [1, 2] }]").expect_err("unknown key");
+        assert_eq!(unknown.key, "faults.silent[0].tick");
+        assert_eq!(read("[faults]\nloss_consensus = 0.1").expect("valid").faults.loss_consensus, Some(0.1));
         assert!(FaultConfig::default().plan(1).is_none(), "no faults, no plan");
         let cut = FaultConfig { partitions: vec![Partition { agents: vec![0, 1, 2], ticks: [1, 2] }], ..FaultConfig::default() };
         assert!(cut.validate(3).is_err() && cut.validate(4).is_ok());

@@ -2,7 +2,7 @@
 //! full state; detection rates per (agent, tick); detection delay per attack episode.
 
 use crate::ncv::State;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// `(||p^ - p||^2, ||x^ - x||^2)`.
 pub fn squared_errors(estimate: &State, truth: &State) -> (f64, f64) {
@@ -140,15 +140,25 @@ pub fn detection_of_reports(flagged: &[Vec<Option<bool>>], attacked: &[Vec<bool>
     }
 }
 
-/// Mean, standard deviation, min, median and max of a sample (over seeds).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+/// Mean, standard deviation, min, median and max of a sample (over seeds). JSON has no NaN:
+/// written as `null`, it reads back as NaN.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub std: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub min: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub median: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub max: f64,
     pub n: usize,
+}
+
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    Option::<f64>::deserialize(deserializer).map(|v| v.unwrap_or(f64::NAN))
 }
 
 impl Summary {

@@ -21,7 +21,7 @@ use std::path::Path;
 #[derive(Clone, Debug)]
 pub struct RecordedInputs {
     pub world: World,
-    pub keys: Vec<(String, toml::Value)>,
+    pub keys: crate::keys::Keys,
     pub runs: Option<Vec<String>>,
 }
 
@@ -137,7 +137,7 @@ impl RecordedInputs {
                 .collect::<Result<Vec<_>>>()?,
         };
         let (keys, runs) = config_keys(root.get("config"), n, ticks)?;
-        let seed = keys.iter().find(|(k, _)| k == "seed").and_then(|(_, v)| v.as_integer()).unwrap_or(1) as u64;
+        let seed = keys.iter().find(|(k, _)| k == "seed").and_then(|(_, v)| v.as_u64()).unwrap_or(1);
         let world = World {
             seed,
             positions,
@@ -152,7 +152,7 @@ impl RecordedInputs {
 }
 
 /// The `config` object as scenario keys, with `agents` and `ticks` taken from the data.
-fn config_keys(config: Option<&Value>, n: usize, ticks: usize) -> Result<(Vec<(String, toml::Value)>, Option<Vec<String>>)> {
+fn config_keys(config: Option<&Value>, n: usize, ticks: usize) -> Result<(crate::keys::Keys, Option<Vec<String>>)> {
     let mut keys = Vec::new();
     let mut runs = None;
     if let Some(config) = config {
@@ -166,18 +166,16 @@ fn config_keys(config: Option<&Value>, n: usize, ticks: usize) -> Result<(Vec<(S
                 runs = Some(names);
                 continue;
             }
-            let toml_value: toml::Value = serde_json::from_value(value.clone())
-                .map_err(|e| anyhow::anyhow!("`config.{key}`: {e}"))?;
-            keys.push((key.clone(), toml_value));
+            keys.push((key.clone(), value.clone()));
         }
     }
     for (key, actual) in [("agents", n), ("ticks", ticks)] {
         match keys.iter().find(|(k, _)| k == key) {
-            Some((_, v)) if v.as_integer() != Some(actual as i64) => {
+            Some((_, v)) if v.as_u64() != Some(actual as u64) => {
                 bail!("`config.{key}` is {v} but the data has {actual}")
             }
             Some(_) => {}
-            None => keys.push((key.to_string(), toml::Value::Integer(actual as i64))),
+            None => keys.push((key.to_string(), Value::from(actual))),
         }
     }
     Ok((keys, runs))
@@ -205,7 +203,7 @@ mod tests {
         assert_eq!(r.world.agents(), 3);
         assert_eq!(r.world.ticks(), 1);
         assert!(r.world.attacked(2, 1) && !r.world.attacked(0, 1));
-        assert!(r.keys.iter().any(|(k, v)| k == "agents" && v.as_integer() == Some(3)));
+        assert!(r.keys.iter().any(|(k, v)| k == "agents" && v.as_u64() == Some(3)));
     }
 
     #[test]

@@ -12,9 +12,11 @@
 //! ```
 
 pub mod inputs;
+pub mod keys;
 pub mod output;
 pub mod plan;
 pub mod plots;
 pub mod report;
 pub mod runs;
 pub mod scenario;
+pub mod summary;

@@ -1,12 +1,10 @@
-//! The result files of a run directory: `summary.json` (metrics over seeds), `ticks.csv` (every
-//! estimate, statistic and flag), `network.json` (the graphs the figures draw). Floats are
-//! written so that they read back to the same bits.
+//! The result files of a run directory besides `summary.json` ([`crate::summary`]):
+//! `ticks.csv` (every estimate, statistic and flag) and `network.json` (the graphs the figures
+//! draw). Floats are written so that they read back to the same bits.
 
 use crate::runs::{NetworkView, RunResults, TickRow};
 use anyhow::{bail, Context, Result};
-use cotrack_core::metrics::Summary;
 use serde::Serialize;
-use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::io::{BufRead, BufReader, BufWriter, Write};
@@ -20,75 +18,6 @@ pub fn float(x: f64) -> String {
     } else {
         format!("{x}")
     }
-}
-
-fn summary_value(values: &[f64]) -> Value {
-    Summary::of(values).map_or(Value::Null, |s| serde_json::to_value(s).unwrap_or(Value::Null))
-}
-
-fn to_value<T: Serialize>(value: &T) -> Value {
-    serde_json::to_value(value).unwrap_or(Value::Null)
-}
-
-pub fn summary(scenario: &str, description: &str, results: &[RunResults]) -> Value {
-    let seeds: Vec<u64> = results.first().map(|r| r.seeds.iter().map(|s| s.seed).collect()).unwrap_or_default();
-    let profile = results.first().map_or("stable", |r| r.run.profile.name());
-    let mut runs = Map::new();
-    for result in results {
-        let collect = |f: &dyn Fn(&crate::runs::SeedResult) -> Option<f64>| -> Vec<f64> {
-            result.seeds.iter().filter_map(f).collect()
-        };
-        let mut run = Map::new();
-        run.insert("algorithm".into(), json!(result.run.algorithm.name()));
-        run.insert("variant".into(), json!(result.run.variant));
-        run.insert("profile".into(), json!(result.run.profile.name()));
-        run.insert("msee_pos".into(), summary_value(&collect(&|s| Some(s.msee_pos))));
-        run.insert("msee_full".into(), summary_value(&collect(&|s| Some(s.msee_full))));
-        let detecting = result.seeds.iter().any(|s| s.detection.is_some());
-        if detecting {
-            let d = |f: fn(&cotrack_core::metrics::Detection) -> Option<f64>| collect(&|s| s.detection.as_ref().and_then(f));
-            run.insert("tpr".into(), summary_value(&d(|d| d.tpr)));
-            run.insert("fpr".into(), summary_value(&d(|d| d.fpr)));
-            run.insert("fpr_after_warmup".into(), summary_value(&d(|d| d.fpr_after_warmup)));
-            run.insert("delay_mean".into(), summary_value(&d(|d| d.delay_mean)));
-            run.insert("delay_max".into(), summary_value(&d(|d| d.delay_max.map(f64::from))));
-            run.insert("episodes".into(), summary_value(&d(|d| Some(d.episodes as f64))));
-            run.insert("episodes_missed".into(), summary_value(&d(|d| Some(d.episodes_missed as f64))));
-            let flagged: Vec<_> = result.seeds.iter().map(|s| s.detection.as_ref().map(|d| d.flagged_agents.clone()).unwrap_or_default()).collect();
-            run.insert("flagged_agents".into(), to_value(&flagged));
-        }
-        if result.seeds.iter().any(|s| !s.dead_agents.is_empty()) {
-            let dead: Vec<Vec<Value>> = result
-                .seeds
-                .iter()
-                .map(|s| s.dead_agents.iter().map(|(agent, last)| json!({"agent": agent, "last_tick": last})).collect())
-                .collect();
-            run.insert("dead_agents".into(), to_value(&dead));
-        }
-        if result.seeds.iter().any(|s| s.links.is_some()) {
-            let l = |f: fn(&crate::runs::LinkCounts) -> u64| summary_value(&collect(&|s| s.links.as_ref().map(|l| f(l) as f64)));
-            run.insert(
-                "faults".into(),
-                json!({
-                    "lost": l(|l| l.lost),
-                    "delayed": l(|l| l.delayed),
-                    "stages_closed_by_deadline": l(|l| l.stages_closed_by_deadline),
-                    "messages_missed": l(|l| l.messages_missed),
-                }),
-            );
-        }
-        let attacked: Vec<_> = result.seeds.iter().map(|s| s.network.attacked_agents.clone()).collect();
-        run.insert("attacked_agents".into(), to_value(&attacked));
-        run.insert("config".into(), to_value(&result.run.config));
-        runs.insert(result.run.label.clone(), Value::Object(run));
-    }
-    json!({
-        "scenario": scenario,
-        "description": description,
-        "profile": profile,
-        "seeds": seeds,
-        "runs": runs,
-    })
 }
 
 pub const CSV_HEADER: &str =

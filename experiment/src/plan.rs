@@ -7,7 +7,8 @@ use crate::output;
 use crate::runs::RunResults;
 use crate::scenario::{Algorithm, ResolvedRun, Scenario};
 use anyhow::{bail, Context, Result};
-use cotrack_core::config::{parse_assignment, Profile};
+use crate::keys::parse_assignment;
+use cotrack_core::config::Profile;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -37,7 +38,7 @@ pub struct Plan {
 pub fn plan(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Option<Profile>, set: &[String]) -> Result<Plan> {
     let overrides = set
         .iter()
-        .map(|s| parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}")))
+        .map(|s| parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e:#}")))
         .collect::<Result<Vec<_>>>()?;
     let is_json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
     let (mut scenario, recorded) = if is_json {
@@ -108,7 +109,7 @@ pub fn record_inputs(file: &Path, plan: &Plan) -> Result<()> {
 }
 
 pub fn write_results(out: &Path, plan: &Plan, results: &[RunResults], plot_seed: Option<u64>) -> Result<Vec<PathBuf>> {
-    output::write_json(&out.join("summary.json"), &output::summary(&plan.name, &plan.description, results))?;
+    crate::summary::SummaryFile::of(&plan.name, &plan.description, results).write(out)?;
     output::write_ticks_csv(&out.join("ticks.csv"), results)?;
     output::write_json(&out.join("network.json"), &output::networks(results))?;
     match plot_seed {

@@ -5,30 +5,9 @@ use crate::output;
 use crate::plots::{self, PlotRun};
 use anyhow::{bail, Context, Result};
 use cotrack_core::algorithm::Algorithm;
-use serde::Deserialize;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// What figures need of a summary.json (its other keys are for people and other tools).
-#[derive(Debug, Deserialize)]
-pub struct SummaryFile {
-    pub scenario: String,
-    pub seeds: Vec<u64>,
-    pub runs: BTreeMap<String, RunEntry>,
-}
-
-#[derive(Debug, Deserialize)]
-pub struct RunEntry {
-    pub algorithm: Algorithm,
-    pub variant: Option<String>,
-}
-
-pub fn read_summary(dir: &Path) -> Result<SummaryFile> {
-    let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    // serde_json's message names the field and the line.
-    serde_json::from_str(&text).with_context(|| format!("{} is not a cotrack summary", path.display()))
-}
+pub use crate::summary::read as read_summary;
 
 /// The first seed a results directory holds.
 pub fn first_seed(dir: &Path) -> Result<u64> {

@@ -5,8 +5,9 @@
 //! Keys are applied in this order, later ones winning: the stable defaults, the profile's
 //! presets, the file's keys, the variant's, the run's, then `--set`.
 
+use crate::keys::{self, Keys};
 use anyhow::{bail, Context, Result};
-use cotrack_core::config::{Config, ConfigError, KeyValue, Profile};
+use cotrack_core::config::{Config, Profile};
 use std::path::{Path, PathBuf};
 use toml::{Table, Value};
 
@@ -16,20 +17,20 @@ pub use cotrack_core::algorithm::Algorithm;
 pub struct RunSpec {
     pub name: String,
     pub algorithm: Algorithm,
-    pub keys: Vec<(String, Value)>,
+    pub keys: Keys,
 }
 
 #[derive(Clone, Debug)]
 pub struct Variant {
     pub name: String,
-    pub keys: Vec<(String, Value)>,
+    pub keys: Keys,
 }
 
 #[derive(Clone, Debug)]
 pub struct Scenario {
     pub name: String,
     pub description: String,
-    pub keys: Vec<(String, Value)>,
+    pub keys: Keys,
     pub variants: Vec<Variant>,
     pub runs: Vec<RunSpec>,
     /// A recorded-inputs file that replaces the drawn world.
@@ -49,10 +50,6 @@ pub struct ResolvedRun {
 
 const META_KEYS: &[&str] = &["name", "description", "variant", "run", "inputs"];
 
-fn table_keys(table: &Table) -> Vec<(String, Value)> {
-    table.iter().filter(|(k, _)| !META_KEYS.contains(&k.as_str())).map(|(k, v)| (k.clone(), v.clone())).collect()
-}
-
 fn string_field(table: &Table, key: &str, context: &str) -> Result<Option<String>> {
     match table.get(key) {
         None => Ok(None),
@@ -61,7 +58,7 @@ fn string_field(table: &Table, key: &str, context: &str) -> Result<Option<String
     }
 }
 
-fn set_table(table: &Table, context: &str) -> Result<Vec<(String, Value)>> {
+fn set_table(table: &Table, context: &str) -> Result<Keys> {
     for key in table.keys() {
         if !["name", "algorithm", "set"].contains(&key.as_str()) {
             bail!("{context}: unknown key `{key}`; a {context} has name, {}set", if context.starts_with("run") { "algorithm, " } else { "" });
@@ -69,7 +66,7 @@ fn set_table(table: &Table, context: &str) -> Result<Vec<(String, Value)>> {
     }
     match table.get("set") {
         None => Ok(Vec::new()),
-        Some(Value::Table(set)) => Ok(set.iter().map(|(k, v)| (k.clone(), v.clone())).collect()),
+        Some(Value::Table(set)) => keys::table_keys(set, &[]).with_context(|| format!("{context}: in `set`")),
         Some(other) => bail!("{context}: `set` must be a table of keys, found {other}"),
     }
 }
@@ -118,36 +115,30 @@ impl Scenario {
                 .map(|a| RunSpec { name: a.name().into(), algorithm: a, keys: Vec::new() })
                 .collect();
         }
-        let scenario = Scenario { name, description, keys: table_keys(&table), variants, runs, inputs };
+        let keys = keys::table_keys(&table, META_KEYS).with_context(|| where_.to_string())?;
+        let scenario = Scenario { name, description, keys, variants, runs, inputs };
         // Every key must be valid on its own even before any override is applied.
         scenario.resolve(None, &[]).with_context(|| format!("in {where_}"))?;
         Ok(scenario)
     }
 
     /// Resolves every (variant, run) with the command line's profile and `--set` keys.
-    pub fn resolve(&self, profile: Option<Profile>, overrides: &[(String, Value)]) -> Result<Vec<ResolvedRun>> {
+    pub fn resolve(&self, profile: Option<Profile>, overrides: &[(String, serde_json::Value)]) -> Result<Vec<ResolvedRun>> {
         let variants: Vec<Option<&Variant>> =
             if self.variants.is_empty() { vec![None] } else { self.variants.iter().map(Some).collect() };
         let mut resolved = Vec::new();
         for variant in variants {
             for run in &self.runs {
-                let layers: [(&str, &[(String, Value)]); 4] = [
+                let layers: [(&str, &[(String, serde_json::Value)]); 4] = [
                     ("scenario", &self.keys),
                     ("variant", variant.map_or(&[][..], |v| &v.keys)),
                     ("run", &run.keys),
                     ("--set", overrides),
                 ];
                 let config_profile = resolve_profile(profile, &layers)?;
-                let mut config = Config::default();
-                config.apply_profile(config_profile);
-                for (layer, keys) in layers {
-                    for (key, value) in keys {
-                        if key == "profile" {
-                            continue;
-                        }
-                        config.set(key, value).map_err(|e| anyhow::anyhow!("{layer}: {e}"))?;
-                    }
-                }
+                let mut base = Config::default();
+                base.apply_profile(config_profile);
+                let config = keys::resolve(&base, &layers)?;
                 let label = match variant {
                     Some(v) => format!("{}/{}", v.name, run.name),
                     None => run.name.clone(),
@@ -167,12 +158,13 @@ impl Scenario {
 }
 
 /// The profile: the command line's, else the last layer's `profile` key, else stable.
-fn resolve_profile(cli: Option<Profile>, layers: &[(&str, &[(String, Value)])]) -> Result<Profile> {
+fn resolve_profile(cli: Option<Profile>, layers: &[(&str, &[(String, serde_json::Value)])]) -> Result<Profile> {
     let mut profile = Profile::Stable;
     for (layer, keys) in layers {
         for (key, value) in keys.iter() {
             if key == "profile" {
-                profile = Profile::from_value(value).map_err(|m| anyhow::anyhow!("{layer}: {}", ConfigError::new("profile", m)))?;
+                profile = serde_json::from_value(value.clone())
+                    .map_err(|e| anyhow::anyhow!("{layer}: key `profile`: {e}"))?;
             }
         }
     }
@@ -190,7 +182,7 @@ mod tests {
     #[test]
     fn variants_and_runs_resolve_in_order() {
         let s = parse("p = 0.4\nrounds = 10\n[[variant]]\nname = \"dense\"\nset = { p = 0.7 }\n[[variant]]\nname = \"sparse\"\nset = { p = 0.3 }\n").expect("valid");
-        let runs = s.resolve(None, &[("rounds".into(), Value::Integer(30))]).expect("valid");
+        let runs = s.resolve(None, &[("rounds".into(), serde_json::json!(30))]).expect("valid");
         let labels: Vec<_> = runs.iter().map(|r| r.label.as_str()).collect();
         assert_eq!(labels, ["dense/alg1", "dense/alg2", "dense/ckf", "sparse/alg1", "sparse/alg2", "sparse/ckf"]);
         assert_eq!(runs[0].config.p, 0.7);
@@ -221,5 +213,9 @@ mod tests {
         assert!(err.contains("alg3"), "{err}");
         let err = format!("{:#}", parse("[attack]\nonset = -1\n").expect_err("attack"));
         assert!(err.contains("attack.onset"), "{err}");
+        let err = format!("{:#}", parse("[[variant]]\nname = \"v\"\nset = { p = nan }\n").expect_err("NaN"));
+        assert!(err.contains("`p`") && err.contains("finite"), "{err}");
+        let err = format!("{:#}", parse("profile = \"loose\"\n").expect_err("profile"));
+        assert!(err.contains("`profile`") && err.contains("loose"), "{err}");
     }
 }

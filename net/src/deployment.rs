@@ -39,8 +39,8 @@ pub struct Deployment {
     pub hull_rounds: u32,
     /// How long a stage waits for a live but silent neighbour.
     pub round_timeout_ms: u64,
-    /// The resolved scenario keys, as `Config::from_json` reads them.
-    pub config: serde_json::Value,
+    /// The resolved scenario keys.
+    pub config: Config,
     pub positions: Vec<[f64; 3]>,
     pub adjacency: Vec<Vec<u8>>,
     pub x0: Vec<[f64; 6]>,
@@ -77,7 +77,7 @@ impl Deployment {
             ticks,
             hull_rounds: world.hull_rounds(config)?,
             round_timeout_ms,
-            config: serde_json::to_value(config)?,
+            config: config.clone(),
             positions: world.positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
             adjacency: world.graph.adjacency(),
             x0: world.initial_estimates.iter().map(|x| [x[0], x[1], x[2], x[3], x[4], x[5]]).collect(),
@@ -101,7 +101,8 @@ impl Deployment {
     }
 
     fn check(&self) -> Result<()> {
-        refuse_exact(&self.config()?)?;
+        self.config.validate().context("config")?;
+        refuse_exact(&self.config)?;
         let n = self.positions.len();
         if self.adjacency.len() != n || self.x0.len() != n {
             bail!("positions ({n}), adjacency ({}) and x0 ({}) must list the same agents", self.adjacency.len(), self.x0.len());
@@ -110,16 +111,11 @@ impl Deployment {
             bail!("algorithm {}: the centralised filter is no network; alg1 | alg2", self.algorithm.name());
         }
         self.graph()?;
-        self.config()?;
         Ok(())
     }
 
     pub fn agents(&self) -> u32 {
         self.positions.len() as u32
-    }
-
-    pub fn config(&self) -> Result<Config> {
-        Config::from_json(&self.config).map_err(|e| anyhow::anyhow!("config: {e}"))
     }
 
     pub fn graph(&self) -> Result<Graph> {
@@ -132,7 +128,7 @@ impl Deployment {
 
     /// Agent `id`'s setup, exactly as the in-process simulator builds it.
     pub fn agent_setup(&self, id: u32) -> Result<AgentSetup> {
-        let config = self.config()?;
+        let config = &self.config;
         let graph = self.graph()?;
         let i = id as usize;
         if i >= self.positions.len() {
@@ -144,7 +140,7 @@ impl Deployment {
             position: positions[i],
             neighbours: graph.neighbours(i).iter().map(|&j| (AgentId(j), positions[j as usize])).collect(),
             initial_estimate: State::from(self.x0[i]),
-            params: AgentParams::new(&config, self.algorithm.detects(), self.hull_rounds),
+            params: AgentParams::new(config, self.algorithm.detects(), self.hull_rounds),
         })
     }
 

@@ -39,18 +39,19 @@ fn same_scenario_and_seed_give_byte_identical_outputs() {
         assert!(!x.is_empty());
         assert!(x == y, "{file} differs between two runs of the same seeds");
     }
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join("summary.json")).expect("summary")).expect("json");
-    assert_eq!(summary["seeds"], serde_json::json!([1, 2, 3]));
-    let alg2 = &summary["runs"]["alg2"];
-    for key in ["msee_pos", "msee_full", "tpr", "fpr", "fpr_after_warmup", "delay_mean"] {
-        for stat in ["mean", "std", "min", "median", "max", "n"] {
-            assert!(alg2[key][stat].is_number(), "runs.alg2.{key}.{stat} missing");
-        }
+    let summary = cotrack_experiment::summary::read(&a).expect("summary");
+    assert_eq!(summary.seeds, [1, 2, 3]);
+    let alg2 = summary.run("alg2").expect("alg2");
+    let present = [&alg2.msee_pos, &alg2.msee_full, &alg2.tpr.clone().flatten(), &alg2.fpr.clone().flatten(), &alg2.fpr_after_warmup.clone().flatten(), &alg2.delay_mean.clone().flatten()];
+    for (i, stat) in present.into_iter().enumerate() {
+        let stat = stat.as_ref().unwrap_or_else(|| panic!("statistic {i} of alg2 missing"));
+        assert!(stat.n == 3 && [stat.mean, stat.std, stat.min, stat.median, stat.max].iter().all(|v| v.is_finite()), "{stat:?}");
     }
-    assert_eq!(alg2["flagged_agents"].as_array().map(Vec::len), Some(3));
-    assert_eq!(alg2["attacked_agents"], alg2["flagged_agents"]);
-    assert!(summary["runs"]["alg1"].get("tpr").is_none(), "alg1 does not detect");
-    assert!(summary["runs"]["ckf"]["msee_pos"]["mean"].as_f64().expect("ckf") < alg2["msee_pos"]["mean"].as_f64().expect("alg2"));
+    assert_eq!(alg2.flagged_agents.as_ref().map(Vec::len), Some(3));
+    assert_eq!(Some(&alg2.attacked_agents), alg2.flagged_agents.as_ref());
+    assert!(summary.run("alg1").expect("alg1").tpr.is_none(), "alg1 does not detect");
+    let mean = |label: &str| summary.run(label).expect("run").msee_pos.as_ref().expect("msee").mean;
+    assert!(mean("ckf") < mean("alg2"));
 }
 
 #[test]

@@ -7,7 +7,7 @@
 
 mod deployed;
 
-use deployed::{bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
+use deployed::{alg2_of, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -41,11 +41,11 @@ fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
     }
     let (sim_rows, sim_summary) = simulated(&deployed.tmp.path().join("sim"));
     assert_same_rows(&results, &sim_rows);
-    let ours = read_json(&results.join("summary.json"));
-    assert_eq!(ours["runs"]["alg2"], sim_summary, "summary of alg2");
-    let attacked = ids(&ours["runs"]["alg2"]["attacked_agents"][0]);
+    let ours = alg2_of(&results);
+    assert_eq!(ours, sim_summary, "summary of alg2");
+    let attacked = &ours.attacked_agents[0];
     assert_eq!(attacked.len(), 2, "case 4 attacks two agents");
-    assert_eq!(ids(&ours["runs"]["alg2"]["flagged_agents"][0]), attacked, "exactly the attacked agents are flagged");
+    assert_eq!(ours.flagged_agents.as_ref().map(|f| &f[0]), Some(attacked), "exactly the attacked agents are flagged");
     let runtime = read_json(&results.join("runtime.json"));
     assert_eq!(runtime["alg2"]["dropped_messages"], 0);
     assert!(results.join("msee.png").is_file(), "the collector draws the figures");
@@ -99,12 +99,11 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
 
     // Bounded error: the run's MSEE against the simulator's on the same inputs without faults,
     // and each returning agent against the others over the 50 ticks after its return.
-    let summary = read_json(&results.join("summary.json"));
-    let msee = summary["runs"]["alg2"]["msee_pos"]["mean"].as_f64().expect("msee");
+    let msee = alg2_of(&results).msee_pos.expect("msee").mean;
     let sim_dir = deployed.tmp.path().join("sim");
     let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--set", "ticks=1400", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
     assert!(out.status.success(), "{}", text(&out));
-    let clean = read_json(&sim_dir.join("summary.json"))["runs"]["alg2"]["msee_pos"]["mean"].as_f64().expect("msee");
+    let clean = alg2_of(&sim_dir).msee_pos.expect("msee").mean;
     eprintln!("position MSEE with the faults {msee:.4} m², without (cotrack sim) {clean:.4} m²");
     // Measured 2026-12-13: 0.5199 against 0.5121 m² (1.015).
     assert!(msee.is_finite() && msee <= 1.25 * clean, "MSEE {msee} m² with the faults, {clean} m² without");
@@ -166,7 +165,7 @@ fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
     let results = deployed.results(Duration::from_secs(300));
     let (sim_rows, sim_summary) = simulated(&deployed.tmp.path().join("sim"));
     assert_same_rows(&results, &sim_rows);
-    assert_eq!(read_json(&results.join("summary.json"))["runs"]["alg2"], sim_summary);
+    assert_eq!(alg2_of(&results), sim_summary);
     // The host agents finished the run and exited by themselves.
     let deadline = Instant::now() + Duration::from_secs(10);
     while Instant::now() < deadline && host.0[1..].iter_mut().any(|c| matches!(c.try_wait(), Ok(None))) {

@@ -55,10 +55,10 @@ fn a_lossy_distributed_run_equals_the_lossy_simulation() {
     sim.args(["sim", "scenarios/case4.toml", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(sim_dir.join("summary.json")).expect("sim")).expect("json");
-    let faults = &summary["runs"]["alg2"]["faults"];
-    for key in ["lost", "delayed", "stages_closed_by_deadline"] {
-        assert!(faults[key]["mean"].as_f64().is_some_and(|v| v > 0.0), "the faults did nothing: {faults}");
+    let summary = cotrack_experiment::summary::read(&sim_dir).expect("summary");
+    let faults = summary.run("alg2").expect("alg2").faults.clone().expect("fault counts");
+    for count in [&faults.lost, &faults.delayed, &faults.stages_closed_by_deadline] {
+        assert!(count.as_ref().is_some_and(|c| c.mean > 0.0), "the faults did nothing: {faults:?}");
     }
     let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
     assert!(a == b, "the lossy distributed run's ticks.csv differs from the simulator's");
@@ -108,10 +108,10 @@ fn a_killed_agent_does_not_stop_the_run() {
     assert!(output.status.success(), "cotrack run failed after the kill: {}", stderr(&output));
     guard.0.extend(all_pids(&out_dir));
     assert_all_gone(&guard.0.clone());
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).expect("summary")).expect("json");
-    let dead = &summary["runs"]["alg1"]["dead_agents"][0];
-    let entry = dead.as_array().and_then(|d| d.iter().find(|e| e["agent"] == 7)).unwrap_or_else(|| panic!("agent 7 not recorded dead: {dead}"));
-    let last = entry["last_tick"].as_u64().expect("last tick");
+    let summary = cotrack_experiment::summary::read(&out_dir).expect("summary");
+    let dead = summary.run("alg1").expect("alg1").dead_agents.clone().unwrap_or_default();
+    let entry = dead.first().and_then(|d| d.iter().find(|e| e.agent == 7)).unwrap_or_else(|| panic!("agent 7 not recorded dead: {dead:?}"));
+    let last = u64::from(entry.last_tick);
     assert!(last > 0 && last < 200, "agent 7 died mid-run, not at tick {last}");
     // The others reported every tick.
     let csv = std::fs::read_to_string(out_dir.join("ticks.csv")).expect("csv");

@@ -115,7 +115,7 @@ async fn run(args: Args) -> Result<()> {
 /// Everything between opening the session and closing it; returns on the run's end, its
 /// shutdown message, SIGTERM or SIGINT.
 async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -> Result<()> {
-    let config = deployment.config()?;
+    let config = deployment.config.clone();
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let positions = deployment.positions();
     let n = deployment.agents();

@@ -1,111 +1,170 @@
-//! How a TOML value becomes a key's type: numbers checked finite and in range, arrays of the
-//! right length, with messages that say what was expected and what was found.
+//! How keys become their types: serde's derive for the structs, hand-written visitors for the
+//! keys that take a name or a number (levels) or a name or a vector (directions), the
+//! finiteness check that serde does not make, and errors turned into `ConfigError`s that
+//! name the key and say what was expected in a researcher's words rather than Rust's.
 
-use toml::Value;
+use super::{ConfigError, Direction, Level};
+use serde::de::{self, Deserialize, Deserializer, SeqAccess, Visitor};
+use std::fmt;
 
-/// A type that a scenario key can hold.
-pub trait KeyValue: Sized {
-    fn from_value(value: &Value) -> Result<Self, String>;
-}
-
-pub(super) fn type_name(value: &Value) -> &'static str {
-    match value {
-        Value::String(_) => "a string",
-        Value::Integer(_) => "an integer",
-        Value::Float(_) => "a float",
-        Value::Boolean(_) => "a boolean",
-        Value::Datetime(_) => "a date",
-        Value::Array(_) => "an array",
-        Value::Table(_) => "a table",
+/// A key's value that may hold a float: `non_finite` is the path below it of one that is NaN
+/// or infinite ("" for the value itself), so that `validate` can name it.
+pub trait Finite {
+    fn non_finite(&self) -> Option<String> {
+        None
     }
 }
 
-impl KeyValue for f64 {
-    fn from_value(value: &Value) -> Result<f64, String> {
-        let number = match value {
-            Value::Float(f) => *f,
-            Value::Integer(i) => *i as f64,
-            other => return Err(format!("expected a number, found {}", type_name(other))),
-        };
-        if number.is_finite() {
-            Ok(number)
+impl Finite for f64 {
+    fn non_finite(&self) -> Option<String> {
+        (!self.is_finite()).then(String::new)
+    }
+}
+
+impl<const N: usize> Finite for [f64; N] {
+    fn non_finite(&self) -> Option<String> {
+        self.iter().any(|v| !v.is_finite()).then(String::new)
+    }
+}
+
+impl<T: Finite> Finite for Option<T> {
+    fn non_finite(&self) -> Option<String> {
+        self.as_ref().and_then(Finite::non_finite)
+    }
+}
+
+impl<T: Finite> Finite for Vec<T> {
+    fn non_finite(&self) -> Option<String> {
+        self.iter().find_map(Finite::non_finite)
+    }
+}
+
+impl Finite for u32 {}
+impl Finite for u64 {}
+impl Finite for bool {}
+impl Finite for [u32; 2] {}
+// Checked when read: a level is a finite number of metres >= 0.
+impl Finite for Level {}
+// Its probabilities are range-checked by `FaultConfig::validate`, which NaN fails.
+impl Finite for crate::faults::FaultConfig {}
+
+impl Finite for Direction {
+    fn non_finite(&self) -> Option<String> {
+        match self {
+            Direction::Fixed(d) => d.non_finite(),
+            Direction::Common | Direction::PerEpisode => None,
+        }
+    }
+}
+
+struct LevelVisitor;
+
+impl<'de> Visitor<'de> for LevelVisitor {
+    type Value = Level;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("\"low\" | \"medium\" | \"high\" or metres >= 0")
+    }
+
+    fn visit_str<E: de::Error>(self, text: &str) -> Result<Level, E> {
+        match text {
+            "low" | "medium" | "high" => Ok(Level::parse(text).expect("a level name")),
+            _ => Err(E::invalid_value(de::Unexpected::Str(text), &self)),
+        }
+    }
+
+    fn visit_f64<E: de::Error>(self, metres: f64) -> Result<Level, E> {
+        if metres.is_finite() && metres >= 0.0 {
+            Ok(Level(metres))
         } else {
-            Err(format!("expected a finite number, found {number}"))
+            Err(E::invalid_value(de::Unexpected::Float(metres), &self))
         }
     }
+
+    fn visit_i64<E: de::Error>(self, metres: i64) -> Result<Level, E> {
+        if metres >= 0 { Ok(Level(metres as f64)) } else { Err(E::invalid_value(de::Unexpected::Signed(metres), &self)) }
+    }
+
+    fn visit_u64<E: de::Error>(self, metres: u64) -> Result<Level, E> {
+        Ok(Level(metres as f64))
+    }
 }
 
-impl KeyValue for u32 {
-    fn from_value(value: &Value) -> Result<u32, String> {
-        match value {
-            Value::Integer(i) => u32::try_from(*i)
-                .map_err(|_| format!("expected a whole number from 0 to {}, found {i}", u32::MAX)),
-            other => Err(format!("expected a whole number, found {}", type_name(other))),
+impl<'de> Deserialize<'de> for Level {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Level, D::Error> {
+        deserializer.deserialize_any(LevelVisitor)
+    }
+}
+
+struct DirectionVisitor;
+
+impl<'de> Visitor<'de> for DirectionVisitor {
+    type Value = Direction;
+
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("\"common\" | \"per_episode\" | [x, y, z] not all zero")
+    }
+
+    fn visit_str<E: de::Error>(self, text: &str) -> Result<Direction, E> {
+        match text {
+            "common" => Ok(Direction::Common),
+            "per_episode" => Ok(Direction::PerEpisode),
+            _ => Err(E::invalid_value(de::Unexpected::Str(text), &self)),
         }
     }
-}
 
-impl KeyValue for u64 {
-    fn from_value(value: &Value) -> Result<u64, String> {
-        match value {
-            Value::Integer(i) => {
-                u64::try_from(*i).map_err(|_| format!("expected a non-negative whole number, found {i}"))
-            }
-            other => Err(format!("expected a whole number, found {}", type_name(other))),
+    fn visit_seq<A: SeqAccess<'de>>(self, seq: A) -> Result<Direction, A::Error> {
+        let d = <[f64; 3]>::deserialize(de::value::SeqAccessDeserializer::new(seq))?;
+        if d.iter().all(|c| *c == 0.0) {
+            return Err(de::Error::invalid_value(de::Unexpected::Other("[0, 0, 0]"), &self));
         }
+        Ok(Direction::Fixed(d))
     }
 }
 
-impl KeyValue for bool {
-    fn from_value(value: &Value) -> Result<bool, String> {
-        match value {
-            Value::Boolean(b) => Ok(*b),
-            other => Err(format!("expected true or false, found {}", type_name(other))),
-        }
+impl<'de> Deserialize<'de> for Direction {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Direction, D::Error> {
+        deserializer.deserialize_any(DirectionVisitor)
     }
 }
 
-impl KeyValue for [f64; 3] {
-    fn from_value(value: &Value) -> Result<[f64; 3], String> {
-        match value {
-            Value::Array(items) if items.len() == 3 => {
-                let mut out = [0.0; 3];
-                for (slot, item) in out.iter_mut().zip(items) {
-                    *slot = f64::from_value(item)?;
-                }
-                Ok(out)
-            }
-            Value::Array(items) => Err(format!("expected 3 numbers [x, y, z], found {}", items.len())),
-            other => Err(format!("expected [x, y, z], found {}", type_name(other))),
-        }
-    }
+/// Deserialises `T` and names the key of the first error.
+pub(crate) fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(keys: D) -> Result<T, ConfigError> {
+    serde_path_to_error::deserialize(keys).map_err(|error| {
+        let path = error.path().to_string();
+        let message = error.inner().to_string();
+        let key = if path == "." { "config".to_string() } else { path };
+        ConfigError::new(key, plain_words(&message))
+    })
 }
 
-impl KeyValue for [u32; 2] {
-    fn from_value(value: &Value) -> Result<[u32; 2], String> {
-        match value {
-            Value::Array(items) if items.len() == 2 => Ok([u32::from_value(&items[0])?, u32::from_value(&items[1])?]),
-            other => Err(format!("expected [first, end), found {}", type_name(other))),
-        }
+/// "invalid type: string \"big\", expected f64" becomes "expected a number, found string \"big\"".
+fn plain_words(message: &str) -> String {
+    if let Some(rest) = message.strip_prefix("unknown field ") {
+        let (name, known) = rest.split_once(", expected ").unwrap_or((rest, ""));
+        let known = known.strip_prefix("one of ").unwrap_or(known);
+        return format!("unknown key {name}; the keys here are {known}");
     }
-}
-
-impl<T: KeyValue> KeyValue for Option<T> {
-    fn from_value(value: &Value) -> Result<Option<T>, String> {
-        T::from_value(value).map(Some)
+    if let Some((length, expected)) = message.strip_prefix("invalid length ").and_then(|rest| rest.split_once(", expected ")) {
+        let expected = match expected {
+            "an array of length 3" => "[x, y, z]",
+            "an array of length 2" => "two whole numbers",
+            other => other,
+        };
+        return format!("expected {expected}, found {length} values");
     }
+    let Some(rest) = message.strip_prefix("invalid type: ").or_else(|| message.strip_prefix("invalid value: ")) else {
+        return message.to_string();
+    };
+    let Some((found, expected)) = rest.rsplit_once(", expected ") else {
+        return message.to_string();
+    };
+    let expected = match expected {
+        "f64" => "a number".to_string(),
+        "u32" => format!("a whole number from 0 to {}", u32::MAX),
+        "u64" => "a whole number >= 0".to_string(),
+        "a boolean" => "true or false".to_string(),
+        other => other.to_string(),
+    };
+    format!("expected {expected}, found {found}")
 }
-
-impl<T: KeyValue> KeyValue for Vec<T> {
-    fn from_value(value: &Value) -> Result<Vec<T>, String> {
-        match value {
-            Value::Array(items) => items
-                .iter()
-                .enumerate()
-                .map(|(i, item)| T::from_value(item).map_err(|e| format!("entry {i}: {e}")))
-                .collect(),
-            other => Err(format!("expected an array, found {}", type_name(other))),
-        }
-    }
-}
-

@@ -2,6 +2,7 @@
 //! commands around it, and what the tests compare with.
 #![allow(dead_code, reason = "not every test uses every helper")]
 
+use cotrack_experiment::summary::RunSummary;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -222,11 +223,16 @@ pub fn read_json(path: &Path) -> Value {
 }
 
 /// The alg2 rows of `cotrack sim` on case 4 for 8 agents, and its summary of alg2.
-pub fn simulated(dir: &Path) -> (Vec<String>, Value) {
+pub fn simulated(dir: &Path) -> (Vec<String>, RunSummary) {
     let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--out", dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
     assert!(out.status.success(), "{}", text(&out));
     let rows = std::fs::read_to_string(dir.join("ticks.csv")).expect("sim").lines().filter(|l| l.starts_with("alg2,")).map(String::from).collect();
-    (rows, read_json(&dir.join("summary.json"))["runs"]["alg2"].clone())
+    (rows, alg2_of(dir))
+}
+
+/// The summary of alg2 in the results directory `dir`.
+pub fn alg2_of(dir: &Path) -> RunSummary {
+    cotrack_experiment::summary::read(dir).and_then(|s| s.run("alg2").cloned()).unwrap_or_else(|e| panic!("{e:#}"))
 }
 
 pub fn assert_same_rows(results: &Path, sim_rows: &[String]) {
