@@ -14,6 +14,10 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::Notify;
 
+/// How long the collector waits for more reports once the target-sim has gone without the
+/// last tick complete (agents that died with it never report): far above a tick's time.
+pub const QUIET_AFTER_TARGET_SIM: std::time::Duration = std::time::Duration::from_secs(2);
+
 #[derive(Debug, Default)]
 pub struct Collected {
     pub reports: BTreeMap<(u32, u32), TickReportMsg>,
@@ -117,6 +121,21 @@ impl Collected {
             Presence::Left(Role::TargetSim, _) => self.target_sim_present = false,
             _ => {}
         }
+    }
+
+    /// The run of `last` ticks is over: every tick is in, or the target-sim has gone and
+    /// nothing more is coming: every present agent has reported the last tick the target-sim
+    /// started, with its log and ground truth, or nothing was reported for `quiet`. (Its
+    /// liveliness token travels ahead of data on the wire, so its leaving can overtake the
+    /// last tick's reports: it stays until they are in, the collector waits for them too.)
+    pub fn finished(&self, last: u32, now: std::time::Instant, quiet: std::time::Duration) -> bool {
+        if self.tick_complete(last) {
+            return true;
+        }
+        if !self.target_sim_seen || self.target_sim_present {
+            return false;
+        }
+        self.tick_complete(self.network_tick) || self.last_report_at.is_none_or(|at| now.saturating_duration_since(at) >= quiet)
     }
 
     /// Every agent still present has reported `tick`, and its log and ground truth are in.
@@ -241,6 +260,32 @@ mod tests {
             fault_lost: 0,
             fault_delayed: 0,
         })
+    }
+
+    #[test]
+    fn the_target_sims_leaving_does_not_end_the_run_before_its_last_reports() {
+        let (quiet, t0) = (std::time::Duration::from_secs(2), std::time::Instant::now());
+        let mut c = Collected::default();
+        for agent in [0, 1] {
+            c.on_presence(Presence::Joined(Role::Agent, Some(agent)));
+        }
+        c.on_presence(Presence::Joined(Role::TargetSim, None));
+        c.on_truth(TruthMsg { tick: 1, state: [0.0; 6], measurements: Vec::new() });
+        c.attacked.insert(1, Vec::new());
+        c.on_report(report(0, 1));
+        c.on_presence(Presence::Left(Role::TargetSim, None));
+        assert!(!c.finished(2, std::time::Instant::now(), quiet), "agent 1's report of tick 1 is still on its way");
+        c.on_report(report(1, 1));
+        assert!(c.finished(2, std::time::Instant::now(), quiet), "the target-sim stopped after tick 1 and every report is in");
+        let mut stalled = Collected::default();
+        stalled.on_presence(Presence::Joined(Role::Agent, Some(0)));
+        stalled.on_presence(Presence::Joined(Role::TargetSim, None));
+        stalled.on_report(report(0, 1));
+        stalled.on_presence(Presence::Left(Role::TargetSim, None));
+        let reported = stalled.last_report_at.expect("a report");
+        assert!(!stalled.finished(5, reported, quiet));
+        assert!(stalled.finished(5, reported + quiet, quiet), "nothing more came for {quiet:?}");
+        assert!(t0 <= reported);
     }
 
     #[test]

@@ -95,7 +95,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
         })
         .await?;
         let last_tick = results.as_ref().map(|(_, ticks, ..)| *ticks);
-        let finished = |c: &Collected| last_tick.is_some_and(|t| c.tick_complete(t) || (c.target_sim_seen && !c.target_sim_present));
+        let finished = |c: &Collected| last_tick.is_some_and(|t| c.finished(t, Instant::now(), crate::collector::QUIET_AFTER_TARGET_SIM));
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
         let outcome: Result<bool> = loop {
             if finished(&collector.data.lock().unwrap_or_else(|p| p.into_inner())) {
@@ -150,7 +150,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
 /// The run as `cotrack sim` resolves it, and its world redrawn from the seed: it must be the
 /// deployment's, or the results would describe another network.
 fn resolve(deployment: &Deployment, spec: &ResultsSpec) -> Result<(ResolvedRun, World)> {
-    let config = deployment.config()?;
+    let config = deployment.config.clone();
     let algorithm = deployment.algorithm;
     let profile = Profile::parse(&spec.profile).with_context(|| format!("profile {:?}: stable | literal", spec.profile))?;
     let world = World::draw(&config, deployment.seed)?;

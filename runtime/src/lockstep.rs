@@ -70,7 +70,7 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     let deadline = Instant::now() + timeout;
     let outcome: Result<()> = loop {
         let finished = collector
-            .wait_for(Duration::from_millis(250), |c| c.tick_complete(ticks) || (c.target_sim_seen && !c.target_sim_present))
+            .wait_for(Duration::from_millis(250), |c| c.finished(ticks, Instant::now(), crate::collector::QUIET_AFTER_TARGET_SIM))
             .await;
         let (tick, gone) = {
             let c = collector.data.lock().unwrap_or_else(|p| p.into_inner());
