@@ -8,6 +8,7 @@
 
 use anyhow::Result;
 use clap::Parser;
+use cotrack_core::algorithm::Algorithm;
 use cotrack_core::attack::{AttackPlan, Episode};
 use cotrack_net::deployment::Deployment;
 use cotrack_net::keys::{Keys, Role};
@@ -142,8 +143,13 @@ async fn serve(deployment: &Deployment, session: &zenoh::Session) -> Result<()> 
         let mut attacked = Vec::new();
         for i in 0..n {
             let geometry = &geometries[i as usize];
-            let mut values: Option<Vec<f64>> = scripted.injection(i, k, geometry);
-            if let Some(extra) = live.injection(i, k, geometry) {
+            // The dkf observes its own range; Algorithms 1 and 2 the rows of eq. 3-4.
+            let inject = |plan: &AttackPlan| match deployment.algorithm {
+                Algorithm::Dkf => plan.range_injection(i, k),
+                _ => plan.injection(i, k, geometry),
+            };
+            let mut values: Option<Vec<f64>> = inject(&scripted);
+            if let Some(extra) = inject(&live) {
                 match values.as_mut() {
                     Some(v) => v.iter_mut().zip(&extra).for_each(|(a, b)| *a += b),
                     None => values = Some(extra),

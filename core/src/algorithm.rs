@@ -12,16 +12,20 @@ pub enum Algorithm {
     Alg2,
     /// The centralised Kalman filter over every agent's range: the accuracy floor, no network.
     Ckf,
+    /// A distributed Kalman filter: each agent's own range in information form, the L rounds
+    /// as consensus on information (after Kamal et al., DESIGN section 7). Beyond the paper.
+    Dkf,
 }
 
 impl Algorithm {
-    pub const NAMES: &'static [&'static str] = &["alg1", "alg2", "ckf"];
+    pub const NAMES: &'static [&'static str] = &["alg1", "alg2", "ckf", "dkf"];
 
     pub fn parse(text: &str) -> Option<Algorithm> {
         match text {
             "alg1" => Some(Algorithm::Alg1),
             "alg2" => Some(Algorithm::Alg2),
             "ckf" => Some(Algorithm::Ckf),
+            "dkf" => Some(Algorithm::Dkf),
             _ => None,
         }
     }
@@ -31,12 +35,13 @@ impl Algorithm {
             Algorithm::Alg1 => "alg1",
             Algorithm::Alg2 => "alg2",
             Algorithm::Ckf => "ckf",
+            Algorithm::Dkf => "dkf",
         }
     }
 
     /// Whether its agents flag and isolate measurements.
     pub fn detects(self) -> bool {
-        self == Algorithm::Alg2
+        matches!(self, Algorithm::Alg2 | Algorithm::Dkf)
     }
 
     /// Whether it runs as a network of agents (the CKF is one central filter).

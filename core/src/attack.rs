@@ -149,6 +149,26 @@ impl AttackPlan {
         total
     }
 
+    /// The metres to add to `agent`'s own range at `tick`, if attacked (the `dkf` observes its
+    /// range, not eq. 3-4's rows): the level, `+m` for a bias or a ramp (a spoofer relaying
+    /// the beacon can only delay it, so the range grows), `±m` for `random`.
+    pub fn range_injection(&self, agent: u32, tick: u32) -> Option<Vec<f64>> {
+        let mut total: Option<f64> = None;
+        for episode in self.episodes.iter().filter(|e| e.covers(agent, tick)) {
+            let m = episode.magnitude_at(tick);
+            let value = match episode.shape {
+                Shape::Random => {
+                    let mut rng = rng::cell(self.seed, Stream::AttackNoise, u64::from(episode.agent), u64::from(tick));
+                    let draw: f64 = StandardNormal.sample(&mut rng);
+                    if draw < 0.0 { -m } else { m }
+                }
+                Shape::Bias | Shape::Ramp => m,
+            };
+            *total.get_or_insert(0.0) += value;
+        }
+        total.map(|v| vec![v])
+    }
+
     fn episode_injection(&self, episode: &Episode, tick: u32, geometry: &Geometry) -> Vec<f64> {
         let m = episode.magnitude_at(tick);
         let shape: Vec<f64> = match episode.shape {

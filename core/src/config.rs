@@ -208,6 +208,9 @@ keys!(
         "velocity_jump_tick" => velocity_jump_tick: u32 = 0,
         /// Ticks up to and including this one are warm-up for `fpr_after_warmup`.
         "warmup" => warmup: u32 = 20,
+        /// The `dkf`'s per-tick false-alarm probability: its NIS test flags above the
+        /// chi-square quantile of 1 - this.
+        "false_alarm" => false_alarm: f64 = 1e-4,
         "attack" => attack: AttackConfig = AttackConfig::default(),
         /// The network's seeded faults (`[faults]`); none by default.
         "faults" => faults: crate::faults::FaultConfig = crate::faults::FaultConfig::default(),
@@ -283,6 +286,9 @@ impl Config {
             return Err(ConfigError::new("outlier_prob", format!("a probability in [0, 1], found {}", self.outlier_prob)));
         }
         non_negative("outlier_sigma", self.outlier_sigma)?;
+        if !(self.false_alarm > 0.0 && self.false_alarm < 1.0) {
+            return Err(ConfigError::new("false_alarm", format!("a probability in (0, 1), found {}", self.false_alarm)));
+        }
         if self.diameter_bound > self.rounds && self.f_mode == FMode::Distributed {
             return Err(ConfigError::new(
                 "diameter_bound",

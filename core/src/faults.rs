@@ -151,6 +151,8 @@ impl FaultPlan {
             Body::Startup { .. } => c.loss_startup,
             Body::Ranges { .. } => c.loss_ranges,
             Body::Consensus { .. } => c.loss_consensus,
+            Body::Information { .. } if message.tick.0 == 0 => c.loss_startup,
+            Body::Information { .. } => c.loss_consensus,
         }
         .unwrap_or(c.loss);
         // One draw per (message, receiver), keyed by what the message is, not when it came.

@@ -3,6 +3,7 @@
 //! arrival order); hulls are merged on arrival, since max and min do not depend on order.
 
 use crate::consensus::Hull;
+use crate::information::{unpack, Information, PACKED};
 use crate::ncv::State;
 use crate::wire::Body;
 
@@ -10,6 +11,8 @@ use crate::wire::Body;
 pub(crate) struct Inbox {
     estimates: Vec<Option<State>>,
     ranges: Vec<Option<f64>>,
+    /// The `dkf`'s information matrices (its vectors are kept in `estimates`).
+    matrices: Vec<Option<[f64; PACKED]>>,
     hull: Option<Hull>,
     filled: usize,
 }
@@ -19,6 +22,7 @@ impl Inbox {
         Inbox {
             estimates: vec![None; neighbours],
             ranges: vec![None; neighbours],
+            matrices: vec![None; neighbours],
             hull: None,
             filled: 0,
         }
@@ -27,6 +31,7 @@ impl Inbox {
     pub(crate) fn clear(&mut self) {
         self.estimates.iter_mut().for_each(|e| *e = None);
         self.ranges.iter_mut().for_each(|r| *r = None);
+        self.matrices.iter_mut().for_each(|m| *m = None);
         self.hull = None;
         self.filled = 0;
     }
@@ -42,6 +47,10 @@ impl Inbox {
             Body::Ranges { range, previous } => {
                 self.ranges[slot] = *range;
                 (previous, None)
+            }
+            Body::Information { vector, matrix, .. } => {
+                self.matrices[slot] = Some(*matrix);
+                (vector, None)
             }
         };
         self.estimates[slot] = Some(State::from(*estimate));
@@ -71,6 +80,11 @@ impl Inbox {
     /// The estimates received, in ascending neighbour order.
     pub(crate) fn estimates(&self) -> impl Iterator<Item = &State> {
         self.estimates.iter().flatten()
+    }
+
+    /// The information pairs received (`dkf`), in ascending neighbour order.
+    pub(crate) fn information(&self) -> impl Iterator<Item = Information> + '_ {
+        self.estimates.iter().zip(&self.matrices).filter_map(|(v, m)| Some(Information { vector: (*v)?, matrix: unpack(m.as_ref()?) }))
     }
 
     /// Each neighbour's range (stage 0), `None` where missing.

@@ -26,6 +26,7 @@ pub mod estimator;
 pub mod faults;
 pub mod graph;
 pub mod ids;
+pub mod information;
 mod inbox;
 pub mod metrics;
 pub mod multilateration;

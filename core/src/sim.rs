@@ -64,8 +64,9 @@ pub fn build_agents(world: &World, config: &Config, algorithm: Algorithm) -> Res
         return Err(SimError::NotDistributed(algorithm));
     }
     world.check_runnable(config)?;
-    let hull_rounds = world.hull_rounds(config)?;
-    let params = AgentParams::new(config, algorithm.detects(), hull_rounds);
+    // The dkf keeps no hull, so its L need not cover the diameter.
+    let hull_rounds = if algorithm == Algorithm::Dkf { 0 } else { world.hull_rounds(config)? };
+    let params = AgentParams::new(config, algorithm, hull_rounds);
     let agents = (0..world.agents())
         .map(|i| {
             let neighbours = world
@@ -191,7 +192,10 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
     let mut reports = Vec::with_capacity(world.ticks());
     for k in 1..=world.ticks() as u32 {
         for (i, node) in nodes.iter_mut().enumerate() {
-            let injection = geometries[i].as_ref().and_then(|g| world.injection(i, k, g));
+            let injection = match (algorithm, &geometries[i]) {
+                (Algorithm::Dkf, Some(_)) => world.range_injection(i, k)?,
+                (_, g) => g.as_ref().and_then(|g| world.injection(i, k, g)),
+            };
             let expected = u32::from(injection.is_some());
             if let Some(values) = injection {
                 node.handle_injection(network.now, Tick(k), &values);

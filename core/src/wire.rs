@@ -29,6 +29,9 @@ pub enum Body {
     /// D rounds, its max/min hull. (Boxed: only D of the L rounds carry one, and a small
     /// message is cheaper to move; postcard encodes a box as its contents.)
     Consensus { round: Round, estimate: [f64; 6], hull: Option<Box<Hull>> },
+    /// Round `round` of the `dkf`'s consensus on information, in the start-up phase (tick 0)
+    /// or tick k: the sender's information vector and packed matrix after round-1 (27 floats).
+    Information { round: Round, vector: [f64; 6], matrix: [f64; crate::information::PACKED] },
 }
 
 impl NeighborMessage {
@@ -37,7 +40,7 @@ impl NeighborMessage {
     pub fn stage(&self) -> u32 {
         match &self.body {
             Body::Ranges { .. } => 0,
-            Body::Startup { round, .. } | Body::Consensus { round, .. } => round.0,
+            Body::Startup { round, .. } | Body::Consensus { round, .. } | Body::Information { round, .. } => round.0,
         }
     }
 
@@ -48,6 +51,7 @@ impl NeighborMessage {
             Body::Startup { estimate, hull, .. } => all(estimate) && hull.is_finite(),
             Body::Ranges { range, previous } => range.is_none_or(f64::is_finite) && all(previous),
             Body::Consensus { estimate, hull, .. } => all(estimate) && hull.as_ref().is_none_or(|h| h.is_finite()),
+            Body::Information { vector, matrix, .. } => all(vector) && matrix.iter().all(|x| x.is_finite()),
         }
     }
 }
@@ -81,6 +85,20 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, WireError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The dkf's round message is 27 floats (a 6-vector and a packed symmetric 6x6) behind a
+    /// 4-byte header (sender, tick, variant and round, one varint byte each when small).
+    #[test]
+    fn an_information_message_is_27_floats() {
+        let m = NeighborMessage {
+            sender: AgentId(3),
+            tick: Tick(7),
+            body: Body::Information { round: Round(2), vector: [1.0; 6], matrix: [2.0; crate::information::PACKED] },
+        };
+        let bytes = encode(&m).expect("encodes");
+        assert_eq!(bytes.len(), 4 + 27 * 8);
+        assert_eq!(decode::<NeighborMessage>(&bytes), Ok(m));
+    }
 
     #[test]
     fn trailing_bytes_are_rejected() {

@@ -26,6 +26,8 @@ pub enum WorldError {
     DiameterAboveRounds { rounds: u32, diameter: usize, seed: u64 },
     #[error("agents {a} and {b} are at the same position")]
     Colocated { a: usize, b: usize },
+    #[error("the recorded injections are rows of eq. 3-4 (Algorithms 1 and 2); the dkf observes ranges and cannot take them")]
+    RecordedRowsOnly,
 }
 
 /// Where the injected data comes from.
@@ -232,6 +234,16 @@ impl World {
                 let values = &all[tick as usize - 1][agent];
                 values.iter().any(|v| *v != 0.0).then(|| values.clone())
             }
+        }
+    }
+
+    /// The injection for (tick, agent) on its own range (the `dkf`'s observation), if any;
+    /// recorded injections are rows of eq. 3-4 and have no range form.
+    pub fn range_injection(&self, agent: usize, tick: u32) -> Result<Option<Vec<f64>>, WorldError> {
+        match &self.attack {
+            AttackSource::Plan(plan) => Ok(plan.range_injection(agent as u32, tick)),
+            AttackSource::Recorded(all) if all[tick as usize - 1][agent].iter().all(|v| *v == 0.0) => Ok(None),
+            AttackSource::Recorded(_) => Err(WorldError::RecordedRowsOnly),
         }
     }
 

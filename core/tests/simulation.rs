@@ -87,7 +87,7 @@ fn line() -> Vec<Agent> {
     let positions = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(10.0, 0.0, 0.0), Vector3::new(20.0, 5.0, 0.0)];
     let mut config = Config::default();
     config.rounds = 2;
-    let params = AgentParams::new(&config, true, 2);
+    let params = AgentParams::new(&config, Algorithm::Alg2, 2);
     let links: [&[usize]; 3] = [&[1], &[0, 2], &[1]];
     (0..3)
         .map(|i| {

@@ -36,6 +36,12 @@ pub struct Plan {
 }
 
 pub fn plan(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Option<Profile>, set: &[String]) -> Result<Plan> {
+    plan_of(path, seed, seeds, profile, set, &[])
+}
+
+/// [`plan`] with only the runs of `algorithms` (all when empty); an algorithm the scenario
+/// has no run of gets one, named after it, with the scenario's keys.
+pub fn plan_of(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Option<Profile>, set: &[String], algorithms: &[Algorithm]) -> Result<Plan> {
     let overrides = set
         .iter()
         .map(|s| parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e:#}")))
@@ -51,7 +57,7 @@ pub fn plan(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Option
             scenario.runs = names
                 .iter()
                 .map(|n| {
-                    let algorithm = Algorithm::parse(n).with_context(|| format!("{}: config.runs: {n:?} is not alg1 | alg2 | ckf", path.display()))?;
+                    let algorithm = Algorithm::parse(n).with_context(|| format!("{}: config.runs: {n:?} is not {}", path.display(), Algorithm::NAMES.join(" | ")))?;
                     Ok(crate::scenario::RunSpec { name: n.clone(), algorithm, keys: Vec::new() })
                 })
                 .collect::<Result<_>>()?;
@@ -70,6 +76,14 @@ pub fn plan(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Option
         let mut keys = recorded.keys.clone();
         keys.extend(std::mem::take(&mut scenario.keys));
         scenario.keys = keys;
+    }
+    if !algorithms.is_empty() {
+        scenario.runs.retain(|r| algorithms.contains(&r.algorithm));
+        for algorithm in algorithms {
+            if !scenario.runs.iter().any(|r| r.algorithm == *algorithm) {
+                scenario.runs.push(crate::scenario::RunSpec { name: algorithm.name().into(), algorithm: *algorithm, keys: Vec::new() });
+            }
+        }
     }
     let runs = scenario.resolve(profile, &overrides).with_context(|| format!("in {}", path.display()))?;
     if let Some(recorded) = &recorded {

@@ -114,7 +114,7 @@ pub fn attacked_grid(world: &World) -> Vec<Vec<bool>> {
 pub fn run_on_world(run: &ResolvedRun, world: &World) -> Result<SeedResult> {
     match run.algorithm {
         Algorithm::Ckf => Ok(ckf_result(run, world)),
-        Algorithm::Alg1 | Algorithm::Alg2 => {
+        Algorithm::Alg1 | Algorithm::Alg2 | Algorithm::Dkf => {
             let output = sim::run_consensus(world, &run.config, run.algorithm, Delivery::Fifo)
                 .with_context(|| format!("{}: seed {}", run.label, world.seed))?;
             let reports: Vec<Vec<Option<AgentTick>>> = output
@@ -180,13 +180,14 @@ pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<
                 err_pos,
                 err_full,
                 statistic: r.statistic,
-                threshold: Some(r.threshold),
+                // The dkf has no threshold yet: it reports NaN.
+                threshold: r.threshold.is_finite().then_some(r.threshold),
                 flagged: r.flagged,
                 attacked: attacked[k][i],
             });
         }
     }
-    let detection = (run.algorithm == Algorithm::Alg2).then(|| metrics::detection_of_reports(&flagged, attacked, run.config.warmup));
+    let detection = run.algorithm.detects().then(|| metrics::detection_of_reports(&flagged, attacked, run.config.warmup));
     let mut network = network_view(world);
     network.attacked_agents = (0..world.agents() as u32).filter(|&i| attacked.iter().any(|row| row[i as usize])).collect();
     let mean = |sum: f64| if count > 0 { sum / count as f64 } else { f64::NAN };

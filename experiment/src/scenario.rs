@@ -103,9 +103,9 @@ impl Scenario {
             for (i, item) in items.iter().enumerate() {
                 let context = format!("{where_}: run {}", i + 1);
                 let Value::Table(t) = item else { bail!("{context}: must be a table") };
-                let algorithm_name = string_field(t, "algorithm", &context)?.with_context(|| format!("{context}: needs an `algorithm` (alg1 | alg2 | ckf)"))?;
+                let algorithm_name = string_field(t, "algorithm", &context)?.with_context(|| format!("{context}: needs an `algorithm` ({})", Algorithm::NAMES.join(" | ")))?;
                 let algorithm = Algorithm::parse(&algorithm_name)
-                    .with_context(|| format!("{context}: algorithm \"{algorithm_name}\" is not alg1 | alg2 | ckf"))?;
+                    .with_context(|| format!("{context}: algorithm \"{algorithm_name}\" is not {}", Algorithm::NAMES.join(" | ")))?;
                 let name = string_field(t, "name", &context)?.unwrap_or_else(|| algorithm_name.clone());
                 runs.push(RunSpec { keys: set_table(t, "run").with_context(|| context.clone())?, name, algorithm });
             }

@@ -7,54 +7,10 @@
 //! mean by more than 3 standard errors is more than another draw of seeds would plausibly do,
 //! so it is a real change of the effect, not noise.
 
+mod common;
+
+use common::{by_label, holds_at_least, holds_near, reduction, run};
 use cotrack_core::config::Profile;
-use cotrack_experiment::plan::plan;
-use cotrack_experiment::runs::{run_all, RunResults, SeedResult};
-use std::path::Path;
-
-const SEEDS: &str = "1..=20";
-
-fn run(case: &str, profile: Option<Profile>) -> Vec<RunResults> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{case}.toml"));
-    let plan = plan(&path, None, Some(SEEDS), profile, &[]).expect("scenario resolves");
-    assert_eq!(plan.seeds.len(), 20);
-    run_all(&plan.runs, &plan.seeds, None, true).expect("runs")
-}
-
-fn by_label<'a>(results: &'a [RunResults], label: &str) -> &'a RunResults {
-    results.iter().find(|r| r.run.label == label).unwrap_or_else(|| panic!("no run {label}"))
-}
-
-/// `effect(a_s, b_s)` for each seed s of runs `a` and `b`.
-fn paired(results: &[RunResults], a: &str, b: &str, effect: impl Fn(&SeedResult, &SeedResult) -> f64) -> Vec<f64> {
-    by_label(results, a).seeds.iter().zip(&by_label(results, b).seeds).map(|(x, y)| effect(x, y)).collect()
-}
-
-/// The relative reduction of position MSEE from `a` to `b`, per seed.
-fn reduction(results: &[RunResults], a: &str, b: &str) -> Vec<f64> {
-    paired(results, a, b, |x, y| 1.0 - y.msee_pos / x.msee_pos)
-}
-
-fn mean_and_error(values: &[f64]) -> (f64, f64) {
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    (mean, (var / n).sqrt())
-}
-
-/// The mean effect is at least the measured one less 3 standard errors.
-fn holds_at_least(what: &str, values: &[f64], measured: f64) {
-    let (mean, se) = mean_and_error(values);
-    eprintln!("{what}: mean {mean:.4}, standard error {se:.4}, measured {measured}");
-    assert!(mean >= measured - 3.0 * se, "{what}: mean {mean:.4} < measured {measured} - 3 x {se:.4}; per seed {values:.3?}");
-}
-
-/// The mean is within 3 standard errors of the measured value, either way.
-fn holds_near(what: &str, values: &[f64], measured: f64) {
-    let (mean, se) = mean_and_error(values);
-    eprintln!("{what}: mean {mean:.4}, standard error {se:.4}, measured {measured}");
-    assert!((mean - measured).abs() <= 3.0 * se, "{what}: mean {mean:.4} vs measured {measured} +- 3 x {se:.4}; per seed {values:.3?}");
-}
 
 #[test]
 fn case1_denser_graph_has_lower_msee() {

@@ -75,7 +75,7 @@ impl Deployment {
             mode,
             seed: world.seed,
             ticks,
-            hull_rounds: world.hull_rounds(config)?,
+            hull_rounds: if algorithm == Algorithm::Dkf { 0 } else { world.hull_rounds(config)? },
             round_timeout_ms,
             config: config.clone(),
             positions: world.positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
@@ -108,7 +108,7 @@ impl Deployment {
             bail!("positions ({n}), adjacency ({}) and x0 ({}) must list the same agents", self.adjacency.len(), self.x0.len());
         }
         if !self.algorithm.is_distributed() {
-            bail!("algorithm {}: the centralised filter is no network; alg1 | alg2", self.algorithm.name());
+            bail!("algorithm {}: the centralised filter is no network; alg1 | alg2 | dkf", self.algorithm.name());
         }
         self.graph()?;
         Ok(())
@@ -140,7 +140,7 @@ impl Deployment {
             position: positions[i],
             neighbours: graph.neighbours(i).iter().map(|&j| (AgentId(j), positions[j as usize])).collect(),
             initial_estimate: State::from(self.x0[i]),
-            params: AgentParams::new(config, self.algorithm.detects(), self.hull_rounds),
+            params: AgentParams::new(config, self.algorithm, self.hull_rounds),
         })
     }
 

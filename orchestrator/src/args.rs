@@ -39,8 +39,9 @@ pub struct ScenarioArgs {
     /// Override a scenario key, e.g. `--set p=0.3 --set attack.victims=3`; applied last.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Only the runs of these algorithms, e.g. alg2 or alg1,ckf (default: every run of the
-    /// scenario; for up and deploy compose, which run one network: alg2).
+    /// Only the runs of these algorithms, e.g. alg2 or alg1,ckf,dkf (default: every run of the
+    /// scenario; for up and deploy compose, which run one network: alg2). One the scenario
+    /// has no run of is added with the scenario's keys.
     #[arg(long, value_delimiter = ',', value_parser = named(Algorithm::NAMES, Algorithm::parse))]
     pub algorithm: Vec<Algorithm>,
 }
@@ -54,15 +55,7 @@ impl ScenarioArgs {
         if let Some(text) = self.seeds.as_deref().filter(|t| t.contains("..") && !t.contains("..=")) {
             eprintln!("note: --seeds {text} includes both ends, as it always has here; {} says so", text.replacen("..", "..=", 1));
         }
-        let mut plan = plan::plan(&self.scenario, self.seed, self.seeds.as_deref(), self.profile, &set)?;
-        if !self.algorithm.is_empty() {
-            plan.runs.retain(|r| self.algorithm.contains(&r.algorithm));
-            if plan.runs.is_empty() {
-                let names: Vec<&str> = self.algorithm.iter().map(|a| a.name()).collect();
-                bail!("{}: the scenario has no run of --algorithm {}", self.scenario.display(), names.join(","));
-            }
-        }
-        Ok(plan)
+        plan::plan_of(&self.scenario, self.seed, self.seeds.as_deref(), self.profile, &set, &self.algorithm)
     }
 
     /// For a network that runs one consensus run on one seed (`up`, `deploy compose`): the
@@ -70,9 +63,9 @@ impl ScenarioArgs {
     pub fn one_run(&self, extra: &[String]) -> Result<(Plan, ResolvedRun, World)> {
         let algorithm = match self.algorithm.as_slice() {
             [] => Algorithm::Alg2,
-            [Algorithm::Ckf] => bail!("--algorithm ckf: the centralised filter is no network; alg1 | alg2"),
+            [Algorithm::Ckf] => bail!("--algorithm ckf: the centralised filter is no network; alg1 | alg2 | dkf"),
             [one] => *one,
-            _ => bail!("--algorithm: one network runs one algorithm, alg1 or alg2"),
+            _ => bail!("--algorithm: one network runs one algorithm, alg1, alg2 or dkf"),
         };
         let plan = self.plan(extra)?;
         if plan.recorded.is_some() {

@@ -22,11 +22,13 @@ use crate::wire::{Body, NeighborMessage};
 use std::collections::{BTreeMap, VecDeque};
 
 mod ahead;
+mod information;
 mod outputs;
 mod setup;
+mod stages;
 
 pub use outputs::{AgentStats, Dropped, Event, TickReport, Waiting};
-pub use setup::{AgentParams, AgentSetup, SetupError};
+pub use setup::{AgentParams, AgentSetup, InformationParams, SetupError};
 
 /// The measurement-side inputs of the tick in progress.
 #[derive(Clone, Debug, Default)]
@@ -83,6 +85,8 @@ pub struct Agent {
     outbox: VecDeque<NeighborMessage>,
     events: VecDeque<Event>,
     stats: AgentStats,
+    /// The `dkf`'s information filter (`None` for Algorithms 1 and 2).
+    filter: Option<information::Filter>,
 }
 
 impl Agent {
@@ -116,6 +120,10 @@ impl Agent {
         let all_rows = vec![true; geometry.rows()];
         let mu_all_rows = estimator::step_size(params.step, &geometry, &all_rows);
         let degree = neighbours.len();
+        let filter = match &params.information {
+            Some(p) => Some(information::Filter::new(p.clone(), position, &initial_estimate).ok_or(SetupError::NonFiniteEstimate(id))?),
+            None => None,
+        };
         let mut agent = Agent {
             id,
             neighbours: neighbours.into_iter().map(|(n, _)| n).collect(),
@@ -140,8 +148,12 @@ impl Agent {
             events: VecDeque::new(),
             stats: AgentStats::default(),
             params,
+            filter,
         };
-        if agent.params.f_mode == FMode::Distributed {
+        if agent.filter.is_some() {
+            // The dkf's start-up phase averages the initial information (in every f_mode).
+            agent.begin_round();
+        } else if agent.params.f_mode == FMode::Distributed {
             let hull = Hull::point(&agent.estimate);
             agent.hull = Some(hull);
             agent.send(Body::Startup { round: Round(1), estimate: agent.estimate.into(), hull: Box::new(hull) });
@@ -243,7 +255,9 @@ impl Agent {
             return;
         }
         self.inputs.injections_received += 1;
-        if values.len() != self.geometry.rows() {
+        // The dkf observes its own range (one value); eq. 3-4 observe one row per neighbour.
+        let rows = if self.filter.is_some() { 1 } else { self.geometry.rows() };
+        if values.len() != rows {
             self.stats.drop(Dropped::WrongLength);
         } else if !values.iter().all(|v| v.is_finite()) {
             self.stats.drop(Dropped::NonFinite);
@@ -276,11 +290,14 @@ impl Agent {
             self.stats.drop(Dropped::NonFinite);
             return;
         }
-        let kind_fits = match message.body {
-            Body::Startup { .. } => message.tick.0 == 0,
-            Body::Ranges { .. } | Body::Consensus { .. } => message.tick.0 > 0,
-        };
+        let dkf = self.filter.is_some();
         let stage = message.stage();
+        let kind_fits = match message.body {
+            Body::Startup { .. } => !dkf && message.tick.0 == 0,
+            Body::Ranges { .. } => message.tick.0 > 0,
+            Body::Consensus { .. } => !dkf && message.tick.0 > 0 && stage > 0,
+            Body::Information { .. } => dkf && stage > 0,
+        };
         if !kind_fits || stage > self.params.rounds || (message.tick.0 == 0 && stage == 0) {
             self.stats.drop(Dropped::WrongKind);
             return;
@@ -398,144 +415,5 @@ impl Agent {
             force = false;
             self.close_stage();
         }
-    }
-
-    fn close_stage(&mut self) {
-        let following = self.next_key();
-        // The next stage's inbox becomes the current one; the closed one is cleared for reuse.
-        let closing = std::mem::replace(&mut self.inbox, std::mem::replace(&mut self.next_inbox, Inbox::new(0)));
-        if !self.started {
-            self.close_startup_round(&closing);
-        } else if self.stage == 0 {
-            self.measurement_update(&closing);
-            self.stage = 1;
-            self.begin_round();
-        } else {
-            self.close_consensus_round(&closing);
-        }
-        debug_assert_eq!((self.tick.0, self.stage), following);
-        self.next_inbox = closing;
-        self.next_inbox.clear();
-        self.release_buffered();
-    }
-
-    fn close_startup_round(&mut self, inbox: &Inbox) {
-        if let (Some(hull), Some(other)) = (self.hull.as_mut(), inbox.hull()) {
-            hull.merge(other);
-        }
-        if self.stage < self.params.rounds {
-            self.stage += 1;
-            let hull = self.hull.unwrap_or_else(|| Hull::point(&self.estimate));
-            self.send(Body::Startup { round: Round(self.stage), estimate: self.estimate.into(), hull: Box::new(hull) });
-        } else {
-            self.mismatch = self.hull.map_or(0.0, |h| h.diameter());
-            self.finish_startup();
-        }
-    }
-
-    fn finish_startup(&mut self) {
-        self.started = true;
-        self.tick = Tick(1);
-        self.stage = 0;
-        self.hull = None;
-        self.inputs = TickInputs::default();
-        self.outcome = TickOutcome::default();
-        self.events.push_back(Event::Started { f_hat: self.mismatch });
-    }
-
-    /// Steps 1-4 of DESIGN section 2 for this tick.
-    fn measurement_update(&mut self, inbox: &Inbox) {
-        let p = &self.params;
-        let inputs = std::mem::take(&mut self.inputs);
-        let ranges = inbox.ranges();
-        if self.adopt_neighbours {
-            // With no neighbour's estimate in (all timed out), try again next tick: an own
-            // estimate from before a long absence would be flagged and never corrected.
-            let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
-            if count > 0 {
-                self.estimate = sum / count as f64;
-                self.adopt_neighbours = false;
-            }
-        }
-        let delta_prev = consensus::local_mismatch(&self.estimate, inbox.estimates());
-        if let Some(exact) = inputs.exact_mismatch {
-            self.mismatch = exact;
-        }
-        let predicted = ncv::predict(&self.estimate, p.dt);
-        let threshold = detector::threshold(self.norm_a, self.error_bound, self.mismatch, p.b_w, p.b_v);
-        self.outcome.threshold = threshold;
-        self.outcome.mismatch_used = self.mismatch;
-        self.outcome.flagged = false;
-        self.outcome.gain = None;
-        self.outcome.statistic = None;
-        self.estimate = predicted;
-        match inputs.own_range {
-            None => self.stats.measurements_missing += 1,
-            Some(own_range) => {
-                let innovation =
-                    Innovation::new(&self.geometry, own_range, ranges, inputs.injection.as_deref(), &predicted);
-                if innovation.rows() > 0 {
-                    let gamma_norm = innovation.norm();
-                    let statistic = detector::statistic(gamma_norm, innovation.rows(), p.statistic);
-                    self.outcome.statistic = Some(statistic);
-                    let flagged = p.detect && statistic > threshold;
-                    self.outcome.flagged = flagged;
-                    if !flagged {
-                        let mu = if innovation.rows() == self.geometry.rows() {
-                            self.mu_all_rows
-                        } else {
-                            estimator::step_size(p.step, &self.geometry, &innovation.used)
-                        };
-                        let (correction, gain) = estimator::saturated_correction(&self.geometry, &innovation, mu, p.xi);
-                        self.estimate = estimator::apply_correction(&predicted, &correction, p.beta, p.dt);
-                        self.outcome.gain = Some(gain);
-                    }
-                } else {
-                    self.stats.measurements_missing += 1;
-                }
-            }
-        }
-        self.error_bound = detector::next_error_bound(p.rho_factor, self.error_bound, p.eps, delta_prev, p.b_w);
-    }
-
-    /// Sends this round's message; the hull starts at round L - D + 1 from `x_{i,L-D}`.
-    fn begin_round(&mut self) {
-        let p = &self.params;
-        let hull = if p.f_mode == FMode::Distributed && self.stage + p.hull_rounds > p.rounds {
-            Some(Box::new(*self.hull.get_or_insert_with(|| Hull::point(&self.estimate))))
-        } else {
-            None
-        };
-        self.send(Body::Consensus { round: Round(self.stage), estimate: self.estimate.into(), hull });
-    }
-
-    fn close_consensus_round(&mut self, inbox: &Inbox) {
-        self.estimate = consensus::consensus_step(&self.estimate, inbox.estimates(), self.params.eps);
-        if let (Some(hull), Some(other)) = (self.hull.as_mut(), inbox.hull()) {
-            hull.merge(other);
-        }
-        if self.stage < self.params.rounds {
-            self.stage += 1;
-            self.begin_round();
-            return;
-        }
-        if let Some(hull) = self.hull.take() {
-            self.mismatch = hull.diameter();
-        }
-        let outcome = std::mem::take(&mut self.outcome);
-        self.events.push_back(Event::Tick(TickReport {
-            agent: self.id,
-            tick: self.tick,
-            estimate: self.estimate,
-            statistic: outcome.statistic,
-            threshold: outcome.threshold,
-            flagged: outcome.flagged,
-            gain: outcome.gain,
-            mismatch_used: outcome.mismatch_used,
-            error_bound: self.error_bound,
-            messages_missed: outcome.messages_missed,
-        }));
-        self.tick = Tick(self.tick.0 + 1);
-        self.stage = 0;
     }
 }

@@ -39,6 +39,8 @@ pub struct AgentStats {
     pub measurements_missing: u64,
     /// Times the agent joined a run under way.
     pub rejoins: u64,
+    /// `dkf` ticks whose fused information was not positive definite (the prediction was kept).
+    pub fusions_unusable: u64,
 }
 
 impl AgentStats {

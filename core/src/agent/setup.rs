@@ -1,6 +1,7 @@
 //! What an agent is given at start: its parameters (resolved from a `Config`) and its place
 //! in the network.
 
+use crate::algorithm::Algorithm;
 use crate::config::{Config, FMode, RhoMode, Statistic, Step};
 use crate::ids::AgentId;
 use crate::ncv::{self, State};
@@ -29,11 +30,26 @@ pub struct AgentParams {
     /// Algorithm 2 (flag and isolate) when true, Algorithm 1 when false.
     pub detect: bool,
     pub signal_speed: f64,
+    /// Set for the `dkf`: the agent runs the information filter instead of eq. 5-7.
+    pub information: Option<InformationParams>,
+}
+
+/// What the `dkf` needs beyond the common keys.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InformationParams {
+    /// N, the number of agents: the consensus averages, the filter needs sums.
+    pub agents: u32,
+    pub sigma_w: f64,
+    /// The range noise the filter assumes (at least 1 mm, as in the CKF).
+    pub sigma_r: f64,
+    pub x0_sigma: f64,
+    /// The NIS test's threshold: the chi-square (1 degree) quantile of 1 - `false_alarm`.
+    pub nis_threshold: f64,
 }
 
 impl AgentParams {
     /// `hull_rounds` is the diameter bound D actually used (the config's, or the true diameter).
-    pub fn new(config: &Config, detect: bool, hull_rounds: u32) -> AgentParams {
+    pub fn new(config: &Config, algorithm: Algorithm, hull_rounds: u32) -> AgentParams {
         AgentParams {
             dt: config.dt,
             rounds: config.rounds,
@@ -52,8 +68,15 @@ impl AgentParams {
             statistic: config.statistic,
             f_mode: config.f_mode,
             hull_rounds: hull_rounds.min(config.rounds),
-            detect,
+            detect: algorithm.detects(),
             signal_speed: config.signal_speed,
+            information: (algorithm == Algorithm::Dkf).then(|| InformationParams {
+                agents: config.agents,
+                sigma_w: config.sigma_w,
+                sigma_r: config.sigma_r.max(1e-3),
+                x0_sigma: config.x0_sigma,
+                nis_threshold: crate::information::chi_square_quantile(1, 1.0 - config.false_alarm),
+            }),
         }
     }
 }

@@ -24,7 +24,7 @@ fn node(id: u32, faults: Option<FaultPlan>) -> Node {
         position: position(id),
         neighbours: vec![(AgentId(other), position(other))],
         initial_estimate: crate::ncv::State::zeros(),
-        params: AgentParams::new(&c, true, 1),
+        params: AgentParams::new(&c, crate::algorithm::Algorithm::Alg2, 1),
     })
     .expect("agent");
     Node::new(agent, SLOT, faults)

@@ -1,0 +1,113 @@
+//! The `dkf` in the agent (DESIGN section 7, after Kamal et al.'s information-weighted
+//! consensus): each tick it predicts its state and covariance, turns the prior into an
+//! information pair weighted 1/N and adds its own range's information, runs the L rounds as
+//! consensus on the pairs (which tends to the network's average, 1/N of the centralised
+//! information), and takes N times the result as its posterior. The start-up phase runs the
+//! same consensus on the initial estimates, so the agents start from their average, as the
+//! CKF does.
+
+use super::*;
+use crate::information::{self, Information};
+use nalgebra::{Matrix6, Vector3};
+
+/// The filter's state between and within ticks.
+#[derive(Clone, Debug)]
+pub(super) struct Filter {
+    pub(super) params: InformationParams,
+    pub(super) position: Vector3<f64>,
+    /// `P_i` after the last fusion.
+    pub(super) covariance: Matrix6<f64>,
+    /// `(v_i, V_i)` after the rounds closed so far.
+    pub(super) pair: Information,
+    /// The tick's prediction, kept for a fusion that cannot be used.
+    predicted: (State, Matrix6<f64>),
+}
+
+impl Filter {
+    pub(super) fn new(params: InformationParams, position: Vector3<f64>, initial: &State) -> Option<Filter> {
+        let covariance = information::prior_covariance(params.x0_sigma);
+        let pair = Information::of_estimate(initial, &covariance, 1.0 / f64::from(params.agents))?;
+        Some(Filter { params, position, covariance, pair, predicted: (*initial, covariance) })
+    }
+}
+
+impl Agent {
+    fn filter(&mut self) -> &mut Filter {
+        self.filter.as_mut().expect("the dkf's agent has a filter")
+    }
+
+    /// Stage 0 of a tick: predict, weight the prior by 1/N, add the own range's information.
+    pub(super) fn dkf_measurement_update(&mut self, inbox: &Inbox) {
+        let inputs = std::mem::take(&mut self.inputs);
+        let dt = self.params.dt;
+        if self.adopt_neighbours {
+            // Back from an absence: the neighbours' mean, with the prior's uncertainty.
+            let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
+            if count > 0 {
+                self.estimate = sum / count as f64;
+                self.adopt_neighbours = false;
+                let filter = self.filter();
+                filter.covariance = information::prior_covariance(filter.params.x0_sigma);
+            }
+        }
+        let estimate = self.estimate;
+        let filter = self.filter();
+        let params = filter.params.clone();
+        let predicted = ncv::predict(&estimate, dt);
+        let mut covariance = information::predict_covariance(&filter.covariance, dt, params.sigma_w);
+        let weight = 1.0 / f64::from(params.agents);
+        let prior = match Information::of_estimate(&predicted, &covariance, weight) {
+            Some(prior) => prior,
+            None => {
+                // Rounding cannot make A P A^T + Q indefinite unless P already was: start over.
+                covariance = information::prior_covariance(params.x0_sigma);
+                Information::of_estimate(&predicted, &covariance, weight).expect("the prior is positive definite")
+            }
+        };
+        let range = inputs.own_range.map(|r| r + inputs.injection.as_ref().map_or(0.0, |v| v[0]));
+        let nis = range.and_then(|r| information::range_nis(&predicted, &covariance, &filter.position, r, params.sigma_r));
+        // A range that fails the NIS test is left out of the update, as Algorithm 2 does.
+        let flagged = nis.is_some_and(|s| s > params.nis_threshold);
+        let measured = range
+            .filter(|_| !flagged)
+            .and_then(|r| information::range_information(&predicted, &filter.position, r, params.sigma_r));
+        filter.pair = match &measured {
+            Some(info) => prior.add(info),
+            None => prior,
+        };
+        filter.predicted = (predicted, covariance);
+        if nis.is_none() {
+            self.stats.measurements_missing += 1;
+        }
+        self.estimate = predicted;
+        self.outcome.threshold = params.nis_threshold;
+        self.outcome.mismatch_used = 0.0;
+        self.outcome.flagged = flagged;
+        self.outcome.gain = None;
+        self.outcome.statistic = nis;
+    }
+
+    /// One round: the pair moves towards the neighbours' (ascending id; a missing one is left out).
+    pub(super) fn dkf_consensus_step(&mut self, inbox: &Inbox) {
+        let eps = self.params.eps;
+        let received: Vec<Information> = inbox.information().collect();
+        let filter = self.filter();
+        filter.pair = information::consensus_step(&filter.pair, received.iter(), eps);
+    }
+
+    /// After the last round: `x = V^{-1} v`, `P = (N V)^{-1}`; the prediction if `V` is not
+    /// positive definite (counted).
+    pub(super) fn dkf_fuse(&mut self) {
+        let filter = self.filter();
+        let fused = filter.pair.estimate(f64::from(filter.params.agents));
+        let (x, p) = match fused {
+            Some(fused) => fused,
+            None => filter.predicted,
+        };
+        filter.covariance = p;
+        if fused.is_none() {
+            self.stats.fusions_unusable += 1;
+        }
+        self.estimate = x;
+    }
+}

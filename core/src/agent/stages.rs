@@ -1,0 +1,172 @@
+//! Closing a stage: the start-up rounds, the measurement update of stage 0 (steps 1-4 of
+//! DESIGN section 2, or the `dkf`'s information), the consensus rounds, and the tick's report.
+
+use super::*;
+
+impl Agent {
+    pub(super) fn close_stage(&mut self) {
+        let following = self.next_key();
+        // The next stage's inbox becomes the current one; the closed one is cleared for reuse.
+        let closing = std::mem::replace(&mut self.inbox, std::mem::replace(&mut self.next_inbox, Inbox::new(0)));
+        if !self.started {
+            self.close_startup_round(&closing);
+        } else if self.stage == 0 && self.filter.is_some() {
+            self.dkf_measurement_update(&closing);
+            self.stage = 1;
+            self.begin_round();
+        } else if self.stage == 0 {
+            self.measurement_update(&closing);
+            self.stage = 1;
+            self.begin_round();
+        } else {
+            self.close_consensus_round(&closing);
+        }
+        debug_assert_eq!((self.tick.0, self.stage), following);
+        self.next_inbox = closing;
+        self.next_inbox.clear();
+        self.release_buffered();
+    }
+
+    fn close_startup_round(&mut self, inbox: &Inbox) {
+        if self.filter.is_some() {
+            self.dkf_consensus_step(inbox);
+            if self.stage < self.params.rounds {
+                self.stage += 1;
+                self.begin_round();
+            } else {
+                self.dkf_fuse();
+                self.finish_startup();
+            }
+            return;
+        }
+        if let (Some(hull), Some(other)) = (self.hull.as_mut(), inbox.hull()) {
+            hull.merge(other);
+        }
+        if self.stage < self.params.rounds {
+            self.stage += 1;
+            let hull = self.hull.unwrap_or_else(|| Hull::point(&self.estimate));
+            self.send(Body::Startup { round: Round(self.stage), estimate: self.estimate.into(), hull: Box::new(hull) });
+        } else {
+            self.mismatch = self.hull.map_or(0.0, |h| h.diameter());
+            self.finish_startup();
+        }
+    }
+
+    pub(super) fn finish_startup(&mut self) {
+        self.started = true;
+        self.tick = Tick(1);
+        self.stage = 0;
+        self.hull = None;
+        self.inputs = TickInputs::default();
+        self.outcome = TickOutcome::default();
+        self.events.push_back(Event::Started { f_hat: self.mismatch });
+    }
+
+    /// Steps 1-4 of DESIGN section 2 for this tick.
+    fn measurement_update(&mut self, inbox: &Inbox) {
+        let p = &self.params;
+        let inputs = std::mem::take(&mut self.inputs);
+        let ranges = inbox.ranges();
+        if self.adopt_neighbours {
+            // With no neighbour's estimate in (all timed out), try again next tick: an own
+            // estimate from before a long absence would be flagged and never corrected.
+            let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
+            if count > 0 {
+                self.estimate = sum / count as f64;
+                self.adopt_neighbours = false;
+            }
+        }
+        let delta_prev = consensus::local_mismatch(&self.estimate, inbox.estimates());
+        if let Some(exact) = inputs.exact_mismatch {
+            self.mismatch = exact;
+        }
+        let predicted = ncv::predict(&self.estimate, p.dt);
+        let threshold = detector::threshold(self.norm_a, self.error_bound, self.mismatch, p.b_w, p.b_v);
+        self.outcome.threshold = threshold;
+        self.outcome.mismatch_used = self.mismatch;
+        self.outcome.flagged = false;
+        self.outcome.gain = None;
+        self.outcome.statistic = None;
+        self.estimate = predicted;
+        match inputs.own_range {
+            None => self.stats.measurements_missing += 1,
+            Some(own_range) => {
+                let innovation =
+                    Innovation::new(&self.geometry, own_range, ranges, inputs.injection.as_deref(), &predicted);
+                if innovation.rows() > 0 {
+                    let gamma_norm = innovation.norm();
+                    let statistic = detector::statistic(gamma_norm, innovation.rows(), p.statistic);
+                    self.outcome.statistic = Some(statistic);
+                    let flagged = p.detect && statistic > threshold;
+                    self.outcome.flagged = flagged;
+                    if !flagged {
+                        let mu = if innovation.rows() == self.geometry.rows() {
+                            self.mu_all_rows
+                        } else {
+                            estimator::step_size(p.step, &self.geometry, &innovation.used)
+                        };
+                        let (correction, gain) = estimator::saturated_correction(&self.geometry, &innovation, mu, p.xi);
+                        self.estimate = estimator::apply_correction(&predicted, &correction, p.beta, p.dt);
+                        self.outcome.gain = Some(gain);
+                    }
+                } else {
+                    self.stats.measurements_missing += 1;
+                }
+            }
+        }
+        self.error_bound = detector::next_error_bound(p.rho_factor, self.error_bound, p.eps, delta_prev, p.b_w);
+    }
+
+    /// Sends this round's message; the hull starts at round L - D + 1 from `x_{i,L-D}`.
+    pub(super) fn begin_round(&mut self) {
+        if let Some(filter) = &self.filter {
+            let (vector, matrix) = filter.pair.to_wire();
+            // Tick 0's rounds are the start-up phase, as for the hull.
+            self.send(Body::Information { round: Round(self.stage), vector, matrix });
+            return;
+        }
+        let p = &self.params;
+        let hull = if p.f_mode == FMode::Distributed && self.stage + p.hull_rounds > p.rounds {
+            Some(Box::new(*self.hull.get_or_insert_with(|| Hull::point(&self.estimate))))
+        } else {
+            None
+        };
+        self.send(Body::Consensus { round: Round(self.stage), estimate: self.estimate.into(), hull });
+    }
+
+    fn close_consensus_round(&mut self, inbox: &Inbox) {
+        if self.filter.is_some() {
+            self.dkf_consensus_step(inbox);
+        } else {
+            self.estimate = consensus::consensus_step(&self.estimate, inbox.estimates(), self.params.eps);
+            if let (Some(hull), Some(other)) = (self.hull.as_mut(), inbox.hull()) {
+                hull.merge(other);
+            }
+        }
+        if self.stage < self.params.rounds {
+            self.stage += 1;
+            self.begin_round();
+            return;
+        }
+        if self.filter.is_some() {
+            self.dkf_fuse();
+        } else if let Some(hull) = self.hull.take() {
+            self.mismatch = hull.diameter();
+        }
+        let outcome = std::mem::take(&mut self.outcome);
+        self.events.push_back(Event::Tick(TickReport {
+            agent: self.id,
+            tick: self.tick,
+            estimate: self.estimate,
+            statistic: outcome.statistic,
+            threshold: outcome.threshold,
+            flagged: outcome.flagged,
+            gain: outcome.gain,
+            mismatch_used: outcome.mismatch_used,
+            error_bound: self.error_bound,
+            messages_missed: outcome.messages_missed,
+        }));
+        self.tick = Tick(self.tick.0 + 1);
+        self.stage = 0;
+    }
+}

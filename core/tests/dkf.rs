@@ -1,0 +1,61 @@
+//! The distributed Kalman filter (`dkf`) against the centralised one it approximates, and its
+//! NIS test against the false-alarm probability it is given.
+
+use cotrack_core::ckf;
+use cotrack_core::config::Config;
+use cotrack_core::sim::{self, Algorithm, Delivery};
+use cotrack_core::world::World;
+
+fn ranges(world: &World, config: &Config) -> Vec<Vec<Option<f64>>> {
+    world.measurements.iter().map(|tick| tick.iter().map(|m| m.range(config.signal_speed)).collect()).collect()
+}
+
+/// On a complete graph with eps = 1/N one round is the exact average, so the dkf's agents hold
+/// the centralised information every tick: every agent's estimate equals the CKF's (the same
+/// EKF linearisation at the same prediction) up to rounding, at every tick.
+#[test]
+fn on_a_complete_graph_with_exact_averaging_every_agent_is_the_centralised_filter() {
+    let mut config = Config::default();
+    config.agents = 6;
+    config.p = 1.0;
+    config.eps = 1.0 / 6.0;
+    config.rounds = 3;
+    config.ticks = 100;
+    // The test compares estimates, so the NIS test must not drop a range the CKF uses.
+    config.false_alarm = 1e-12;
+    let world = World::draw(&config, 3).expect("a world");
+    let out = sim::run_consensus(&world, &config, Algorithm::Dkf, Delivery::Fifo).expect("runs");
+    let reference = ckf::run_ckf(&config, &world.positions, &world.initial_estimates, &ranges(&world, &config));
+    let mut worst: f64 = 0.0;
+    for (tick, (reports, x)) in out.reports.iter().zip(&reference).enumerate() {
+        for r in reports {
+            assert!(!r.flagged, "tick {}: agent {} flagged", tick + 1, r.agent);
+            let relative = (r.estimate - x).norm() / x.norm();
+            worst = worst.max(relative);
+        }
+    }
+    eprintln!("largest relative difference to the CKF over 100 ticks: {worst:e}");
+    assert!(worst < 1e-9, "the dkf left the centralised filter by {worst:e} (relative)");
+}
+
+/// With no attack the NIS of a clean range is chi-square with one degree of freedom, so the
+/// share of (agent, tick) pairs flagged after the warm-up is the false-alarm probability: it
+/// must lie within 4 binomial standard deviations of it.
+#[test]
+fn the_nis_tests_false_alarm_rate_is_its_nominal_probability() {
+    let mut config = Config::default();
+    config.false_alarm = 0.01;
+    let (mut pairs, mut flags) = (0u64, 0u64);
+    for seed in 1..=5 {
+        let world = World::draw(&config, seed).expect("a world");
+        let out = sim::run_consensus(&world, &config, Algorithm::Dkf, Delivery::Fifo).expect("runs");
+        for reports in out.reports.iter().skip(config.warmup as usize) {
+            pairs += reports.len() as u64;
+            flags += reports.iter().filter(|r| r.flagged).count() as u64;
+        }
+    }
+    let expected = pairs as f64 * config.false_alarm;
+    let sd = (expected * (1.0 - config.false_alarm)).sqrt();
+    eprintln!("{flags} false alarms in {pairs} pairs, {expected:.0} +- {sd:.1} expected");
+    assert!((flags as f64 - expected).abs() <= 4.0 * sd, "{flags} false alarms in {pairs} pairs: {expected:.0} +- 4 x {sd:.1} expected");
+}

@@ -1,0 +1,70 @@
+//! The `dkf` (beyond the paper) held to what it was measured to do on seeds 1..=20, with the
+//! margins of claims.rs (3 standard errors of the per-seed effect).
+
+mod common;
+
+use common::{by_label, holds_at_least, holds_at_most, paired, run_of};
+use cotrack_experiment::runs::SeedResult;
+use cotrack_experiment::scenario::Algorithm;
+
+const ALL: &[Algorithm] = &[Algorithm::Alg2, Algorithm::Ckf, Algorithm::Dkf];
+
+/// Mean squared position error over ticks `first..=last` of a seed's rows (all agents).
+fn window(seed: &SeedResult, first: u32, last: u32) -> f64 {
+    let errors: Vec<f64> = seed.rows.iter().filter(|r| (first..=last).contains(&r.tick)).map(|r| r.err_pos).collect();
+    errors.iter().sum::<f64>() / errors.len() as f64
+}
+
+#[test]
+fn without_attack_the_dkf_is_the_centralised_filter() {
+    let results = run_of("default", None, ALL);
+    let ratio = paired(&results, "ckf", "dkf", |c, d| d.msee_pos / c.msee_pos);
+    holds_at_most("default: dkf / ckf position MSEE, ticks 1..200", &ratio, MEASURED_DEFAULT_RATIO);
+    let late = paired(&results, "ckf", "dkf", |c, d| window(d, 101, 200) / window(c, 101, 200));
+    holds_at_most("default: dkf / ckf position MSEE, ticks 101..200", &late, MEASURED_DEFAULT_LATE_RATIO);
+    let against_alg2 = paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos);
+    holds_at_most("default: dkf / alg2 position MSEE", &against_alg2, MEASURED_DEFAULT_VS_ALG2);
+}
+
+#[test]
+fn case5_the_nis_test_catches_every_victim_and_isolates_it() {
+    let attacked = run_of("case5", None, ALL);
+    let clean = run_of("default", None, &[Algorithm::Dkf]);
+    let dkf = by_label(&attacked, "dkf");
+    let detection = |f: fn(&cotrack_core::metrics::Detection) -> Option<f64>| -> Vec<f64> {
+        dkf.seeds.iter().map(|s| s.detection.as_ref().and_then(f).expect("a detecting run with attacked and benign pairs")).collect()
+    };
+    holds_at_least("case 5: dkf TPR", &detection(|d| d.tpr), MEASURED_CASE5_TPR);
+    holds_at_most("case 5: dkf FPR after warm-up", &detection(|d| d.fpr_after_warmup), MEASURED_CASE5_FPR);
+    let cost: Vec<f64> = dkf.seeds.iter().zip(&by_label(&clean, "dkf").seeds).map(|(a, c)| a.msee_pos / c.msee_pos).collect();
+    holds_at_most("case 5: dkf MSEE under attack / without", &cost, MEASURED_CASE5_COST);
+    let against_alg2 = paired(&attacked, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos);
+    holds_at_most("case 5: dkf / alg2 position MSEE", &against_alg2, MEASURED_CASE5_VS_ALG2);
+}
+
+#[test]
+fn cases_4_and_6_the_dkf_is_at_least_as_good_as_algorithm_2() {
+    for (case, measured) in [("case4", MEASURED_CASE4_VS_ALG2), ("case6", MEASURED_CASE6_VS_ALG2)] {
+        let results = run_of(case, None, ALL);
+        holds_at_most(&format!("{case}: dkf / alg2 position MSEE"), &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), measured);
+        for seed in &by_label(&results, "dkf").seeds {
+            let d = seed.detection.as_ref().expect("detecting");
+            assert_eq!(d.tpr, Some(1.0), "{case} seed {}: every attacked pair flagged", seed.seed);
+            assert_eq!(d.episodes_missed, 0, "{case} seed {}", seed.seed);
+        }
+    }
+}
+
+// Measured on 2026-12-14 (means over seeds 1..=20 of the per-seed ratios, standard errors in
+// brackets). Case 5's cost is the measurements the NIS test takes out: with 10 of the 20
+// ranges flagged from tick 41 the network has fewer of them than the CKF, which is fed clean
+// ranges; the goal of 1.5 is not reached (see the README).
+const MEASURED_DEFAULT_RATIO: f64 = 1.0009; // [0.0005]
+const MEASURED_DEFAULT_LATE_RATIO: f64 = 1.0004; // [0.0002]
+const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1995; // [0.0163]
+const MEASURED_CASE5_TPR: f64 = 1.0; // [0]
+const MEASURED_CASE5_FPR: f64 = 0.00008; // [0.00002]
+const MEASURED_CASE5_COST: f64 = 1.6049; // [0.0653]
+const MEASURED_CASE5_VS_ALG2: f64 = 0.1224; // [0.0380]
+const MEASURED_CASE4_VS_ALG2: f64 = 0.2253; // [0.0198]
+const MEASURED_CASE6_VS_ALG2: f64 = 0.2027; // [0.0168]
