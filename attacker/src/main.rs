@@ -93,7 +93,7 @@ async fn serve(deployment: &Deployment, session: &zenoh::Session) -> Result<()> 
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let n = deployment.agents();
     let scripted = AttackPlan::draw(&config, deployment.seed);
-    let mut live = AttackPlan { seed: deployment.seed, episodes: Vec::new() };
+    let mut live = AttackPlan { seed: deployment.seed, episodes: Vec::new(), stealth: cotrack_core::attack::Stealth::of(&config) };
     let geometries = (0..n).map(|i| deployment.geometry(i)).collect::<Result<Vec<_>>>()?;
     let drops = Arc::new(Drops::default());
     let run_id = deployment.run.clone();

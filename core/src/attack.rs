@@ -49,6 +49,34 @@ pub struct AttackPlan {
     /// Seeds the `random` shape, cell by (agent, tick).
     pub seed: u64,
     pub episodes: Vec<Episode>,
+    /// The levels of the `stealthy` shape.
+    #[serde(default)]
+    pub stealth: Stealth,
+}
+
+/// The `stealthy` shape's levels: an attacker who knows the detector (its keys are public)
+/// injects a bias 10% under the smallest value its per-tick test can flag, whatever the
+/// episode's level. Algorithm 2 flags when the RMS statistic exceeds `phi >= ||A||_2 b_v`
+/// (eq. 9 with rho, f and b_w at their floor 0); the dkf when the NIS exceeds the chi-square
+/// quantile `q`, and since `S >= sigma_r^2` a range bias below `sigma_r sqrt(q)` keeps the NIS
+/// of a noiseless range under it. Noise still pushes some ticks over; a persistence test
+/// (CUSUM) is what sees the bias.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Stealth {
+    /// Metres RMS per row of eq. 3-4.
+    pub rows: f64,
+    /// Metres on the dkf's range.
+    pub range: f64,
+}
+
+impl Stealth {
+    pub fn of(config: &Config) -> Stealth {
+        let q = crate::information::chi_square_quantile(1, 1.0 - config.false_alarm);
+        Stealth {
+            rows: 0.9 * crate::ncv::transition_norm(config.dt) * config.b_v,
+            range: 0.9 * config.sigma_r.max(1e-3) * q.sqrt(),
+        }
+    }
 }
 
 fn unit(v: [f64; 3]) -> [f64; 3] {
@@ -123,7 +151,7 @@ impl AttackPlan {
                 });
             }
         }
-        AttackPlan { seed, episodes }
+        AttackPlan { seed, episodes, stealth: Stealth::of(config) }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -155,14 +183,14 @@ impl AttackPlan {
     pub fn range_injection(&self, agent: u32, tick: u32) -> Option<Vec<f64>> {
         let mut total: Option<f64> = None;
         for episode in self.episodes.iter().filter(|e| e.covers(agent, tick)) {
-            let m = episode.magnitude_at(tick);
+            let m = if episode.shape == Shape::Stealthy { self.stealth.range } else { episode.magnitude_at(tick) };
             let value = match episode.shape {
                 Shape::Random => {
                     let mut rng = rng::cell(self.seed, Stream::AttackNoise, u64::from(episode.agent), u64::from(tick));
                     let draw: f64 = StandardNormal.sample(&mut rng);
                     if draw < 0.0 { -m } else { m }
                 }
-                Shape::Bias | Shape::Ramp => m,
+                Shape::Bias | Shape::Ramp | Shape::Stealthy => m,
             };
             *total.get_or_insert(0.0) += value;
         }
@@ -170,13 +198,13 @@ impl AttackPlan {
     }
 
     fn episode_injection(&self, episode: &Episode, tick: u32, geometry: &Geometry) -> Vec<f64> {
-        let m = episode.magnitude_at(tick);
+        let m = if episode.shape == Shape::Stealthy { self.stealth.rows } else { episode.magnitude_at(tick) };
         let shape: Vec<f64> = match episode.shape {
             Shape::Random => {
                 let mut rng = rng::cell(self.seed, Stream::AttackNoise, u64::from(episode.agent), u64::from(tick));
                 (0..geometry.rows()).map(|_| StandardNormal.sample(&mut rng)).collect()
             }
-            Shape::Bias | Shape::Ramp => {
+            Shape::Bias | Shape::Ramp | Shape::Stealthy => {
                 let d = Vector3::from(episode.direction);
                 (0..geometry.rows()).map(|row| geometry.h_row(row).dot(&d)).collect()
             }
@@ -224,6 +252,7 @@ mod tests {
     fn bias_has_the_level_as_rms_along_the_spoofed_direction() {
         let plan = AttackPlan {
             seed: 1,
+            stealth: Stealth::default(),
             episodes: vec![Episode {
                 agent: 2,
                 first: 41,

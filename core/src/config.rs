@@ -66,7 +66,7 @@ named_values!(
 );
 named_values!(
     /// How an attack's magnitude evolves within an episode (DESIGN section 4).
-    Shape { Bias = "bias", Ramp = "ramp", Random = "random" }
+    Shape { Bias = "bias", Ramp = "ramp", Random = "random", Stealthy = "stealthy" }
 );
 
 /// An attack level: a name (low / medium / high = 3 / 8 / 25 m) or metres RMS per row.
@@ -211,6 +211,11 @@ keys!(
         /// The `dkf`'s per-tick false-alarm probability: its NIS test flags above the
         /// chi-square quantile of 1 - this.
         "false_alarm" => false_alarm: f64 = 1e-4,
+        /// The dkf's CUSUM on the NIS, `g = max(0, g + NIS - cusum_drift)`, flags while
+        /// `g` reaches `cusum_threshold` (where it is capped): a small bias the per-tick
+        /// test lets through adds up.
+        "cusum_drift" => cusum_drift: f64 = 2.0,
+        "cusum_threshold" => cusum_threshold: f64 = 15.0,
         "attack" => attack: AttackConfig = AttackConfig::default(),
         /// The network's seeded faults (`[faults]`); none by default.
         "faults" => faults: crate::faults::FaultConfig = crate::faults::FaultConfig::default(),
@@ -286,6 +291,8 @@ impl Config {
             return Err(ConfigError::new("outlier_prob", format!("a probability in [0, 1], found {}", self.outlier_prob)));
         }
         non_negative("outlier_sigma", self.outlier_sigma)?;
+        positive("cusum_drift", self.cusum_drift)?;
+        positive("cusum_threshold", self.cusum_threshold)?;
         if !(self.false_alarm > 0.0 && self.false_alarm < 1.0) {
             return Err(ConfigError::new("false_alarm", format!("a probability in (0, 1), found {}", self.false_alarm)));
         }

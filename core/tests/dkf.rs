@@ -45,6 +45,8 @@ fn on_a_complete_graph_with_exact_averaging_every_agent_is_the_centralised_filte
 fn the_nis_tests_false_alarm_rate_is_its_nominal_probability() {
     let mut config = Config::default();
     config.false_alarm = 0.01;
+    // The per-tick test alone: the CUSUM's alarms come on top.
+    config.cusum_threshold = 1e9;
     let (mut pairs, mut flags) = (0u64, 0u64);
     for seed in 1..=5 {
         let world = World::draw(&config, seed).expect("a world");

@@ -90,7 +90,7 @@ proptest! {
             let back: Measurement = wire::decode(&bytes).expect("decodes");
             prop_assert_eq!(wire::encode(&back).expect("encodes"), bytes);
         }
-        let plan = AttackPlan { seed: u64::from(sender), episodes: vec![Episode {
+        let plan = AttackPlan { seed: u64::from(sender), stealth: Default::default(), episodes: vec![Episode {
             agent: sender, first: tick, last: round, magnitude: a[3], direction: [a[0], a[1], a[2]],
             shape: [Shape::Bias, Shape::Ramp, Shape::Random][usize::from(kind % 3)], ramp_ticks: round,
         }] };

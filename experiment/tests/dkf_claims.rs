@@ -55,16 +55,32 @@ fn cases_4_and_6_the_dkf_is_at_least_as_good_as_algorithm_2() {
     }
 }
 
-// Measured on 2026-12-14 (means over seeds 1..=20 of the per-seed ratios, standard errors in
-// brackets). Case 5's cost is the measurements the NIS test takes out: with 10 of the 20
-// ranges flagged from tick 41 the network has fewer of them than the CKF, which is fed clean
-// ranges; the goal of 1.5 is not reached (see the README).
-const MEASURED_DEFAULT_RATIO: f64 = 1.0009; // [0.0005]
+/// The stealthy shape stays under the per-tick tests it targets (Algorithm 2's phi, the dkf's
+/// chi-square quantile: only noise pushes a tick over), and the dkf's CUSUM sees it anyway.
+#[test]
+fn a_stealthy_bias_passes_the_per_tick_tests_and_not_the_cusum() {
+    let results = run_of("stealthy", None, &[]);
+    let tpr = |label: &str| -> Vec<f64> { by_label(&results, label).seeds.iter().map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs")).collect() };
+    holds_at_most("stealthy: alg2 TPR (under phi)", &tpr("alg2"), MEASURED_STEALTHY_ALG2_TPR);
+    holds_at_most("stealthy: dkf TPR without the CUSUM (under the chi-square bound)", &tpr("dkf-no-cusum"), MEASURED_STEALTHY_NIS_TPR);
+    holds_at_least("stealthy: dkf TPR with the CUSUM", &tpr("dkf"), MEASURED_STEALTHY_CUSUM_TPR);
+    holds_at_most("stealthy: dkf / alg2 position MSEE", &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), MEASURED_STEALTHY_VS_ALG2);
+}
+
+// Measured on 2026-12-14 with cusum_drift = 2, cusum_threshold = 15, false_alarm = 1e-4 (means
+// over seeds 1..=20 of the per-seed values, standard errors in brackets). Case 5's cost is the
+// ranges the tests take out: with 10 of the 20 flagged from tick 41 the network has half the
+// measurements the CKF (fed clean ranges) has; the goal of 1.5 is not reached.
+const MEASURED_DEFAULT_RATIO: f64 = 1.0016; // [0.0008]
 const MEASURED_DEFAULT_LATE_RATIO: f64 = 1.0004; // [0.0002]
-const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1995; // [0.0163]
+const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1996; // [0.0164]
 const MEASURED_CASE5_TPR: f64 = 1.0; // [0]
-const MEASURED_CASE5_FPR: f64 = 0.00008; // [0.00002]
-const MEASURED_CASE5_COST: f64 = 1.6049; // [0.0653]
-const MEASURED_CASE5_VS_ALG2: f64 = 0.1224; // [0.0380]
-const MEASURED_CASE4_VS_ALG2: f64 = 0.2253; // [0.0198]
-const MEASURED_CASE6_VS_ALG2: f64 = 0.2027; // [0.0168]
+const MEASURED_CASE5_FPR: f64 = 0.0002; // [0.0001]
+const MEASURED_CASE5_COST: f64 = 1.6072; // [0.0647]
+const MEASURED_CASE5_VS_ALG2: f64 = 0.1225; // [0.0380]
+const MEASURED_CASE4_VS_ALG2: f64 = 0.2256; // [0.0199]
+const MEASURED_CASE6_VS_ALG2: f64 = 0.2037; // [0.0168]
+const MEASURED_STEALTHY_ALG2_TPR: f64 = 0.0022; // [0.0014]
+const MEASURED_STEALTHY_NIS_TPR: f64 = 0.1738; // [0.0199]
+const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.8404; // [0.0441]
+const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0797; // [0.0287]

@@ -15,19 +15,34 @@ use nalgebra::{Matrix6, Vector3};
 pub(super) struct Filter {
     pub(super) params: InformationParams,
     pub(super) position: Vector3<f64>,
+    /// The neighbours' positions, in ascending id order (for their ranges' NIS).
+    neighbour_positions: Vec<Vector3<f64>>,
     /// `P_i` after the last fusion.
     pub(super) covariance: Matrix6<f64>,
     /// `(v_i, V_i)` after the rounds closed so far.
     pub(super) pair: Information,
     /// The tick's prediction, kept for a fusion that cannot be used.
     predicted: (State, Matrix6<f64>),
+    /// The CUSUM of the own range's NIS.
+    cusum: f64,
 }
 
 impl Filter {
-    pub(super) fn new(params: InformationParams, position: Vector3<f64>, initial: &State) -> Option<Filter> {
+    pub(super) fn new(params: InformationParams, position: Vector3<f64>, neighbour_positions: Vec<Vector3<f64>>, initial: &State) -> Option<Filter> {
         let covariance = information::prior_covariance(params.x0_sigma);
         let pair = Information::of_estimate(initial, &covariance, 1.0 / f64::from(params.agents))?;
-        Some(Filter { params, position, covariance, pair, predicted: (*initial, covariance) })
+        Some(Filter { params, position, neighbour_positions, covariance, pair, predicted: (*initial, covariance), cusum: 0.0 })
+    }
+}
+
+/// The median (sorts `values`); `None` for none.
+fn median(values: &mut [f64]) -> Option<f64> {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(values[n / 2]),
+        _ => Some((values[n / 2 - 1] + values[n / 2]) / 2.0),
     }
 }
 
@@ -48,6 +63,7 @@ impl Agent {
                 self.adopt_neighbours = false;
                 let filter = self.filter();
                 filter.covariance = information::prior_covariance(filter.params.x0_sigma);
+                filter.cusum = 0.0;
             }
         }
         let estimate = self.estimate;
@@ -66,8 +82,33 @@ impl Agent {
         };
         let range = inputs.own_range.map(|r| r + inputs.injection.as_ref().map_or(0.0, |v| v[0]));
         let nis = range.and_then(|r| information::range_nis(&predicted, &covariance, &filter.position, r, params.sigma_r));
-        // A range that fails the NIS test is left out of the update, as Algorithm 2 does.
-        let flagged = nis.is_some_and(|s| s > params.nis_threshold);
+        // The neighbours' ranges (each clean to this agent, or attacked only in its owner's
+        // channel) tell a wrong range from a wrong prediction: when the target manoeuvres,
+        // every range disagrees with the prediction, and none may be flagged for it.
+        let mut others: Vec<f64> = inbox
+            .ranges()
+            .iter()
+            .zip(&filter.neighbour_positions)
+            .filter_map(|(r, p)| information::range_nis(&predicted, &covariance, p, (*r)?, params.sigma_r))
+            .collect();
+        let typical = median(&mut others);
+        let prediction_trusted = typical.is_none_or(|m| m <= params.nis_threshold);
+        let mut flagged = false;
+        match nis {
+            Some(nis) if prediction_trusted => {
+                // The CUSUM adds the own NIS's excess over the neighbours' median, so a shared
+                // cause (a biased estimate, a manoeuvre) adds nothing. Capped at the threshold:
+                // its flag clears at the first tick the excess is below the drift again (an
+                // attack's end), not after the sum has drained.
+                let excess = nis - typical.unwrap_or(0.0);
+                filter.cusum = (filter.cusum + excess - params.cusum_drift).clamp(0.0, params.cusum_threshold);
+                // A range that fails the NIS test or the CUSUM is left out of the update, as
+                // Algorithm 2 does.
+                flagged = nis > params.nis_threshold || filter.cusum >= params.cusum_threshold;
+            }
+            Some(_) => filter.cusum = 0.0,
+            None => {}
+        }
         let measured = range
             .filter(|_| !flagged)
             .and_then(|r| information::range_information(&predicted, &filter.position, r, params.sigma_r));

@@ -45,6 +45,9 @@ pub struct InformationParams {
     pub x0_sigma: f64,
     /// The NIS test's threshold: the chi-square (1 degree) quantile of 1 - `false_alarm`.
     pub nis_threshold: f64,
+    /// The CUSUM's drift and threshold on the NIS.
+    pub cusum_drift: f64,
+    pub cusum_threshold: f64,
 }
 
 impl AgentParams {
@@ -76,6 +79,8 @@ impl AgentParams {
                 sigma_r: config.sigma_r.max(1e-3),
                 x0_sigma: config.x0_sigma,
                 nis_threshold: crate::information::chi_square_quantile(1, 1.0 - config.false_alarm),
+                cusum_drift: config.cusum_drift,
+                cusum_threshold: config.cusum_threshold,
             }),
         }
     }
