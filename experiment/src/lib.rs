@@ -11,6 +11,7 @@
 //! assert_eq!(results.len(), 3);
 //! ```
 
+pub mod compare;
 pub mod inputs;
 pub mod keys;
 pub mod output;

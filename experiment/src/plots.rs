@@ -405,3 +405,84 @@ pub fn draw_all(dir: &Path, scenario: &str, variant: &str, seed: u64, runs: &[Pl
     }
     Ok(written)
 }
+
+/// One bar of the comparison figure: its group (scenario or scenario/variant), its series
+/// (the run's name within the group) and its height.
+pub struct Bar {
+    pub group: String,
+    pub series: String,
+    pub value: f64,
+}
+
+/// Grouped bars on a log scale: one group per scenario (and variant), one colour per run.
+pub fn draw_bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result<PathBuf> {
+    register_font();
+    let mut groups: Vec<&str> = Vec::new();
+    let mut series: Vec<&str> = Vec::new();
+    for b in bars {
+        if !groups.contains(&b.group.as_str()) {
+            groups.push(&b.group);
+        }
+        if !series.contains(&b.series.as_str()) {
+            series.push(&b.series);
+        }
+    }
+    let values: Vec<f64> = bars.iter().map(|b| b.value).filter(|v| v.is_finite() && *v > 0.0).collect();
+    let low = values.iter().copied().fold(f64::INFINITY, f64::min).min(1.0) / 2.0;
+    let high = values.iter().copied().fold(0.0, f64::max).max(low * 10.0) * 2.0;
+    let width = (160 * groups.len().max(1)) as u32 + 200;
+    let root = BitMapBackend::new(path, (width, 620)).into_drawing_area();
+    let area = title_area(&root, title)?;
+    let mut chart = ChartBuilder::on(&area)
+        .margin(12)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..groups.len() as f64, (low..high).log_scale())
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(0)
+        .y_desc(y_desc)
+        .label_style((SANS, 16))
+        .axis_desc_style((SANS, 18))
+        .draw()
+        .map_err(err)?;
+    let slot = 0.8 / series.len().max(1) as f64;
+    for (s, name) in series.iter().enumerate() {
+        let color = ATTACKED_COLORS[s % ATTACKED_COLORS.len()];
+        let rects: Vec<_> = bars
+            .iter()
+            .filter(|b| b.series == *name && b.value.is_finite() && b.value > 0.0)
+            .filter_map(|b| groups.iter().position(|g| *g == b.group).map(|g| (g, b.value)))
+            .map(|(g, v)| {
+                let x0 = g as f64 + 0.1 + s as f64 * slot;
+                Rectangle::new([(x0, low), (x0 + slot * 0.9, v)], color.filled())
+            })
+            .collect();
+        chart
+            .draw_series(rects)
+            .map_err(err)?
+            .label(*name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 16, y + 6)], color.filled()));
+    }
+    // Each group's name centred under it, in the label area below the axis.
+    let style = TextStyle::from((SANS, 16).into_font()).color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
+        plotters::style::text_anchor::HPos::Center,
+        plotters::style::text_anchor::VPos::Top,
+    ));
+    for (g, name) in groups.iter().enumerate() {
+        let (x, y) = chart.backend_coord(&(g as f64 + 0.5, low));
+        root.draw(&Text::new(name.to_string(), (x, y + 10), style.clone())).map_err(err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((SANS, 16))
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(path.to_path_buf())
+}

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 /// How `cotrack --help` groups the commands: by where a run happens. Every visible command is
 /// in exactly one group (tested).
 const GROUPS: [(&str, &[&str]); 3] = [
-    ("Experiments in this process", &["sim", "report", "bench"]),
+    ("Experiments in this process", &["sim", "compare", "report", "bench"]),
     ("A network of processes on this machine", &["run", "up", "status", "attack", "down"]),
     ("Containers and other machines", &["deploy", "router", "health"]),
 ];
@@ -40,6 +40,8 @@ struct Cli {
 enum Command {
     /// Run a scenario in process: Monte Carlo over seeds, summary.json, ticks.csv and figures.
     Sim(crate::cmd::sim::SimArgs),
+    /// Compare algorithms across scenarios on the same seeds: one table (markdown, CSV), one figure.
+    Compare(crate::cmd::compare::CompareArgs),
     /// Run a scenario as a distributed system on loopback: one process per agent, lockstep.
     Run(crate::cmd::run::RunArgs),
     /// Start a realtime network that keeps running (then: status, attack, down).
@@ -82,6 +84,7 @@ pub fn main() -> ExitCode {
     }
     let result = match cli.command {
         Command::Sim(args) => crate::cmd::sim::run(args),
+        Command::Compare(args) => crate::cmd::compare::run(args),
         Command::Run(args) => crate::cmd::run::run(args),
         Command::Up(args) => crate::cmd::live::up(args),
         Command::Status(args) => crate::cmd::live::status(args),

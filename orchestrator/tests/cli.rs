@@ -247,3 +247,38 @@ fn a_process_with_a_broken_deployment_exits_2_naming_the_file() {
         assert!(stderr(&out).contains("deployment.json"), "{binary}: {}", stderr(&out));
     }
 }
+
+/// `cotrack compare`: one row per (scenario, run) on the same seeds, as markdown and CSV with
+/// the ratio to the CKF, and a drawn figure.
+#[test]
+fn compare_tabulates_every_scenario_and_algorithm() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = cotrack(&[
+        "compare", "scenarios/default.toml", "scenarios/case4.toml", "--seeds", "1..=2", "--set", "ticks=60", "--quiet", "--out", tmp.path().to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(tmp.path().join("compare.csv")).expect("csv");
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let cells: Vec<(&str, &str)> = rows.iter().map(|r| (r[0], r[1])).collect();
+    let mut expected = Vec::new();
+    for scenario in ["default", "case4"] {
+        for run in ["alg1", "alg2", "ckf", "dkf"] {
+            expected.push((scenario, run));
+        }
+    }
+    assert_eq!(cells, expected);
+    for r in &rows {
+        let ratio = r[7];
+        if r[1] == "ckf" {
+            assert!(ratio.is_empty(), "the CKF has no ratio to itself: {r:?}");
+        } else {
+            assert!(ratio.parse::<f64>().is_ok_and(|v| v > 0.0), "{r:?}");
+        }
+    }
+    let case4_dkf = rows.iter().find(|r| r[0] == "case4" && r[1] == "dkf").expect("row");
+    assert!(case4_dkf[8].parse::<f64>().is_ok_and(|tpr| tpr > 0.9), "the dkf catches case 4's victims: {case4_dkf:?}");
+    let md = std::fs::read_to_string(tmp.path().join("compare.md")).expect("md");
+    assert_eq!(md.lines().filter(|l| l.starts_with("| default |") || l.starts_with("| case4 |")).count(), 8, "{md}");
+    let png = std::fs::read(tmp.path().join("compare.png")).expect("png");
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 10_000, "not a drawn figure");
+}

@@ -1,5 +1,6 @@
 pub mod bench;
 pub mod collect;
+pub mod compare;
 pub mod deploy;
 pub mod health;
 pub mod live;

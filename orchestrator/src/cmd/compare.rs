@@ -1,0 +1,47 @@
+//! `cotrack compare`: scenarios x algorithms on the same seeds, as one table and one figure.
+
+use crate::args::named;
+use anyhow::Result;
+use clap::Args;
+use cotrack_core::config::Profile;
+use cotrack_experiment::compare;
+use cotrack_experiment::scenario::Algorithm;
+use std::path::PathBuf;
+
+#[derive(Args)]
+#[command(after_help = "Writes compare.md, compare.csv and compare.png. Every scenario runs every chosen algorithm on the same seeds, so the draws (graph, noise, attack) are the same across a row's algorithms.")]
+pub struct CompareArgs {
+    /// Scenario files, e.g. scenarios/default.toml scenarios/case5.toml.
+    #[arg(required = true)]
+    pub scenarios: Vec<PathBuf>,
+    /// The seeds, A..=B (A..B is read the same way, as everywhere here) or a list.
+    #[arg(long, default_value = "1..=20")]
+    pub seeds: String,
+    /// The algorithms (default alg1,alg2,ckf,dkf); one a scenario lacks is added with its keys.
+    #[arg(long, value_delimiter = ',', value_parser = named(Algorithm::NAMES, Algorithm::parse))]
+    pub algorithm: Vec<Algorithm>,
+    /// stable (default) or literal.
+    #[arg(long, value_parser = named(Profile::NAMES, Profile::parse))]
+    pub profile: Option<Profile>,
+    /// Override a key in every scenario, e.g. `--set rounds=10`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Where the table and figure go.
+    #[arg(long, default_value = "results/compare")]
+    pub out: PathBuf,
+    /// No progress and no table on stdout.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+pub fn run(args: CompareArgs) -> Result<()> {
+    let rows = compare::compare(&args.scenarios, &args.seeds, args.profile, &args.set, &args.algorithm, args.quiet)?;
+    let written = compare::write(&args.out, &rows, &args.seeds)?;
+    if !args.quiet {
+        print!("{}", compare::markdown(&rows, &args.seeds));
+    }
+    for path in written {
+        println!("wrote:   {}", path.display());
+    }
+    Ok(())
+}
