@@ -65,6 +65,38 @@ pub struct Detection {
     pub attacked_agents: Vec<u32>,
 }
 
+/// How a detector treats faulty measurements that no attacker made (case 3's outliers), over
+/// the (agent, tick) pairs after the warm-up that are not attacked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FaultDetection {
+    /// Of the flagged pairs, the share whose own range is outlier-hit.
+    pub precision: Option<f64>,
+    /// Of the outlier-hit pairs, the share flagged.
+    pub recall: Option<f64>,
+    /// Of the clean pairs (no attack, no outlier), the share flagged.
+    pub fpr_clean: Option<f64>,
+}
+
+/// `flagged`, `attacked` and `faulty` as `[K][n]` (`None` where an agent did not report).
+pub fn fault_detection(flagged: &[Vec<Option<bool>>], attacked: &[Vec<bool>], faulty: &[Vec<bool>], warmup: u32) -> FaultDetection {
+    let (mut flags, mut hits, mut faults, mut clean, mut clean_flags) = (0, 0, 0, 0, 0);
+    for (k, row) in flagged.iter().enumerate().skip(warmup as usize) {
+        for (i, f) in row.iter().enumerate() {
+            let Some(f) = *f else { continue };
+            if attacked[k][i] {
+                continue;
+            }
+            let fault = faulty[k][i];
+            flags += usize::from(f);
+            hits += usize::from(f && fault);
+            faults += usize::from(fault);
+            clean += usize::from(!fault);
+            clean_flags += usize::from(f && !fault);
+        }
+    }
+    FaultDetection { precision: ratio(hits, flags), recall: ratio(hits, faults), fpr_clean: ratio(clean_flags, clean) }
+}
+
 fn ratio(hits: usize, total: usize) -> Option<f64> {
     (total > 0).then(|| hits as f64 / total as f64)
 }

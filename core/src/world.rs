@@ -49,6 +49,10 @@ pub struct World {
     /// `[K][n]`: agent i's measurement at tick k is `measurements[k - 1][i]`.
     pub measurements: Vec<Vec<Measurement>>,
     pub attack: AttackSource,
+    /// `[K][n]`: whether agent i's range at tick k carries an outlier (case 3's faults;
+    /// ground truth for the detection metrics, never shown to an agent). Empty when unknown
+    /// (recorded inputs).
+    pub outliers: Vec<Vec<bool>>,
 }
 
 /// The moving target and the TOA beacon, tick by tick (what the target-sim process runs).
@@ -100,6 +104,11 @@ impl Target {
 
     /// Moves the target to the next tick and returns each agent's TOA measurement of it.
     pub fn step(&mut self, positions: &[Vector3<f64>]) -> Vec<Measurement> {
+        self.step_marked(positions).0
+    }
+
+    /// [`Target::step`], with which ranges got an outlier.
+    pub fn step_marked(&mut self, positions: &[Vector3<f64>]) -> (Vec<Measurement>, Vec<bool>) {
         let w = Vector3::new(
             self.sigma_w * normal(&mut self.process),
             self.sigma_w * normal(&mut self.process),
@@ -114,7 +123,8 @@ impl Target {
         }
         let emitted_s = f64::from(self.tick) * self.dt;
         let target = self.state.fixed_rows::<3>(0).into_owned();
-        positions
+        let mut hits = Vec::with_capacity(positions.len());
+        let measurements = positions
             .iter()
             .map(|p| {
                 let noise: f64 = StandardNormal.sample(&mut self.noise);
@@ -125,9 +135,11 @@ impl Target {
                 if hit < self.outlier_prob {
                     range += self.outlier_sigma * outlier;
                 }
+                hits.push(hit < self.outlier_prob);
                 Measurement::Toa { emitted_s, arrival_s: toa::arrival_time(emitted_s, range, self.signal_speed) }
             })
-            .collect()
+            .collect();
+        (measurements, hits)
     }
 }
 
@@ -161,8 +173,11 @@ impl World {
             })
             .collect();
         let mut measurements = Vec::with_capacity(config.ticks as usize);
+        let mut outliers = Vec::with_capacity(config.ticks as usize);
         for _ in 0..config.ticks {
-            measurements.push(target.step(&positions));
+            let (measured, hits) = target.step_marked(&positions);
+            measurements.push(measured);
+            outliers.push(hits);
             truth.push(*target.state());
         }
         let world = World {
@@ -173,6 +188,7 @@ impl World {
             truth,
             measurements,
             attack: AttackSource::Plan(AttackPlan::draw(config, seed)),
+            outliers,
         };
         world.check_runnable(config)?;
         Ok(world)

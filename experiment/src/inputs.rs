@@ -146,6 +146,7 @@ impl RecordedInputs {
             truth,
             measurements,
             attack: AttackSource::Recorded(injection),
+            outliers: Vec::new(),
         };
         Ok(RecordedInputs { world, keys, runs })
     }

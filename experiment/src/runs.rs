@@ -49,6 +49,8 @@ pub struct SeedResult {
     pub dead_agents: Vec<(u32, u32)>,
     /// With `[faults]`: what they did, summed over the agents.
     pub links: Option<LinkCounts>,
+    /// A detecting run in a world with outlier-hit ranges: how it treats them.
+    pub outliers: Option<metrics::FaultDetection>,
 }
 
 /// What a faulty network did to one run, summed over its agents.
@@ -155,7 +157,7 @@ pub fn ckf_result(run: &ResolvedRun, world: &World) -> SeedResult {
         .collect();
     let per_tick: Vec<Vec<State>> = estimates.iter().map(|x| vec![*x]).collect();
     let (msee_pos, msee_full) = metrics::average_msee(&per_tick, &world.truth);
-    SeedResult { seed: world.seed, rows, msee_pos, msee_full, detection: None, network: network_view(world), dead_agents: Vec::new(), links: None }
+    SeedResult { seed: world.seed, rows, msee_pos, msee_full, detection: None, network: network_view(world), dead_agents: Vec::new(), links: None, outliers: None }
 }
 
 /// Rows and metrics of a consensus run from its reports, `reports[k - 1][i]` (`None` where an
@@ -188,10 +190,12 @@ pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<
         }
     }
     let detection = run.algorithm.detects().then(|| metrics::detection_of_reports(&flagged, attacked, run.config.warmup));
+    let outliers = (run.algorithm.detects() && world.outliers.iter().flatten().any(|o| *o))
+        .then(|| metrics::fault_detection(&flagged, attacked, &world.outliers, run.config.warmup));
     let mut network = network_view(world);
     network.attacked_agents = (0..world.agents() as u32).filter(|&i| attacked.iter().any(|row| row[i as usize])).collect();
     let mean = |sum: f64| if count > 0 { sum / count as f64 } else { f64::NAN };
-    SeedResult { seed: world.seed, rows, msee_pos: mean(sum_pos), msee_full: mean(sum_full), detection, network, dead_agents: Vec::new(), links: None }
+    SeedResult { seed: world.seed, rows, msee_pos: mean(sum_pos), msee_full: mean(sum_full), detection, network, dead_agents: Vec::new(), links: None, outliers }
 }
 
 /// Every run on every seed, seeds in parallel.

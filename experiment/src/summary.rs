@@ -53,6 +53,10 @@ pub struct RunSummary {
     /// With `[faults]`: what they did, per agent summed, over the seeds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub faults: Option<FaultSummary>,
+    /// A detecting run with outlier-hit ranges (case 3): precision and recall on them, and
+    /// the flags on clean pairs, after the warm-up and without the attacked pairs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outliers: Option<OutlierSummary>,
     /// Per seed, the agents attacked at least once (ground truth).
     pub attacked_agents: Vec<Vec<u32>>,
     pub config: Config,
@@ -70,6 +74,13 @@ pub struct FaultSummary {
     pub delayed: Option<Summary>,
     pub stages_closed_by_deadline: Option<Summary>,
     pub messages_missed: Option<Summary>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OutlierSummary {
+    pub precision: Option<Summary>,
+    pub recall: Option<Summary>,
+    pub fpr_clean: Option<Summary>,
 }
 
 /// A key that is present, even as `null`, is `Some`.
@@ -113,6 +124,11 @@ impl RunSummary {
                 delayed: links(|l| l.delayed),
                 stages_closed_by_deadline: links(|l| l.stages_closed_by_deadline),
                 messages_missed: links(|l| l.messages_missed),
+            }),
+            outliers: result.seeds.iter().any(|s| s.outliers.is_some()).then(|| OutlierSummary {
+                precision: over(&|s| s.outliers.as_ref().and_then(|o| o.precision)),
+                recall: over(&|s| s.outliers.as_ref().and_then(|o| o.recall)),
+                fpr_clean: over(&|s| s.outliers.as_ref().and_then(|o| o.fpr_clean)),
             }),
             attacked_agents: result.seeds.iter().map(|s| s.network.attacked_agents.clone()).collect(),
             config: result.run.config.clone(),

@@ -55,6 +55,20 @@ fn cases_4_and_6_the_dkf_is_at_least_as_good_as_algorithm_2() {
     }
 }
 
+/// Case 3's outliers are faults no attacker made: the dkf's tests isolate most of them and
+/// flag few clean ranges, also through the target's change of velocity at k = 100 (where the
+/// neighbours' ranges tell that the prediction, not a range, is wrong).
+#[test]
+fn case3_outlier_ranges_are_isolated_and_clean_ones_mostly_kept() {
+    let results = run_of("case3", None, &[Algorithm::Dkf]);
+    let outliers = |f: fn(&cotrack_core::metrics::FaultDetection) -> Option<f64>| -> Vec<f64> {
+        by_label(&results, "xi4/dkf").seeds.iter().map(|s| s.outliers.as_ref().and_then(f).expect("outlier-hit and clean pairs")).collect()
+    };
+    holds_at_least("case 3: dkf recall on outlier-hit ranges", &outliers(|o| o.recall), MEASURED_CASE3_RECALL);
+    holds_at_least("case 3: dkf precision on outlier-hit ranges", &outliers(|o| o.precision), MEASURED_CASE3_PRECISION);
+    holds_at_most("case 3: dkf flags on clean ranges", &outliers(|o| o.fpr_clean), MEASURED_CASE3_CLEAN_FPR);
+}
+
 /// The stealthy shape stays under the per-tick tests it targets (Algorithm 2's phi, the dkf's
 /// chi-square quantile: only noise pushes a tick over), and the dkf's CUSUM sees it anyway.
 #[test]
@@ -70,17 +84,21 @@ fn a_stealthy_bias_passes_the_per_tick_tests_and_not_the_cusum() {
 // Measured on 2026-12-14 with cusum_drift = 2, cusum_threshold = 15, false_alarm = 1e-4 (means
 // over seeds 1..=20 of the per-seed values, standard errors in brackets). Case 5's cost is the
 // ranges the tests take out: with 10 of the 20 flagged from tick 41 the network has half the
-// measurements the CKF (fed clean ranges) has; the goal of 1.5 is not reached.
+// measurements the CKF (fed clean ranges) has; the goal of 1.5 is not reached. Case 3's
+// clean-range flags (1.4%) miss the goal of 1% too.
 const MEASURED_DEFAULT_RATIO: f64 = 1.0016; // [0.0008]
 const MEASURED_DEFAULT_LATE_RATIO: f64 = 1.0004; // [0.0002]
 const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1996; // [0.0164]
-const MEASURED_CASE5_TPR: f64 = 1.0; // [0]
+const MEASURED_CASE5_TPR: f64 = 0.99994; // [0.00004]
 const MEASURED_CASE5_FPR: f64 = 0.0002; // [0.0001]
-const MEASURED_CASE5_COST: f64 = 1.6072; // [0.0647]
+const MEASURED_CASE5_COST: f64 = 1.6073; // [0.0654]
 const MEASURED_CASE5_VS_ALG2: f64 = 0.1225; // [0.0380]
 const MEASURED_CASE4_VS_ALG2: f64 = 0.2256; // [0.0199]
 const MEASURED_CASE6_VS_ALG2: f64 = 0.2037; // [0.0168]
 const MEASURED_STEALTHY_ALG2_TPR: f64 = 0.0022; // [0.0014]
-const MEASURED_STEALTHY_NIS_TPR: f64 = 0.1738; // [0.0199]
-const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.8404; // [0.0441]
-const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0797; // [0.0287]
+const MEASURED_STEALTHY_NIS_TPR: f64 = 0.1544; // [0.0179]
+const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.8293; // [0.0483]
+const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0676; // [0.0245]
+const MEASURED_CASE3_RECALL: f64 = 0.9094; // [0.0078]
+const MEASURED_CASE3_PRECISION: f64 = 0.5778; // [0.0224]
+const MEASURED_CASE3_CLEAN_FPR: f64 = 0.0141; // [0.0013]

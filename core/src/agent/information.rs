@@ -35,6 +35,11 @@ impl Filter {
     }
 }
 
+/// Above this median NIS of the neighbours' ranges the prediction, not a range, is what is
+/// wrong: the chi-square (1 degree) 95% quantile, which the median of a clean tick's NIS
+/// (about 0.45) stays far below, and which a target that changes its velocity soon exceeds.
+const PREDICTION_GUARD: f64 = 3.84;
+
 /// The median (sorts `values`); `None` for none.
 fn median(values: &mut [f64]) -> Option<f64> {
     values.sort_by(f64::total_cmp);
@@ -92,7 +97,7 @@ impl Agent {
             .filter_map(|(r, p)| information::range_nis(&predicted, &covariance, p, (*r)?, params.sigma_r))
             .collect();
         let typical = median(&mut others);
-        let prediction_trusted = typical.is_none_or(|m| m <= params.nis_threshold);
+        let prediction_trusted = typical.is_none_or(|m| m <= PREDICTION_GUARD);
         let mut flagged = false;
         match nis {
             Some(nis) if prediction_trusted => {

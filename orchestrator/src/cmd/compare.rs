@@ -6,6 +6,7 @@ use clap::Args;
 use cotrack_core::config::Profile;
 use cotrack_experiment::compare;
 use cotrack_experiment::scenario::Algorithm;
+use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Args)]
@@ -37,11 +38,13 @@ pub struct CompareArgs {
 pub fn run(args: CompareArgs) -> Result<()> {
     let rows = compare::compare(&args.scenarios, &args.seeds, args.profile, &args.set, &args.algorithm, args.quiet)?;
     let written = compare::write(&args.out, &rows, &args.seeds)?;
-    if !args.quiet {
-        print!("{}", compare::markdown(&rows, &args.seeds));
-    }
+    let mut text = if args.quiet { String::new() } else { compare::markdown(&rows, &args.seeds) };
     for path in written {
-        println!("wrote:   {}", path.display());
+        text.push_str(&format!("wrote:   {}\n", path.display()));
     }
-    Ok(())
+    // A reader that stops early (`| head`) is not an error; the files are written.
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
 }
