@@ -23,17 +23,27 @@ fn config(agents: u32, p: f64, rounds: u32, eps: f64) -> Config {
 }
 
 fn bench_run(bencher: Bencher, c: Config) {
+    bench_algorithm(bencher, c, Algorithm::Alg2);
+}
+
+fn bench_algorithm(bencher: Bencher, c: Config, algorithm: Algorithm) {
     let world = World::draw(&c, 1).expect("connected");
     let agent_rounds = u64::from(c.agents) * u64::from(c.ticks) * u64::from(c.rounds + 1);
     bencher
         .counter(ItemsCount::new(agent_rounds))
-        .bench(|| sim::run_consensus(&world, &c, Algorithm::Alg2, Delivery::Fifo).expect("runs"));
+        .bench(|| sim::run_consensus(&world, &c, algorithm, Delivery::Fifo).expect("runs"));
 }
 
 /// One N = 20, L = 20, 200-tick run of Algorithm 2.
 #[divan::bench(sample_count = 20)]
 fn n20_l20_200_ticks(bencher: Bencher) {
     bench_run(bencher, config(20, 0.5, 20, 0.04));
+}
+
+/// The same run with the dkf (27 floats a message, a 6x6 Cholesky per agent and tick).
+#[divan::bench(sample_count = 20)]
+fn n20_l20_200_ticks_dkf(bencher: Bencher) {
+    bench_algorithm(bencher, config(20, 0.5, 20, 0.04), Algorithm::Dkf);
 }
 
 /// N = 1000 on a sparse graph (p = 0.01, mean degree about 10), L = 100, 200 ticks.

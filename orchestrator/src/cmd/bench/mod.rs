@@ -73,7 +73,10 @@ pub fn run(args: BenchArgs) -> Result<()> {
             case("N=1000 p=0.01 L=100, 200 ticks", 1000, 0.01, 100, 200, 0.03),
         ],
     };
-    println!("{:<34} {:>7} {:>6} {:>10} {:>12} {:>16} {:>14}", "case", "edges", "maxdeg", "world (s)", "alg2 run (s)", "agent-rounds/s", "messages/s");
+    println!(
+        "{:<34} {:>7} {:>6} {:>10} {:>12} {:>16} {:>14} {:>11} {:>9}",
+        "case", "edges", "maxdeg", "world (s)", "alg2 run (s)", "agent-rounds/s", "messages/s", "dkf run (s)", "dkf/alg2"
+    );
     for c in cases {
         let t0 = Instant::now();
         let world = World::draw(&c.config, b.seed).with_context(|| format!("{}: drawing the world", c.name))?;
@@ -88,16 +91,27 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
         times.sort_by(f64::total_cmp);
         let median = times[times.len() / 2];
+        // The dkf on the same world in the same invocation, so that the ratio shares the machine's state.
+        let mut dkf_times = Vec::new();
+        for _ in 0..b.repeat.max(1) {
+            let t = Instant::now();
+            sim::run_consensus(&world, &c.config, Algorithm::Dkf, Delivery::Fifo).with_context(|| format!("{} (dkf)", c.name))?;
+            dkf_times.push(t.elapsed().as_secs_f64());
+        }
+        dkf_times.sort_by(f64::total_cmp);
+        let dkf_median = dkf_times[dkf_times.len() / 2];
         let agent_rounds = f64::from(c.config.agents) * f64::from(c.config.ticks) * f64::from(c.config.rounds + 1);
         println!(
-            "{:<34} {:>7} {:>6} {:>10.3} {:>12.3} {:>16.3e} {:>14.3e}",
+            "{:<34} {:>7} {:>6} {:>10.3} {:>12.3} {:>16.3e} {:>14.3e} {:>11.3} {:>9.2}",
             c.name,
             world.graph.edge_count(),
             world.graph.max_degree(),
             world_time,
             median,
             agent_rounds / median,
-            deliveries as f64 / median
+            deliveries as f64 / median,
+            dkf_median,
+            dkf_median / median
         );
     }
     println!("agent-rounds: agents x ticks x (L consensus rounds + 1 range exchange); median of {} run(s)", b.repeat.max(1));
