@@ -128,6 +128,7 @@ mod tests {
             assert!(visible.contains(name), "help lists {name}, which is no visible command");
         }
         let help = command().render_help().to_string();
-        assert!(help.contains("Containers and other machines:") && help.contains("  deploy  Deploy a scenario"), "{help}");
+        let deploy_line = help.lines().any(|l| l.starts_with("  deploy ") && l.trim_start_matches("  deploy").trim_start().starts_with("Deploy a scenario"));
+        assert!(help.contains("Containers and other machines:") && deploy_line, "{help}");
     }
 }
