@@ -477,7 +477,7 @@ pub fn draw_bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result
     }
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(SeriesLabelPosition::UpperLeft)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((SANS, 16))
