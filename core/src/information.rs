@@ -81,18 +81,24 @@ pub fn predict_covariance(covariance: &Matrix6<f64>, dt: f64, sigma_w: f64) -> M
     (p + p.transpose()) * 0.5
 }
 
-/// The information of one range `range` measured at `position`, linearised at the prediction
-/// `predicted` (an EKF row: `H = [u^T 0 0 0]`, `u` the unit vector from the sensor to the
-/// predicted target): `(H^T R^{-1} (r - h(x) + H x), H^T R^{-1} H)`. `None` when the
+/// The predicted range from `position` and its EKF row `H = [u^T 0 0 0]`; `None` when the
 /// prediction sits on the sensor, where the direction is undefined.
-pub fn range_information(predicted: &State, position: &Vector3<f64>, range: f64, sigma_r: f64) -> Option<Information> {
+fn range_row(predicted: &State, position: &Vector3<f64>) -> Option<(f64, Vector6<f64>)> {
     let diff = predicted.fixed_rows::<3>(0) - position;
     let distance = diff.norm();
     if distance < 1e-9 {
         return None;
     }
     let u = diff / distance;
-    let h = Vector6::new(u.x, u.y, u.z, 0.0, 0.0, 0.0);
+    Some((distance, Vector6::new(u.x, u.y, u.z, 0.0, 0.0, 0.0)))
+}
+
+/// The information of one range `range` measured at `position`, linearised at the prediction
+/// `predicted` (an EKF row: `H = [u^T 0 0 0]`, `u` the unit vector from the sensor to the
+/// predicted target): `(H^T R^{-1} (r - h(x) + H x), H^T R^{-1} H)`. `None` when the
+/// prediction sits on the sensor, where the direction is undefined.
+pub fn range_information(predicted: &State, position: &Vector3<f64>, range: f64, sigma_r: f64) -> Option<Information> {
+    let (distance, h) = range_row(predicted, position)?;
     let r_inv = 1.0 / (sigma_r * sigma_r);
     let linearised = range - distance + h.dot(predicted);
     Some(Information { vector: h * (linearised * r_inv), matrix: h * h.transpose() * r_inv })
@@ -102,13 +108,7 @@ pub fn range_information(predicted: &State, position: &Vector3<f64>, range: f64,
 /// `covariance`: `(r - h(x))^2 / (H P H^T + sigma_r^2)`, chi-square with one degree of freedom
 /// when the range is clean. `None` when the prediction sits on the sensor.
 pub fn range_nis(predicted: &State, covariance: &Matrix6<f64>, position: &Vector3<f64>, range: f64, sigma_r: f64) -> Option<f64> {
-    let diff = predicted.fixed_rows::<3>(0) - position;
-    let distance = diff.norm();
-    if distance < 1e-9 {
-        return None;
-    }
-    let u = diff / distance;
-    let h = Vector6::new(u.x, u.y, u.z, 0.0, 0.0, 0.0);
+    let (distance, h) = range_row(predicted, position)?;
     let s = (h.transpose() * covariance * h)[(0, 0)] + sigma_r * sigma_r;
     let innovation = range - distance;
     Some(innovation * innovation / s)
@@ -122,7 +122,7 @@ pub fn chi_square_quantile(dof: u32, p: f64) -> f64 {
 
 /// One consensus round on pairs, `x_i + eps sum_j (x_j - x_i)` for the vector and the matrix,
 /// the neighbours' pairs in ascending id order (a missing one is left out of the sum).
-pub fn consensus_step<'a>(own: &Information, neighbours: impl Iterator<Item = &'a Information>, eps: f64) -> Information {
+pub fn consensus_step(own: &Information, neighbours: impl Iterator<Item = Information>, eps: f64) -> Information {
     let mut dv = Vector6::zeros();
     let mut dm = Matrix6::zeros();
     for n in neighbours {
@@ -184,7 +184,7 @@ mod tests {
         assert_relative_eq!(p[(0, 0)], 1.0 / 9.0, epsilon = 1e-12);
         // Consensus between the two agents' halves with eps = 1/2 gives the average at once.
         let halves = [prior.add(&a).add(&a), prior.add(&b).add(&b)];
-        let mixed = consensus_step(&halves[0], [&halves[1]].into_iter(), 0.5);
+        let mixed = consensus_step(&halves[0], [halves[1]].into_iter(), 0.5);
         assert_relative_eq!(mixed.vector[0], (halves[0].vector[0] + halves[1].vector[0]) / 2.0, epsilon = 1e-12);
     }
 }

@@ -118,9 +118,14 @@ fn time_chart<'a, 'b>(
 }
 
 fn draw_legend<'a, 'b: 'a>(chart: &mut TimeChart<'a, 'b>, font: u32) -> Result<()> {
+    draw_legend_at(chart, SeriesLabelPosition::UpperRight, font)
+}
+
+/// The series labels of any chart, in a white box at `position`.
+fn draw_legend_at<'a, 'b: 'a, CT: CoordTranslate>(chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>, position: SeriesLabelPosition, font: u32) -> Result<()> {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font((SANS, font))
@@ -184,14 +189,7 @@ pub fn network(path: &Path, title: &str, view: &NetworkView) -> Result<()> {
             Text::new(format!("{i}"), (view.positions[i][0] + pad * 0.25, view.positions[i][1] + pad * 0.3), (SANS, 18).into_font())
         }))
         .map_err(err)?;
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((SANS, 18))
-        .draw()
-        .map_err(err)?;
+    draw_legend_at(&mut chart, SeriesLabelPosition::UpperLeft, 18)?;
     root.present().map_err(err)?;
     Ok(())
 }
@@ -475,14 +473,7 @@ pub fn draw_bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result
         let (x, y) = chart.backend_coord(&(g as f64 + 0.5, low));
         root.draw(&Text::new(name.to_string(), (x, y + 10), style.clone())).map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((SANS, 16))
-        .draw()
-        .map_err(err)?;
+    draw_legend_at(&mut chart, SeriesLabelPosition::UpperLeft, 16)?;
     root.present().map_err(err)?;
     Ok(path.to_path_buf())
 }

@@ -60,20 +60,15 @@ impl Agent {
     pub(super) fn dkf_measurement_update(&mut self, inbox: &Inbox) {
         let inputs = std::mem::take(&mut self.inputs);
         let dt = self.params.dt;
-        if self.adopt_neighbours {
-            // Back from an absence: the neighbours' mean, with the prior's uncertainty.
-            let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
-            if count > 0 {
-                self.estimate = sum / count as f64;
-                self.adopt_neighbours = false;
-                let filter = self.filter();
-                filter.covariance = information::prior_covariance(filter.params.x0_sigma);
-                filter.cusum = 0.0;
-            }
+        if self.adopt_neighbours_mean(inbox) {
+            // Back from an absence, with the prior's uncertainty.
+            let filter = self.filter();
+            filter.covariance = information::prior_covariance(filter.params.x0_sigma);
+            filter.cusum = 0.0;
         }
         let estimate = self.estimate;
         let filter = self.filter();
-        let params = filter.params.clone();
+        let params = filter.params;
         let predicted = ncv::predict(&estimate, dt);
         let mut covariance = information::predict_covariance(&filter.covariance, dt, params.sigma_w);
         let weight = 1.0 / f64::from(params.agents);
@@ -136,9 +131,8 @@ impl Agent {
     /// One round: the pair moves towards the neighbours' (ascending id; a missing one is left out).
     pub(super) fn dkf_consensus_step(&mut self, inbox: &Inbox) {
         let eps = self.params.eps;
-        let received: Vec<Information> = inbox.information().collect();
         let filter = self.filter();
-        filter.pair = information::consensus_step(&filter.pair, received.iter(), eps);
+        filter.pair = information::consensus_step(&filter.pair, inbox.information(), eps);
     }
 
     /// After the last round: `x = V^{-1} v`, `P = (N V)^{-1}`; the prediction if `V` is not

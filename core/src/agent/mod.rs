@@ -121,7 +121,7 @@ impl Agent {
         let mu_all_rows = estimator::step_size(params.step, &geometry, &all_rows);
         let degree = neighbours.len();
         let filter = match &params.information {
-            Some(p) => Some(information::Filter::new(p.clone(), position, positions.clone(), &initial_estimate).ok_or(SetupError::NonFiniteEstimate(id))?),
+            Some(p) => Some(information::Filter::new(*p, position, positions.clone(), &initial_estimate).ok_or(SetupError::NonFiniteEstimate(id))?),
             None => None,
         };
         let mut agent = Agent {

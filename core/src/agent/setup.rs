@@ -35,7 +35,7 @@ pub struct AgentParams {
 }
 
 /// What the `dkf` needs beyond the common keys.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct InformationParams {
     /// N, the number of agents: the consensus averages, the filter needs sums.
     pub agents: u32,

@@ -52,6 +52,22 @@ impl Agent {
         }
     }
 
+    /// After `rejoin`: the mean of the neighbours' estimates (stage 0 carries their last
+    /// tick's) becomes the agent's; true if it did. With none in (all timed out) it tries again
+    /// next tick: an own estimate from before a long absence would be flagged and never corrected.
+    pub(super) fn adopt_neighbours_mean(&mut self, inbox: &Inbox) -> bool {
+        if !self.adopt_neighbours {
+            return false;
+        }
+        let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
+        if count == 0 {
+            return false;
+        }
+        self.estimate = sum / count as f64;
+        self.adopt_neighbours = false;
+        true
+    }
+
     pub(super) fn finish_startup(&mut self) {
         self.started = true;
         self.tick = Tick(1);
@@ -64,18 +80,10 @@ impl Agent {
 
     /// Steps 1-4 of DESIGN section 2 for this tick.
     fn measurement_update(&mut self, inbox: &Inbox) {
+        self.adopt_neighbours_mean(inbox);
         let p = &self.params;
         let inputs = std::mem::take(&mut self.inputs);
         let ranges = inbox.ranges();
-        if self.adopt_neighbours {
-            // With no neighbour's estimate in (all timed out), try again next tick: an own
-            // estimate from before a long absence would be flagged and never corrected.
-            let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
-            if count > 0 {
-                self.estimate = sum / count as f64;
-                self.adopt_neighbours = false;
-            }
-        }
         let delta_prev = consensus::local_mismatch(&self.estimate, inbox.estimates());
         if let Some(exact) = inputs.exact_mismatch {
             self.mismatch = exact;
