@@ -25,7 +25,7 @@ pub enum Identity {
     Attacker,
     /// Reports, truth and ground truth in; answers `status`.
     Collector,
-    /// `cotrack status | attack | down`.
+    /// `cotrack status | attack | down | watch`, and the telemetry's readers.
     Cli,
     /// `cotrack bench net`'s latency probe, on keys of its own.
     Probe,
@@ -143,6 +143,9 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
                 grant(Out, &[PUT], inbound),
                 grant(In, &[QUERYABLE, REPLY], vec![keys.status()]),
                 grant(Out, &[QUERY], vec![keys.status()]),
+                // Each tick as JSON, for the CLI's dashboard and any client with its credential.
+                grant(In, &[PUT], vec![keys.telemetry()]),
+                grant(Out, &[SUB], vec![keys.telemetry()]),
                 grant(In, &[WATCH], vec![keys.alive_all()]),
                 grant(Out, &[TOKEN], vec![keys.alive_every(Role::Agent), keys.alive(Role::TargetSim, None)]),
             ];
@@ -161,6 +164,8 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
                 grant(Out, &[SUB], commands),
                 grant(In, &[QUERY], vec![keys.status()]),
                 grant(Out, &[QUERYABLE, REPLY], vec![keys.status()]),
+                grant(In, &[SUB], vec![keys.telemetry()]),
+                grant(Out, &[PUT], vec![keys.telemetry()]),
             ]
         }
         Identity::Probe => vec![grant(In, &[PUT, SUB], vec![keys.probe_all()]), grant(Out, &[PUT, SUB], vec![keys.probe_all()])],

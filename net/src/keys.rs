@@ -93,6 +93,11 @@ impl Keys {
         self.key("status")
     }
 
+    /// collector -> anyone with the CLI's credential: each tick as JSON ([`crate::telemetry`]).
+    pub fn telemetry(&self) -> String {
+        self.key("telemetry")
+    }
+
     /// Liveliness token of one process.
     pub fn alive(&self, role: Role, id: Option<u32>) -> String {
         match id {

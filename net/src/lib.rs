@@ -2,7 +2,8 @@
 //! usual flags ([`args`]), the run's key expressions ([`keys`]), the runtime's messages and
 //! their strict decoding ([`messages`]), the deployment every process reads ([`deployment`]),
 //! liveliness ([`presence`]), process hygiene ([`process`]), and the locked-down run's
-//! credentials ([`credentials`]) and router access control ([`access`]).
+//! credentials ([`credentials`]) and router access control ([`access`]), and the JSON
+//! telemetry any zenoh client can read ([`telemetry`]).
 //!
 //! ```
 //! let keys = cotrack_net::keys::Keys::new("demo").unwrap();
@@ -21,6 +22,7 @@ pub mod logging;
 pub mod messages;
 pub mod presence;
 pub mod process;
+pub mod telemetry;
 
 pub use args::{ProcessArgs, ZenohArgs};
 

@@ -237,6 +237,26 @@ async fn an_agent_cannot_see_truth_attack_log_or_others_channels() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_the_collector_publishes_telemetry_and_only_the_cli_reads_it() {
+    let run = Run::start("telemetry").await;
+    let key = run.keys.telemetry();
+    let cli = run.session(Identity::Cli).await;
+    let reader = listen(&cli, &key).await;
+    let spy_session = run.session(Identity::Agent(3)).await;
+    let spy = listen(&spy_session, &key).await;
+    let attacker_session = run.session(Identity::Attacker).await;
+    let attacker_spy = listen(&attacker_session, &key).await;
+    let collector = run.session(Identity::Collector).await;
+    assert_eq!(put_seen(&collector, &key, 20, &reader).await, 20, "the collector's telemetry reaches the CLI");
+    assert_eq!(spy.count.load(Ordering::SeqCst), 0, "an agent read the telemetry (ground truth in it)");
+    assert_eq!(attacker_spy.count.load(Ordering::SeqCst), 0, "the attacker read the telemetry");
+    for forger in [Identity::Agent(3), Identity::Attacker, Identity::TargetSim] {
+        let session = run.session(forger).await;
+        assert_eq!(put_seen(&session, &key, 20, &reader).await, 0, "{forger:?} forged telemetry");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_attacker_may_inject_but_not_forge_agents_or_measurements() {
     let run = Run::start("attacker").await;
     let attacker = run.session(Identity::Attacker).await;

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 /// in exactly one group (tested).
 const GROUPS: [(&str, &[&str]); 3] = [
     ("Experiments in this process", &["sim", "compare", "report", "bench"]),
-    ("A network of processes on this machine", &["run", "up", "status", "attack", "down"]),
+    ("A network of processes on this machine", &["run", "up", "status", "watch", "attack", "down"]),
     ("Containers and other machines", &["deploy", "router", "health"]),
 ];
 
@@ -48,6 +48,8 @@ enum Command {
     Up(crate::cmd::live::UpArgs),
     /// The running network: who is alive, the tick, who is flagged, the running MSEE.
     Status(crate::cmd::live::StatusArgs),
+    /// A live dashboard of the running network in the browser, or the replay of a results directory.
+    Watch(crate::cmd::watch::WatchArgs),
     /// Live false data injection on the running network.
     #[command(subcommand)]
     Attack(crate::cmd::live::AttackArgs),
@@ -76,7 +78,7 @@ pub fn main() -> ExitCode {
     };
     // Commands that talk to a run say themselves why a session failed; zenoh's own retries
     // would only repeat it (COTRACK_LOG shows them).
-    let quiet_zenoh = matches!(cli.command, Command::Status(_) | Command::Attack(_) | Command::Down(_) | Command::Health(_));
+    let quiet_zenoh = matches!(cli.command, Command::Status(_) | Command::Attack(_) | Command::Down(_) | Command::Health(_) | Command::Watch(_));
     cotrack_net::logging::init(if quiet_zenoh { "warn,zenoh=off,zenoh_transport=off,zenoh_link_tcp=off,zenoh_link_tls=off" } else { "warn" });
     // The router carries every message of the run: it keeps zenoh's default pools.
     if !matches!(cli.command, Command::Router(_)) {
@@ -89,6 +91,7 @@ pub fn main() -> ExitCode {
         Command::Up(args) => crate::cmd::live::up(args),
         Command::Status(args) => crate::cmd::live::status(args),
         Command::Attack(args) => crate::cmd::live::attack(args),
+        Command::Watch(args) => crate::cmd::watch::run(args),
         Command::Down(args) => crate::cmd::live::down(args),
         Command::Router(args) => crate::cmd::router::run(args),
         Command::Collect(args) => crate::cmd::collect::collect(args),

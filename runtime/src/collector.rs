@@ -53,7 +53,7 @@ impl Collected {
         }
     }
 
-    fn on_report(&mut self, report: AgentReport) {
+    pub(crate) fn on_report(&mut self, report: AgentReport) {
         match report {
             AgentReport::Started { agent, .. } => {
                 self.started.insert(agent);
@@ -78,7 +78,7 @@ impl Collected {
         }
     }
 
-    fn on_truth(&mut self, truth: TruthMsg) {
+    pub(crate) fn on_truth(&mut self, truth: TruthMsg) {
         let tick = truth.tick;
         if tick == 1 {
             self.first_truth_at = Some(std::time::Instant::now());
@@ -101,7 +101,7 @@ impl Collected {
         }
     }
 
-    fn on_presence(&mut self, p: Presence) {
+    pub(crate) fn on_presence(&mut self, p: Presence) {
         match p {
             Presence::Joined(Role::Agent, Some(i)) => {
                 self.present.insert(i);
@@ -246,10 +246,10 @@ impl Collector {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn report(agent: u32, tick: u32) -> AgentReport {
+    pub(crate) fn report(agent: u32, tick: u32) -> AgentReport {
         AgentReport::Tick(TickReportMsg {
             agent,
             tick,

@@ -1,11 +1,12 @@
 //! The collector process of a network that runs without the orchestrator's own process in the
 //! loop (`cotrack up`, a compose deployment; the command is `cotrack collect`). It answers
-//! `cotrack status`; given a results directory and a deployment of a fixed number of ticks it
+//! `cotrack status` and publishes each tick as JSON telemetry; given a results directory and a deployment of a fixed number of ticks it
 //! keeps every tick, writes the same result files as `cotrack run` when the last tick is in,
 //! and shuts the run down.
 
 use crate::collector::{Collected, Collector};
 use crate::lockstep::{self as run, NetworkRun};
+use crate::telemetry::TelemetryFeed;
 use cotrack_experiment::plan::{self as sim, Plan};
 use cotrack_experiment::runs::RunResults;
 use cotrack_experiment::scenario::ResolvedRun;
@@ -87,6 +88,8 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
         let session = cotrack_net::open(zenoh).await?;
         let window = if results.is_some() { None } else { Some(200) };
         let collector = Collector::start(&session, &keys, window).await?;
+        let mut feed = TelemetryFeed::new(&deployment);
+        let telemetry = cotrack_net::publisher(&session, keys.telemetry()).await?;
         let queryable = session.declare_queryable(keys.status()).await.map_err(|e| anyhow::anyhow!("declaring the status queryable {}: {e}", keys.status()))?;
         let (stop_tx, mut stop_rx) = tokio::sync::mpsc::unbounded_channel();
         let _control = cotrack_net::subscribe(&session, keys.control(), deployment.run.clone(), collector.drops.clone(), move |c: Control, _| {
@@ -98,7 +101,16 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
         let finished = |c: &Collected| last_tick.is_some_and(|t| c.finished(t, Instant::now(), crate::collector::QUIET_AFTER_TARGET_SIM));
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
         let outcome: Result<bool> = loop {
-            if finished(&collector.data.lock().unwrap_or_else(|p| p.into_inner())) {
+            let (done, due) = {
+                let data = collector.data.lock().unwrap_or_else(|p| p.into_inner());
+                (finished(&data), feed.due(&data, collector.drops.total()))
+            };
+            for tick in due {
+                if let Err(e) = telemetry.put(tick.to_json()).await {
+                    tracing::warn!("cannot publish the telemetry of tick {}: {e}", tick.tick);
+                }
+            }
+            if done {
                 break Ok(true);
             }
             if last_tick.is_some() && Instant::now() > deadline {

@@ -2,7 +2,7 @@
 //! starts a run's processes ([`launch`], [`network`]) locked down ([`security`], [`secrets`]),
 //! collects their reports over zenoh ([`collector`]), runs a plan in lockstep with the
 //! simulator's results ([`lockstep`]), is the collector process of networks that run on their
-//! own ([`collector_process`]), keeps and stops a network that stays up ([`live`],
+//! own ([`collector_process`], which publishes each tick as JSON: [`telemetry`]), keeps and stops a network that stays up ([`live`],
 //! [`running`]), and talks to a running network as the CLI ([`client`]).
 //!
 //! ```no_run
@@ -39,3 +39,4 @@ pub mod network;
 pub mod running;
 pub mod secrets;
 pub mod security;
+pub mod telemetry;

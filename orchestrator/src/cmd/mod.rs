@@ -8,3 +8,4 @@ pub mod report;
 pub mod router;
 pub mod run;
 pub mod sim;
+pub mod watch;

@@ -170,3 +170,5 @@ pub fn wait_output(mut child: std::process::Child, limit: Duration) -> Output {
     }
     child.wait_with_output().expect("output")
 }
+
+pub mod browser;

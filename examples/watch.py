@@ -1,0 +1,88 @@
+#!/usr/bin/env python3
+"""Print the flagged agents of a running cotrack network, tick by tick.
+
+Reads the run's JSON telemetry (`cotrack/<run>/telemetry`, schema in the README) with the
+eclipse-zenoh package, as the run's CLI identity: the state file that `cotrack up` or
+`cotrack deploy up` wrote names the run, its router and the CLI's credential file.
+
+    python3 -m venv .venv && .venv/bin/pip install eclipse-zenoh==1.10.2
+    .venv/bin/python examples/watch.py            # until ctrl-c
+    .venv/bin/python examples/watch.py --ticks 20 # 20 ticks, then exit
+
+A run started with --tls needs the certificate too; this example speaks plain TCP with the
+user name and password (a run started with --open needs neither).
+"""
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+import zenoh
+
+
+def state_file():
+    return os.environ.get("COTRACK_STATE") or os.path.join(tempfile.gettempdir(), "cotrack-up.json")
+
+
+def config_for(endpoint, credentials):
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    # Explicit endpoints only: no multicast scouting, no gossip (the router enforces access).
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    if credentials:
+        with open(credentials) as f:
+            cred = json.load(f)
+        if cred.get("tls"):
+            sys.exit(f"{credentials}: this run uses TLS, which this example does not set up")
+        conf.insert_json5("transport/auth/usrpwd/user", json.dumps(cred["user"]))
+        conf.insert_json5("transport/auth/usrpwd/password", json.dumps(cred["password"]))
+    return conf
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=0, help="exit after this many ticks (0: run until ctrl-c)")
+    parser.add_argument("--run", help="run id (default: from the state file)")
+    parser.add_argument("--connect", help="router endpoint, e.g. tcp/127.0.0.1:7447 (default: from the state file)")
+    parser.add_argument("--credentials", help="the run's secrets/cli.json (default: from the state file)")
+    parser.add_argument("--timeout", type=float, default=30.0, help="give up after this many seconds without telemetry")
+    args = parser.parse_args()
+    state = {}
+    if not (args.run and args.connect):
+        path = state_file()
+        try:
+            with open(path) as f:
+                state = json.load(f)
+        except OSError as e:
+            sys.exit(f"no running network: cannot read {path} ({e.strerror}); start one with cotrack up, or pass --run and --connect")
+    run = args.run or state["run"]
+    endpoint = args.connect or state["endpoint"]
+    credentials = args.credentials or state.get("credentials")
+    key = f"cotrack/{run}/telemetry"
+    seen = 0
+    last = time.monotonic()
+    with zenoh.open(config_for(endpoint, credentials)) as session:
+        subscriber = session.declare_subscriber(key)
+        print(f"watching {key} on {endpoint}", flush=True)
+        while args.ticks == 0 or seen < args.ticks:
+            sample = subscriber.try_recv()
+            if sample is None:
+                if time.monotonic() - last > args.timeout:
+                    sys.exit(f"no telemetry on {key} for {args.timeout} s (is the network up? is this its CLI credential?)")
+                time.sleep(0.02)
+                continue
+            last = time.monotonic()
+            tick = json.loads(sample.payload.to_bytes())
+            msee = tick["running_msee_pos"]
+            msee = "-" if msee is None else f"{msee:.4f}"
+            print(f"tick {tick['tick']:5d}  flagged {tick['flagged']}  attacked {tick['attacked']}  running MSEE {msee} m²", flush=True)
+            seen += 1
+
+
+if __name__ == "__main__":
+    main()

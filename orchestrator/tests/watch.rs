@@ -1,0 +1,138 @@
+//! `cotrack watch` end to end: the token gate, the replay of a finished run against its
+//! ticks.csv, and the live page in a headless Chromium against `cotrack up`: 20 agents on the
+//! map, an attack started from the page flagged within 5 ticks, stopped, cleared. Screenshots
+//! go to target/test-artifacts/. Every process is stopped by PID, also on failure.
+
+mod common;
+
+use common::browser::{Browser, Watch};
+use common::{assert_all_gone, cotrack, run_bounded, serial, stderr, UpNetwork};
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().expect("runtime")
+}
+
+/// Flagged agents per tick of one run in a ticks.csv.
+fn flagged_by_tick(csv: &str, run: &str) -> BTreeMap<u64, Vec<u64>> {
+    let mut out: BTreeMap<u64, Vec<u64>> = BTreeMap::new();
+    for line in csv.lines().skip(1) {
+        let c: Vec<&str> = line.split(',').collect();
+        if c[0] != run || c[3].is_empty() {
+            continue;
+        }
+        let tick: u64 = c[2].parse().expect("tick");
+        let entry = out.entry(tick).or_default();
+        if c[14] == "1" {
+            entry.push(c[3].parse().expect("agent"));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_replay_shows_the_flags_of_ticks_csv_and_wants_the_token() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path().join("case5");
+    let mut sim = cotrack();
+    sim.args(["sim", "scenarios/case5.toml", "--algorithm", "alg2", "--set", "ticks=60", "--out", dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    let out = run_bounded(sim, Duration::from_secs(60));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let csv = std::fs::read_to_string(dir.join("ticks.csv")).expect("ticks.csv");
+    let label = csv.lines().nth(1).and_then(|l| l.split(',').next()).expect("a row").to_string();
+    let expected = flagged_by_tick(&csv, &label);
+    assert!(expected.values().any(|f| !f.is_empty()), "case 5 flags someone");
+
+    let watch = Watch::start(&[dir.to_str().expect("utf-8")], None);
+    for path in ["/", "/api/replay", "/events", "/?token=wrong", &format!("/?token={}x", watch.token)] {
+        let (code, body) = watch.get(path);
+        assert_eq!(code, 401, "{path} without the token: {body}");
+        assert!(!body.contains("<html"), "{path}: the page itself leaked");
+    }
+    let (code, page) = watch.get(&format!("/?token={}", watch.token));
+    assert!(code == 200 && page.contains("cotrack watch"), "{code}");
+    for outside in ["src=\"http", "href=\"http", "src=\"//", "href=\"//", "url(http", "@import", "fetch(\"http", "EventSource(\"http"] {
+        assert!(!page.contains(outside), "the page fetches nothing from outside: {outside}");
+    }
+    let (code, body) = watch.get(&format!("/api/replay?token={}", watch.token));
+    assert_eq!(code, 200, "{body}");
+    let frames: Vec<serde_json::Value> = serde_json::from_str(&body).expect("frames");
+    assert_eq!(frames.len(), expected.len(), "one frame per tick");
+    for frame in &frames {
+        let tick = frame["tick"].as_u64().expect("tick");
+        assert_eq!(common::ids(&frame["flagged"]), expected[&tick], "tick {tick}: the replay's flags are ticks.csv's");
+        assert_eq!(frame["agents"].as_array().expect("agents").len(), 20);
+        assert!(frame["truth"].is_array(), "the true target, redrawn from the seed");
+    }
+
+    // The page itself, in a browser: the slider at several ticks shows ticks.csv's flags.
+    runtime().block_on(async {
+        let browser = Browser::start().await;
+        browser.client.goto(&watch.url).await.expect("opens the page");
+        browser.wait_until("the replay loaded", "return document.body.dataset.ticks == '60'", Duration::from_secs(20)).await;
+        let flagged_ticks: Vec<u64> = expected.iter().filter(|(_, f)| !f.is_empty()).map(|(t, _)| *t).collect();
+        let checked: Vec<u64> = [1, flagged_ticks[0], *flagged_ticks.last().expect("one"), flagged_ticks[flagged_ticks.len() / 2]].into();
+        for tick in checked {
+            let index = frames.iter().position(|f| f["tick"] == tick).expect("a frame of the tick");
+            browser.eval(&format!("const s = document.getElementById('slider'); s.value = {index}; s.dispatchEvent(new Event('input')); return true")).await;
+            let shown = browser.eval("return [...document.querySelectorAll('#map circle.agent[data-flagged=\"1\"]')].map(c => Number(c.dataset.agent))").await;
+            let shown: Vec<u64> = common::ids(&shown);
+            assert_eq!(shown, expected[&tick], "tick {tick}: the page's flagged agents");
+            assert_eq!(browser.eval("return document.body.dataset.tick").await, serde_json::json!(tick.to_string()));
+        }
+        browser.screenshot("watch-replay.png").await;
+        browser.close().await;
+    });
+}
+
+#[test]
+fn the_live_page_attacks_an_agent_and_sees_it_flagged_then_cleared() {
+    let _one = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &[]);
+    assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
+    let watch = Watch::start(&[], Some(&net.state));
+    assert_eq!(watch.get("/events").0, 401, "the push channel wants the token too");
+    let victim = 11;
+    runtime().block_on(async {
+        let browser = Browser::start().await;
+        browser.client.goto(&watch.url).await.expect("opens the page");
+        browser.wait_until("20 agents on the map", "return document.querySelectorAll('#map circle.agent').length == 20", Duration::from_secs(20)).await;
+        browser.wait_until("ten updates", "return Number(document.body.dataset.updates || 0) >= 10", Duration::from_secs(10)).await;
+        let flagged_before = browser.eval(&format!("return document.querySelector('#map circle.agent[data-agent=\"{victim}\"]').dataset.flagged")).await;
+        assert_eq!(flagged_before, serde_json::json!("0"), "agent {victim} is not flagged before the attack");
+        browser.screenshot("watch-live-before.png").await;
+        browser.type_into("victims", &victim.to_string()).await;
+        browser.click("attack-start").await;
+        browser.wait_until("the attack was sent", "return document.getElementById('attack-result').textContent.startsWith('sent')", Duration::from_secs(10)).await;
+        let sent_at: u64 = browser.eval("return Number(document.body.dataset.tick)").await.as_u64().expect("tick");
+        let flagged = format!("return document.querySelector('#map circle.agent[data-agent=\"{victim}\"]').dataset.flagged == '1'");
+        browser.wait_until("the victim flagged", &flagged, Duration::from_secs(10)).await;
+        let flagged_at: u64 = browser.eval("return Number(document.body.dataset.tick)").await.as_u64().expect("tick");
+        eprintln!("attack sent from the page at tick {sent_at}, agent {victim} flagged on the page at tick {flagged_at}");
+        assert!(flagged_at <= sent_at + 5, "flagged at tick {flagged_at}, sent at {sent_at}");
+        browser.screenshot("watch-live-attacked.png").await;
+        // Any zenoh client with the CLI's credential reads the same telemetry: the Python example.
+        let python = common::browser::python_with_zenoh();
+        let mut example = std::process::Command::new(python);
+        example.current_dir(common::workspace()).args(["examples/watch.py", "--ticks", "5", "--timeout", "20"]).env("COTRACK_STATE", &net.state);
+        let printed = run_bounded(example, Duration::from_secs(60));
+        let text = String::from_utf8_lossy(&printed.stdout).into_owned();
+        eprintln!("examples/watch.py printed:\n{text}{}", stderr(&printed));
+        assert!(printed.status.success(), "examples/watch.py failed: {}", stderr(&printed));
+        let ticks: Vec<&str> = text.lines().filter(|l| l.starts_with("tick")).collect();
+        assert_eq!(ticks.len(), 5, "five ticks printed");
+        assert!(ticks.iter().all(|l| l.contains(&format!("attacked [{victim}]"))), "the attacked agent in every tick");
+        assert!(ticks.iter().any(|l| l.split("flagged [").nth(1).is_some_and(|f| f.split(']').next().is_some_and(|ids| ids.split(", ").any(|i| i == victim.to_string())))), "the victim flagged in the example's output");
+        browser.click("attack-stop").await;
+        let cleared = format!("return document.querySelector('#map circle.agent[data-agent=\"{victim}\"]').dataset.flagged == '0' && document.querySelectorAll('#map circle.ring').length == 0");
+        browser.wait_until("the flag cleared", &cleared, Duration::from_secs(10)).await;
+        browser.screenshot("watch-live-cleared.png").await;
+        browser.close().await;
+    });
+    drop(watch);
+    let out = net.cotrack(&["down"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_all_gone(&net.pids);
+}

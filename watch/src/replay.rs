@@ -1,0 +1,135 @@
+//! The replay source: a finished run's results directory (ticks.csv, network.json,
+//! summary.json) turned into the same per-tick [`Telemetry`] the live feed carries, so that
+//! one page shows both. The true target comes from redrawing the seed's world with the run's
+//! keys, and only when that world is the one the results were drawn on.
+
+use anyhow::{bail, Context, Result};
+use cotrack_core::world::World;
+use cotrack_experiment::output::{self, Networks};
+use cotrack_experiment::runs::TickRow;
+use cotrack_net::telemetry::{self, AgentTelemetry, Telemetry, SCHEMA};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Every tick of one run of a results directory.
+#[derive(Debug, Serialize)]
+pub struct Replay {
+    pub dir: String,
+    pub scenario: String,
+    /// Every run in the directory (the page can switch).
+    pub runs: Vec<String>,
+    pub run: String,
+    pub seed: u64,
+    /// Whether the true target could be redrawn (not for recorded inputs).
+    pub has_truth: bool,
+    pub frames: Vec<Telemetry>,
+}
+
+/// The runs of `dir` that have agents (the centralised filter has none), in file order.
+pub fn runs(dir: &Path) -> Result<Vec<String>> {
+    let (order, table) = output::read_ticks_csv(&dir.join("ticks.csv"))?;
+    Ok(order.into_iter().filter(|l| table[l].values().flatten().any(|r| r.agent.is_some())).collect())
+}
+
+/// Loads run `label` (default: the first that detects, else the first) on `seed` (default:
+/// the first) of the results in `dir`.
+pub fn load(dir: &Path, label: Option<&str>, seed: Option<u64>) -> Result<Replay> {
+    let summary = cotrack_experiment::summary::read(dir)?;
+    let (order, table) = output::read_ticks_csv(&dir.join("ticks.csv"))?;
+    let with_agents: Vec<String> = order.iter().filter(|l| table[*l].values().flatten().any(|r| r.agent.is_some())).cloned().collect();
+    let label = match label {
+        Some(l) if with_agents.iter().any(|a| a == l) => l.to_string(),
+        Some(l) => bail!("{}: no run {l:?} with agents; it has {}", dir.display(), with_agents.join(", ")),
+        None => with_agents
+            .iter()
+            .find(|l| summary.runs.get(*l).is_some_and(|r| r.algorithm.detects()))
+            .or(with_agents.first())
+            .cloned()
+            .with_context(|| format!("{}/ticks.csv has no run with agents", dir.display()))?,
+    };
+    let info = summary.runs.get(&label).with_context(|| format!("{}/summary.json has no run {label}", dir.display()))?;
+    let seed = seed.or(summary.seeds.first().copied()).with_context(|| format!("{}/summary.json lists no seeds", dir.display()))?;
+    let rows = table[&label].get(&seed).with_context(|| format!("{}/ticks.csv has no rows of {label} for seed {seed}", dir.display()))?;
+    let path = dir.join("network.json");
+    let networks: Networks = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?)
+        .with_context(|| format!("{} is not a network file", path.display()))?;
+    let variant = info.variant.clone().unwrap_or_default();
+    let network = networks.get(&variant).and_then(|v| v.get(&seed)).with_context(|| format!("{}: no network of seed {seed}", path.display()))?;
+    // The truth only from the very world the results came from.
+    let world = World::draw(&info.config, seed).ok().filter(|w| w.positions.iter().zip(&network.positions).all(|(a, b)| a.as_slice() == b.as_slice()) && w.positions.len() == network.positions.len());
+    let edges = telemetry::edges(&network.adjacency);
+    let mut by_tick: BTreeMap<u32, Vec<&TickRow>> = BTreeMap::new();
+    for row in rows.iter().filter(|r| r.agent.is_some()) {
+        by_tick.entry(row.tick).or_default().push(row);
+    }
+    let n = network.positions.len();
+    let mut sums = vec![(0.0_f64, 0_u64); n];
+    let mut frames = Vec::with_capacity(by_tick.len());
+    for (tick, rows) in by_tick {
+        let truth = world.as_ref().and_then(|w| w.truth.get(tick as usize)).map(|s| {
+            let v = s.as_slice();
+            [v[0], v[1], v[2], v[3], v[4], v[5]]
+        });
+        let mut agents: Vec<AgentTelemetry> = network
+            .positions
+            .iter()
+            .enumerate()
+            .map(|(id, position)| AgentTelemetry {
+                id: id as u32,
+                position: *position,
+                reported: false,
+                estimate: None,
+                error_m: None,
+                statistic: None,
+                threshold: None,
+                flagged: false,
+                attacked: false,
+                lying: false,
+                suspects: Vec::new(),
+                dropped: 0,
+            })
+            .collect();
+        for row in rows {
+            let Some(agent) = row.agent.map(|a| a as usize).filter(|a| *a < n) else {
+                bail!("{}/ticks.csv: agent {:?} of {label} is not in the network of {n}", dir.display(), row.agent);
+            };
+            // err_pos is the squared position error.
+            sums[agent].0 += row.err_pos;
+            sums[agent].1 += 1;
+            agents[agent] = AgentTelemetry {
+                reported: true,
+                estimate: Some(row.estimate),
+                error_m: Some(row.err_pos.sqrt()),
+                statistic: row.statistic,
+                threshold: row.statistic.and(row.threshold),
+                flagged: row.flagged,
+                attacked: row.attacked,
+                lying: row.byzantine,
+                suspects: row.suspects.clone(),
+                ..agents[agent].clone()
+            };
+        }
+        let means: Vec<f64> = sums.iter().filter(|(_, k)| *k > 0).map(|(s, k)| s / *k as f64).collect();
+        let ids = |keep: &dyn Fn(&AgentTelemetry) -> bool| agents.iter().filter(|a| keep(a)).map(|a| a.id).collect::<Vec<u32>>();
+        let suspected: std::collections::BTreeSet<u32> = agents.iter().filter(|a| !a.lying).flat_map(|a| a.suspects.iter().copied()).collect();
+        frames.push(Telemetry {
+            schema: SCHEMA,
+            run: label.clone(),
+            algorithm: info.algorithm.name().to_string(),
+            tick,
+            time_s: f64::from(tick) * info.config.dt,
+            truth,
+            alive: ids(&|a| a.reported),
+            attacked: ids(&|a| a.attacked),
+            flagged: ids(&|a| a.flagged),
+            byzantine: ids(&|a| a.lying),
+            suspected: suspected.into_iter().collect(),
+            edges: edges.clone(),
+            agents,
+            running_msee_pos: (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64),
+            dropped_messages: 0,
+        });
+    }
+    Ok(Replay { dir: dir.display().to_string(), scenario: summary.scenario, runs: with_agents, run: label, seed, has_truth: world.is_some(), frames })
+}
