@@ -51,6 +51,7 @@ def main():
     parser.add_argument("--connect", help="router endpoint, e.g. tcp/127.0.0.1:7447 (default: from the state file)")
     parser.add_argument("--credentials", help="the run's secrets/cli.json (default: from the state file)")
     parser.add_argument("--timeout", type=float, default=30.0, help="give up after this many seconds without telemetry")
+    parser.add_argument("--validate", action="store_true", help="check each message against examples/telemetry.schema.json (needs the jsonschema package) and that ticks come one by one, none missing")
     args = parser.parse_args()
     state = {}
     if not (args.run and args.connect):
@@ -64,6 +65,14 @@ def main():
     endpoint = args.connect or state["endpoint"]
     credentials = args.credentials or state.get("credentials")
     key = f"cotrack/{run}/telemetry"
+    validator = None
+    if args.validate:
+        import jsonschema
+
+        with open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "telemetry.schema.json")) as f:
+            schema = json.load(f)
+        validator = jsonschema.Draft202012Validator(schema)
+    previous = None
     seen = 0
     last = time.monotonic()
     with zenoh.open(config_for(endpoint, credentials)) as session:
@@ -78,10 +87,21 @@ def main():
                 continue
             last = time.monotonic()
             tick = json.loads(sample.payload.to_bytes())
+            if validator is not None:
+                errors = sorted(validator.iter_errors(tick), key=str)
+                if errors:
+                    sys.exit(f"tick {tick.get('tick')}: not the documented schema: {errors[0].message} at {list(errors[0].absolute_path)}")
+                if tick["run"] != run:
+                    sys.exit(f"a message of run {tick['run']} on {key}")
+                if previous is not None and tick["tick"] != previous + 1:
+                    sys.exit(f"tick {tick['tick']} after tick {previous}: a tick missing or repeated")
+                previous = tick["tick"]
             msee = tick["running_msee_pos"]
             msee = "-" if msee is None else f"{msee:.4f}"
             print(f"tick {tick['tick']:5d}  flagged {tick['flagged']}  attacked {tick['attacked']}  running MSEE {msee} m²", flush=True)
             seen += 1
+    if validator is not None:
+        print(f"{seen} ticks, one message each, all valid against the schema", flush=True)
 
 
 if __name__ == "__main__":

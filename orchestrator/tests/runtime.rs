@@ -10,28 +10,30 @@ use std::time::{Duration, Instant};
 
 /// `cotrack run` and `cotrack sim` give the same per-tick estimates, statistics and flags for
 /// every agent, bit for bit (byte-identical ticks.csv and summary.json), for the paper's
-/// algorithms and the dkf.
+/// algorithms and the dkf on case 4, and for the detecting ones on case 5 (its attacks).
 const ALL: &str = "alg1,alg2,ckf,dkf";
+const DETECTING: &str = "alg2,dkf";
 
 #[test]
 fn distributed_run_equals_in_process_simulation_case4_and_case5() {
     let _one = serial();
-    for case in ["case4", "case5"] {
+    // Rows: a header, 200 ticks of 20 agents per network, 200 of the CKF.
+    for (case, algorithms, rows_expected) in [("case4", ALL, 1 + 3 * 200 * 20 + 200), ("case5", DETECTING, 1 + 2 * 200 * 20)] {
         let tmp = tempfile::tempdir().expect("tempdir");
         let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
         let scenario = format!("scenarios/{case}.toml");
         let mut run = cotrack();
-        run.args(["run", &scenario, "--algorithm", ALL, "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+        run.args(["run", &scenario, "--algorithm", algorithms, "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
         let out = run_bounded(run, Duration::from_secs(240));
         assert!(out.status.success(), "{case}: cotrack run failed: {}", stderr(&out));
         assert_all_gone(&all_pids(&run_dir));
         let mut sim = cotrack();
-        sim.args(["sim", &scenario, "--algorithm", ALL, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+        sim.args(["sim", &scenario, "--algorithm", algorithms, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
         let out = run_bounded(sim, Duration::from_secs(60));
         assert!(out.status.success(), "{}", stderr(&out));
         let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
         let rows = a.iter().filter(|c| **c == b'\n').count();
-        assert_eq!(rows, 1 + 3 * 200 * 20 + 200, "{case}: every agent of alg1, alg2 and dkf reported every tick");
+        assert_eq!(rows, rows_expected, "{case}: every agent of {algorithms} reported every tick");
         assert!(a == b, "{case}: the distributed run's ticks.csv differs from the simulator's");
         let (a, b) = (std::fs::read(run_dir.join("summary.json")).expect("run"), std::fs::read(sim_dir.join("summary.json")).expect("sim"));
         assert!(a == b, "{case}: summary.json differs");

@@ -292,7 +292,8 @@ fn run_with_garbage_equals_the_simulator(tls: bool) {
     let tmp = tempfile::tempdir().expect("tempdir");
     let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
     let mut run = cotrack();
-    run.args(["run", "scenarios/case4.toml", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).stdout(Stdio::piped()).stderr(Stdio::piped());
+    // One network (alg1): the garbage goes to the first network's listener while it runs.
+    run.args(["run", "scenarios/case4.toml", "--algorithm", "alg1", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).stdout(Stdio::piped()).stderr(Stdio::piped());
     if tls {
         run.arg("--tls");
     }
@@ -314,10 +315,11 @@ fn run_with_garbage_equals_the_simulator(tls: bool) {
     let out = common::wait_output(child, Duration::from_secs(300));
     assert!(out.status.success(), "cotrack run (tls: {tls}): {}", stderr(&out));
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/case4.toml", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    sim.args(["sim", "scenarios/case4.toml", "--algorithm", "alg1", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
     let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
+    assert_eq!(String::from_utf8_lossy(&a).lines().filter(|l| l.starts_with("alg1,")).count(), 200 * 20, "every agent reported every tick");
     assert!(a == b, "the run's ticks.csv (tls: {tls}) differs from the simulator's");
     assert!(!run_dir.join("processes").join("alg1").join("secrets").exists(), "a finished run leaves no credentials behind");
 }

@@ -94,6 +94,12 @@ fn the_live_page_attacks_an_agent_and_sees_it_flagged_then_cleared() {
     assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
     let watch = Watch::start(&[], Some(&net.state));
     assert_eq!(watch.get("/events").0, 401, "the push channel wants the token too");
+    assert_eq!(watch.get("/?token=0").0, 401, "a wrong token");
+    let stop_all = r#"{"action":"stop"}"#;
+    for path in ["/api/attack".to_string(), format!("/api/attack?token={}0", watch.token)] {
+        let (code, body) = common::browser::http(&watch.base, "POST", &path, stop_all);
+        assert_eq!(code, 401, "{path}: the attack endpoint wants the token: {body}");
+    }
     let victim = 11;
     runtime().block_on(async {
         let browser = Browser::start().await;
@@ -116,19 +122,28 @@ fn the_live_page_attacks_an_agent_and_sees_it_flagged_then_cleared() {
         // Any zenoh client with the CLI's credential reads the same telemetry: the Python example.
         let python = common::browser::python_with_zenoh();
         let mut example = std::process::Command::new(python);
-        example.current_dir(common::workspace()).args(["examples/watch.py", "--ticks", "5", "--timeout", "20"]).env("COTRACK_STATE", &net.state);
-        let printed = run_bounded(example, Duration::from_secs(60));
+        example.current_dir(common::workspace()).args(["examples/watch.py", "--ticks", "100", "--validate", "--timeout", "20"]).env("COTRACK_STATE", &net.state);
+        let printed = run_bounded(example, Duration::from_secs(90));
         let text = String::from_utf8_lossy(&printed.stdout).into_owned();
-        eprintln!("examples/watch.py printed:\n{text}{}", stderr(&printed));
+        eprintln!("examples/watch.py printed {} lines, the last: {:?} {}", text.lines().count(), text.lines().last(), stderr(&printed));
         assert!(printed.status.success(), "examples/watch.py failed: {}", stderr(&printed));
         let ticks: Vec<&str> = text.lines().filter(|l| l.starts_with("tick")).collect();
-        assert_eq!(ticks.len(), 5, "five ticks printed");
+        assert_eq!(ticks.len(), 100, "a hundred ticks printed");
+        assert!(text.contains("100 ticks, one message each, all valid against the schema"), "every message valid, none missing or repeated");
         assert!(ticks.iter().all(|l| l.contains(&format!("attacked [{victim}]"))), "the attacked agent in every tick");
         assert!(ticks.iter().any(|l| l.split("flagged [").nth(1).is_some_and(|f| f.split(']').next().is_some_and(|ids| ids.split(", ").any(|i| i == victim.to_string())))), "the victim flagged in the example's output");
         browser.click("attack-stop").await;
         let cleared = format!("return document.querySelector('#map circle.agent[data-agent=\"{victim}\"]').dataset.flagged == '0' && document.querySelectorAll('#map circle.ring').length == 0");
         browser.wait_until("the flag cleared", &cleared, Duration::from_secs(10)).await;
         browser.screenshot("watch-live-cleared.png").await;
+        // Every tick of the 10-a-second run reached the page, and it is not behind the network.
+        let shown: u64 = browser.eval("return Number(document.body.dataset.tick)").await.as_u64().expect("tick");
+        let network = net.status()["tick"].as_u64().expect("tick");
+        let (updates, gaps) = (browser.eval("return Number(document.body.dataset.updates)").await, browser.eval("return Number(document.body.dataset.gaps)").await);
+        eprintln!("the page: {updates} updates, {gaps} ticks missing, showing tick {shown} with the network at {network}");
+        assert_eq!(gaps, serde_json::json!(0), "ticks missing on the page");
+        assert!(updates.as_u64().is_some_and(|u| u >= 100), "{updates} updates");
+        assert!(shown + 3 >= network, "the page shows tick {shown}, the network is at {network}");
         browser.close().await;
     });
     drop(watch);

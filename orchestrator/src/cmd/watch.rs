@@ -55,10 +55,12 @@ pub fn run(args: WatchArgs) -> Result<()> {
             Source::Replay(r) => format!("the replay of {} ({}, seed {}, {} ticks)", r.dir, r.run, r.seed, r.frames.len()),
         };
         cotrack_watch::serve(address, source, |bound, token| {
-            // The token's one appearance: stdout, for the person who started the page.
-            println!("watching {what}: open http://{bound}/?token={}", token.reveal());
-            println!("  (the token gates the page, its updates and the attack controls; ctrl-c stops)");
-            let _ = std::io::stdout().flush();
+            // The token's one appearance: stdout, for the person who started the page. A closed
+            // stdout (a reader that took the first line and left) is no reason to stop serving.
+            let mut out = std::io::stdout();
+            let _ = writeln!(out, "watching {what}: open http://{bound}/?token={}", token.reveal());
+            let _ = writeln!(out, "  (the token gates the page, its updates and the attack controls; ctrl-c stops)");
+            let _ = out.flush();
         })
         .await
     })

@@ -58,11 +58,16 @@ impl Drop for Watch {
 
 /// A plain HTTP/1.1 GET on loopback.
 pub fn http_get(base: &str, path: &str) -> (u16, String) {
+    http(base, "GET", path, "")
+}
+
+/// A plain HTTP/1.1 request with a JSON body (empty: none) on loopback: (status code, body).
+pub fn http(base: &str, method: &str, path: &str, json: &str) -> (u16, String) {
     use std::io::{Read, Write};
     let address = base.trim_start_matches("http://");
     let mut stream = std::net::TcpStream::connect(address).expect("connects");
     stream.set_read_timeout(Some(Duration::from_secs(20))).expect("timeout");
-    write!(stream, "GET {path} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\n\r\n").expect("request");
+    write!(stream, "{method} {path} HTTP/1.1\r\nHost: {address}\r\nConnection: close\r\ncontent-type: application/json\r\ncontent-length: {}\r\n\r\n{json}", json.len()).expect("request");
     let mut response = Vec::new();
     let _ = stream.read_to_end(&mut response);
     let text = String::from_utf8_lossy(&response).into_owned();
@@ -157,12 +162,12 @@ fn which(name: &str) -> Option<PathBuf> {
 pub fn python_with_zenoh() -> PathBuf {
     let venv = super::workspace().join("target").join("python-zenoh");
     let python = venv.join("bin").join("python");
-    let ready = venv.join("ready-1.10.2");
+    let ready = venv.join("ready-zenoh-1.10.2-jsonschema-4.26.0");
     if !ready.exists() {
         let made = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 -m venv");
         assert!(made.success(), "python3 -m venv {} failed", venv.display());
-        let pip = Command::new(venv.join("bin").join("pip")).args(["install", "--quiet", "eclipse-zenoh==1.10.2"]).status().expect("pip");
-        assert!(pip.success(), "pip install eclipse-zenoh==1.10.2 failed (the Python package registry must be reachable)");
+        let pip = Command::new(venv.join("bin").join("pip")).args(["install", "--quiet", "eclipse-zenoh==1.10.2", "jsonschema==4.26.0"]).status().expect("pip");
+        assert!(pip.success(), "pip install eclipse-zenoh==1.10.2 jsonschema==4.26.0 failed (the Python package registry must be reachable)");
         std::fs::write(&ready, "").expect("marker");
     }
     python

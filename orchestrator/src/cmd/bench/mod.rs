@@ -1,7 +1,9 @@
 //! `cotrack bench sim`: agent-rounds per second of the in-process simulator; `cotrack bench
-//! net` (in `net.rs`): the distributed runtime.
+//! net` (in `net.rs`): the distributed runtime; `cotrack bench watch` (in `watch.rs`): what the
+//! dashboard costs a running network.
 
 pub mod net;
+pub mod watch;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
@@ -22,6 +24,8 @@ pub enum BenchWhat {
     Sim(SimBench),
     /// The distributed runtime: one agent process per agent on loopback, lockstep.
     Net(net::NetBench),
+    /// What the dashboard costs a running network: CPU with and without `cotrack watch` and a page.
+    Watch(watch::WatchBench),
 }
 
 #[derive(Args)]
@@ -64,6 +68,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let b = match args.what {
         BenchWhat::Sim(b) => b,
         BenchWhat::Net(n) => return net::run(n),
+        BenchWhat::Watch(w) => return watch::run(w),
     };
     let cases = match b.agents {
         Some(n) => vec![case("custom", n, b.p, b.rounds, b.ticks, b.eps)],
