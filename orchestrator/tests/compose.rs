@@ -233,6 +233,12 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     });
     eprintln!("live attack sent at tick {sent_at}, both flagged by tick {}", tick(&flagged));
     assert!(tick(&flagged) <= sent_at + 5, "flagged at tick {}, sent at {sent_at}", tick(&flagged));
+    // The dashboard of the deployment: its telemetry, from the collector's container, pushed
+    // to `cotrack watch` on the host with the CLI's credential.
+    let event = first_watch_event(&state);
+    assert_eq!(event["run"], deployed.run.as_str(), "{event}");
+    assert_eq!(event["agents"].as_array().map(Vec::len), Some(8));
+    assert_eq!(ids(&event["attacked"]), [1, 4], "the attack's ground truth in the telemetry");
     // From inside the network: the cli service holds the CLI's credential, its environment
     // names the run and the router.
     let out = deployed.compose(&["run", "--rm", "-T", "cli", "attack", "stop"]);
@@ -286,6 +292,26 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     let label = format!("label=cotrack.run={}", deployed.run);
     assert!(docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(), "deploy down leaves no container");
     assert!(!state.exists(), "deploy down removes the state file");
+}
+
+/// Starts `cotrack watch` for the network of `state`, reads the first tick its event stream
+/// pushes, and stops it.
+fn first_watch_event(state: &Path) -> Value {
+    use std::io::{BufRead, BufReader, Write};
+    let mut c = cotrack(&["watch", "--port", "0"]);
+    c.env("COTRACK_STATE", state).stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::null());
+    let mut child = c.spawn().expect("cotrack watch");
+    let stdout = child.stdout.take().expect("stdout");
+    let _stop = KillOnDrop(vec![child]);
+    let mut line = String::new();
+    BufReader::new(stdout).read_line(&mut line).expect("watch's address");
+    let url = line.split_whitespace().find(|w| w.starts_with("http://")).unwrap_or_else(|| panic!("no address in {line:?}"));
+    let (base, token) = url.trim_start_matches("http://").split_once("/?token=").expect("the token");
+    let mut stream = std::net::TcpStream::connect(base).expect("connects");
+    stream.set_read_timeout(Some(Duration::from_secs(20))).expect("timeout");
+    write!(stream, "GET /events?token={token} HTTP/1.1\r\nHost: {base}\r\n\r\n").expect("request");
+    let event = BufReader::new(stream).lines().map_while(Result::ok).find_map(|l| l.strip_prefix("data:").map(|d| d.trim().to_string())).expect("an event");
+    serde_json::from_str(&event).expect("telemetry JSON")
 }
 
 /// `deploy up` of a deployment whose image does not exist says how to build it, and starts
