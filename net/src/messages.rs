@@ -160,6 +160,12 @@ pub struct Status {
     pub reported: Vec<(u32, u32)>,
     /// Agents that left and came back: when they came back and when they reported again.
     pub rejoins: Vec<Rejoin>,
+    /// The latest tick the target-sim started: agents far behind it cannot keep up with dt.
+    pub network_tick: u32,
+    /// Ticks each agent did not report since its first (by agent; only agents that skipped).
+    pub skipped: Vec<(u32, u32)>,
+    /// The median over agents of their latest tick's consensus time (the sum of its rounds), ms.
+    pub consensus_ms: Option<f64>,
 }
 
 /// An agent that left the run and joined it again (a restarted process, a healed partition).

@@ -214,6 +214,28 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
     assert_all_gone(&net.pids);
 }
 
+/// A realtime network whose agents cannot finish a tick within dt (2001 exchanges in 100 ms, far
+/// beyond any router hop) fails at once and says why and what to change, instead of waiting a
+/// minute; it leaves no process and no state file behind.
+#[test]
+fn an_overloaded_realtime_network_says_so_at_once() {
+    let _one = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let started = Instant::now();
+    let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &["--set", "rounds=2000"]);
+    let error = stderr(&out);
+    eprintln!("after {:.1} s: {error}", started.elapsed().as_secs_f64());
+    assert_eq!(out.status.code(), Some(1), "a run that cannot keep up is a failure of the run: {error}");
+    for words in ["cannot keep up with dt", "no agent has finished one", "2001 exchanges", "--set rounds=N", "--set dt=S"] {
+        assert!(error.contains(words), "the error does not say {words:?}: {error}");
+    }
+    assert!(started.elapsed() < Duration::from_secs(30), "it took {:?} to say so", started.elapsed());
+    assert!(!net.state.exists(), "no state file of a network that is not up");
+    assert_all_gone(&net.pids);
+    let logs = std::fs::read_dir(net.dir.join("logs")).expect("logs").count();
+    assert!(logs > 0, "the logs the error names are there");
+}
+
 /// `cotrack up`, a live attack on two agents flagged within 5 ticks, stopped, flags clear,
 /// `cotrack down`, no process left.
 #[test]

@@ -38,6 +38,8 @@ pub struct Collected {
     error_sums: BTreeMap<u32, (f64, u64)>,
     /// Keep only the last ticks (for a network that runs for hours).
     window: Option<u32>,
+    /// Per agent: the first tick it reported and how many ticks it reported since.
+    report_counts: BTreeMap<u32, (u32, u32)>,
     /// When the first tick's log and the latest report arrived (for ticks per second).
     pub first_truth_at: Option<std::time::Instant>,
     pub last_report_at: Option<std::time::Instant>,
@@ -70,6 +72,9 @@ impl Collected {
                 if let Some(last) = self.left.get_mut(&agent) {
                     *last = (*last).max(tick);
                 }
+                let count = self.report_counts.entry(agent).or_insert((tick, 0));
+                count.0 = count.0.min(tick);
+                count.1 += 1;
                 self.latest.insert(agent, r.clone());
                 self.reports.insert((tick, agent), r);
                 self.pair(tick, agent);
@@ -169,7 +174,27 @@ impl Collected {
             dropped_messages: dropped + self.latest.values().map(|r| r.dropped).sum::<u64>(),
             reported: self.latest.values().map(|r| (r.agent, r.tick)).collect(),
             rejoins: self.rejoins.clone(),
+            network_tick: self.network_tick,
+            skipped: self.skipped(),
+            consensus_ms: {
+                let mut ms: Vec<f64> = self.latest.values().filter(|r| !r.round_us.is_empty()).map(|r| r.round_us.iter().map(|u| f64::from(*u)).sum::<f64>() / 1000.0).collect();
+                ms.sort_by(f64::total_cmp);
+                (!ms.is_empty()).then(|| ms[ms.len() / 2])
+            },
         }
+    }
+
+    /// Ticks each agent did not report between its first report and its latest (only agents
+    /// that skipped some): a realtime agent that cannot keep up with dt skips ticks.
+    pub fn skipped(&self) -> Vec<(u32, u32)> {
+        self.report_counts
+            .iter()
+            .filter_map(|(agent, (first, count))| {
+                let latest = self.latest.get(agent)?.tick;
+                let missing = (latest - first + 1).saturating_sub(*count);
+                (missing > 0).then_some((*agent, missing))
+            })
+            .collect()
     }
 }
 
@@ -297,6 +322,19 @@ pub(crate) mod tests {
         assert!(!stalled.finished(5, reported, quiet));
         assert!(stalled.finished(5, reported + quiet, quiet), "nothing more came for {quiet:?}");
         assert!(t0 <= reported);
+    }
+
+    #[test]
+    fn ticks_an_agent_did_not_report_count_as_skipped() {
+        let mut c = Collected::default();
+        for tick in [3, 4, 7, 8] {
+            c.on_report(report(0, tick));
+        }
+        for tick in 3..=8 {
+            c.on_report(report(1, tick));
+        }
+        assert_eq!(c.skipped(), vec![(0, 2)], "agent 0 skipped ticks 5 and 6; agent 1 none");
+        assert_eq!(c.status("r", "realtime", 2, 0).skipped, vec![(0, 2)]);
     }
 
     #[test]

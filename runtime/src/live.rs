@@ -52,6 +52,9 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
                 if status.tick >= 1 {
                     return Ok(status);
                 }
+                if status.network_tick >= OVERLOADED_AFTER_TICKS {
+                    return Err(crate::failure(overloaded(&status, &run.config, &dir)));
+                }
             }
             tokio::time::sleep(Duration::from_millis(200)).await;
         }
@@ -69,6 +72,26 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
             Err(e)
         }
     }
+}
+
+/// How many ticks the target-sim may start with no agent finishing one before `up` says the
+/// agents cannot keep up (a second at the usual dt; start-up takes a tick or two).
+pub const OVERLOADED_AFTER_TICKS: u32 = 10;
+
+/// Why a realtime network that never finishes a tick fails, and what to change.
+fn overloaded(status: &Status, config: &cotrack_core::config::Config, dir: &std::path::Path) -> String {
+    let exchanges = config.rounds + 1;
+    format!(
+        "the agents cannot keep up with dt: the target-sim has started {} ticks of dt = {} ms and no agent has finished one. \
+         Each tick needs {exchanges} exchanges with the neighbours (rounds = {} consensus rounds and the ranges) within dt, \
+         at most {:.0} µs each, and they take longer here. Use fewer rounds (--set rounds=N), a larger dt (--set dt=S), \
+         or fewer agent processes per core; cotrack run runs the same scenario in lockstep, as fast as the machine goes. Logs: {}",
+        status.network_tick,
+        (config.dt * 1000.0).round(),
+        config.rounds,
+        config.dt * 1e6 / f64::from(exchanges),
+        dir.join("logs").display()
+    )
 }
 
 /// What `down` did.

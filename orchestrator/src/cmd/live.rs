@@ -79,6 +79,17 @@ pub fn status(args: StatusArgs) -> Result<()> {
         None => println!("running average position MSEE: -"),
     }
     println!("dropped messages: {}", status.dropped_messages);
+    let behind = status.network_tick.saturating_sub(status.tick);
+    if behind > 2 {
+        println!("behind: the target-sim is at tick {}, the agents' latest report is of tick {} ({behind} ticks behind: they cannot keep up with dt)", status.network_tick, status.tick);
+    }
+    if let Some(ms) = status.consensus_ms {
+        println!("consensus: {ms:.1} ms per tick (median over agents of their latest tick)");
+    }
+    if !status.skipped.is_empty() {
+        let list: Vec<String> = status.skipped.iter().map(|(a, n)| format!("{a}: {n}")).collect();
+        println!("ticks skipped (agent: ticks): {}", list.join(", "));
+    }
     Ok(())
 }
 
