@@ -41,6 +41,10 @@ pub struct Telemetry {
     pub running_msee_pos: Option<f64>,
     /// Messages dropped so far: malformed or rejected inputs at the agents and the collector.
     pub dropped_messages: u64,
+    /// The latest tick the target-sim has started: far ahead of `tick`, the agents cannot keep
+    /// up with dt. (Added to schema 1 without a bump: absent in older messages.)
+    #[serde(default)]
+    pub network_tick: u32,
 }
 
 /// One agent at one tick.

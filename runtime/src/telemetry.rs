@@ -103,6 +103,7 @@ impl TelemetryFeed {
             suspected: suspected.into_iter().collect(),
             running_msee_pos: status.running_msee_pos,
             dropped_messages: status.dropped_messages,
+            network_tick: c.network_tick,
         }
     }
 }

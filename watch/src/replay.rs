@@ -129,6 +129,7 @@ pub fn load(dir: &Path, label: Option<&str>, seed: Option<u64>) -> Result<Replay
             agents,
             running_msee_pos: (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64),
             dropped_messages: 0,
+            network_tick: tick,
         });
     }
     Ok(Replay { dir: dir.display().to_string(), scenario: summary.scenario, runs: with_agents, run: label, seed, has_truth: world.is_some(), frames })
