@@ -9,7 +9,7 @@ use cotrack_net::messages::{AttackCommand, ByzantineCommand};
 use cotrack_net::telemetry::Telemetry;
 use cotrack_runtime::client::{self, RunAddress};
 use serde::Deserialize;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use tokio::sync::broadcast;
 
@@ -24,6 +24,8 @@ pub struct LiveFeed {
     pub latest: Arc<Mutex<Option<Arc<str>>>>,
     /// Telemetry messages that did not parse or were of another run.
     pub dropped: Arc<AtomicU64>,
+    /// The run's number of agents, from its telemetry (0 until the first message).
+    pub agents: Arc<AtomicU32>,
     _session: zenoh::Session,
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
@@ -35,13 +37,15 @@ impl LiveFeed {
         let (ticks, _) = broadcast::channel(BUFFERED_TICKS);
         let latest = Arc::new(Mutex::new(None));
         let dropped = Arc::new(AtomicU64::new(0));
-        let (tx, newest, drops, run) = (ticks.clone(), latest.clone(), dropped.clone(), target.run.clone());
+        let agents = Arc::new(AtomicU32::new(0));
+        let (tx, newest, drops, size, run) = (ticks.clone(), latest.clone(), dropped.clone(), agents.clone(), target.run.clone());
         let subscriber = session
             .declare_subscriber(keys.telemetry())
             .callback(move |sample| {
                 let bytes = sample.payload().to_bytes();
                 match serde_json::from_slice::<Telemetry>(&bytes) {
                     Ok(t) if t.run == run => {
+                        size.store(t.agents.len() as u32, Ordering::Relaxed);
                         let text: Arc<str> = Arc::from(String::from_utf8_lossy(&bytes).as_ref());
                         *newest.lock().unwrap_or_else(|p| p.into_inner()) = Some(text.clone());
                         // No page open is no error.
@@ -59,7 +63,7 @@ impl LiveFeed {
             })
             .await
             .map_err(|e| anyhow::anyhow!("subscribing {}: {e}", keys.telemetry()))?;
-        Ok(LiveFeed { target, ticks, latest, dropped, _session: session, _subscriber: subscriber })
+        Ok(LiveFeed { target, ticks, latest, dropped, agents, _session: session, _subscriber: subscriber })
     }
 }
 

@@ -26,10 +26,9 @@ pub struct Replay {
     pub frames: Vec<Telemetry>,
 }
 
-/// The runs of `dir` that have agents (the centralised filter has none), in file order.
-pub fn runs(dir: &Path) -> Result<Vec<String>> {
-    let (order, table) = output::read_ticks_csv(&dir.join("ticks.csv"))?;
-    Ok(order.into_iter().filter(|l| table[l].values().flatten().any(|r| r.agent.is_some())).collect())
+/// The runs that have agents (the centralised filter has none), in file order.
+fn runs_with_agents(order: &[String], table: &output::TickTable) -> Vec<String> {
+    order.iter().filter(|l| table[*l].values().flatten().any(|r| r.agent.is_some())).cloned().collect()
 }
 
 /// Loads run `label` (default: the first that detects, else the first) on `seed` (default:
@@ -37,7 +36,7 @@ pub fn runs(dir: &Path) -> Result<Vec<String>> {
 pub fn load(dir: &Path, label: Option<&str>, seed: Option<u64>) -> Result<Replay> {
     let summary = cotrack_experiment::summary::read(dir)?;
     let (order, table) = output::read_ticks_csv(&dir.join("ticks.csv"))?;
-    let with_agents: Vec<String> = order.iter().filter(|l| table[*l].values().flatten().any(|r| r.agent.is_some())).cloned().collect();
+    let with_agents = runs_with_agents(&order, &table);
     let label = match label {
         Some(l) if with_agents.iter().any(|a| a == l) => l.to_string(),
         Some(l) => bail!("{}: no run {l:?} with agents; it has {}", dir.display(), with_agents.join(", ")),

@@ -102,10 +102,10 @@ async fn attack(State(app): State<App>, Json(request): Json<AttackRequest>) -> R
     let Source::Live(feed) = app.source.as_ref() else {
         return (StatusCode::NOT_FOUND, Json(json!({ "error": "a replay cannot be attacked" }))).into_response();
     };
-    let agents = feed.latest.lock().unwrap_or_else(|p| p.into_inner()).as_ref().and_then(|t| serde_json::from_str::<cotrack_net::telemetry::Telemetry>(t).ok()).map(|t| t.agents.len() as u32);
-    let Some(agents) = agents else {
+    let agents = feed.agents.load(std::sync::atomic::Ordering::Relaxed);
+    if agents == 0 {
         return (StatusCode::SERVICE_UNAVAILABLE, Json(json!({ "error": "no telemetry yet: the run's size is unknown" }))).into_response();
-    };
+    }
     let command = match request.command(agents) {
         Ok(c) => c,
         Err(e) => return (StatusCode::BAD_REQUEST, Json(json!({ "error": format!("{e:#}") }))).into_response(),
