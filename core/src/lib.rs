@@ -33,6 +33,7 @@ pub mod metrics;
 pub mod multilateration;
 pub mod ncv;
 pub mod node;
+pub mod placement;
 pub mod resilient;
 pub mod rng;
 pub mod robustness;

@@ -39,7 +39,8 @@ pub struct ZenohArgs {
     #[arg(long, value_name = "KEY:VALUE")]
     pub cfg: Vec<String>,
     /// This process's credential file (user, password, TLS identity), written by cotrack run,
-    /// up and deploy compose; a locked-down router refuses a session without one.
+    /// up and deploy compose; a locked-down router refuses a session without one. For an
+    /// agent host (`cotrack-agent --ids`), the directory of its agents' files.
     #[arg(long, value_name = "FILE", env = "COTRACK_CREDENTIALS")]
     pub credentials: Option<std::path::PathBuf>,
 }
@@ -74,6 +75,16 @@ impl ZenohArgs {
     pub fn with_credentials(mut self, credentials: Option<&std::path::Path>) -> ZenohArgs {
         self.credentials = credentials.map(std::path::Path::to_path_buf);
         self
+    }
+
+    /// The flags of one agent of a host process: `--credentials` names a directory there,
+    /// holding `agent-<id>.json` for each of its agents (a file is taken as it is).
+    pub fn for_agent(&self, id: u32) -> ZenohArgs {
+        let mut args = self.clone();
+        if let Some(dir) = self.credentials.as_ref().filter(|p| p.is_dir()) {
+            args.credentials = Some(dir.join(format!("{}.json", crate::access::Identity::Agent(id).name())));
+        }
+        args
     }
 
     /// The same flags as a command line.

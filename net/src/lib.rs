@@ -14,6 +14,7 @@
 //! ```
 
 pub mod access;
+pub mod agent_ids;
 pub mod args;
 pub mod credentials;
 pub mod deployment;

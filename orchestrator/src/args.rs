@@ -7,10 +7,12 @@ use anyhow::{bail, Context, Result};
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::Args;
 use cotrack_core::config::Profile;
+use cotrack_core::placement::Placement;
 use cotrack_core::world::World;
 use cotrack_experiment::plan::{self, Plan};
 use cotrack_experiment::scenario::{Algorithm, ResolvedRun};
 use cotrack_runtime::client::RunAddress;
+use cotrack_runtime::network::Hosting;
 use cotrack_runtime::running::Running;
 use cotrack_runtime::security::Security;
 use std::path::PathBuf;
@@ -100,6 +102,29 @@ impl SecurityArgs {
         } else {
             Security::Locked { tls: self.tls }
         }
+    }
+}
+
+/// How many agents share a process: the flags of `cotrack run`, `up` and `bench net`.
+#[derive(Args, Clone, Debug)]
+pub struct HostingArgs {
+    /// Agents per process (agent hosts): hosted neighbours exchange in memory with no router
+    /// hop, each agent keeps its own session, credential and keys. 1 runs one process per agent.
+    #[arg(long, default_value_t = 1, value_name = "K", value_parser = clap::value_parser!(u32).range(1..))]
+    pub agents_per_process: u32,
+    /// Which agents share a process: graph (greedy graph growing keeps neighbours together)
+    /// or contiguous (ids in order, k at a time).
+    #[arg(long, default_value = "graph", value_parser = named(&["graph", "contiguous"], |s| match s {
+        "graph" => Some(Placement::Graph),
+        "contiguous" => Some(Placement::Contiguous),
+        _ => None,
+    }))]
+    pub placement: Placement,
+}
+
+impl HostingArgs {
+    pub fn hosting(&self) -> Hosting {
+        Hosting { per_process: self.agents_per_process, placement: self.placement }
     }
 }
 

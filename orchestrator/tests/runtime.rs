@@ -226,7 +226,7 @@ fn an_overloaded_realtime_network_says_so_at_once() {
     let error = stderr(&out);
     eprintln!("after {:.1} s: {error}", started.elapsed().as_secs_f64());
     assert_eq!(out.status.code(), Some(1), "a run that cannot keep up is a failure of the run: {error}");
-    for words in ["cannot keep up with dt", "no agent has finished one", "2001 exchanges", "--set rounds=N", "--set dt=S"] {
+    for words in ["cannot keep up with dt", "no agent has finished one", "2001 exchanges", "--set rounds=N", "--set dt=S", "--agents-per-process K"] {
         assert!(error.contains(words), "the error does not say {words:?}: {error}");
     }
     assert!(started.elapsed() < Duration::from_secs(30), "it took {:?} to say so", started.elapsed());

@@ -139,6 +139,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
             let net = NetworkRun {
                 label: run.label.clone(),
                 run_id: deployment.run.clone(),
+                processes: None,
                 wall_s: started.elapsed().as_secs_f64(),
                 startup_s: collected.first_truth_at.map_or(f64::NAN, |t| (t - started).as_secs_f64()),
                 dead: run::dead_agents(&collected, *ticks),

@@ -26,6 +26,7 @@ pub struct UpOptions {
     pub port: Option<u16>,
     pub round_timeout_ms: u64,
     pub security: Security,
+    pub hosting: network::Hosting,
 }
 
 /// Starts a realtime network of `run` on `world`, records it as the running network and
@@ -39,7 +40,7 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
     let run_id = format!("{}-up-{}", scenario.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
     let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Realtime, None, options.round_timeout_ms, &run.config, world)?;
     let dir = options.dir.clone();
-    let net = network::start(&dir, &deployment, true, options.port, true, options.security, &[])?;
+    let net = network::start(&dir, &deployment, true, options.port, true, options.security, &[], options.hosting)?;
     let credentials = net.locked.as_ref().map(|l| l.credential(Identity::Cli));
     let state = Running::Processes { run: run_id.clone(), endpoint: net.endpoint.clone(), dir: dir.clone(), agents: deployment.agents(), pids: net.launcher.pids(), credentials: credentials.clone() };
     state.save()?;
@@ -84,12 +85,15 @@ fn overloaded(status: &Status, config: &cotrack_core::config::Config, dir: &std:
     format!(
         "the agents cannot keep up with dt: the target-sim has started {} ticks of dt = {} ms and no agent has finished one. \
          Each tick needs {exchanges} exchanges with the neighbours (rounds = {} consensus rounds and the ranges) within dt, \
-         at most {:.0} µs each, and they take longer here. Use fewer rounds (--set rounds=N), a larger dt (--set dt=S), \
-         or fewer agent processes per core; cotrack run runs the same scenario in lockstep, as fast as the machine goes. Logs: {}",
+         at most {:.0} µs each, and they take longer here (an exchange between processes is a router hop). Use fewer rounds \
+         (--set rounds=N), a larger dt (--set dt=S), or agent hosts that keep neighbours' exchanges in memory \
+         (--agents-per-process K; K = {} puts every agent in one process); cotrack run runs the same scenario in lockstep, \
+         as fast as the machine goes. Logs: {}",
         status.network_tick,
         (config.dt * 1000.0).round(),
         config.rounds,
         config.dt * 1e6 / f64::from(exchanges),
+        config.agents,
         dir.join("logs").display()
     )
 }

@@ -23,6 +23,9 @@ use std::time::{Duration, Instant};
 pub struct NetworkRun {
     pub label: String,
     pub run_id: String,
+    /// Processes started: router, target-sim, attacker and the agents' (one each, or hosts);
+    /// `None` where the run's collector did not start them (compose).
+    pub processes: Option<usize>,
     pub wall_s: f64,
     /// From the start of the first process to the first tick's log.
     pub startup_s: f64,
@@ -46,17 +49,19 @@ pub struct NetworkOptions<'a> {
     pub security: Security,
     /// Identities besides the run's processes that may use the router (a latency probe).
     pub extra: &'a [Identity],
+    pub hosting: network::Hosting,
 }
 
 /// Runs one consensus run as a network of processes and collects it (this process's session
 /// is the run's collector).
 pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: &Path, options: NetworkOptions<'_>) -> Result<NetworkRun> {
-    let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra } = options;
+    let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra, hosting } = options;
     let run_id = unique_run_id(scenario, &run.label);
     let ticks = run.config.ticks;
     let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Lockstep, Some(ticks), round_timeout_ms, &run.config, world)?;
     let started = Instant::now();
-    let mut net = network::start(dir, &deployment, false, None, false, security, extra)?;
+    let mut net = network::start(dir, &deployment, false, None, false, security, extra, hosting)?;
+    let processes = Some(net.launcher.children.len());
     // However the run ends, its credentials are of no further use.
     let _secrets = crate::secrets::RemoveOnDrop(net.locked.as_ref().map(|l| l.secrets.clone()));
     let keys = Keys::new(&run_id).map_err(anyhow::Error::msg)?;
@@ -107,13 +112,14 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     // Agents leave after their last tick; those that left before it died.
     let dead = dead_agents(&collected, ticks);
     let startup_s = collected.first_truth_at.map_or(f64::NAN, |t| (t - started).as_secs_f64());
-    Ok(NetworkRun { label: run.label.clone(), run_id, wall_s: started.elapsed().as_secs_f64(), startup_s, dead, dropped, collected })
+    Ok(NetworkRun { label: run.label.clone(), run_id, processes, wall_s: started.elapsed().as_secs_f64(), startup_s, dead, dropped, collected })
 }
 
 /// What runtime.json says of one network run.
 pub fn runtime_entry(r: &NetworkRun, ticks: u32) -> serde_json::Value {
     serde_json::json!({
         "run_id": r.run_id,
+        "processes": r.processes,
         "wall_s": r.wall_s,
         "ticks_per_s": f64::from(ticks) / r.wall_s,
         "dead_agents": r.dead.iter().map(|(a, t)| serde_json::json!({"agent": a, "last_tick": t})).collect::<Vec<_>>(),

@@ -1,7 +1,7 @@
 //! A network that keeps running: `cotrack up` starts it (realtime ticks), `cotrack status`,
 //! `cotrack attack start|stop` and `cotrack down` talk to it over zenoh from another terminal.
 
-use crate::args::{ScenarioArgs, SecurityArgs, Target};
+use crate::args::{HostingArgs, ScenarioArgs, SecurityArgs, Target};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use cotrack_core::config::{Level, Shape, Strategy};
@@ -27,15 +27,26 @@ pub struct UpArgs {
     pub round_timeout_ms: Option<u64>,
     #[command(flatten)]
     pub security: SecurityArgs,
+    #[command(flatten)]
+    pub hosting: HostingArgs,
 }
 
 pub fn up(args: UpArgs) -> Result<()> {
     let (plan, run, world) = args.scenario.one_run(&[])?;
     let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
     let round_timeout_ms = args.round_timeout_ms.unwrap_or_else(|| cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt));
-    let options = UpOptions { dir: dir.clone(), port: args.port, round_timeout_ms, security: args.security.security() };
+    let options = UpOptions { dir: dir.clone(), port: args.port, round_timeout_ms, security: args.security.security(), hosting: args.hosting.hosting() };
     let (state, status) = live::up(&plan.name, &run, &world, &options)?;
-    println!("network {} is up: {} agent processes on {}, tick {}", state.run(), status.agents, state.endpoint(), status.tick);
+    let processes = if args.hosting.agents_per_process > 1 {
+        let hosts = match &state {
+            Running::Processes { pids, .. } => pids.iter().filter(|(name, _)| name.starts_with("agent-host-")).count(),
+            Running::Compose { .. } => 0,
+        };
+        format!("agents in {hosts} host processes")
+    } else {
+        "agent processes".to_string()
+    };
+    println!("network {} is up: {} {processes} on {}, tick {}", state.run(), status.agents, state.endpoint(), status.tick);
     println!("  cotrack status | cotrack attack start --agents 5,17 --level high | cotrack attack stop | cotrack down");
     println!("  logs: {}", dir.join("logs").display());
     match state.credentials() {

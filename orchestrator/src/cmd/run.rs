@@ -1,7 +1,8 @@
-//! `cotrack run`: a scenario as a real distributed system on loopback, one process per agent,
+//! `cotrack run`: a scenario as a real distributed system on loopback, one process per agent
+//! (or per `--agents-per-process` agents),
 //! lockstep, once per consensus run; the same result files as `cotrack sim`.
 
-use crate::args::{ScenarioArgs, SecurityArgs};
+use crate::args::{HostingArgs, ScenarioArgs, SecurityArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use cotrack_experiment::plan;
@@ -30,6 +31,8 @@ pub struct RunArgs {
     pub quiet: bool,
     #[command(flatten)]
     pub security: SecurityArgs,
+    #[command(flatten)]
+    pub hosting: HostingArgs,
 }
 
 pub fn run(args: RunArgs) -> Result<()> {
@@ -44,7 +47,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let runtime = cotrack_net::runtime()?;
     let round_timeout_ms = args.round_timeout_ms.unwrap_or(cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS);
-    let options = NetworkOptions { round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[] };
+    let options = NetworkOptions { round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[], hosting: args.hosting.hosting() };
     let (results, runs) = runtime.block_on(lockstep::run_plan(&plan, &out, options))?;
     let runtime_info: serde_json::Map<String, serde_json::Value> = runs
         .iter()
@@ -62,7 +65,7 @@ pub fn run(args: RunArgs) -> Result<()> {
         print!("{}", plan::table(&plan, &results));
         for r in &runs {
             let dead = if r.dead.is_empty() { String::new() } else { format!(", agents gone (agent, last tick): {:?}", r.dead) };
-            println!("{}: {} processes, {:.1} s{dead}", r.label, plan.runs[0].config.agents + 3, r.wall_s);
+            println!("{}: {} processes, {:.1} s{dead}", r.label, r.processes.unwrap_or_default(), r.wall_s);
         }
         println!("results: {}", out.display());
         for f in figures {

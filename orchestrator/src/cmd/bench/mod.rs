@@ -3,6 +3,7 @@
 //! dashboard costs a running network.
 
 pub mod net;
+mod scale;
 pub mod watch;
 
 use anyhow::{Context, Result};

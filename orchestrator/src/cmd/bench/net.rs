@@ -19,10 +19,26 @@ use std::time::{Duration, Instant};
 
 #[derive(Args)]
 pub struct NetBench {
-    #[arg(long, default_value_t = 20)]
-    pub agents: u32,
-    #[arg(long, default_value_t = 0.3)]
-    pub p: f64,
+    /// Network sizes; with several (or several --agents-per-process), a scale sweep: ticks per
+    /// second and CPU against N and k, one network per pair, in the first of --modes.
+    #[arg(long, value_delimiter = ',', default_value = "20")]
+    pub agents: Vec<u32>,
+    /// Edge probability [default: 0.3 for one network size; in a sweep, mean degree / (N - 1)].
+    #[arg(long)]
+    pub p: Option<f64>,
+    /// The mean degree a sweep's p is chosen for.
+    #[arg(long, default_value_t = 10.0)]
+    pub mean_degree: f64,
+    /// Agents per process (agent hosts); several values make a sweep.
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    pub agents_per_process: Vec<u32>,
+    /// How a sweep places agents in hosts: graph or contiguous (see cotrack run --help).
+    #[arg(long, default_value = "graph", value_parser = crate::args::named(&["graph", "contiguous"], |s| match s {
+        "graph" => Some(cotrack_core::placement::Placement::Graph),
+        "contiguous" => Some(cotrack_core::placement::Placement::Contiguous),
+        _ => None,
+    }))]
+    pub placement: cotrack_core::placement::Placement,
     #[arg(long, default_value_t = 100)]
     pub rounds: u32,
     #[arg(long, default_value_t = 50)]
@@ -54,7 +70,7 @@ pub enum Mode {
 }
 
 impl Mode {
-    fn security(self) -> Security {
+    pub(super) fn security(self) -> Security {
         match self {
             Mode::Open => Security::Open,
             Mode::Locked => Security::Locked { tls: false },
@@ -63,7 +79,7 @@ impl Mode {
     }
 }
 
-fn percentile(sorted: &[f64], q: f64) -> f64 {
+pub(super) fn percentile(sorted: &[f64], q: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }
@@ -77,7 +93,7 @@ fn median(values: &[f64]) -> f64 {
     percentile(&v, 0.5)
 }
 
-fn children_cpu_s() -> f64 {
+pub(super) fn children_cpu_s() -> f64 {
     nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_CHILDREN).map_or(0.0, |u| {
         let t = |tv: nix::sys::time::TimeVal| tv.tv_sec() as f64 + tv.tv_usec() as f64 * 1e-6;
         t(u.user_time()) + t(u.system_time())
@@ -146,6 +162,10 @@ async fn probe_args(dir: &Path, security: Security) -> Result<(cotrack_net::Zeno
     Ok((cotrack_net::ZenohArgs::client_of(&endpoint).with_credentials(credentials.as_deref()), keys))
 }
 
+fn config_p(b: &NetBench) -> f64 {
+    b.p.unwrap_or(0.3)
+}
+
 /// One mode's run, measured.
 struct Measured {
     mode: Mode,
@@ -165,7 +185,8 @@ fn measure(b: &NetBench, run: &ResolvedRun, world: &World, mode: Mode, index: u3
     let runtime = cotrack_net::runtime()?;
     let cpu_before = children_cpu_s();
     let (net, latency) = runtime.block_on(async {
-        let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security, extra: &[Identity::Probe] };
+        let hosting = cotrack_runtime::network::Hosting { per_process: b.agents_per_process.first().copied().unwrap_or(1), placement: b.placement };
+        let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security, extra: &[Identity::Probe], hosting };
         let network = network_run(run, world, "bench", &dir, options);
         let probe = async {
             let (args, keys) = probe_args(&dir, security).await?;
@@ -199,9 +220,13 @@ pub fn run(b: NetBench) -> Result<()> {
     if b.modes.is_empty() {
         bail!("--modes: name at least one of open, locked, tls");
     }
+    if b.agents.len() > 1 || b.agents_per_process.len() > 1 {
+        return super::scale::sweep(&b);
+    }
+    let agents = b.agents.first().copied().unwrap_or(20);
     let mut config = Config::default();
-    config.agents = b.agents;
-    config.p = b.p;
+    config.agents = agents;
+    config.p = b.p.unwrap_or(0.3);
     config.rounds = b.rounds;
     config.ticks = b.ticks;
     config.eps = b.eps;
@@ -210,7 +235,7 @@ pub fn run(b: NetBench) -> Result<()> {
     let run = ResolvedRun { label: "bench".into(), variant: None, algorithm: Algorithm::Alg2, config, profile: Profile::Stable };
     println!(
         "N = {}, p = {}, L = {}, {} ticks; {} edges, max degree {}; {} agent processes + router, target-sim, attacker; modes {:?} x {}",
-        b.agents, b.p, b.rounds, b.ticks, world.graph.edge_count(), world.graph.max_degree(), b.agents, b.modes, b.repeat
+        agents, config_p(&b), b.rounds, b.ticks, world.graph.edge_count(), world.graph.max_degree(), agents, b.modes, b.repeat
     );
     let mut all: Vec<Measured> = Vec::new();
     for r in 0..b.repeat {

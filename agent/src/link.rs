@@ -1,0 +1,115 @@
+//! One hosted agent's own zenoh session: its credential, its subscriptions (measurement,
+//! injections, compromise commands, and the neighbours that are not in this process), its
+//! publishers and its liveliness token. Every hosted agent has one, so the router's access
+//! control sees each agent as itself, host process or not.
+
+use crate::Input;
+use anyhow::Result;
+use cotrack_net::keys::{Keys, Role};
+use cotrack_net::messages::{self, ByzantineCommand, Drops, InjectionMsg, MeasurementMsg};
+use cotrack_core::wire::NeighborMessage;
+use cotrack_net::presence;
+use cotrack_net::ZenohArgs;
+use serde::de::DeserializeOwned;
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+
+pub struct Link {
+    pub session: zenoh::Session,
+    pub out: zenoh::pubsub::Publisher<'static>,
+    pub reports: zenoh::pubsub::Publisher<'static>,
+    /// Messages of this agent's subscriptions that did not decode or were refused.
+    pub drops: Arc<Drops>,
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    token: Option<zenoh::liveliness::LivelinessToken>,
+}
+
+/// Subscribes `key`, turning each decoded message into an `Input`.
+async fn forward<T, F>(session: &zenoh::Session, key: String, run: String, drops: Arc<Drops>, tx: Sender<Input>, wrap: F) -> Result<zenoh::pubsub::Subscriber<()>>
+where
+    T: DeserializeOwned + Send + 'static,
+    F: Fn(T) -> Result<Input, messages::DecodeError> + Send + Sync + 'static,
+{
+    cotrack_net::subscribe(session, key, run, drops, move |m: T, _key: &str| {
+        let _ = tx.send(wrap(m)?);
+        Ok(())
+    })
+    .await
+}
+
+impl Link {
+    /// Opens agent `id`'s session (hosted as `slot`) and subscribes what it reads over zenoh:
+    /// `remote` are its neighbours in other processes.
+    pub async fn open(zenoh: &ZenohArgs, keys: &Keys, id: u32, slot: usize, remote: &[u32], tx: &Sender<Input>) -> Result<Link> {
+        let session = cotrack_net::open(zenoh).await.map_err(|e| e.context(format!("agent {id}")))?;
+        let drops = Arc::new(Drops::default());
+        let run = keys.run().to_string();
+        let mut subscribers = Vec::new();
+        for &j in remote {
+            // What j sends to all its neighbours, and what it sends to this agent alone.
+            for key in [keys.neighbour(j), keys.neighbour_to(j, id)] {
+                subscribers.push(
+                    forward::<NeighborMessage, _>(&session, key, run.clone(), drops.clone(), tx.clone(), move |m| {
+                        messages::check_sender(Some(j), m.sender.0)?;
+                        Ok(Input::Neighbour(slot, m))
+                    })
+                    .await?,
+                );
+            }
+        }
+        subscribers.push(
+            forward::<MeasurementMsg, _>(&session, keys.measurement(id), run.clone(), drops.clone(), tx.clone(), move |m| {
+                messages::check_sender(Some(id), m.agent)?;
+                Ok(Input::Measurement(slot, m))
+            })
+            .await?,
+        );
+        subscribers.push(
+            forward::<InjectionMsg, _>(&session, keys.injection(id), run.clone(), drops.clone(), tx.clone(), move |m| {
+                messages::check_sender(Some(id), m.agent)?;
+                Ok(Input::Injection(slot, m))
+            })
+            .await?,
+        );
+        subscribers.push(forward::<ByzantineCommand, _>(&session, keys.byzantine(id), run, drops.clone(), tx.clone(), move |c| Ok(Input::Byzantine(slot, c))).await?);
+        // Each agent sees its own neighbours' tokens (and the target-sim's), no others: the
+        // router's access control shows a session only those.
+        let t = tx.clone();
+        subscribers.push(
+            presence::watch(&session, keys, move |p| {
+                let _ = t.send(Input::Presence(p));
+            })
+            .await?,
+        );
+        let out = cotrack_net::publisher(&session, keys.neighbour(id)).await?;
+        let reports = cotrack_net::publisher(&session, keys.report(id)).await?;
+        Ok(Link { session, out, reports, drops, subscribers, token: None })
+    }
+
+    /// The run's shutdown, read once per process (on its first agent's session).
+    pub async fn watch_shutdown(&mut self, keys: &Keys, tx: &Sender<Input>) -> Result<()> {
+        let t = tx.clone();
+        self.subscribers.push(
+            cotrack_net::on_shutdown(&self.session, keys, self.drops.clone(), move || {
+                let _ = t.send(Input::Shutdown);
+            })
+            .await?,
+        );
+        Ok(())
+    }
+
+    /// Declares the agent present: only once every subscription of it is in place, since a
+    /// neighbour starts sending when it sees the token.
+    pub async fn announce(&mut self, keys: &Keys, id: u32) -> Result<()> {
+        self.token = Some(presence::announce(&self.session, keys, Role::Agent, Some(id)).await?);
+        Ok(())
+    }
+
+    /// Closing writes what is still queued onto the wire (zenoh drains its transmission
+    /// pipeline on close): the last reports reach the router without a sleep.
+    pub async fn close(self, id: u32) -> Result<()> {
+        drop(self.subscribers);
+        drop(self.token);
+        self.session.close().await.map_err(|e| anyhow::anyhow!("agent {id}: closing the session: {e}"))
+    }
+}
