@@ -68,3 +68,15 @@ fn case2_with_100_rounds_keeps_up_in_realtime_in_one_host() {
     assert!(!log.contains("stage deadline"), "a stage closed by its deadline: {log}");
     assert_all_gone(&net.pids);
 }
+
+/// 200 agents (mean degree about 10, L = 20) on this machine, four hosts of 50 grown from the
+/// graph (495 of the 987 edges cross the router): the simulator's bits.
+#[test]
+fn two_hundred_agents_in_four_hosts_equal_the_simulation() {
+    let _one = serial();
+    let sets = ["--set", "agents=200", "--set", "p=0.05", "--set", "rounds=20", "--set", "ticks=20", "--algorithm", "alg2"];
+    let placement = hosted_run_equals_the_simulation("scenarios/default.toml", &sets, &["--agents-per-process", "50"]);
+    assert_eq!(placement["hosts"].as_array().map(Vec::len), Some(4), "{placement}");
+    let cut = placement["edges_across_processes"].as_u64().expect("cut");
+    assert!(cut > 0 && cut < 987, "{placement}");
+}
