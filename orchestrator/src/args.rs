@@ -114,12 +114,17 @@ pub struct HostingArgs {
     pub agents_per_process: u32,
     /// Which agents share a process: graph (greedy graph growing keeps neighbours together)
     /// or contiguous (ids in order, k at a time).
-    #[arg(long, default_value = "graph", value_parser = named(&["graph", "contiguous"], |s| match s {
+    #[arg(long, default_value = "graph", value_parser = placement())]
+    pub placement: Placement,
+}
+
+/// `--placement graph|contiguous`.
+pub fn placement() -> impl TypedValueParser<Value = Placement> {
+    named(&["graph", "contiguous"], |s| match s {
         "graph" => Some(Placement::Graph),
         "contiguous" => Some(Placement::Contiguous),
         _ => None,
-    }))]
-    pub placement: Placement,
+    })
 }
 
 impl HostingArgs {

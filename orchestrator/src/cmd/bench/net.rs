@@ -33,11 +33,7 @@ pub struct NetBench {
     #[arg(long, value_delimiter = ',', default_value = "1")]
     pub agents_per_process: Vec<u32>,
     /// How a sweep places agents in hosts: graph or contiguous (see cotrack run --help).
-    #[arg(long, default_value = "graph", value_parser = crate::args::named(&["graph", "contiguous"], |s| match s {
-        "graph" => Some(cotrack_core::placement::Placement::Graph),
-        "contiguous" => Some(cotrack_core::placement::Placement::Contiguous),
-        _ => None,
-    }))]
+    #[arg(long, default_value = "graph", value_parser = crate::args::placement())]
     pub placement: cotrack_core::placement::Placement,
     #[arg(long, default_value_t = 100)]
     pub rounds: u32,
