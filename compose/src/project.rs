@@ -50,6 +50,9 @@ pub struct ComposeOptions {
     pub open: bool,
     pub tls_names: Vec<String>,
     pub keep_credentials: bool,
+    /// Agents per container (agent hosts; 1: a container per agent) and their placement.
+    pub agents_per_process: u32,
+    pub placement: cotrack_core::placement::Placement,
 }
 
 impl ComposeOptions {
@@ -136,6 +139,8 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         eprintln!("warning: {} holds the results of an earlier run; this run overwrites them when it finishes", earlier.display());
     }
     let user = container_user(&dir, results, locked.as_ref())?;
+    let hosts = if options.agents_per_process > 1 { cotrack_core::placement::place(&deployment.graph()?, options.agents_per_process as usize, options.placement) } else { Vec::new() };
+    let agent_containers = if hosts.is_empty() { n as usize } else { hosts.len() };
     let compose = ComposeSpec {
         project: &project,
         run: &run_id,
@@ -148,6 +153,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         user,
         locked: locked.is_some(),
         tls: security.tls(),
+        hosts: &hosts,
     };
     let text = serde_json::to_string_pretty(&compose.to_value())? + "\n";
     std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))?;
@@ -159,7 +165,8 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         TickMode::Lockstep => "lockstep",
         TickMode::Realtime => "realtime",
     };
-    let summary = format!("{}: {} agents, {} processes and the cli service, project {project}, {mode_name} {}, {how}", file.display(), n, n + 4, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
+    let hosted = if hosts.is_empty() { String::new() } else { format!(" in {} agent hosts ({} placement)", hosts.len(), options.placement.name()) };
+    let summary = format!("{}: {} agents{hosted}, {} processes and the cli service, project {project}, {mode_name} {}, {how}", file.display(), n, agent_containers + 4, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
     security.warn_if_open(&format!("the router's port {}:{}", options.bind, options.port));
     Ok(WriteReport { written: Written::load(&file)?, security, summary })
 }
@@ -304,7 +311,7 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
     if let Some(endpoint) = w.endpoint() {
         Running::Compose { run: w.run.clone(), endpoint, dir: w.dir.clone(), agents: w.agents, file: w.file.clone(), credentials: w.credentials() }.save()?;
     }
-    println!("deployment {} is up: {} agent containers (project {})", w.run, w.agents, w.project);
+    println!("deployment {} is up: {} agents (project {})", w.run, w.agents, w.project);
     println!("  cotrack status | cotrack attack start --agents 1,2 --level high | cotrack deploy logs | cotrack deploy down");
     println!("  inside the network: docker compose run --rm cli status (the CLI's credential, nobody else's)");
     println!("  results (lockstep): {}", w.dir.join("results").display());

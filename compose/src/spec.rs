@@ -16,6 +16,8 @@ pub const ETC: &str = "/etc/cotrack";
 pub const RESULTS: &str = "/var/lib/cotrack/results";
 /// Where each container finds its own credential file.
 pub const CREDENTIAL: &str = "/run/secrets/cotrack.json";
+/// Where an agent host's container finds its agents' credential files (`agent-<id>.json`).
+pub const HOST_CREDENTIALS: &str = "/run/secrets/agents";
 /// Where the router finds its dictionary (beside its credential, which names it relatively).
 pub const DICTIONARY: &str = "/run/secrets/router.dict";
 
@@ -87,6 +89,14 @@ pub struct ComposeSpec<'a> {
     pub locked: bool,
     /// Mutual TLS to the router.
     pub tls: bool,
+    /// The agents of each agent-host container (`agent-host-<h>`); empty: one container per
+    /// agent (`agent-<i>`).
+    pub hosts: &'a [Vec<u32>],
+}
+
+/// `0..=9,12` as `cotrack-agent --ids` reads it.
+fn ids_text(ids: &[u32]) -> String {
+    cotrack_net::agent_ids::AgentIds::new(ids.to_vec()).map_or_else(|_| String::new(), |a| a.to_string())
 }
 
 impl ComposeSpec<'_> {
@@ -166,6 +176,31 @@ impl ComposeSpec<'_> {
         service
     }
 
+    /// An agent host's service: `--ids` its agents, each agent's credential (and none else)
+    /// mounted in [`HOST_CREDENTIALS`], healthy while its first agent's token is there.
+    fn host(&self, ids: &[u32]) -> Value {
+        let list = ids_text(ids);
+        let first = ids.first().copied().unwrap_or_default().to_string();
+        let mut service = self.process("", "agent", "cotrack-agent", &["--ids".into(), list], &["agent", "--id", &first], "on-failure");
+        if self.locked {
+            let file = |id: &str| format!("{HOST_CREDENTIALS}/agent-{id}.json");
+            let retarget = |list: &mut Value, to: String| {
+                if let Some(items) = list.as_array_mut() {
+                    if let Some(at) = items.iter().position(|v| v == CREDENTIAL) {
+                        items[at] = json!(to);
+                    }
+                }
+            };
+            retarget(&mut service["command"], HOST_CREDENTIALS.to_string());
+            retarget(&mut service["healthcheck"]["test"], file(&first));
+            if let Some(volumes) = service["volumes"].as_array_mut() {
+                volumes.retain(|v| !v.as_str().is_some_and(|m| m.contains(CREDENTIAL)));
+                volumes.extend(ids.iter().map(|id| json!(format!("./secrets/agent-{id}.json:{}:ro", file(&id.to_string())))));
+            }
+        }
+        service
+    }
+
     /// Lets `docker compose run --rm cli status` (and `attack`) find the run; names the
     /// credential's path, never its content.
     fn environment(&self) -> Value {
@@ -219,10 +254,15 @@ impl ComposeSpec<'_> {
             }
         }
         services.insert("collector".into(), collector);
-        for i in 0..self.agents {
-            let id = i.to_string();
-            let name = format!("agent-{i}");
-            services.insert(name.clone(), self.process(&name, "agent", "cotrack-agent", &["--id".into(), id.clone()], &["agent", "--id", &id], "on-failure"));
+        if self.hosts.is_empty() {
+            for i in 0..self.agents {
+                let id = i.to_string();
+                let name = format!("agent-{i}");
+                services.insert(name.clone(), self.process(&name, "agent", "cotrack-agent", &["--id".into(), id.clone()], &["agent", "--id", &id], "on-failure"));
+            }
+        }
+        for (h, ids) in self.hosts.iter().enumerate() {
+            services.insert(format!("agent-host-{h}"), self.host(ids));
         }
         // The CLI inside the network, with the CLI's credential: `docker compose run --rm cli status`.
         let mut cli = self.common("cli", "cotrack", vec!["status".into()], "no", self.credential_mount("cli"));
@@ -243,7 +283,7 @@ mod tests {
     use super::*;
 
     fn spec() -> ComposeSpec<'static> {
-        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, user: None, locked: true, tls: false }
+        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, user: None, locked: true, tls: false, hosts: &[] }
     }
 
     fn command(s: &Value) -> Vec<&str> {
@@ -356,5 +396,25 @@ mod tests {
         let v = s.to_value();
         assert_eq!(volumes(&v["services"]["collector"]).len(), 2);
         assert_eq!(v["services"]["collector"]["command"], json!(["collect", "--deployment", "/etc/cotrack/deployment.json", "--config", "/etc/cotrack/zenoh.json5", "--connect", "tcp/router:7447"]));
+    }
+    #[test]
+    fn an_agent_host_container_runs_its_agents_with_their_credentials_and_no_others() {
+        let hosts = [vec![0, 2], vec![1]];
+        let mut s = spec();
+        s.hosts = &hosts;
+        let v = s.to_value();
+        let services = v["services"].as_object().expect("services");
+        assert!(!services.contains_key("agent-0"), "no container per agent beside the hosts");
+        let host = &v["services"]["agent-host-0"];
+        let cmd = command(host);
+        assert!(cmd.windows(2).any(|w| w == ["--ids", "0,2"]), "{cmd:?}");
+        assert!(cmd.windows(2).any(|w| w == ["--credentials", HOST_CREDENTIALS]), "{cmd:?}");
+        let mounts = volumes(host);
+        let secrets: Vec<&&str> = mounts.iter().filter(|m| m.starts_with("./secrets/")).collect();
+        assert_eq!(secrets, [&"./secrets/agent-0.json:/run/secrets/agents/agent-0.json:ro", &"./secrets/agent-2.json:/run/secrets/agents/agent-2.json:ro"]);
+        let check: Vec<&str> = host["healthcheck"]["test"].as_array().expect("test").iter().filter_map(Value::as_str).collect();
+        assert!(check.windows(2).any(|w| w == ["--credentials", "/run/secrets/agents/agent-0.json"]), "{check:?}");
+        assert!(check.windows(2).any(|w| w == ["--id", "0"]), "{check:?}");
+        assert!(command(&v["services"]["agent-host-1"]).windows(2).any(|w| w == ["--ids", "1"]));
     }
 }

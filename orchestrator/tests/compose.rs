@@ -333,3 +333,30 @@ fn deploy_up_without_the_image_says_how_to_build_it() {
     let label = format!("label=cotrack.run={run}");
     assert!(docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(), "nothing was started");
 }
+
+/// 100 agents in four agent-host containers of 25 (`--agents-per-process 25`), each container
+/// mounting only its agents' credentials: the lockstep deployment gives, row for row, what
+/// `cotrack sim` gives.
+#[test]
+#[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
+fn compose_hundred_agents_in_four_host_containers_equal_the_simulator() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let sets = ["--set", "p=0.1", "--set", "ticks=30", "--algorithm", "alg2"];
+    let mut extra = sets.to_vec();
+    extra.extend(["--agents-per-process", "25"]);
+    let deployed = Deployed::written_of("hosts", "scenarios/default.toml", 100, &extra);
+    let compose: Value = serde_json::from_slice(&std::fs::read(deployed.dir.join("compose.yaml")).expect("compose.yaml")).expect("compose JSON");
+    let hosts: Vec<&String> = compose["services"].as_object().expect("services").keys().filter(|k| k.starts_with("agent")).collect();
+    assert_eq!(hosts, ["agent-host-0", "agent-host-1", "agent-host-2", "agent-host-3"]);
+    deployed.start(&[]);
+    let results = deployed.results(Duration::from_secs(300));
+    let sim = deployed.tmp.path().join("sim");
+    let mut args = vec!["sim", "scenarios/default.toml", "--set", "agents=100", "--out", sim.to_str().expect("utf-8"), "--quiet", "--no-plots"];
+    args.extend(sets);
+    let out = bounded(cotrack(&args), Duration::from_secs(60));
+    assert!(out.status.success(), "{}", text(&out));
+    let ours = std::fs::read_to_string(results.join("ticks.csv")).expect("compose ticks.csv");
+    let theirs = std::fs::read_to_string(sim.join("ticks.csv")).expect("sim ticks.csv");
+    assert_eq!(ours.lines().count(), 1 + 100 * 30, "every agent reported every tick");
+    assert!(ours == theirs, "the hosted deployment's ticks.csv differs from the simulator's");
+}

@@ -90,6 +90,8 @@ pub struct ComposeArgs {
     /// --peer-router on a second host) instead of making fresh ones.
     #[arg(long)]
     pub keep_credentials: bool,
+    #[command(flatten)]
+    pub hosting: crate::args::HostingArgs,
 }
 
 #[derive(Args)]
@@ -185,6 +187,8 @@ fn write(args: ComposeArgs) -> Result<()> {
         open: args.open,
         tls_names: args.tls_names.clone(),
         keep_credentials: args.keep_credentials,
+        agents_per_process: args.hosting.agents_per_process,
+        placement: args.hosting.placement,
     };
     options.security()?;
     let (plan, run, world) = args.scenario.one_run(&agents)?;

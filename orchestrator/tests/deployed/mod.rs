@@ -75,6 +75,11 @@ impl Deployed {
 
     /// Builds the test's image and writes the deployment of case 4 for 8 agents.
     pub fn written(name: &str, extra: &[&str]) -> Deployed {
+        Deployed::written_of(name, "scenarios/case4.toml", 8, extra)
+    }
+
+    /// Builds the test's image and writes the deployment of `scenario` for `agents` agents.
+    pub fn written_of(name: &str, scenario: &str, agents: u32, extra: &[&str]) -> Deployed {
         assert!(
             docker(&["info", "--format", "{{.ServerVersion}}"]).status.success(),
             "no Docker engine answers (these tests need one; without --include-ignored they do not run)"
@@ -93,7 +98,8 @@ impl Deployed {
         let out = bounded(build, Duration::from_secs(600));
         assert!(out.status.success(), "building {image}: {}", text(&out));
         let port_text = port.to_string();
-        let mut args = vec!["deploy", "compose", "scenarios/case4.toml", "--agents", "8", "--run", &run, "--image", &image, "--port", &port_text];
+        let agents_text = agents.to_string();
+        let mut args = vec!["deploy", "compose", scenario, "--agents", &agents_text, "--run", &run, "--image", &image, "--port", &port_text];
         args.extend(["--out", dir.to_str().expect("utf-8")]);
         args.extend_from_slice(extra);
         let out = bounded(cotrack(&args), Duration::from_secs(30));
