@@ -17,6 +17,9 @@ pub(crate) struct Inbox {
     hulls: Vec<Option<Hull>>,
     hull: Option<Hull>,
     filled: usize,
+    /// Whether any range, matrix or hull went in since the last clear: clearing those rows is
+    /// most of a stage's memory traffic in a large network, and most stages hold none of them.
+    side_data: bool,
 }
 
 impl Inbox {
@@ -28,14 +31,20 @@ impl Inbox {
             hulls: vec![None; neighbours],
             hull: None,
             filled: 0,
+            side_data: false,
         }
     }
 
     pub(crate) fn clear(&mut self) {
-        self.estimates.iter_mut().for_each(|e| *e = None);
-        self.ranges.iter_mut().for_each(|r| *r = None);
-        self.matrices.iter_mut().for_each(|m| *m = None);
-        self.hulls.iter_mut().for_each(|h| *h = None);
+        if self.filled > 0 {
+            self.estimates.iter_mut().for_each(|e| *e = None);
+        }
+        if self.side_data {
+            self.ranges.iter_mut().for_each(|r| *r = None);
+            self.matrices.iter_mut().for_each(|m| *m = None);
+            self.hulls.iter_mut().for_each(|h| *h = None);
+            self.side_data = false;
+        }
         self.hull = None;
         self.filled = 0;
     }
@@ -50,15 +59,18 @@ impl Inbox {
             Body::Consensus { estimate, hull, .. } => (estimate, hull.as_deref()),
             Body::Ranges { range, previous } => {
                 self.ranges[slot] = *range;
+                self.side_data = true;
                 (previous, None)
             }
             Body::Information { vector, matrix, .. } => {
-                self.matrices[slot] = Some(*matrix);
+                self.matrices[slot] = Some(**matrix);
+                self.side_data = true;
                 (vector, None)
             }
         };
         self.estimates[slot] = Some(State::from(*estimate));
         if let Some(hull) = hull {
+            self.side_data = true;
             self.hulls[slot] = Some(*hull);
             match self.hull.as_mut() {
                 Some(merged) => merged.merge(hull),
@@ -75,7 +87,8 @@ impl Inbox {
 
     /// Every neighbour marked alive has sent.
     pub(crate) fn has_all_alive(&self, alive: &[bool]) -> bool {
-        self.estimates.iter().zip(alive).all(|(e, a)| e.is_some() || !a)
+        // Every neighbour sent (the usual case), or some are gone and the rest sent.
+        self.is_complete() || (alive.contains(&false) && self.estimates.iter().zip(alive).all(|(e, a)| e.is_some() || !a))
     }
 
     pub(crate) fn missing(&self) -> usize {

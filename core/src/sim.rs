@@ -25,8 +25,12 @@ pub use crate::algorithm::Algorithm;
 /// In which order the network hands over messages in flight.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Delivery {
-    /// First sent, first delivered.
+    /// First sent, first delivered: by phases for a large network (see `drain_in_phases`),
+    /// one message at a time below [`PARALLEL_FROM`] agents. The default.
     Fifo,
+    /// First sent, first delivered, one message at a time and serially: the simulator as it
+    /// was before phases, kept as the reference they are tested and measured against.
+    OneByOne,
     /// A random message in flight next, seeded: the agents must not depend on order.
     Shuffled(u64),
 }
@@ -89,11 +93,17 @@ pub fn build_agents(world: &World, config: &Config, algorithm: Algorithm) -> Res
     Ok((agents, hull_rounds))
 }
 
+/// From this many agents on, `Fifo` delivers by phases, the receivers of a phase in parallel.
+/// Below it one message at a time is faster (20 agents: 65 against 90 ms measured), and a
+/// phase too short to share out.
+pub const PARALLEL_FROM: usize = 256;
+
 struct Network<'w> {
     world: &'w World,
     /// Messages on their way, with their one recipient if they have one.
     in_flight: VecDeque<(Option<AgentId>, NeighborMessage)>,
     order: Option<ChaCha8Rng>,
+    one_by_one: bool,
     deliveries: u64,
     /// The virtual clock: it moves only when nothing is in flight and a node waits for a
     /// deadline (or a delayed message), so a perfect network never reaches one.
@@ -118,6 +128,9 @@ impl Network<'_> {
 
     /// Delivers until nothing is in flight.
     fn drain(&mut self, nodes: &mut [Node]) {
+        if self.order.is_none() && !self.one_by_one && nodes.len() >= PARALLEL_FROM {
+            return self.drain_in_phases(nodes);
+        }
         self.collect(nodes);
         while !self.in_flight.is_empty() {
             let message = match self.order.as_mut() {
@@ -138,6 +151,50 @@ impl Network<'_> {
                 self.deliveries += 1;
                 Network::take(receiver, &mut self.in_flight);
             }
+        }
+    }
+
+    /// First-sent-first-delivered, by phases: everything the nodes emitted is handed to its
+    /// receivers, each receiver taking its messages in sending order, and what that makes them
+    /// emit is the next phase. A receiver's messages go in one after another (its memory stays
+    /// in cache, where one message at a time to random receivers missed it every time), and the
+    /// receivers of a large network take them in parallel: each touches only its own node and
+    /// the phase's messages. The agents sum in ascending neighbour id whatever the arrival
+    /// order (`delivery_order_does_not_change_a_single_bit`), so this gives the same bits as
+    /// one message at a time.
+    fn drain_in_phases(&mut self, nodes: &mut [Node]) {
+        let now = self.now;
+        let mut sent: Vec<(Option<AgentId>, NeighborMessage)> = Vec::new();
+        let mut to_each: Vec<Vec<u32>> = vec![Vec::new(); nodes.len()];
+        loop {
+            sent.clear();
+            for node in nodes.iter_mut() {
+                while let Some(message) = node.poll_transmit() {
+                    sent.push((None, message));
+                }
+                while let Some((to, message)) = node.poll_directed() {
+                    sent.push((Some(to), message));
+                }
+            }
+            if sent.is_empty() {
+                return;
+            }
+            to_each.iter_mut().for_each(Vec::clear);
+            for (m, (to, message)) in sent.iter().enumerate() {
+                for &j in self.world.graph.neighbours(message.sender.index()) {
+                    if to.is_none_or(|to| to.0 == j) {
+                        to_each[j as usize].push(m as u32);
+                    }
+                }
+            }
+            self.deliveries += to_each.iter().map(|l| l.len() as u64).sum::<u64>();
+            let deliver = |(node, list): (&mut Node, &Vec<u32>)| {
+                for &m in list {
+                    node.handle_neighbour(now, &sent[m as usize].1);
+                }
+            };
+            use rayon::prelude::*;
+            nodes.par_iter_mut().zip(to_each.par_iter()).with_min_len(32).for_each(deliver);
         }
     }
 
@@ -174,9 +231,10 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
         world,
         in_flight: VecDeque::new(),
         order: match delivery {
-            Delivery::Fifo => None,
+            Delivery::Fifo | Delivery::OneByOne => None,
             Delivery::Shuffled(seed) => Some(rng::cell(seed, rng::Stream::AttackNoise, u64::MAX, 0)),
         },
+        one_by_one: delivery == Delivery::OneByOne,
         deliveries: 0,
         now: Duration::ZERO,
     };

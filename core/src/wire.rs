@@ -31,7 +31,9 @@ pub enum Body {
     Consensus { round: Round, estimate: [f64; 6], hull: Option<Box<Hull>> },
     /// Round `round` of the `dkf`'s consensus on information, in the start-up phase (tick 0)
     /// or tick k: the sender's information vector and packed matrix after round-1 (27 floats).
-    Information { round: Round, vector: [f64; 6], matrix: [f64; crate::information::PACKED] },
+    /// (The matrix boxed, as the hull: unboxed it would make every message of every algorithm
+    /// 224 bytes to move instead of 64; postcard encodes the box as its contents.)
+    Information { round: Round, vector: [f64; 6], matrix: Box<[f64; crate::information::PACKED]> },
 }
 
 impl NeighborMessage {
@@ -93,7 +95,7 @@ mod tests {
         let m = NeighborMessage {
             sender: AgentId(3),
             tick: Tick(7),
-            body: Body::Information { round: Round(2), vector: [1.0; 6], matrix: [2.0; crate::information::PACKED] },
+            body: Body::Information { round: Round(2), vector: [1.0; 6], matrix: Box::new([2.0; crate::information::PACKED]) },
         };
         let bytes = encode(&m).expect("encodes");
         assert_eq!(bytes.len(), 4 + 27 * 8);

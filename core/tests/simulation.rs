@@ -276,3 +276,45 @@ fn a_neighbour_marked_gone_is_not_waited_for_until_it_is_back_in_step() {
     assert_eq!(agents[1].tick(), Tick(2), "agent 1 finished tick 1 without agent 2, with no deadline");
     assert!(agents[1].stats().messages_missed > 0);
 }
+
+/// A network large enough for the receivers of a phase to take their messages in parallel
+/// (300 agents, mean degree about 12), with an attack, two equivocating liars (messages to one
+/// neighbour each), W-MSR and lost and delayed messages: phases give the same bits and the
+/// same delivery count as one message at a time, serially, for alg2 and the dkf.
+#[test]
+fn phased_parallel_delivery_equals_one_message_at_a_time() {
+    let keys: toml::Value = toml::from_str(
+        r#"
+        agents = 300
+        p = 0.04
+        eps = 0.03
+        ticks = 12
+        resilient_f = 1
+        [attack]
+        victims = 5
+        onset = 4
+        [byzantine]
+        count = 2
+        strategy = "equivocate"
+        [faults]
+        loss_consensus = 0.05
+        delay = 0.05
+        delay_ms = 40
+        "#,
+    )
+    .expect("toml");
+    let config = Config::from_keys(keys).expect("config");
+    config.validate().expect("valid");
+    let world = World::draw(&config, 3).expect("world");
+    for algorithm in [Algorithm::Alg2, Algorithm::Dkf] {
+        let phased = sim::run_consensus(&world, &config, algorithm, Delivery::Fifo).expect("phased");
+        let serial = sim::run_consensus(&world, &config, algorithm, Delivery::OneByOne).expect("one by one");
+        assert_eq!(phased.reports.len(), 12);
+        assert_eq!(bits(&phased), bits(&serial), "{algorithm:?}");
+        assert_eq!(phased.deliveries, serial.deliveries, "{algorithm:?}");
+        assert_eq!(phased.faults, serial.faults, "{algorithm:?}: the same messages lost and delayed");
+        let (lost, delayed): (u64, u64) = (phased.faults.iter().map(|f| f.lost).sum(), phased.faults.iter().map(|f| f.delayed).sum());
+        assert!(lost > 0 && delayed > 0, "{algorithm:?}: the faults did nothing ({lost} lost, {delayed} delayed)");
+        assert!(phased.reports.iter().flatten().any(|r| r.flagged), "{algorithm:?}: the attack is flagged");
+    }
+}

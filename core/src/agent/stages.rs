@@ -145,7 +145,7 @@ impl Agent {
         if let Some(filter) = &self.filter {
             let (vector, matrix) = filter.pair.to_wire();
             // Tick 0's rounds are the start-up phase, as for the hull.
-            self.send(Body::Information { round: Round(self.stage), vector, matrix });
+            self.send(Body::Information { round: Round(self.stage), vector, matrix: Box::new(matrix) });
             return;
         }
         let p = &self.params;

@@ -80,8 +80,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
         ],
     };
     println!(
-        "{:<34} {:>7} {:>6} {:>10} {:>12} {:>16} {:>14} {:>11} {:>9}",
-        "case", "edges", "maxdeg", "world (s)", "alg2 run (s)", "agent-rounds/s", "messages/s", "dkf run (s)", "dkf/alg2"
+        "{:<34} {:>7} {:>6} {:>10} {:>12} {:>16} {:>14} {:>11} {:>9} {:>15} {:>8}",
+        "case", "edges", "maxdeg", "world (s)", "alg2 run (s)", "agent-rounds/s", "messages/s", "dkf run (s)", "dkf/alg2", "one-by-one (s)", "speed-up"
     );
     for c in cases {
         let t0 = Instant::now();
@@ -106,9 +106,18 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
         dkf_times.sort_by(f64::total_cmp);
         let dkf_median = dkf_times[dkf_times.len() / 2];
+        // The simulator one message at a time, serially (as it was before phases), in the same invocation.
+        let mut serial_times = Vec::new();
+        for _ in 0..b.repeat.max(1) {
+            let t = Instant::now();
+            sim::run_consensus(&world, &c.config, Algorithm::Alg2, Delivery::OneByOne).with_context(|| format!("{} (one by one)", c.name))?;
+            serial_times.push(t.elapsed().as_secs_f64());
+        }
+        serial_times.sort_by(f64::total_cmp);
+        let serial_median = serial_times[serial_times.len() / 2];
         let agent_rounds = f64::from(c.config.agents) * f64::from(c.config.ticks) * f64::from(c.config.rounds + 1);
         println!(
-            "{:<34} {:>7} {:>6} {:>10.3} {:>12.3} {:>16.3e} {:>14.3e} {:>11.3} {:>9.2}",
+            "{:<34} {:>7} {:>6} {:>10.3} {:>12.3} {:>16.3e} {:>14.3e} {:>11.3} {:>9.2} {:>15.3} {:>8.2}",
             c.name,
             world.graph.edge_count(),
             world.graph.max_degree(),
@@ -117,9 +126,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
             agent_rounds / median,
             deliveries as f64 / median,
             dkf_median,
-            dkf_median / median
+            dkf_median / median,
+            serial_median,
+            serial_median / median
         );
     }
-    println!("agent-rounds: agents x ticks x (L consensus rounds + 1 range exchange); median of {} run(s)", b.repeat.max(1));
+    println!("agent-rounds: agents x ticks x (L consensus rounds + 1 range exchange); median of {} run(s); one-by-one: alg2 delivering one message at a time, serially (the simulator before phases)", b.repeat.max(1));
     Ok(())
 }
