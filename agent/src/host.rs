@@ -39,6 +39,8 @@ struct Hosted {
 pub struct Host {
     deployment: Deployment,
     keys: Keys,
+    /// The hosted agents' ids, by slot.
+    ids: Vec<u32>,
     agents: Vec<Hosted>,
     epoch: Instant,
 }
@@ -74,15 +76,11 @@ impl Host {
             }
             hosted.link.announce(&keys, hosted.id).await?;
         }
-        Ok(Host { deployment, keys, agents, epoch })
+        Ok(Host { deployment, keys, ids: ids.to_vec(), agents, epoch })
     }
 
     fn now(&self) -> Duration {
         self.epoch.elapsed()
-    }
-
-    fn ids(&self) -> Vec<u32> {
-        self.agents.iter().map(|a| a.id).collect()
     }
 
     /// Runs the agents until the run's last tick (then lingers, see [`Host::linger`]), the
@@ -214,8 +212,7 @@ impl Host {
     }
 
     fn emit(&mut self, slot: usize, in_memory: &mut VecDeque<(usize, NeighborMessage)>) -> Result<()> {
-        let ids = self.ids();
-        let run = self.deployment.run.clone();
+        let (ids, run) = (&self.ids, self.deployment.run.as_str());
         let hosted = &mut self.agents[slot];
         let id = hosted.id;
         while let Some(message) = hosted.node.poll_transmit() {
@@ -224,7 +221,7 @@ impl Host {
             }
             // Only agents read agent keys: with every neighbour hosted here, nobody would.
             if !hosted.remote.is_empty() {
-                let bytes = messages::encode(&run, &message)?;
+                let bytes = messages::encode(run, &message)?;
                 hosted.link.out.put(bytes).wait().map_err(|e| anyhow::anyhow!("agent {id} publishing tick {}: {e}", message.tick.0))?;
             }
         }
@@ -233,7 +230,7 @@ impl Host {
                 in_memory.push_back((local, message));
                 continue;
             }
-            let bytes = messages::encode(&run, &message)?;
+            let bytes = messages::encode(run, &message)?;
             hosted
                 .link
                 .session
@@ -269,7 +266,7 @@ impl Host {
                     })
                 }
             };
-            hosted.link.reports.put(messages::encode(&run, &report)?).wait().map_err(|e| anyhow::anyhow!("agent {id} reporting: {e}"))?;
+            hosted.link.reports.put(messages::encode(run, &report)?).wait().map_err(|e| anyhow::anyhow!("agent {id} reporting: {e}"))?;
         }
         while let Some(notice) = hosted.node.poll_notice() {
             log_notice(id, &notice);

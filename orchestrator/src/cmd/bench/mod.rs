@@ -87,34 +87,22 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let t0 = Instant::now();
         let world = World::draw(&c.config, b.seed).with_context(|| format!("{}: drawing the world", c.name))?;
         let world_time = t0.elapsed().as_secs_f64();
-        let mut times = Vec::new();
-        let mut deliveries = 0;
-        for _ in 0..b.repeat.max(1) {
-            let t = Instant::now();
-            let out = sim::run_consensus(&world, &c.config, Algorithm::Alg2, Delivery::Fifo).with_context(|| c.name.clone())?;
-            times.push(t.elapsed().as_secs_f64());
-            deliveries = out.deliveries;
-        }
-        times.sort_by(f64::total_cmp);
-        let median = times[times.len() / 2];
-        // The dkf on the same world in the same invocation, so that the ratio shares the machine's state.
-        let mut dkf_times = Vec::new();
-        for _ in 0..b.repeat.max(1) {
-            let t = Instant::now();
-            sim::run_consensus(&world, &c.config, Algorithm::Dkf, Delivery::Fifo).with_context(|| format!("{} (dkf)", c.name))?;
-            dkf_times.push(t.elapsed().as_secs_f64());
-        }
-        dkf_times.sort_by(f64::total_cmp);
-        let dkf_median = dkf_times[dkf_times.len() / 2];
-        // The simulator one message at a time, serially (as it was before phases), in the same invocation.
-        let mut serial_times = Vec::new();
-        for _ in 0..b.repeat.max(1) {
-            let t = Instant::now();
-            sim::run_consensus(&world, &c.config, Algorithm::Alg2, Delivery::OneByOne).with_context(|| format!("{} (one by one)", c.name))?;
-            serial_times.push(t.elapsed().as_secs_f64());
-        }
-        serial_times.sort_by(f64::total_cmp);
-        let serial_median = serial_times[serial_times.len() / 2];
+        // Every run on the same world in the same invocation, so that the ratios share the machine's state.
+        let timed = |algorithm: Algorithm, delivery: Delivery, what: &str| -> Result<(f64, u64)> {
+            let mut times = Vec::new();
+            let mut deliveries = 0;
+            for _ in 0..b.repeat.max(1) {
+                let t = Instant::now();
+                deliveries = sim::run_consensus(&world, &c.config, algorithm, delivery).with_context(|| format!("{} ({what})", c.name))?.deliveries;
+                times.push(t.elapsed().as_secs_f64());
+            }
+            times.sort_by(f64::total_cmp);
+            Ok((times[times.len() / 2], deliveries))
+        };
+        let (median, deliveries) = timed(Algorithm::Alg2, Delivery::Fifo, "alg2")?;
+        let (dkf_median, _) = timed(Algorithm::Dkf, Delivery::Fifo, "dkf")?;
+        // One message at a time, serially: the simulator as it was before phases.
+        let (serial_median, _) = timed(Algorithm::Alg2, Delivery::OneByOne, "alg2 one by one")?;
         let agent_rounds = f64::from(c.config.agents) * f64::from(c.config.ticks) * f64::from(c.config.rounds + 1);
         println!(
             "{:<34} {:>7} {:>6} {:>10.3} {:>12.3} {:>16.3e} {:>14.3e} {:>11.3} {:>9.2} {:>15.3} {:>8.2}",

@@ -158,6 +158,22 @@ async fn probe_args(dir: &Path, security: Security) -> Result<(cotrack_net::Zeno
     Ok((cotrack_net::ZenohArgs::client_of(&endpoint).with_credentials(credentials.as_deref()), keys))
 }
 
+/// Every agent's round times of the run, ms, sorted.
+pub(super) fn round_ms(net: &NetworkRun) -> Vec<f64> {
+    let mut round_ms: Vec<f64> = net.collected.reports.values().flat_map(|r| r.round_us.iter().map(|u| f64::from(*u) / 1e3)).collect();
+    round_ms.sort_by(f64::total_cmp);
+    round_ms
+}
+
+/// From the first tick's truth to the last report: the time the network ticked (the run's
+/// wall time where either is missing).
+pub(super) fn ticking_s(net: &NetworkRun) -> f64 {
+    match (net.collected.first_truth_at, net.collected.last_report_at) {
+        (Some(a), Some(z)) if z > a => (z - a).as_secs_f64(),
+        _ => net.wall_s,
+    }
+}
+
 fn config_p(b: &NetBench) -> f64 {
     b.p.unwrap_or(0.3)
 }
@@ -201,14 +217,10 @@ fn measure(b: &NetBench, run: &ResolvedRun, world: &World, mode: Mode, index: u3
     let net = net?;
     let mut latency_ms = latency.with_context(|| format!("{mode:?}: the latency probe"))?;
     latency_ms.sort_by(f64::total_cmp);
-    let mut round_ms: Vec<f64> = net.collected.reports.values().flat_map(|r| r.round_us.iter().map(|u| f64::from(*u) / 1e3)).collect();
-    round_ms.sort_by(f64::total_cmp);
+    let round_ms = round_ms(&net);
     let mut rss_mib: Vec<f64> = net.collected.reports.values().map(|r| r.max_rss_kib as f64 / 1024.0).collect();
     rss_mib.sort_by(f64::total_cmp);
-    let ticking_s = match (net.collected.first_truth_at, net.collected.last_report_at) {
-        (Some(a), Some(z)) if z > a => (z - a).as_secs_f64(),
-        _ => net.wall_s,
-    };
+    let ticking_s = ticking_s(&net);
     Ok(Measured { mode, round_ms, ticks_per_s: f64::from(b.ticks) / ticking_s, startup_s: net.startup_s, cpu_s, wall_s: net.wall_s, rss_mib, latency_ms, net })
 }
 

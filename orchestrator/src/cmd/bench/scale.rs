@@ -4,7 +4,7 @@
 //! A sweep's p is mean degree / (N - 1) unless --p says otherwise, so that N grows the network,
 //! not each agent's neighbourhood.
 
-use super::net::{children_cpu_s, percentile, NetBench};
+use super::net::{children_cpu_s, percentile, round_ms, ticking_s, NetBench};
 use anyhow::{bail, Context, Result};
 use cotrack_core::config::{Config, Profile};
 use cotrack_core::placement;
@@ -61,12 +61,7 @@ pub fn sweep(b: &NetBench) -> Result<()> {
             let cpu_s = children_cpu_s() - cpu_before;
             let _ = std::fs::remove_dir_all(&dir);
             let net = net.with_context(|| format!("N = {agents}, k = {k}"))?;
-            let ticking_s = match (net.collected.first_truth_at, net.collected.last_report_at) {
-                (Some(a), Some(z)) if z > a => (z - a).as_secs_f64(),
-                _ => net.wall_s,
-            };
-            let mut round_ms: Vec<f64> = net.collected.reports.values().flat_map(|r| r.round_us.iter().map(|u| f64::from(*u) / 1e3)).collect();
-            round_ms.sort_by(f64::total_cmp);
+            let (ticking_s, round_ms) = (ticking_s(&net), round_ms(&net));
             let row = Row {
                 agents,
                 p,
