@@ -1,7 +1,8 @@
 //! cotrack-compose: a scenario as containers. [`spec`] is the compose file (one container per
 //! process on a private network, each a zenoh client of the router by service name, each with
 //! only its own credential); [`project`] writes a deployment directory, finds it again and runs
-//! the compose tool on it.
+//! the compose tool on it; [`swarm`] turns the same spec into a Docker Swarm stack and
+//! [`stack`] runs `docker stack` on it.
 //!
 //! ```no_run
 //! let written = cotrack_compose::project::Written::find(None).unwrap();
@@ -10,3 +11,5 @@
 
 pub mod project;
 pub mod spec;
+pub mod stack;
+pub mod swarm;

@@ -5,6 +5,7 @@
 //! router's port published on the host.
 
 use crate::spec::{self, ComposeSpec};
+use crate::swarm::Swarm;
 use anyhow::{bail, Context, Result};
 use cotrack_core::world::World;
 use cotrack_experiment::plan::Plan;
@@ -53,6 +54,16 @@ pub struct ComposeOptions {
     /// Agents per container (agent hosts; 1: a container per agent) and their placement.
     pub agents_per_process: u32,
     pub placement: cotrack_core::placement::Placement,
+    /// A Docker Swarm stack (stack.yaml) instead of a compose project.
+    pub swarm: Option<SwarmOptions>,
+}
+
+/// How `cotrack deploy swarm` places a stack.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SwarmOptions {
+    /// Spread the agents' containers over this many node groups (node labels
+    /// `cotrack-group-<g>=true`), graph neighbours together; 0: leave it to swarm's scheduler.
+    pub node_groups: u32,
 }
 
 impl ComposeOptions {
@@ -62,7 +73,8 @@ impl ComposeOptions {
         if self.insecure && !self.peer_routers.is_empty() {
             bail!("--insecure with --peer-router: a router knows a router it connects to only by its TLS certificate (zenoh's password proves only the side that connects); routers of a run connect over TLS: drop --insecure");
         }
-        let beyond_loopback = (!self.no_port && !matches!(self.bind.as_str(), "127.0.0.1" | "::1" | "localhost")) || !self.peer_routers.is_empty();
+        // A stack spans machines, and publishes its port on every address of its node.
+        let beyond_loopback = (!self.no_port && !matches!(self.bind.as_str(), "127.0.0.1" | "::1" | "localhost")) || !self.peer_routers.is_empty() || self.swarm.is_some();
         Ok(if self.open {
             Security::Open
         } else {
@@ -97,8 +109,14 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     let run_id = options.run_id.clone().unwrap_or_else(|| format!("{}-{n}", plan.name));
     cotrack_net::keys::Keys::new(&run_id).map_err(|e| anyhow::anyhow!("--run {run_id}: {e}"))?;
     let project = project_name(&run_id);
-    let dir = options.dir.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}", plan.name)));
-    let file = dir.join("compose.yaml");
+    let kind = if options.swarm.is_some() { "-swarm" } else { "" };
+    let dir = options.dir.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}{kind}", plan.name)));
+    let file = dir.join(if options.swarm.is_some() { STACK_FILE } else { COMPOSE_FILE });
+    // One kind of deployment per directory, so that `deploy up DIR` knows which it is.
+    let other = dir.join(if options.swarm.is_some() { COMPOSE_FILE } else { STACK_FILE });
+    if other.is_file() {
+        bail!("{} holds a deployment of the other kind ({}): write this one to another --out, or remove that one (cotrack deploy down {} first if it is up)", dir.display(), other.display(), dir.display());
+    }
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let round_timeout_ms = options.round_timeout_ms.unwrap_or_else(|| match mode {
         TickMode::Lockstep => cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS,
@@ -108,6 +126,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     deployment.save(&dir.join("deployment.json"))?;
     let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
     write_file("zenoh.json5", spec::zenoh_config(options.lease_ms)?)?;
+
     // A second host's router connects to this one with the router's credential.
     let identities = Identity::of_run(&deployment, &[Identity::Router]);
     let locked = match security {
@@ -141,6 +160,10 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     let user = container_user(&dir, results, locked.as_ref())?;
     let hosts = if options.agents_per_process > 1 { cotrack_core::placement::place(&deployment.graph()?, options.agents_per_process as usize, options.placement) } else { Vec::new() };
     let agent_containers = if hosts.is_empty() { n as usize } else { hosts.len() };
+    let groups = match options.swarm {
+        Some(SwarmOptions { node_groups }) if node_groups > 0 => node_groups_of(&deployment, &hosts, node_groups, options.placement)?,
+        _ => Vec::new(),
+    };
     let compose = ComposeSpec {
         project: &project,
         run: &run_id,
@@ -154,6 +177,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         locked: locked.is_some(),
         tls: security.tls(),
         hosts: &hosts,
+        swarm: options.swarm.map(|_| Swarm { groups: &groups }),
     };
     let text = serde_json::to_string_pretty(&compose.to_value())? + "\n";
     std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))?;
@@ -166,9 +190,35 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         TickMode::Realtime => "realtime",
     };
     let hosted = if hosts.is_empty() { String::new() } else { format!(" in {} agent hosts ({} placement)", hosts.len(), options.placement.name()) };
-    let summary = format!("{}: {} agents{hosted}, {} processes and the cli service, project {project}, {mode_name} {}, {how}", file.display(), n, agent_containers + 4, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
+    let (what, grouped) = match options.swarm {
+        Some(_) if !groups.is_empty() => ("processes, stack", format!(" over {} node groups (node labels cotrack-group-0..{})", groups.iter().max().map_or(0, |g| g + 1), groups.iter().max().copied().unwrap_or(0))),
+        Some(_) => ("processes, stack", String::new()),
+        None => ("processes and the cli service, project", String::new()),
+    };
+    let summary = format!("{}: {} agents{hosted}{grouped}, {} {what} {project}, {mode_name} {}, {how}", file.display(), n, agent_containers + 4, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
     security.warn_if_open(&format!("the router's port {}:{}", options.bind, options.port));
     Ok(WriteReport { written: Written::load(&file)?, security, summary })
+}
+
+/// The file of a compose deployment, and of a swarm stack, in the deployment's directory.
+pub const COMPOSE_FILE: &str = "compose.yaml";
+pub const STACK_FILE: &str = "stack.yaml";
+
+/// The node group of each agent container: without agent hosts, the agents placed in groups
+/// (graph neighbours together); with them, consecutive hosts.
+fn node_groups_of(deployment: &Deployment, hosts: &[Vec<u32>], groups: u32, how: cotrack_core::placement::Placement) -> Result<Vec<u32>> {
+    if !hosts.is_empty() {
+        return Ok(crate::swarm::groups_of(hosts.len(), groups));
+    }
+    let n = deployment.agents() as usize;
+    let placed = cotrack_core::placement::place(&deployment.graph()?, n.div_ceil(groups as usize).max(1), how);
+    let mut of_agent = vec![0; n];
+    for (g, members) in placed.iter().enumerate() {
+        for &i in members {
+            of_agent[i as usize] = g as u32;
+        }
+    }
+    Ok(of_agent)
 }
 
 /// The image's own non-root user.
@@ -211,12 +261,19 @@ pub struct Written {
     /// Credentials and access control (false: written with --open).
     pub locked: bool,
     pub tls: bool,
+    /// A swarm stack (`cotrack deploy swarm`), not a compose project.
+    pub swarm: bool,
 }
 
 impl Written {
     pub fn load(path: &Path) -> Result<Written> {
-        let file = if path.is_dir() { path.join("compose.yaml") } else { path.to_path_buf() };
-        let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {} (write one with cotrack deploy compose)", file.display()))?;
+        let file = if path.is_dir() {
+            let stack = path.join(STACK_FILE);
+            if stack.is_file() { stack } else { path.join(COMPOSE_FILE) }
+        } else {
+            path.to_path_buf()
+        };
+        let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {} (write one with cotrack deploy compose or cotrack deploy swarm)", file.display()))?;
         let value: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{} was not written by cotrack deploy compose", file.display()))?;
         let meta = &value["x-cotrack"];
         let (Some(run), Some(project), Some(agents)) = (meta["run"].as_str(), meta["project"].as_str(), meta["agents"].as_u64()) else {
@@ -234,6 +291,7 @@ impl Written {
             image: value["services"]["router"]["image"].as_str().unwrap_or("cotrack:local").to_string(),
             locked: meta["locked"].as_bool().unwrap_or(false),
             tls: meta["tls"].as_bool().unwrap_or(false),
+            swarm: meta["orchestrator"] == "swarm",
         })
     }
 
@@ -258,6 +316,38 @@ impl Written {
     /// The CLI's credential file of this deployment (none if it was written with --open).
     pub fn credentials(&self) -> Option<PathBuf> {
         self.locked.then(|| RunSecrets::of(&self.dir, self.tls).credential(Identity::Cli))
+    }
+
+    /// The node groups a stack's agent containers are spread over (0: not constrained).
+    pub fn groups(&self) -> u32 {
+        let text = std::fs::read_to_string(&self.file).unwrap_or_default();
+        let value: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+        value["x-cotrack"]["groups"].as_u64().map_or(0, |g| g as u32)
+    }
+
+    /// The containers' logs (of these services, or all).
+    pub fn logs(&self, follow: bool, tail: Option<u32>, services: &[String]) -> Result<()> {
+        if self.swarm {
+            return crate::stack::logs(self, follow, tail, services);
+        }
+        let mut args: Vec<String> = vec!["logs".into(), "--no-color".into()];
+        if follow {
+            args.push("--follow".into());
+        }
+        if let Some(n) = tail {
+            args.extend(["--tail".into(), n.to_string()]);
+        }
+        args.extend(services.iter().cloned());
+        self.compose(&args)
+    }
+
+    /// The containers and their state (a stack's: on which node).
+    pub fn ps(&self) -> Result<()> {
+        if self.swarm {
+            crate::stack::ps(self)
+        } else {
+            self.compose(&["ps".into()])
+        }
     }
 
     /// Runs the compose tool on this deployment, its output going to ours.
@@ -298,29 +388,45 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
             bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run());
         }
     }
-    // Offline, compose would try to pull a missing image and fail with a registry error.
-    let image_present = Command::new("docker").args(["image", "inspect", &w.image]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status();
-    match image_present {
-        Ok(s) if s.success() => {}
-        Ok(_) => bail!("image {} not found: build it with deploy/build-image.sh {} (offline) or docker build -f deploy/Dockerfile -t {} .", w.image, w.image, w.image),
-        Err(e) => bail!("cannot run docker ({e}): is the Docker engine installed?"),
+    if w.swarm {
+        crate::stack::up(w, services)?;
+    } else {
+        require_image(&w.image)?;
+        let mut args = vec!["up".to_string(), "--detach".into(), "--no-build".into()];
+        args.extend(services.iter().cloned());
+        w.compose(&args)?;
     }
-    let mut args = vec!["up".to_string(), "--detach".into(), "--no-build".into()];
-    args.extend(services.iter().cloned());
-    w.compose(&args)?;
     if let Some(endpoint) = w.endpoint() {
         Running::Compose { run: w.run.clone(), endpoint, dir: w.dir.clone(), agents: w.agents, file: w.file.clone(), credentials: w.credentials() }.save()?;
     }
-    println!("deployment {} is up: {} agents (project {})", w.run, w.agents, w.project);
+    let kind = if w.swarm { "stack" } else { "project" };
+    println!("deployment {} is up: {} agents ({kind} {})", w.run, w.agents, w.project);
     println!("  cotrack status | cotrack attack start --agents 1,2 --level high | cotrack deploy logs | cotrack deploy down");
-    println!("  inside the network: docker compose run --rm cli status (the CLI's credential, nobody else's)");
+    if !w.swarm {
+        println!("  inside the network: docker compose run --rm cli status (the CLI's credential, nobody else's)");
+    }
     println!("  results (lockstep): {}", w.dir.join("results").display());
     Ok(())
 }
 
+/// Refuses an image the engine does not have: offline, compose or swarm would try to pull it
+/// and fail with a registry error.
+pub fn require_image(image: &str) -> Result<()> {
+    let present = Command::new("docker").args(["image", "inspect", image]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status();
+    match present {
+        Ok(s) if s.success() => Ok(()),
+        Ok(_) => bail!("image {image} not found: build it with deploy/build-image.sh {image} (offline) or docker build -f deploy/Dockerfile -t {image} . (on every node of a swarm)"),
+        Err(e) => bail!("cannot run docker ({e}): is the Docker engine installed?"),
+    }
+}
+
 /// `docker compose down` of the deployment: containers and network removed.
 pub fn down(w: &Written) -> Result<()> {
-    w.compose(&["down".into(), "--volumes".into(), "--remove-orphans".into(), "--timeout".into(), "5".into()])?;
+    if w.swarm {
+        crate::stack::down(w)?;
+    } else {
+        w.compose(&["down".into(), "--volumes".into(), "--remove-orphans".into(), "--timeout".into(), "5".into()])?;
+    }
     if Running::load().is_ok_and(|s| matches!(s, Running::Compose { ref file, .. } if *file == w.file)) {
         Running::forget();
     }

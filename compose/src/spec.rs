@@ -5,7 +5,9 @@
 //! its own credential file read-only at [`CREDENTIAL`] and nothing of anyone else's; the
 //! environment names only paths. A `cli` service (profile `cli`, never started by `up`) holds
 //! the CLI's credential for `docker compose run --rm cli status|attack|down` inside the network.
+//! With [`ComposeSpec::swarm`], the same services as a Docker Swarm stack ([`crate::swarm`]).
 
+use crate::swarm::{self, Swarm};
 use serde_json::{json, Map, Value};
 
 /// The router's port inside the network (and, by default, on the host's loopback).
@@ -92,6 +94,16 @@ pub struct ComposeSpec<'a> {
     /// The agents of each agent-host container (`agent-host-<h>`); empty: one container per
     /// agent (`agent-<i>`).
     pub hosts: &'a [Vec<u32>],
+    /// A Docker Swarm stack instead of a compose project (`crate::swarm`).
+    pub swarm: Option<Swarm<'a>>,
+}
+
+/// Appends `item` to the list `service[key]`, making the list if need be.
+fn push(service: &mut Value, key: &str, item: Value) {
+    match service.get_mut(key).and_then(Value::as_array_mut) {
+        Some(list) => list.push(item),
+        None => service[key] = json!([item]),
+    }
 }
 
 /// `0..=9,12` as `cotrack-agent --ids` reads it.
@@ -112,12 +124,28 @@ impl ComposeSpec<'_> {
         format!("{}/router:{ROUTER_PORT}", self.scheme())
     }
 
-    /// The read-only mount of one identity's credential file (`secrets/<name>.json`).
-    fn credential_mount(&self, name: &str) -> Vec<Value> {
+    /// Gives `service` one secret file of the deployment's (`secrets/<file>`) at `target`,
+    /// read-only: a bind mount in compose, a swarm secret in a stack.
+    fn mount_secret(&self, service: &mut Value, file: &str, target: &str) {
+        match &self.swarm {
+            None => push(service, "volumes", json!(format!("./secrets/{file}:{target}:ro"))),
+            Some(_) => push(service, "secrets", swarm::secret(file, target, self.user.as_deref())),
+        }
+    }
+
+    /// Gives `service` one of the deployment's files (`deployment.json`, ...) at `target`,
+    /// read-only: a bind mount in compose, a swarm config in a stack (any node can run it).
+    fn mount_file(&self, service: &mut Value, file: &str, target: &str) {
+        match &self.swarm {
+            None => push(service, "volumes", json!(format!("./{file}:{target}:ro"))),
+            Some(_) => push(service, "configs", swarm::config(file, target)),
+        }
+    }
+
+    /// The identity's own credential file (`secrets/<name>.json`), when locked down.
+    fn mount_credential(&self, service: &mut Value, name: &str) {
         if self.locked {
-            vec![json!(format!("./secrets/{name}.json:{CREDENTIAL}:ro"))]
-        } else {
-            Vec::new()
+            self.mount_secret(service, &format!("{name}.json"), CREDENTIAL);
         }
     }
 
@@ -130,18 +158,21 @@ impl ComposeSpec<'_> {
     }
 
     /// Settings every service has.
-    fn common(&self, role: &str, entrypoint: &str, command: Vec<String>, restart: &str, volumes: Vec<Value>) -> Value {
+    fn common(&self, role: &str, entrypoint: &str, command: Vec<String>, restart: &str) -> Value {
         let mut service = json!({
             "image": self.image,
             "entrypoint": [entrypoint],
             "command": command,
             "init": true,
-            "restart": restart,
             "networks": ["cotrack"],
             "labels": self.labels(role),
             "environment": self.environment(),
-            "volumes": volumes,
+            "volumes": [],
         });
+        match &self.swarm {
+            None => service["restart"] = json!(restart),
+            Some(_) => service["deploy"] = json!({ "restart_policy": swarm::restart_policy(restart), "labels": self.labels(role) }),
+        }
         if let Some(user) = &self.user {
             service["user"] = json!(user);
         }
@@ -161,17 +192,27 @@ impl ComposeSpec<'_> {
         let mut command: Vec<String> = own.to_vec();
         command.extend(["--deployment".into(), deployment.clone(), "--config".into(), zenoh.clone(), "--connect".into(), endpoint.clone()]);
         command.extend(self.credential_flags());
+        if self.swarm.is_some() {
+            command.extend(["--cfg".into(), swarm::WAIT_FOR_THE_ROUTER.into()]);
+        }
         let mut check: Vec<String> = ["CMD", "cotrack", "health", "--role"].iter().map(|s| s.to_string()).collect();
         check.extend(health.iter().map(|s| s.to_string()));
         check.extend(["--deployment".into(), deployment, "--config".into(), zenoh, "--connect".into(), endpoint]);
         check.extend(self.credential_flags());
-        let mut volumes = vec![json!("./deployment.json:/etc/cotrack/deployment.json:ro"), json!("./zenoh.json5:/etc/cotrack/zenoh.json5:ro")];
-        volumes.extend(self.credential_mount(identity));
-        let mut service = self.common(role, program, command, restart, volumes);
-        service["depends_on"] = json!({ "router": { "condition": "service_healthy" } });
-        // Cut off from the network, a lookup of `router` hangs for glibc's 5 s by default
-        // and holds up the reconnection after the partition heals (5.5 s measured; 1 s with this).
-        service["dns_opt"] = json!(["timeout:1", "attempts:2"]);
+        let mut service = self.common(role, program, command, restart);
+        self.mount_file(&mut service, "deployment.json", &format!("{ETC}/deployment.json"));
+        self.mount_file(&mut service, "zenoh.json5", &format!("{ETC}/zenoh.json5"));
+        if !identity.is_empty() {
+            self.mount_credential(&mut service, identity);
+        }
+        // A swarm has no start order: there the zenoh settings wait for the router instead.
+        if self.swarm.is_none() {
+            service["depends_on"] = json!({ "router": { "condition": "service_healthy" } });
+            // Cut off from the network, a lookup of `router` hangs for glibc's 5 s by default
+            // and holds up the reconnection after the partition heals (5.5 s measured; 1 s
+            // with this). A stack has no such option.
+            service["dns_opt"] = json!(["timeout:1", "attempts:2"]);
+        }
         service["healthcheck"] = json!({ "test": check, "interval": "10s", "timeout": "5s", "retries": 3, "start_period": "20s" });
         service
     }
@@ -193,9 +234,8 @@ impl ComposeSpec<'_> {
             };
             retarget(&mut service["command"], HOST_CREDENTIALS.to_string());
             retarget(&mut service["healthcheck"]["test"], file(&first));
-            if let Some(volumes) = service["volumes"].as_array_mut() {
-                volumes.retain(|v| !v.as_str().is_some_and(|m| m.contains(CREDENTIAL)));
-                volumes.extend(ids.iter().map(|id| json!(format!("./secrets/agent-{id}.json:{}:ro", file(&id.to_string())))));
+            for id in ids {
+                self.mount_secret(&mut service, &format!("agent-{id}.json"), &file(&id.to_string()));
             }
         }
         service
@@ -214,11 +254,8 @@ impl ComposeSpec<'_> {
     pub fn to_value(&self) -> Value {
         let mut services = Map::new();
         // A locked-down router reads its own file: the shared settings plus access control.
-        let (config_file, config_mount) = if self.locked {
-            (format!("{ETC}/router.json5"), "./router.json5:/etc/cotrack/router.json5:ro")
-        } else {
-            (format!("{ETC}/zenoh.json5"), "./zenoh.json5:/etc/cotrack/zenoh.json5:ro")
-        };
+        let config_name = if self.locked { "router.json5" } else { "zenoh.json5" };
+        let config_file = format!("{ETC}/{config_name}");
         let listen = format!("{}/0.0.0.0:{ROUTER_PORT}", self.scheme());
         let local = format!("{}/127.0.0.1:{ROUTER_PORT}", self.scheme());
         let mut router_command = vec!["router".to_string(), "--config".into(), config_file.clone(), "--listen".into(), listen];
@@ -226,17 +263,20 @@ impl ComposeSpec<'_> {
             router_command.extend(["--connect".into(), peer.clone()]);
         }
         router_command.extend(self.credential_flags());
-        let mut volumes = vec![json!(config_mount)];
-        volumes.extend(self.credential_mount("router"));
+        let mut router = self.common("router", "cotrack", router_command, "unless-stopped");
+        self.mount_file(&mut router, config_name, &config_file);
+        self.mount_credential(&mut router, "router");
         if self.locked {
-            volumes.push(json!(format!("./secrets/router.dict:{DICTIONARY}:ro")));
+            self.mount_secret(&mut router, "router.dict", DICTIONARY);
         }
-        let mut router = self.common("router", "cotrack", router_command, "unless-stopped", volumes);
         let mut check: Vec<String> = ["CMD", "cotrack", "health", "--role", "router", "--config", &config_file, "--connect", &local].iter().map(|s| s.to_string()).collect();
         check.extend(self.credential_flags());
         router["healthcheck"] = json!({ "test": check, "interval": "2s", "timeout": "5s", "retries": 5, "start_period": "10s" });
         if let Some(port) = self.host_port {
-            router["ports"] = json!([format!("{}:{port}:{ROUTER_PORT}", self.bind)]);
+            router["ports"] = match &self.swarm {
+                None => json!([format!("{}:{port}:{ROUTER_PORT}", self.bind)]),
+                Some(_) => swarm::published(port, ROUTER_PORT),
+            };
         }
         services.insert("router".into(), router);
         services.insert("target-sim".into(), self.process("target-sim", "target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"));
@@ -248,31 +288,42 @@ impl ComposeSpec<'_> {
         // A collector restarted half-way would write results missing the ticks before it.
         let mut collector = self.process("collector", "collector", "cotrack", &collect, &["collector"], if self.results { "no" } else { "on-failure" });
         if self.results {
-            if let Some(volumes) = collector["volumes"].as_array_mut() {
-                volumes.push(json!("./results.json:/etc/cotrack/results.json:ro"));
-                volumes.push(json!(format!("./results:{RESULTS}")));
-            }
+            self.mount_file(&mut collector, "results.json", &format!("{ETC}/results.json"));
+            push(&mut collector, "volumes", json!(format!("./results:{RESULTS}")));
         }
         services.insert("collector".into(), collector);
+        let mut agent_containers: Vec<(String, Value)> = Vec::new();
         if self.hosts.is_empty() {
             for i in 0..self.agents {
                 let id = i.to_string();
                 let name = format!("agent-{i}");
-                services.insert(name.clone(), self.process(&name, "agent", "cotrack-agent", &["--id".into(), id.clone()], &["agent", "--id", &id], "on-failure"));
+                agent_containers.push((name.clone(), self.process(&name, "agent", "cotrack-agent", &["--id".into(), id.clone()], &["agent", "--id", &id], "on-failure")));
             }
         }
         for (h, ids) in self.hosts.iter().enumerate() {
-            services.insert(format!("agent-host-{h}"), self.host(ids));
+            agent_containers.push((format!("agent-host-{h}"), self.host(ids)));
+        }
+        for (c, (name, mut service)) in agent_containers.into_iter().enumerate() {
+            if let Some(group) = self.swarm.as_ref().and_then(|s| s.groups.get(c)) {
+                swarm::constrain(&mut service, &swarm::group_constraint(*group));
+            }
+            services.insert(name, service);
+        }
+        let network_labels = json!({ "project": "cotrack", "cotrack.run": self.run });
+        let meta = json!({ "run": self.run, "project": self.project, "agents": self.agents, "router_port": self.host_port, "router_bind": self.bind, "locked": self.locked, "tls": self.tls });
+        if let Some(placement) = &self.swarm {
+            return swarm::stack(services, placement, meta, network_labels, &format!("{}-net", self.project));
         }
         // The CLI inside the network, with the CLI's credential: `docker compose run --rm cli status`.
-        let mut cli = self.common("cli", "cotrack", vec!["status".into()], "no", self.credential_mount("cli"));
+        let mut cli = self.common("cli", "cotrack", vec!["status".into()], "no");
+        self.mount_credential(&mut cli, "cli");
         cli["profiles"] = json!(["cli"]);
         services.insert("cli".into(), cli);
         json!({
-            "x-cotrack": { "run": self.run, "project": self.project, "agents": self.agents, "router_port": self.host_port, "router_bind": self.bind, "locked": self.locked, "tls": self.tls },
+            "x-cotrack": meta,
             "services": services,
             "networks": {
-                "cotrack": { "name": format!("{}-net", self.project), "driver": "bridge", "labels": { "project": "cotrack", "cotrack.run": self.run } }
+                "cotrack": { "name": format!("{}-net", self.project), "driver": "bridge", "labels": network_labels }
             },
         })
     }
@@ -283,7 +334,7 @@ mod tests {
     use super::*;
 
     fn spec() -> ComposeSpec<'static> {
-        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, user: None, locked: true, tls: false, hosts: &[] }
+        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, user: None, locked: true, tls: false, hosts: &[], swarm: None }
     }
 
     fn command(s: &Value) -> Vec<&str> {

@@ -16,6 +16,9 @@ use std::path::PathBuf;
 pub enum DeployArgs {
     /// Write a compose deployment of a scenario: one container per agent and per process.
     Compose(ComposeArgs),
+    /// Write the same deployment as a Docker Swarm stack (stack.yaml): an overlay network,
+    /// credentials as swarm secrets, restart policies, agents spread over node groups.
+    Swarm(SwarmArgs),
     /// Start a compose deployment (docker compose up -d); then status, attack, logs, down.
     Up(UpArgs),
     /// Stop a compose deployment and remove its containers and network.
@@ -95,6 +98,18 @@ pub struct ComposeArgs {
 }
 
 #[derive(Args)]
+pub struct SwarmArgs {
+    #[command(flatten)]
+    pub compose: ComposeArgs,
+    /// Spread the agents' containers over this many node groups, graph neighbours together:
+    /// group g runs only on nodes labelled cotrack-group-<g>=true (docker node update
+    /// --label-add cotrack-group-0=true NODE; one node may carry several groups). Default: no
+    /// constraint, swarm's scheduler spreads them.
+    #[arg(long, value_name = "M")]
+    pub node_groups: Option<u32>,
+}
+
+#[derive(Args)]
 pub struct FileArg {
     /// The deployment's compose.yaml or its directory (default: the one `deploy up` started).
     pub compose: Option<PathBuf>,
@@ -125,24 +140,26 @@ pub struct LogsArgs {
 
 pub fn run(args: DeployArgs) -> Result<()> {
     match args {
-        DeployArgs::Compose(a) => write(a),
+        DeployArgs::Compose(a) => write(a, None),
+        DeployArgs::Swarm(a) => {
+            if a.compose.bind != "127.0.0.1" {
+                bail!("--bind is for compose: a swarm publishes the router's port on every address of the manager it runs on (--no-port not to publish it)");
+            }
+            if a.node_groups == Some(0) {
+                bail!("--node-groups 0: give at least 1 (or leave it out: swarm's scheduler places the agents)");
+            }
+            let swarm = project::SwarmOptions { node_groups: a.node_groups.unwrap_or(0) };
+            write(a.compose, Some(swarm))
+        }
         DeployArgs::Up(a) => project::up(&Written::find(a.file.compose.as_deref())?, &a.services),
         DeployArgs::Down(f) => project::down(&Written::find(f.compose.as_deref())?),
         DeployArgs::Logs(a) => {
             let w = Written::find(a.file.compose.as_deref())?;
-            let mut args: Vec<String> = vec!["logs".into(), "--no-color".into()];
-            if a.follow {
-                args.push("--follow".into());
-            }
-            if let Some(n) = a.tail {
-                args.extend(["--tail".into(), n.to_string()]);
-            }
-            args.extend(a.services);
-            w.compose(&args)
+            w.logs(a.follow, a.tail, &a.services)
         }
         DeployArgs::Status(f) => {
             let w = Written::find(f.compose.as_deref())?;
-            w.compose(&["ps".into()])?;
+            w.ps()?;
             let status = match w.endpoint() {
                 Some(endpoint) => {
                     let target = RunAddress { run: w.run.clone(), endpoint, credentials: w.credentials() };
@@ -150,6 +167,7 @@ pub fn run(args: DeployArgs) -> Result<()> {
                         println!("run {} ({}), tick {}; alive {:?}; flagged {:?}; attacked {:?}", s.run, s.mode, s.tick, s.alive, s.flagged, s.attacked);
                     })
                 }
+                None if w.swarm => Err(anyhow::anyhow!("the stack publishes no port (written with --no-port): its status is in docker service logs {}_collector", w.project)),
                 None => w.compose(&["run".into(), "--rm".into(), "-T".into(), "cli".into(), "status".into()]),
             };
             let summary = w.dir.join("results").join("summary.json");
@@ -164,7 +182,7 @@ pub fn run(args: DeployArgs) -> Result<()> {
     }
 }
 
-fn write(args: ComposeArgs) -> Result<()> {
+fn write(args: ComposeArgs, swarm: Option<project::SwarmOptions>) -> Result<()> {
     let agents: Vec<String> = args.agents.iter().map(|n| format!("agents={n}")).collect();
     // Refuse contradictory security flags before anything is resolved or written.
     if let Some(out) = args.out.as_deref().filter(|o| o.extension().is_some_and(|e| e == "yaml" || e == "yml" || e == "json")) {
@@ -189,11 +207,12 @@ fn write(args: ComposeArgs) -> Result<()> {
         keep_credentials: args.keep_credentials,
         agents_per_process: args.hosting.agents_per_process,
         placement: args.hosting.placement,
+        swarm,
     };
     options.security()?;
     let (plan, run, world) = args.scenario.one_run(&agents)?;
     let report = project::write(&plan, &run, &world, &options)?;
     println!("{}", report.summary);
-    println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline)", report.written.file.display(), args.image);
+    println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline{})", report.written.file.display(), args.image, if swarm.is_some() { ", on every node" } else { "" });
     Ok(())
 }

@@ -62,6 +62,8 @@ pub struct Deployed {
     pub port: u16,
     /// `tls` for a deployment written with --tls, else `tcp`.
     pub scheme: &'static str,
+    /// A swarm stack (`deploy swarm`), not a compose project.
+    pub swarm: bool,
     pub tmp: tempfile::TempDir,
 }
 
@@ -80,6 +82,11 @@ impl Deployed {
 
     /// Builds the test's image and writes the deployment of `scenario` for `agents` agents.
     pub fn written_of(name: &str, scenario: &str, agents: u32, extra: &[&str]) -> Deployed {
+        Deployed::written_as("compose", name, scenario, agents, extra)
+    }
+
+    /// The same, written by `cotrack deploy <kind>` (`compose` or `swarm`).
+    pub fn written_as(kind: &str, name: &str, scenario: &str, agents: u32, extra: &[&str]) -> Deployed {
         assert!(
             docker(&["info", "--format", "{{.ServerVersion}}"]).status.success(),
             "no Docker engine answers (these tests need one; without --include-ignored they do not run)"
@@ -91,19 +98,20 @@ impl Deployed {
         let port = free_port();
         let dir = tmp.path().join("deployment");
         // From here on, whatever happens, drop removes what was made.
-        let scheme = if extra.contains(&"--tls") { "tls" } else { "tcp" };
-        let deployed = Deployed { run: run.clone(), project, dir: dir.clone(), image: image.clone(), port, scheme, tmp };
+        let swarm = kind == "swarm";
+        let scheme = if extra.contains(&"--tls") || (swarm && !extra.contains(&"--insecure")) { "tls" } else { "tcp" };
+        let deployed = Deployed { run: run.clone(), project, dir: dir.clone(), image: image.clone(), port, scheme, swarm, tmp };
         let mut build = Command::new("bash");
         build.current_dir(workspace()).args(["deploy/build-image.sh", &image]);
         let out = bounded(build, Duration::from_secs(600));
         assert!(out.status.success(), "building {image}: {}", text(&out));
         let port_text = port.to_string();
         let agents_text = agents.to_string();
-        let mut args = vec!["deploy", "compose", scenario, "--agents", &agents_text, "--run", &run, "--image", &image, "--port", &port_text];
+        let mut args = vec!["deploy", kind, scenario, "--agents", &agents_text, "--run", &run, "--image", &image, "--port", &port_text];
         args.extend(["--out", dir.to_str().expect("utf-8")]);
         args.extend_from_slice(extra);
         let out = bounded(cotrack(&args), Duration::from_secs(30));
-        assert!(out.status.success(), "deploy compose: {}", text(&out));
+        assert!(out.status.success(), "deploy {kind}: {}", text(&out));
         deployed
     }
 
@@ -181,10 +189,14 @@ impl Deployed {
 
 impl Drop for Deployed {
     fn drop(&mut self) {
-        if std::thread::panicking() {
-            eprintln!("--- logs of {} ---\n{}", self.project, text(&self.compose(&["logs", "--no-color", "--tail", "15"])));
+        if self.swarm {
+            self.remove_stack();
+        } else {
+            if std::thread::panicking() {
+                eprintln!("--- logs of {} ---\n{}", self.project, text(&self.compose(&["logs", "--no-color", "--tail", "15"])));
+            }
+            let _ = self.compose(&["down", "--volumes", "--remove-orphans", "--timeout", "2"]);
         }
-        let _ = self.compose(&["down", "--volumes", "--remove-orphans", "--timeout", "2"]);
         // Anything compose did not remove: only what carries this run's label or names.
         let label = format!("label=cotrack.run={}", self.run);
         let left = docker(&["ps", "-aq", "--filter", &label]);
@@ -201,6 +213,53 @@ impl Drop for Deployed {
             assert!(networks.stdout.trim_ascii().is_empty(), "network left: {}", text(&networks));
             assert!(images.stdout.trim_ascii().is_empty(), "image left: {}", text(&images));
         }
+    }
+}
+
+impl Deployed {
+    /// `docker stack rm` and a wait (bounded) until swarm has removed its containers and
+    /// network, which it does in the background; logs first if the test failed.
+    fn remove_stack(&self) {
+        if std::thread::panicking() {
+            for service in ["collector", "target-sim", "router", "agent-0"] {
+                let out = docker(&["service", "logs", "--tail", "15", &format!("{}_{service}", self.project)]);
+                eprintln!("--- {service} of {} ---\n{}", self.project, text(&out));
+            }
+        }
+        let _ = docker(&["stack", "rm", &self.project]);
+        let label = format!("label=com.docker.stack.namespace={}", self.project);
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while Instant::now() < deadline {
+            let containers = docker(&["ps", "-aq", "--filter", &label]);
+            let networks = docker(&["network", "ls", "-q", "--filter", &label]);
+            if containers.stdout.trim_ascii().is_empty() && networks.stdout.trim_ascii().is_empty() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    }
+
+    /// The state of a stack service's newest task (`Running 3 seconds ago`, `Complete ...`).
+    pub fn task_state(&self, service: &str) -> String {
+        let out = docker(&["service", "ps", "--format", "{{.CurrentState}}", &format!("{}_{service}", self.project)]);
+        String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or("").to_string()
+    }
+
+    /// Waits for a stack's collector to write its results and complete.
+    pub fn stack_results(&self, limit: Duration) -> PathBuf {
+        let deadline = Instant::now() + limit;
+        let mut state = String::new();
+        while Instant::now() < deadline {
+            state = self.task_state("collector");
+            if !state.is_empty() && !state.starts_with("Running") && !state.starts_with("Starting") && !state.starts_with("Preparing") && !state.starts_with("Pending") && !state.starts_with("Assigned") && !state.starts_with("New") {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        assert!(state.starts_with("Complete"), "the stack's collector did not complete within {limit:?}: {state}");
+        let results = self.dir.join("results");
+        assert!(results.join("summary.json").is_file(), "no results in {}", results.display());
+        results
     }
 }
 
