@@ -54,16 +54,55 @@ pub struct ComposeOptions {
     /// Agents per container (agent hosts; 1: a container per agent) and their placement.
     pub agents_per_process: u32,
     pub placement: cotrack_core::placement::Placement,
-    /// A Docker Swarm stack (stack.yaml) instead of a compose project.
-    pub swarm: Option<SwarmOptions>,
+    /// What the deployment is written for.
+    pub target: Target,
 }
 
-/// How `cotrack deploy swarm` places a stack.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct SwarmOptions {
-    /// Spread the agents' containers over this many node groups (node labels
-    /// `cotrack-group-<g>=true`), graph neighbours together; 0: leave it to swarm's scheduler.
-    pub node_groups: u32,
+/// What runs a deployment. `node_groups`: spread the agents' containers over this many node
+/// groups (node labels `cotrack-group-<g>=true`), graph neighbours together; 0: leave it to the
+/// scheduler.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Target {
+    /// `docker compose` on one engine (compose.yaml).
+    #[default]
+    Compose,
+    /// A Docker Swarm stack (stack.yaml).
+    Swarm { node_groups: u32 },
+    /// Kubernetes manifests and their kustomization (kustomization.yaml).
+    Kubernetes { node_groups: u32 },
+}
+
+impl Target {
+    /// The file that says which kind a deployment directory holds.
+    pub fn file(self) -> &'static str {
+        match self {
+            Target::Compose => COMPOSE_FILE,
+            Target::Swarm { .. } => STACK_FILE,
+            Target::Kubernetes { .. } => crate::k8s::KUSTOMIZATION,
+        }
+    }
+
+    fn node_groups(self) -> u32 {
+        match self {
+            Target::Compose => 0,
+            Target::Swarm { node_groups } | Target::Kubernetes { node_groups } => node_groups,
+        }
+    }
+
+    /// Swarm and Kubernetes run the containers across machines.
+    fn spans_machines(self) -> bool {
+        self != Target::Compose
+    }
+
+    fn suffix(self) -> &'static str {
+        match self {
+            Target::Compose => "",
+            Target::Swarm { .. } => "-swarm",
+            Target::Kubernetes { .. } => "-k8s",
+        }
+    }
+
+    const ALL: [Target; 3] = [Target::Compose, Target::Swarm { node_groups: 0 }, Target::Kubernetes { node_groups: 0 }];
 }
 
 impl ComposeOptions {
@@ -74,7 +113,7 @@ impl ComposeOptions {
             bail!("--insecure with --peer-router: a router knows a router it connects to only by its TLS certificate (zenoh's password proves only the side that connects); routers of a run connect over TLS: drop --insecure");
         }
         // A stack spans machines, and publishes its port on every address of its node.
-        let beyond_loopback = (!self.no_port && !matches!(self.bind.as_str(), "127.0.0.1" | "::1" | "localhost")) || !self.peer_routers.is_empty() || self.swarm.is_some();
+        let beyond_loopback = (!self.no_port && !matches!(self.bind.as_str(), "127.0.0.1" | "::1" | "localhost")) || !self.peer_routers.is_empty() || self.target.spans_machines();
         Ok(if self.open {
             Security::Open
         } else {
@@ -85,7 +124,8 @@ impl ComposeOptions {
 
 /// What `write` wrote.
 pub struct WriteReport {
-    pub written: Written,
+    /// The deployment `deploy up` runs (none for Kubernetes: kubectl applies it).
+    pub written: Option<Written>,
     pub security: Security,
     /// One line for the user: services, project, mode, security.
     pub summary: String,
@@ -109,13 +149,12 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     let run_id = options.run_id.clone().unwrap_or_else(|| format!("{}-{n}", plan.name));
     cotrack_net::keys::Keys::new(&run_id).map_err(|e| anyhow::anyhow!("--run {run_id}: {e}"))?;
     let project = project_name(&run_id);
-    let kind = if options.swarm.is_some() { "-swarm" } else { "" };
-    let dir = options.dir.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}{kind}", plan.name)));
-    let file = dir.join(if options.swarm.is_some() { STACK_FILE } else { COMPOSE_FILE });
+    let target = options.target;
+    let dir = options.dir.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}{}", plan.name, target.suffix())));
+    let file = dir.join(target.file());
     // One kind of deployment per directory, so that `deploy up DIR` knows which it is.
-    let other = dir.join(if options.swarm.is_some() { COMPOSE_FILE } else { STACK_FILE });
-    if other.is_file() {
-        bail!("{} holds a deployment of the other kind ({}): write this one to another --out, or remove that one (cotrack deploy down {} first if it is up)", dir.display(), other.display(), dir.display());
+    if let Some(other) = Target::ALL.iter().map(|t| dir.join(t.file())).find(|f| *f != file && f.is_file()) {
+        bail!("{} holds a deployment of another kind ({}): write this one to another --out, or remove that one (cotrack deploy down {} first if it is up)", dir.display(), other.display(), dir.display());
     }
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let round_timeout_ms = options.round_timeout_ms.unwrap_or_else(|| match mode {
@@ -157,12 +196,13 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     if earlier.is_file() {
         eprintln!("warning: {} holds the results of an earlier run; this run overwrites them when it finishes", earlier.display());
     }
-    let user = container_user(&dir, results, locked.as_ref())?;
+    // Kubernetes runs every container as the image's user and copies the credentials to it.
+    let user = if matches!(target, Target::Kubernetes { .. }) { None } else { container_user(&dir, results, locked.as_ref())? };
     let hosts = if options.agents_per_process > 1 { cotrack_core::placement::place(&deployment.graph()?, options.agents_per_process as usize, options.placement) } else { Vec::new() };
     let agent_containers = if hosts.is_empty() { n as usize } else { hosts.len() };
-    let groups = match options.swarm {
-        Some(SwarmOptions { node_groups }) if node_groups > 0 => node_groups_of(&deployment, &hosts, node_groups, options.placement)?,
-        _ => Vec::new(),
+    let groups = match target.node_groups() {
+        0 => Vec::new(),
+        node_groups => node_groups_of(&deployment, &hosts, node_groups, options.placement)?,
     };
     let compose = ComposeSpec {
         project: &project,
@@ -177,10 +217,15 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         locked: locked.is_some(),
         tls: security.tls(),
         hosts: &hosts,
-        swarm: options.swarm.map(|_| Swarm { groups: &groups }),
+        // Kubernetes is written from the stack: both place files and secrets the same way.
+        swarm: target.spans_machines().then_some(Swarm { groups: &groups }),
     };
-    let text = serde_json::to_string_pretty(&compose.to_value())? + "\n";
-    std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))?;
+    if matches!(target, Target::Kubernetes { .. }) {
+        crate::k8s::write(&dir, &compose.to_value(), results)?;
+    } else {
+        let text = serde_json::to_string_pretty(&compose.to_value())? + "\n";
+        std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))?;
+    }
     let how = match security {
         Security::Open => "OPEN (no credentials, no access control)".to_string(),
         Security::Locked { tls } => format!("a credential per container in {}{}", dir.join(secrets::SECRETS).display(), if tls { ", mutual TLS" } else { "" }),
@@ -190,14 +235,22 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         TickMode::Realtime => "realtime",
     };
     let hosted = if hosts.is_empty() { String::new() } else { format!(" in {} agent hosts ({} placement)", hosts.len(), options.placement.name()) };
-    let (what, grouped) = match options.swarm {
-        Some(_) if !groups.is_empty() => ("processes, stack", format!(" over {} node groups (node labels cotrack-group-0..{})", groups.iter().max().map_or(0, |g| g + 1), groups.iter().max().copied().unwrap_or(0))),
-        Some(_) => ("processes, stack", String::new()),
-        None => ("processes and the cli service, project", String::new()),
+    let grouped = match groups.iter().max() {
+        Some(last) => format!(" over {} node groups (node labels cotrack-group-0..{last})", last + 1),
+        None => String::new(),
+    };
+    let what = match target {
+        Target::Compose => "processes and the cli service, project",
+        Target::Swarm { .. } => "processes, stack",
+        Target::Kubernetes { .. } => "pods, namespace",
     };
     let summary = format!("{}: {} agents{hosted}{grouped}, {} {what} {project}, {mode_name} {}, {how}", file.display(), n, agent_containers + 4, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
     security.warn_if_open(&format!("the router's port {}:{}", options.bind, options.port));
-    Ok(WriteReport { written: Written::load(&file)?, security, summary })
+    let written = match target {
+        Target::Kubernetes { .. } => None,
+        _ => Some(Written::load(&file)?),
+    };
+    Ok(WriteReport { written, security, summary })
 }
 
 /// The file of a compose deployment, and of a swarm stack, in the deployment's directory.
@@ -268,6 +321,9 @@ pub struct Written {
 impl Written {
     pub fn load(path: &Path) -> Result<Written> {
         let file = if path.is_dir() {
+            if path.join(crate::k8s::KUSTOMIZATION).is_file() {
+                bail!("{} holds Kubernetes manifests: kubectl apply -k {} (and kubectl delete -k to remove them)", path.display(), path.display());
+            }
             let stack = path.join(STACK_FILE);
             if stack.is_file() { stack } else { path.join(COMPOSE_FILE) }
         } else {

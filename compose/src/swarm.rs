@@ -123,7 +123,7 @@ pub fn stack(mut services: Map<String, Value>, placement: &Swarm<'_>, mut meta: 
 
 /// The file an object was made from (`agent-3-json` -> `agent-3.json`): the last dash is the
 /// dot, as every file of a deployment has one extension.
-fn file_of(object: &str) -> String {
+pub(crate) fn file_of(object: &str) -> String {
     match object.rsplit_once('-') {
         Some((stem, ext)) => format!("{stem}.{ext}"),
         None => object.to_string(),

@@ -19,6 +19,10 @@ pub enum DeployArgs {
     /// Write the same deployment as a Docker Swarm stack (stack.yaml): an overlay network,
     /// credentials as swarm secrets, restart policies, agents spread over node groups.
     Swarm(SwarmArgs),
+    /// Write the same deployment as Kubernetes manifests with a kustomization (kubectl apply
+    /// -k DIR): a namespace, network policies, the router as a service, every other process a
+    /// job, each credential a secret generated from its file.
+    K8s(SwarmArgs),
     /// Start a compose deployment (docker compose up -d); then status, attack, logs, down.
     Up(UpArgs),
     /// Stop a compose deployment and remove its containers and network.
@@ -102,9 +106,10 @@ pub struct SwarmArgs {
     #[command(flatten)]
     pub compose: ComposeArgs,
     /// Spread the agents' containers over this many node groups, graph neighbours together:
-    /// group g runs only on nodes labelled cotrack-group-<g>=true (docker node update
-    /// --label-add cotrack-group-0=true NODE; one node may carry several groups). Default: no
-    /// constraint, swarm's scheduler spreads them.
+    /// group g runs only on nodes labelled cotrack-group-<g>=true (swarm: docker node update
+    /// --label-add cotrack-group-0=true NODE; Kubernetes: kubectl label node NODE
+    /// cotrack-group-0=true; one node may carry several groups). Default: no constraint, the
+    /// scheduler spreads them.
     #[arg(long, value_name = "M")]
     pub node_groups: Option<u32>,
 }
@@ -140,7 +145,7 @@ pub struct LogsArgs {
 
 pub fn run(args: DeployArgs) -> Result<()> {
     match args {
-        DeployArgs::Compose(a) => write(a, None),
+        DeployArgs::Compose(a) => write(a, project::Target::Compose),
         DeployArgs::Swarm(a) => {
             if a.compose.bind != "127.0.0.1" {
                 bail!("--bind is for compose: a swarm publishes the router's port on every address of the manager it runs on (--no-port not to publish it)");
@@ -148,8 +153,16 @@ pub fn run(args: DeployArgs) -> Result<()> {
             if a.node_groups == Some(0) {
                 bail!("--node-groups 0: give at least 1 (or leave it out: swarm's scheduler places the agents)");
             }
-            let swarm = project::SwarmOptions { node_groups: a.node_groups.unwrap_or(0) };
-            write(a.compose, Some(swarm))
+            write(a.compose, project::Target::Swarm { node_groups: a.node_groups.unwrap_or(0) })
+        }
+        DeployArgs::K8s(a) => {
+            if a.compose.bind != "127.0.0.1" || a.compose.no_port || !a.compose.peer_router.is_empty() {
+                bail!("--bind, --no-port and --peer-router are for compose and swarm: in Kubernetes the router is a cluster service (kubectl port-forward reaches it)");
+            }
+            if a.node_groups == Some(0) {
+                bail!("--node-groups 0: give at least 1 (or leave it out: the scheduler places the agents)");
+            }
+            write(a.compose, project::Target::Kubernetes { node_groups: a.node_groups.unwrap_or(0) })
         }
         DeployArgs::Up(a) => project::up(&Written::find(a.file.compose.as_deref())?, &a.services),
         DeployArgs::Down(f) => project::down(&Written::find(f.compose.as_deref())?),
@@ -182,7 +195,7 @@ pub fn run(args: DeployArgs) -> Result<()> {
     }
 }
 
-fn write(args: ComposeArgs, swarm: Option<project::SwarmOptions>) -> Result<()> {
+fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
     let agents: Vec<String> = args.agents.iter().map(|n| format!("agents={n}")).collect();
     // Refuse contradictory security flags before anything is resolved or written.
     if let Some(out) = args.out.as_deref().filter(|o| o.extension().is_some_and(|e| e == "yaml" || e == "yml" || e == "json")) {
@@ -207,12 +220,20 @@ fn write(args: ComposeArgs, swarm: Option<project::SwarmOptions>) -> Result<()> 
         keep_credentials: args.keep_credentials,
         agents_per_process: args.hosting.agents_per_process,
         placement: args.hosting.placement,
-        swarm,
+        target,
     };
     options.security()?;
     let (plan, run, world) = args.scenario.one_run(&agents)?;
     let report = project::write(&plan, &run, &world, &options)?;
     println!("{}", report.summary);
-    println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline{})", report.written.file.display(), args.image, if swarm.is_some() { ", on every node" } else { "" });
+    match report.written {
+        Some(w) => println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline{})", w.file.display(), args.image, if w.swarm { ", on every node" } else { "" }),
+        None => {
+            let dir = args.out.clone().unwrap_or_default();
+            let dir = if dir.as_os_str().is_empty() { "DIR".to_string() } else { dir.display().to_string() };
+            println!("  kubectl apply -k {dir}    (image {} on every node, or in a registry the cluster reaches: --image)", args.image);
+            println!("  results: kubectl apply -f {dir}/{} && kubectl cp <namespace>/results-reader:{} ./results", cotrack_compose::k8s::RESULTS_READER, spec::RESULTS);
+        }
+    }
     Ok(())
 }
