@@ -18,15 +18,13 @@ use std::path::Path;
 pub const KUSTOMIZATION: &str = "kustomization.yaml";
 pub const MANIFESTS: &str = "manifests.yaml";
 pub const RESULTS_READER: &str = "results-reader.yaml";
-/// The ConfigMap of the deployment's files.
-const FILES: &str = "cotrack-files";
 const RESULTS_CLAIM: &str = "results";
 /// Where a pod's init container finds the secrets, before copying them to `/run/secrets`.
 const SECRETS_IN: &str = "/run/credentials-in";
 const SECRETS: &str = "/run/secrets";
 /// The image's own user.
 const UID: u32 = 10001;
-/// A ConfigMap holds at most 1 MiB.
+/// A ConfigMap holds at most 1 MiB (each file has its own).
 const CONFIG_MAP_LIMIT: u64 = 1 << 20;
 
 fn labels(run: &str, role: &str, service: &str) -> Value {
@@ -64,9 +62,9 @@ fn pod(name: &str, service: &Value, restart: &str) -> Value {
         }));
         mounts.push(json!({ "name": "credentials", "mountPath": SECRETS, "readOnly": true }));
     }
-    let files: Vec<Value> = service["configs"].as_array().into_iter().flatten().filter_map(|c| c["source"].as_str()).map(|s| json!({ "key": file_key(s), "path": file_key(s) })).collect();
+    let files: Vec<Value> = service["configs"].as_array().into_iter().flatten().filter_map(|c| c["source"].as_str()).map(|s| json!({ "configMap": { "name": s, "items": [{ "key": file_key(s), "path": file_key(s) }] } })).collect();
     if !files.is_empty() {
-        volumes.push(json!({ "name": "files", "configMap": { "name": FILES, "items": files } }));
+        volumes.push(json!({ "name": "files", "projected": { "sources": files, "defaultMode": 0o444 } }));
         mounts.push(json!({ "name": "files", "mountPath": ETC, "readOnly": true }));
     }
     if strings(&service["volumes"]).iter().any(|v| v.ends_with(RESULTS)) {
@@ -187,7 +185,7 @@ pub fn kustomization(stack: &Value) -> Value {
             json!({ "name": name, "type": "Opaque", "files": [format!("{}={file}", file_key(name))] })
         })
         .collect();
-    let files: Vec<String> = stack["configs"].as_object().into_iter().flatten().map(|(name, _)| file_key(name)).collect();
+    let files: Vec<Value> = stack["configs"].as_object().into_iter().flatten().map(|(name, _)| json!({ "name": name, "files": [file_key(name)] })).collect();
     json!({
         "apiVersion": "kustomize.config.k8s.io/v1beta1",
         "kind": "Kustomization",
@@ -196,7 +194,7 @@ pub fn kustomization(stack: &Value) -> Value {
         // Stable names: the manifests name the secrets and the ConfigMap as written.
         "generatorOptions": { "disableNameSuffixHash": true, "labels": { "app.kubernetes.io/part-of": "cotrack", "cotrack.run": stack["x-cotrack"]["run"] } },
         "secretGenerator": secrets,
-        "configMapGenerator": [{ "name": FILES, "files": files }],
+        "configMapGenerator": files,
     })
 }
 
@@ -216,13 +214,27 @@ fn results_reader(stack: &Value) -> Value {
     })
 }
 
+/// Rewrites the router's settings without indentation: its access control grows with the
+/// edges (1.0 MB pretty at 150 agents of mean degree 10, 0.68 MB compact) and a ConfigMap
+/// holds 1 MiB.
+fn compact(path: &Path) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    let body: String = text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n");
+    let value: Value = serde_json::from_str(&body).with_context(|| format!("{} is not the JSON cotrack wrote", path.display()))?;
+    let compact = format!("// zenoh settings of this deployment's router (access control; no secret), unindented to fit a ConfigMap.\n{}\n", serde_json::to_string(&value)?);
+    std::fs::write(path, compact).with_context(|| format!("cannot write {}", path.display()))
+}
+
 /// Writes kustomization.yaml, manifests.yaml and (with results) results-reader.yaml into `dir`,
 /// which already holds the files and secrets they name.
 pub fn write(dir: &Path, stack: &Value, results: bool) -> Result<()> {
-    let files: Vec<String> = stack["configs"].as_object().into_iter().flatten().map(|(name, _)| file_key(name)).collect();
-    let size: u64 = files.iter().map(|f| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len())).sum();
-    if size >= CONFIG_MAP_LIMIT {
-        bail!("the deployment's files ({}) are {size} bytes: more than a ConfigMap holds (1 MiB); fewer agents, or compose or swarm", files.join(", "));
+    compact(&dir.join("router.json5"))?;
+    for (name, _) in stack["configs"].as_object().into_iter().flatten() {
+        let file = dir.join(file_key(name));
+        let size = std::fs::metadata(&file).map_or(0, |m| m.len());
+        if size >= CONFIG_MAP_LIMIT {
+            bail!("{} is {size} bytes: more than a ConfigMap holds (1 MiB); fewer agents (or fewer edges), or compose or swarm", file.display());
+        }
     }
     let put = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
     let docs: Vec<String> = manifests(stack, results)?.iter().map(serde_json::to_string_pretty).collect::<Result<_, _>>()?;
@@ -307,9 +319,9 @@ mod tests {
         assert_eq!(secrets.len(), 3 + 4 + 1);
         assert!(secrets.contains(&json!({ "name": "agent-1-json", "type": "Opaque", "files": ["agent-1.json=secrets/agent-1.json"] })));
         assert!(secrets.contains(&json!({ "name": "router-dict", "type": "Opaque", "files": ["router.dict=secrets/router.dict"] })));
-        let files = strings(&k["configMapGenerator"][0]["files"]);
+        let maps = k["configMapGenerator"].as_array().expect("config maps");
         for f in ["deployment.json", "zenoh.json5", "router.json5", "results.json"] {
-            assert!(files.iter().any(|x| x == f), "{f} in {files:?}");
+            assert!(maps.contains(&json!({ "name": f.replace('.', "-"), "files": [f] })), "{f} in {maps:?}");
         }
     }
 }
