@@ -12,9 +12,9 @@ use cotrack_core::agent::{Agent, Event};
 use cotrack_core::byzantine::Liar;
 use cotrack_core::config::ByzantineConfig;
 use cotrack_core::ids::{AgentId, Tick};
-use cotrack_core::node::{MeasurementInput, Node, Notice};
+use cotrack_core::node::{MeasurementInput, Node, Notice, WhenBehind};
 use cotrack_core::wire::NeighborMessage;
-use cotrack_net::deployment::Deployment;
+use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::{Keys, Role};
 use cotrack_net::messages::{self, AgentReport, ByzantineCommand, TickReportMsg};
 use cotrack_net::presence::Presence;
@@ -60,7 +60,10 @@ impl Host {
             let local: Vec<usize> = neighbours.iter().filter_map(|&j| slot_of(j)).collect();
             let remote: Vec<u32> = neighbours.iter().copied().filter(|&j| slot_of(j).is_none()).collect();
             let agent = Agent::new(setup).with_context(|| format!("agent {id}"))?;
-            let node = Node::new(agent, Duration::from_millis(deployment.round_timeout_ms), faults.clone());
+            let mut node = Node::new(agent, Duration::from_millis(deployment.round_timeout_ms), faults.clone());
+            if deployment.mode == TickMode::Realtime {
+                node.set_when_behind(WhenBehind::FinishThenNewest);
+            }
             let link = Link::open(&zenoh.for_agent(id), &keys, id, slot, &remote, tx).await?;
             agents.push(Hosted { id, position, node, link, local, remote });
         }
@@ -318,7 +321,7 @@ fn max_rss_kib() -> u64 {
 fn log_notice(id: u32, notice: &Notice) {
     match notice {
         Notice::StageDeadline { tick, stage, without } => tracing::warn!(agent = id, tick = tick.0, stage, "stage deadline: closing without {without:?}"),
-        Notice::Rejoined { from, to } => tracing::warn!(agent = id, at = from.0, to = to.0, "the run is ahead: joining it at tick {}", to.0),
+        Notice::Rejoined { from, to } => tracing::warn!(agent = id, at = from.0, to = to.0, "the run is ahead: joining it at tick {} ({} skipped)", to.0, to.0.saturating_sub(from.0.max(1))),
         Notice::NeighbourLeft { neighbour, tick } => tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour left"),
         Notice::NeighbourPresent { neighbour, tick } => tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour present"),
     }

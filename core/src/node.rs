@@ -46,6 +46,21 @@ pub enum Notice {
     NeighbourPresent { neighbour: AgentId, tick: Tick },
 }
 
+/// What a node does with a measurement of a later tick that comes while it is still in one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum WhenBehind {
+    /// Rejoin the run at that tick at once. In lockstep the target-sim measures tick k only
+    /// when every agent in step has finished k-1: a later measurement means the run went on
+    /// without this agent (it was restarted or cut off), and its tick in progress is dead.
+    #[default]
+    Rejoin,
+    /// Finish the tick in progress (it is reported), then start at the newest measurement come
+    /// meanwhile, skipping those between. In realtime the target-sim measures every dt whatever
+    /// the agents do: a later measurement means only that they are slower than dt, and
+    /// rejoining at each one would abandon every tick and report none.
+    FinishThenNewest,
+}
+
 /// What the network's faults did to this node's incoming messages.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct FaultStats {
@@ -72,6 +87,9 @@ pub struct Node {
     arrivals: u64,
     notices: VecDeque<Notice>,
     fault_stats: FaultStats,
+    when_behind: WhenBehind,
+    /// The latest tick a neighbour's message was of.
+    newest_neighbour_tick: u32,
 }
 
 impl Node {
@@ -92,7 +110,14 @@ impl Node {
             arrivals: 0,
             notices: VecDeque::new(),
             fault_stats: FaultStats::default(),
+            when_behind: WhenBehind::Rejoin,
+            newest_neighbour_tick: 0,
         }
+    }
+
+    /// See [`WhenBehind`] (a realtime driver sets `FinishThenNewest`).
+    pub fn set_when_behind(&mut self, policy: WhenBehind) {
+        self.when_behind = policy;
     }
 
     /// The start-up phase begins now (its first round's messages are already queued).
@@ -190,6 +215,7 @@ impl Node {
     }
 
     pub fn handle_neighbour(&mut self, now: Duration, message: &NeighborMessage) {
+        self.newest_neighbour_tick = self.newest_neighbour_tick.max(message.tick.0);
         match self.faults.as_ref().map_or(Fate::Delivered, |f| f.fate(message, self.agent.id())) {
             Fate::Delivered => self.agent.on_neighbor_message(message),
             Fate::Lost => self.fault_stats.lost += 1,
@@ -204,18 +230,12 @@ impl Node {
 
     pub fn handle_measurement(&mut self, now: Duration, input: MeasurementInput) {
         let (k, at) = (input.tick.0, self.agent.tick());
-        // The target-sim measures tick k only when every agent in step has finished k-1: a
-        // measurement ahead of this agent means the run went on without it (it was restarted,
-        // or cut off). It joins again at that tick.
-        if at.0 == 0 || k > at.0 {
-            self.notices.push_back(Notice::Rejoined { from: at, to: input.tick });
-            self.agent.rejoin(input.tick);
-            // Cut off, it saw its neighbours leave; those present now are waited for again.
-            for &j in self.agent.neighbours().to_vec().iter() {
-                self.agent.set_neighbour_alive(j, self.present.contains(&j));
-            }
-            self.measurements.retain(|t, _| *t >= k);
-            self.injections.retain(|t, _| *t >= k);
+        // A measurement ahead of this agent: see WhenBehind. A tick in progress is finished
+        // first only when so told, and a restarted agent (at tick 0) always joins.
+        let in_progress = at.0 >= 1 && !self.agent.needs_measurement();
+        let finish_first = self.when_behind == WhenBehind::FinishThenNewest && in_progress;
+        if at.0 == 0 || (k > at.0 && !finish_first) {
+            self.rejoin_at(input.tick);
         }
         if k >= self.agent.tick().0 {
             self.measurements.insert(k, input);
@@ -264,13 +284,31 @@ impl Node {
         self.settle(now);
     }
 
+    /// Joins the run at `to`, dropping what was buffered for earlier ticks.
+    fn rejoin_at(&mut self, to: Tick) {
+        self.notices.push_back(Notice::Rejoined { from: self.agent.tick(), to });
+        self.agent.rejoin(to);
+        // Cut off, it saw its neighbours leave; those present now are waited for again.
+        for &j in self.agent.neighbours().to_vec().iter() {
+            self.agent.set_neighbour_alive(j, self.present.contains(&j));
+        }
+        self.measurements.retain(|t, _| *t >= to.0);
+        self.injections.retain(|t, _| *t >= to.0);
+    }
+
     /// Hands the agent a buffered measurement (with its injections first) once it can take
     /// it, and keeps the slot anchor and the round timings in step with the agent.
     fn settle(&mut self, now: Duration) {
+        self.catch_up_with_neighbours();
         loop {
             self.follow(now);
             if !self.agent.needs_measurement() {
                 return;
+            }
+            let newest = self.measurements.last_key_value().map(|(t, _)| *t);
+            if let Some(newest) = newest.filter(|t| self.when_behind == WhenBehind::FinishThenNewest && *t > self.agent.tick().0) {
+                // Its tick finished; later ticks came meanwhile: on at the newest.
+                self.rejoin_at(Tick(newest));
             }
             let k = self.agent.tick().0;
             let Some(input) = self.measurements.remove(&k) else { return };
@@ -279,6 +317,24 @@ impl Node {
             }
             self.anchor = Some(now);
             self.agent.on_measurement(input.tick, input.measurement, input.injections_expected);
+        }
+    }
+
+    /// Behind in realtime, neighbours that finished a moment earlier may have gone on at a
+    /// later tick than this agent: each would wait for the other's messages until its stage
+    /// deadlines. A neighbour's message of a later tick whose measurement is here says where
+    /// the run is: this agent abandons its tick and goes on there (the latest such tick, so
+    /// neighbours agree within a round).
+    fn catch_up_with_neighbours(&mut self) {
+        if self.when_behind != WhenBehind::FinishThenNewest {
+            return;
+        }
+        let at = self.agent.tick().0;
+        if at == 0 || self.newest_neighbour_tick <= at {
+            return;
+        }
+        if let Some((&to, _)) = self.measurements.range(at + 1..=self.newest_neighbour_tick).next_back() {
+            self.rejoin_at(Tick(to));
         }
     }
 

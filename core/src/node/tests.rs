@@ -150,3 +150,71 @@ fn a_delayed_message_is_released_at_its_time() {
     assert_eq!(nodes[0].agent().stage(), 3);
     assert_eq!(nodes[0].stats().stages_timed_out, 0);
 }
+
+/// The ticks of the reports a node has emitted since the last call.
+fn reported(node: &mut Node) -> Vec<u32> {
+    std::iter::from_fn(|| node.poll_event()).filter_map(|e| if let Event::Tick(r) = e { Some(r.tick.0) } else { None }).collect()
+}
+
+#[test]
+fn behind_in_realtime_a_node_finishes_its_tick_then_goes_on_at_the_newest_measurement() {
+    let mut nodes = [node(0, None), node(1, None)];
+    for n in nodes.iter_mut() {
+        n.set_when_behind(WhenBehind::FinishThenNewest);
+        n.start(Duration::ZERO);
+        n.handle_presence(Duration::ZERO, AgentId(1 - n.agent().id().0), true);
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    for n in nodes.iter_mut() {
+        n.handle_measurement(Duration::ZERO, measurement(1));
+    }
+    // Slower than dt: ticks 2 and 3 are measured before tick 1's rounds are done.
+    for n in nodes.iter_mut() {
+        n.handle_measurement(Duration::ZERO, measurement(2));
+        n.handle_measurement(Duration::ZERO, measurement(3));
+        assert_eq!(n.tick(), Tick(1), "tick 1 goes on");
+    }
+    for n in nodes.iter_mut() {
+        let notices: Vec<Notice> = std::iter::from_fn(|| n.poll_notice()).collect();
+        assert!(!notices.iter().any(|n| matches!(n, Notice::Rejoined { .. })), "{notices:?}");
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    for n in nodes.iter_mut() {
+        assert_eq!(reported(n), [1, 3], "tick 1 finished and reported, 2 skipped, 3 done");
+        assert_eq!(std::iter::from_fn(|| n.poll_notice()).collect::<Vec<_>>(), [Notice::Rejoined { from: Tick(2), to: Tick(3) }]);
+        assert_eq!(n.tick(), Tick(4));
+        assert_eq!(n.stats().stages_timed_out, 0, "both went on at the same tick: no one waited");
+    }
+}
+
+#[test]
+fn in_lockstep_a_later_measurement_abandons_the_tick_in_progress() {
+    let mut nodes = [node(0, None), node(1, None)];
+    nodes.iter_mut().for_each(|n| n.start(Duration::ZERO));
+    exchange(&mut nodes, Duration::ZERO);
+    nodes[0].handle_measurement(Duration::ZERO, measurement(1));
+    let _ = std::iter::from_fn(|| nodes[0].poll_notice()).count();
+    nodes[0].handle_measurement(Duration::ZERO, measurement(2));
+    assert_eq!(nodes[0].poll_notice(), Some(Notice::Rejoined { from: Tick(1), to: Tick(2) }), "the run went on without it");
+    assert_eq!(reported(&mut nodes[0]), [2], "tick 1 abandoned (alone now, it did tick 2 at once)");
+}
+
+#[test]
+fn behind_in_realtime_a_node_a_tick_behind_its_neighbours_catches_up_with_them() {
+    let mut nodes = [node(0, None), node(1, None)];
+    for n in nodes.iter_mut() {
+        n.set_when_behind(WhenBehind::FinishThenNewest);
+        n.start(Duration::ZERO);
+        n.handle_presence(Duration::ZERO, AgentId(1 - n.agent().id().0), true);
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    // Agent 1 finished tick 1 before tick 3 was measured, agent 0 after: 1 goes on at 2, 0 at 3.
+    nodes[1].handle_measurement(Duration::ZERO, measurement(2));
+    nodes[0].handle_measurement(Duration::ZERO, measurement(3));
+    nodes[1].handle_measurement(Duration::ZERO, measurement(3));
+    exchange(&mut nodes, Duration::ZERO);
+    for n in nodes.iter_mut() {
+        assert_eq!(reported(n), [3], "both on at tick 3");
+        assert_eq!(n.stats().stages_timed_out, 0, "no one waited for a deadline");
+    }
+}
