@@ -236,6 +236,43 @@ fn an_overloaded_realtime_network_says_so_at_once() {
     assert!(logs > 0, "the logs the error names are there");
 }
 
+/// Slower than dt (L = 100 as 20 processes: about 250 ms a tick against dt = 100 ms here), the
+/// agents finish the tick in hand and go on at the newest measurement: `up` says so, and they
+/// keep reporting (measured 2026-12-17 over 6 s, 4 runs: every agent finished 23% to 33% of the
+/// target-sim's ticks, the least of them 0.233 to 0.267; before, none: each measurement
+/// abandoned the tick in progress, and `up` failed with the overload error).
+#[test]
+fn a_realtime_network_slower_than_dt_warns_and_reports_what_it_finishes() {
+    let _one = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &["--set", "rounds=100"]);
+    let warning = stderr(&out);
+    assert!(out.status.success(), "cotrack up failed: {warning}");
+    for words in ["slower than dt", "against dt = 100 ms", "skipping those between", "--set rounds=N", "--agents-per-process K"] {
+        assert!(warning.contains(words), "the warning does not say {words:?}: {warning}");
+    }
+    let pairs = |s: &serde_json::Value, key: &str| -> std::collections::BTreeMap<u64, u64> {
+        s[key].as_array().into_iter().flatten().filter_map(|p| Some((p[0].as_u64()?, p[1].as_u64()?))).collect()
+    };
+    let first = net.status();
+    std::thread::sleep(Duration::from_secs(6));
+    let last = net.status();
+    let started = last["network_tick"].as_u64().expect("tick") - first["network_tick"].as_u64().expect("tick");
+    assert!(started >= 40, "the target-sim ticks every dt: {started} ticks in 6 s");
+    let (reported0, reported1) = (pairs(&first, "reported"), pairs(&last, "reported"));
+    let (skipped0, skipped1) = (pairs(&first, "skipped"), pairs(&last, "skipped"));
+    assert_eq!(reported1.len(), 20, "every agent reports: {last}");
+    for (agent, latest) in &reported1 {
+        let advanced = latest - reported0.get(agent).copied().unwrap_or(0);
+        let skipped = skipped1.get(agent).copied().unwrap_or(0) - skipped0.get(agent).copied().unwrap_or(0);
+        let finished = advanced - skipped;
+        assert!(skipped > 0, "agent {agent} is behind, so it skips: {last}");
+        assert!(finished as f64 >= 0.2 * started as f64, "agent {agent} finished {finished} of {started} ticks: {last}");
+    }
+    let out = net.cotrack(&["down"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
 /// `cotrack up`, a live attack on two agents flagged within 5 ticks, stopped, flags clear,
 /// `cotrack down`, no process left.
 #[test]

@@ -64,7 +64,12 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
     match ticking {
         Ok(status) => {
             net.launcher.detach();
-            Ok((state, status))
+            // A few ticks more, so that an agent slower than dt shows in the status `up` prints.
+            let later = cotrack_net::runtime()?.block_on(async {
+                tokio::time::sleep(Duration::from_secs_f64((run.config.dt * f64::from(BEHIND_AFTER_TICKS)).clamp(0.5, 5.0))).await;
+                client::query_status(&target).await.ok()
+            });
+            Ok((state, later.unwrap_or(status)))
         }
         Err(e) => {
             drop(net);
@@ -78,6 +83,29 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
 /// How many ticks the target-sim may start with no agent finishing one before `up` says the
 /// agents cannot keep up (a second at the usual dt; start-up takes a tick or two).
 pub const OVERLOADED_AFTER_TICKS: u32 = 10;
+
+/// How many ticks `up` watches a network that ticks before saying whether it keeps up.
+pub const BEHIND_AFTER_TICKS: u32 = 10;
+
+/// What to tell the user of a realtime network whose agents are slower than dt (they finish
+/// the tick in hand, then go on at the newest measurement, skipping those between), or `None`
+/// when they keep up.
+pub fn behind(status: &Status, config: &cotrack_core::config::Config) -> Option<String> {
+    let dt_ms = config.dt * 1000.0;
+    let lag = status.network_tick.saturating_sub(status.tick);
+    let skipped: u32 = status.skipped.iter().map(|(_, n)| *n).max().unwrap_or(0);
+    let slow = status.consensus_ms.is_some_and(|ms| ms > dt_ms);
+    // Not the ticks skipped alone: a network that started slowly skipped a few and keeps up.
+    if !slow && lag <= 2 {
+        return None;
+    }
+    let consensus = status.consensus_ms.map_or_else(|| "more than dt".to_string(), |ms| format!("{ms:.0} ms"));
+    Some(format!(
+        "the agents are slower than dt: a tick's consensus takes {consensus} against dt = {dt_ms:.0} ms. They finish the tick in hand and go on \
+         at the newest measurement, skipping those between (up to {skipped} skipped by an agent so far; reports {lag} ticks behind the target-sim). \
+         For every tick: fewer rounds (--set rounds=N), a larger dt (--set dt=S), or agent hosts (--agents-per-process K)."
+    ))
+}
 
 /// Why a realtime network that never finishes a tick fails, and what to change.
 fn overloaded(status: &Status, config: &cotrack_core::config::Config, dir: &std::path::Path) -> String {

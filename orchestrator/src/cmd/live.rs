@@ -49,6 +49,9 @@ pub fn up(args: UpArgs) -> Result<()> {
     println!("network {} is up: {} {processes} on {}, tick {}", state.run(), status.agents, state.endpoint(), status.tick);
     println!("  cotrack status | cotrack attack start --agents 5,17 --level high | cotrack attack stop | cotrack down");
     println!("  logs: {}", dir.join("logs").display());
+    if let Some(warning) = live::behind(&status, &run.config) {
+        eprintln!("warning: {warning}");
+    }
     match state.credentials() {
         Some(cli) => println!(
             "  locked down{}: one credential per process in {} (the CLI's: {})",
