@@ -154,7 +154,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     let file = dir.join(target.file());
     // One kind of deployment per directory, so that `deploy up DIR` knows which it is.
     if let Some(other) = Target::ALL.iter().map(|t| dir.join(t.file())).find(|f| *f != file && f.is_file()) {
-        bail!("{} holds a deployment of another kind ({}): write this one to another --out, or remove that one (cotrack deploy down {} first if it is up)", dir.display(), other.display(), dir.display());
+        bail!("{} holds a deployment of another kind ({}): write this one to another --out, or remove that one (once it is down)", dir.display(), other.display());
     }
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let round_timeout_ms = options.round_timeout_ms.unwrap_or_else(|| match mode {

@@ -60,7 +60,8 @@ enum Command {
     /// The collector process of `cotrack up` and of compose deployments (started by them).
     #[command(hide = true)]
     Collect(crate::cmd::collect::CollectArgs),
-    /// Deploy a scenario as containers with docker compose (compose, up, down, logs, status).
+    /// Deploy a scenario as containers: docker compose, a swarm stack or Kubernetes (compose,
+    /// swarm, k8s; then up, down, logs, status).
     #[command(subcommand)]
     Deploy(crate::cmd::deploy::DeployArgs),
     /// A container healthcheck: is this process (or the router) seen by the network?

@@ -1,6 +1,8 @@
 //! `cotrack deploy`: a scenario as containers. `compose` writes a directory (compose.yaml,
 //! deployment.json, zenoh.json5, router.json5, results.json, secrets/, results/); `up`, `down`,
-//! `logs` and `status` wrap the compose tool on it (cotrack-compose does the work).
+//! `logs` and `status` wrap the compose tool on it (cotrack-compose does the work); `swarm`
+//! writes the same as a stack (stack.yaml) that they drive with `docker stack`, and `k8s` as
+//! Kubernetes manifests for kubectl.
 
 use crate::args::ScenarioArgs;
 use anyhow::{bail, Result};
@@ -23,13 +25,14 @@ pub enum DeployArgs {
     /// -k DIR): a namespace, network policies, the router as a service, every other process a
     /// job, each credential a secret generated from its file.
     K8s(SwarmArgs),
-    /// Start a compose deployment (docker compose up -d); then status, attack, logs, down.
+    /// Start a compose deployment (docker compose up -d) or a stack (docker stack deploy); then
+    /// status, attack, logs, down.
     Up(UpArgs),
-    /// Stop a compose deployment and remove its containers and network.
+    /// Stop a compose deployment or a stack and remove its containers and network.
     Down(FileArg),
     /// The containers' logs.
     Logs(LogsArgs),
-    /// The containers (docker compose ps) and the run's status.
+    /// The containers (docker compose ps, docker stack ps) and the run's status.
     Status(FileArg),
 }
 
