@@ -59,7 +59,7 @@ impl Drop for OwnSwarm {
 
 #[test]
 #[ignore = "needs a Docker engine (run with --include-ignored)"]
-fn a_single_node_swarm_stack_spread_over_two_node_groups_equals_the_simulator() {
+fn single_node_swarm_stacks_spread_over_two_node_groups_equal_the_simulator() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     // Declared first, so dropped last: the stack goes before the swarm.
     let swarm = OwnSwarm::init();
@@ -94,4 +94,26 @@ fn a_single_node_swarm_stack_spread_over_two_node_groups_equals_the_simulator() 
     let label = format!("label=com.docker.stack.namespace={}", deployed.project);
     let left = docker(&["ps", "-aq", "--filter", &label]);
     assert!(left.stdout.trim_ascii().is_empty(), "deploy down left containers: {}", text(&left));
+    drop(deployed);
+
+    // A hundred agents in four agent-host containers over the two groups: each host gets its
+    // agents' secrets under /run/secrets/agents/, and the run is the simulator's to the byte.
+    let sets = ["--set", "p=0.1", "--set", "ticks=30", "--algorithm", "alg2"];
+    let mut extra = sets.to_vec();
+    extra.extend(["--no-port", "--node-groups", "2", "--agents-per-process", "25"]);
+    let hosted = Deployed::written_as("swarm", "swarm-hosts", "scenarios/default.toml", 100, &extra);
+    let stack: serde_json::Value = serde_json::from_slice(&std::fs::read(hosted.dir.join("stack.yaml")).expect("stack.yaml")).expect("stack JSON");
+    let hosts: Vec<&String> = stack["services"].as_object().expect("services").keys().filter(|k| k.starts_with("agent")).collect();
+    assert_eq!(hosts, ["agent-host-0", "agent-host-1", "agent-host-2", "agent-host-3"]);
+    hosted.start(&[]);
+    let results = hosted.stack_results(Duration::from_secs(300));
+    let sim = hosted.tmp.path().join("sim");
+    let mut args = vec!["sim", "scenarios/default.toml", "--set", "agents=100", "--out", sim.to_str().expect("utf-8"), "--quiet", "--no-plots"];
+    args.extend(sets);
+    let out = bounded(cotrack(&args), Duration::from_secs(60));
+    assert!(out.status.success(), "{}", text(&out));
+    let ours = std::fs::read_to_string(results.join("ticks.csv")).expect("stack ticks.csv");
+    let theirs = std::fs::read_to_string(sim.join("ticks.csv")).expect("sim ticks.csv");
+    assert_eq!(ours.lines().count(), 1 + 100 * 30, "every agent reported every tick");
+    assert!(ours == theirs, "the hosted stack's ticks.csv differs from the simulator's");
 }
