@@ -100,9 +100,13 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
         let last_tick = results.as_ref().map(|(_, ticks, ..)| *ticks);
         let finished = |c: &Collected| last_tick.is_some_and(|t| c.finished(t, Instant::now(), crate::collector::QUIET_AFTER_TARGET_SIM));
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        let mut behind = BehindWatch::default();
         let outcome: Result<bool> = loop {
             let (done, due) = {
                 let data = collector.data.lock().unwrap_or_else(|p| p.into_inner());
+                if deployment.mode == TickMode::Realtime {
+                    behind.check(&data, &deployment, mode, collector.drops.total());
+                }
                 (finished(&data), feed.due(&data, collector.drops.total()))
             };
             for tick in due {
@@ -162,6 +166,41 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
 
 /// The run as `cotrack sim` resolves it, and its world redrawn from the seed: it must be the
 /// deployment's, or the results would describe another network.
+/// Says in the collector's log (a compose deployment's `docker compose logs collector`) when a
+/// realtime network's agents are slower than dt, as `cotrack up` does: when two checks ten
+/// ticks apart find them so (the first ticks after the start-up phase are slow and late, and
+/// one check alone warned of a network that keeps up), then at most once a minute of ticks.
+#[derive(Default)]
+struct BehindWatch {
+    checked_at: u32,
+    /// The previous check found them slower than dt.
+    was_behind: bool,
+    warned_at: Option<u32>,
+}
+
+impl BehindWatch {
+    /// Ticks of the target-sim between two warnings.
+    const AGAIN_AFTER_TICKS: u32 = 600;
+
+    fn check(&mut self, data: &Collected, deployment: &Deployment, mode: &str, dropped: u64) {
+        let tick = data.network_tick;
+        if tick < self.checked_at + crate::live::BEHIND_AFTER_TICKS {
+            return;
+        }
+        self.checked_at = tick;
+        if self.warned_at.is_some_and(|w| tick < w + Self::AGAIN_AFTER_TICKS) {
+            return;
+        }
+        let status = data.status(&deployment.run, mode, deployment.agents(), dropped);
+        let warning = crate::live::behind(&status, &deployment.config);
+        if let (Some(warning), true) = (&warning, self.was_behind) {
+            tracing::warn!(tick, "{warning}");
+            self.warned_at = Some(tick);
+        }
+        self.was_behind = warning.is_some();
+    }
+}
+
 fn resolve(deployment: &Deployment, spec: &ResultsSpec) -> Result<(ResolvedRun, World)> {
     let config = deployment.config.clone();
     let algorithm = deployment.algorithm;
