@@ -316,6 +316,8 @@ pub struct Written {
     pub tls: bool,
     /// A swarm stack (`cotrack deploy swarm`), not a compose project.
     pub swarm: bool,
+    /// The node groups a stack's agent containers are spread over (0: not constrained).
+    pub groups: u32,
 }
 
 impl Written {
@@ -348,6 +350,7 @@ impl Written {
             locked: meta["locked"].as_bool().unwrap_or(false),
             tls: meta["tls"].as_bool().unwrap_or(false),
             swarm: meta["orchestrator"] == "swarm",
+            groups: meta["groups"].as_u64().map_or(0, |g| g as u32),
         })
     }
 
@@ -372,13 +375,6 @@ impl Written {
     /// The CLI's credential file of this deployment (none if it was written with --open).
     pub fn credentials(&self) -> Option<PathBuf> {
         self.locked.then(|| RunSecrets::of(&self.dir, self.tls).credential(Identity::Cli))
-    }
-
-    /// The node groups a stack's agent containers are spread over (0: not constrained).
-    pub fn groups(&self) -> u32 {
-        let text = std::fs::read_to_string(&self.file).unwrap_or_default();
-        let value: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
-        value["x-cotrack"]["groups"].as_u64().map_or(0, |g| g as u32)
     }
 
     /// The containers' logs (of these services, or all).

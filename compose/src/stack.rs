@@ -59,7 +59,7 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
     }
     require_manager()?;
     crate::project::require_image(&w.image)?;
-    let groups = w.groups();
+    let groups = w.groups;
     let missing = unplaced_groups(groups)?;
     if !missing.is_empty() {
         let labels: Vec<String> = missing.iter().map(|g| format!("--label-add {}=true", crate::swarm::group_label(*g))).collect();

@@ -7,7 +7,7 @@
 
 mod deployed;
 
-use deployed::{alg2_of, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
+use deployed::{alg2_of, assert_default_equals_sim, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -350,13 +350,5 @@ fn compose_hundred_agents_in_four_host_containers_equal_the_simulator() {
     assert_eq!(hosts, ["agent-host-0", "agent-host-1", "agent-host-2", "agent-host-3"]);
     deployed.start(&[]);
     let results = deployed.results(Duration::from_secs(300));
-    let sim = deployed.tmp.path().join("sim");
-    let mut args = vec!["sim", "scenarios/default.toml", "--set", "agents=100", "--out", sim.to_str().expect("utf-8"), "--quiet", "--no-plots"];
-    args.extend(sets);
-    let out = bounded(cotrack(&args), Duration::from_secs(60));
-    assert!(out.status.success(), "{}", text(&out));
-    let ours = std::fs::read_to_string(results.join("ticks.csv")).expect("compose ticks.csv");
-    let theirs = std::fs::read_to_string(sim.join("ticks.csv")).expect("sim ticks.csv");
-    assert_eq!(ours.lines().count(), 1 + 100 * 30, "every agent reported every tick");
-    assert!(ours == theirs, "the hosted deployment's ticks.csv differs from the simulator's");
+    assert_default_equals_sim(deployed.tmp.path(), &results, 100, 30, &sets);
 }

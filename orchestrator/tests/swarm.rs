@@ -107,13 +107,5 @@ fn single_node_swarm_stacks_spread_over_two_node_groups_equal_the_simulator() {
     assert_eq!(hosts, ["agent-host-0", "agent-host-1", "agent-host-2", "agent-host-3"]);
     hosted.start(&[]);
     let results = hosted.stack_results(Duration::from_secs(300));
-    let sim = hosted.tmp.path().join("sim");
-    let mut args = vec!["sim", "scenarios/default.toml", "--set", "agents=100", "--out", sim.to_str().expect("utf-8"), "--quiet", "--no-plots"];
-    args.extend(sets);
-    let out = bounded(cotrack(&args), Duration::from_secs(60));
-    assert!(out.status.success(), "{}", text(&out));
-    let ours = std::fs::read_to_string(results.join("ticks.csv")).expect("stack ticks.csv");
-    let theirs = std::fs::read_to_string(sim.join("ticks.csv")).expect("sim ticks.csv");
-    assert_eq!(ours.lines().count(), 1 + 100 * 30, "every agent reported every tick");
-    assert!(ours == theirs, "the hosted stack's ticks.csv differs from the simulator's");
+    assert_default_equals_sim(hosted.tmp.path(), &results, 100, 30, &sets);
 }

@@ -156,8 +156,8 @@ fn reported(node: &mut Node) -> Vec<u32> {
     std::iter::from_fn(|| node.poll_event()).filter_map(|e| if let Event::Tick(r) = e { Some(r.tick.0) } else { None }).collect()
 }
 
-#[test]
-fn behind_in_realtime_a_node_finishes_its_tick_then_goes_on_at_the_newest_measurement() {
+/// Two realtime nodes, each seeing the other present, past the start-up phase.
+fn realtime_pair() -> [Node; 2] {
     let mut nodes = [node(0, None), node(1, None)];
     for n in nodes.iter_mut() {
         n.set_when_behind(WhenBehind::FinishThenNewest);
@@ -165,6 +165,12 @@ fn behind_in_realtime_a_node_finishes_its_tick_then_goes_on_at_the_newest_measur
         n.handle_presence(Duration::ZERO, AgentId(1 - n.agent().id().0), true);
     }
     exchange(&mut nodes, Duration::ZERO);
+    nodes
+}
+
+#[test]
+fn behind_in_realtime_a_node_finishes_its_tick_then_goes_on_at_the_newest_measurement() {
+    let mut nodes = realtime_pair();
     for n in nodes.iter_mut() {
         n.handle_measurement(Duration::ZERO, measurement(1));
     }
@@ -201,14 +207,8 @@ fn in_lockstep_a_later_measurement_abandons_the_tick_in_progress() {
 
 #[test]
 fn behind_in_realtime_a_node_a_tick_behind_its_neighbours_catches_up_with_them() {
-    let mut nodes = [node(0, None), node(1, None)];
-    for n in nodes.iter_mut() {
-        n.set_when_behind(WhenBehind::FinishThenNewest);
-        n.start(Duration::ZERO);
-        n.handle_presence(Duration::ZERO, AgentId(1 - n.agent().id().0), true);
-    }
-    exchange(&mut nodes, Duration::ZERO);
-    // Agent 1 finished tick 1 before tick 3 was measured, agent 0 after: 1 goes on at 2, 0 at 3.
+    let mut nodes = realtime_pair();
+    // As if they finished a tick either side of tick 3's measurement: 1 goes on at 2, 0 at 3.
     nodes[1].handle_measurement(Duration::ZERO, measurement(2));
     nodes[0].handle_measurement(Duration::ZERO, measurement(3));
     nodes[1].handle_measurement(Duration::ZERO, measurement(3));

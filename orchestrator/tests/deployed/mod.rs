@@ -310,6 +310,21 @@ pub fn assert_same_rows(results: &Path, sim_rows: &[String]) {
     }
 }
 
+/// Asserts that `results` hold `cotrack sim scenarios/default.toml` for `agents` agents with
+/// `sets` (which give the ticks) byte for byte, every agent reporting every one of `ticks`.
+pub fn assert_default_equals_sim(tmp: &Path, results: &Path, agents: u32, ticks: usize, sets: &[&str]) {
+    let sim = tmp.join("sim");
+    let agents_set = format!("agents={agents}");
+    let mut args = vec!["sim", "scenarios/default.toml", "--set", &agents_set, "--out", sim.to_str().expect("utf-8"), "--quiet", "--no-plots"];
+    args.extend(sets);
+    let out = bounded(cotrack(&args), Duration::from_secs(60));
+    assert!(out.status.success(), "{}", text(&out));
+    let ours = std::fs::read_to_string(results.join("ticks.csv")).expect("the deployment's ticks.csv");
+    let theirs = std::fs::read_to_string(sim.join("ticks.csv")).expect("sim ticks.csv");
+    assert_eq!(ours.lines().count(), 1 + agents as usize * ticks, "every agent reported every tick");
+    assert!(ours == theirs, "the deployment's ticks.csv differs from the simulator's");
+}
+
 /// Opens a client session with the router at `endpoint`, giving up after a few seconds.
 pub fn try_session(endpoint: &str, credentials: Option<&Path>) -> Result<(), String> {
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().expect("runtime");
