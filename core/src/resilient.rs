@@ -67,6 +67,29 @@ pub fn wmsr_step(own: &State, neighbours: &[State], eps: f64, f: usize) -> State
     next
 }
 
+/// The mean of `values` per component with the F largest and F smallest left out (fewer
+/// when there are too few: at least one value always stays), `None` for none. Without an own
+/// value to trust (an agent back from an absence) this is W-MSR's choice: with at most F
+/// liars, each component lies within the honest values'.
+pub fn trimmed_mean(values: &[State], f: usize) -> Option<State> {
+    let n = values.len();
+    if n == 0 {
+        return None;
+    }
+    let trim = f.min((n - 1) / 2);
+    let mut column = vec![0.0; n];
+    let mut mean = State::zeros();
+    for c in 0..6 {
+        for (slot, x) in column.iter_mut().zip(values) {
+            *slot = x[c];
+        }
+        column.sort_by(f64::total_cmp);
+        let kept = &column[trim..n - trim];
+        mean[c] = kept.iter().sum::<f64>() / kept.len() as f64;
+    }
+    Some(mean)
+}
+
 /// The (F+1)-th largest of `values` (`None` with F or fewer): at most F of them can be lies,
 /// so it is at most some honest value.
 fn nth_largest(values: &mut [f64], f: usize) -> Option<f64> {

@@ -264,6 +264,37 @@ fn a_rejoining_agent_that_hears_no_neighbour_adopts_their_estimate_at_the_next_t
     assert!((fresh.estimate()[0] - 40.0).abs() < 5.0, "adopted at tick 6: {:?}", fresh.estimate());
 }
 
+/// With resilient consensus a rejoining agent trims its neighbours' estimates as W-MSR would:
+/// one liar among three neighbours cannot set the estimate it starts again from.
+#[test]
+fn a_rejoining_agent_with_resilient_consensus_is_not_set_by_a_lying_neighbour() {
+    let honest = State::new(40.0, 41.0, 42.0, 1.0, 1.0, 1.0);
+    let lie = State::new(1040.0, 1041.0, 42.0, 1.0, 1.0, 1.0);
+    let positions = [Vector3::new(10.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.0), Vector3::new(20.0, 5.0, 0.0), Vector3::new(10.0, 12.0, 0.0)];
+    for (f, near_honest) in [(1, true), (0, false)] {
+        let mut config = Config::default();
+        config.rounds = 2;
+        config.resilient_f = f;
+        let mut fresh = Agent::new(AgentSetup {
+            id: AgentId(0),
+            position: positions[0],
+            neighbours: (1..4).map(|j| (AgentId(j), positions[j as usize])).collect(),
+            initial_estimate: State::new(5.0, 5.0, 5.0, 0.0, 0.0, 0.0),
+            params: AgentParams::new(&config, Algorithm::Alg2, 2),
+            liar: None,
+        })
+        .expect("valid agent");
+        fresh.rejoin(Tick(5));
+        fresh.on_measurement(Tick(5), Measurement::Range { metres: 8.0 }, 0);
+        for (sender, previous) in [(1, honest), (2, lie), (3, honest)] {
+            fresh.on_neighbor_message(&ranges(sender, 5, previous));
+        }
+        assert_eq!(fresh.stage(), 1, "the range exchange closed");
+        let off = (fresh.estimate()[0] - 40.0).abs();
+        assert_eq!(off < 5.0, near_honest, "F = {f}: {:?}", fresh.estimate());
+    }
+}
+
 #[test]
 fn a_neighbour_marked_gone_is_not_waited_for_until_it_is_back_in_step() {
     let mut agents = line();

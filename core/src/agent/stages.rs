@@ -65,17 +65,22 @@ impl Agent {
     }
 
     /// After `rejoin`: the mean of the neighbours' estimates (stage 0 carries their last
-    /// tick's) becomes the agent's; true if it did. With none in (all timed out) it tries again
+    /// tick's, trimmed by W-MSR's F with resilient consensus) becomes the agent's; true if it did. With none in (all timed out) it tries again
     /// next tick: an own estimate from before a long absence would be flagged and never corrected.
     pub(super) fn adopt_neighbours_mean(&mut self, inbox: &Inbox) -> bool {
         if !self.adopt_neighbours {
             return false;
         }
-        let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
-        if count == 0 {
-            return false;
-        }
-        self.estimate = sum / count as f64;
+        let f = self.params.resilient_f as usize;
+        let adopted = if f == 0 {
+            let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
+            (count > 0).then(|| sum / count as f64)
+        } else {
+            // A liar among them must not set the estimate of an agent that has none to trust.
+            resilient::trimmed_mean(&inbox.estimates().copied().collect::<Vec<_>>(), f)
+        };
+        let Some(estimate) = adopted else { return false };
+        self.estimate = estimate;
         self.adopt_neighbours = false;
         true
     }

@@ -84,3 +84,20 @@ proptest! {
         prop_assert!(low - 1e-9 <= next && next <= high + 1e-9, "{next} outside [{low}, {high}]");
     }
 }
+
+#[test]
+fn a_trimmed_mean_by_hand() {
+    // 1, 2, 3, 1000 with F = 1: 1 and 1000 go, the mean of 2 and 3 is 2.5.
+    let values: Vec<State> = [1.0, 1000.0, 2.0, 3.0].iter().map(|v| State::repeat(*v)).collect();
+    assert_eq!(trimmed_mean(&values, 1), Some(State::repeat(2.5)));
+    // F = 0 is the plain mean; too few to trim F each way trims fewer (two: none; three: one).
+    assert_eq!(trimmed_mean(&values, 0), Some(State::repeat(1006.0 / 4.0)));
+    assert_eq!(trimmed_mean(&values[..2], 1), Some(State::repeat(500.5)));
+    assert_eq!(trimmed_mean(&values[..3], 2), Some(State::repeat(2.0)));
+    assert_eq!(trimmed_mean(&[], 1), None);
+    // Per component: a liar extreme in one component only is trimmed in that one.
+    let mut mixed = values.clone();
+    mixed[1] = State::new(2.0, 1000.0, 2.0, 2.0, 2.0, 2.0);
+    let mean = trimmed_mean(&mixed, 1).expect("values");
+    assert_eq!((mean[0], mean[1]), (2.0, 2.5));
+}
