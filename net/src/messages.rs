@@ -155,6 +155,10 @@ pub struct Status {
     pub byzantine: Vec<u32>,
     /// Mean over agents of the running mean of the squared position error, m^2.
     pub running_msee_pos: Option<f64>,
+    /// The honest agents' mean squared position error over the last ticks with a log
+    /// (`RECENT_TICKS`; an agent's ticks while it lied left out), m^2: the running mean above
+    /// is the start-up's for a long time, this is the network's now.
+    pub recent_msee_pos: Option<f64>,
     pub dropped_messages: u64,
     /// The latest tick each agent reported, by agent.
     pub reported: Vec<(u32, u32)>,

@@ -258,8 +258,11 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     let suspected = deployed.wait_status("agent 3 suspected", long, |s| ids(&s["suspected"]).contains(&3) && ids(&s["byzantine"]) == [3]);
     assert!(tick(&suspected) <= sent_at + 5, "suspected at tick {}, compromised at {sent_at}", tick(&suspected));
     let later = deployed.wait_status("20 ticks of lies", long, |s| tick(s) >= tick(&suspected) + 20);
-    let msee = later["running_msee_pos"].as_f64().expect("a running MSEE");
-    assert!(msee < 1.0, "the liar got through W-MSR: running position MSEE {msee} m²: {later}");
+    // The honest agents' last 10 ticks (plain consensus: 10^4 m² and more). Measured
+    // 2026-12-18: 0.33 and 0.50 m² with the liar, 0.07 to 0.23 m² without it (before it and
+    // 20 and 40 ticks after): with 8 agents W-MSR keeps few neighbours' values.
+    let recent = later["recent_msee_pos"].as_f64().expect("a recent MSEE");
+    assert!(recent < 1.0, "the liar got through W-MSR: the honest agents' position MSEE over the last ticks {recent} m²: {later}");
     host(&["attack", "stop", "--byzantine", "3"]);
     deployed.wait_status("the compromise ends", long, |s| ids(&s["byzantine"]).is_empty() && ids(&s["suspected"]).is_empty());
     let out = deployed.compose(&["run", "--rm", "-T", "cli", "status", "--json"]);

@@ -202,9 +202,14 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
     let suspected_at = tick(&s);
     assert!(suspected_at <= sent_at + 5, "suspected at tick {suspected_at}, compromised at tick {sent_at}");
     // Twenty ticks of lies later the honest network still tracks (plain consensus: 10^5 m²).
+    // The running mean since tick 1 is still the start-up's here (0.6 m² over the first 36
+    // ticks of `cotrack sim` without any liar):
+    // the honest agents' last 10 ticks say what the liar does. Measured 2026-12-18: 0.030 to
+    // 0.044 m² with the liar (also with a busy loop on a core), 0.015 to 0.031 m² twenty ticks
+    // after it stopped lying.
     let s = net.wait_status("twenty ticks of lies", Duration::from_secs(20), |s| tick(s) >= suspected_at + 20);
-    let msee = s["running_msee_pos"].as_f64().expect("a running MSEE");
-    assert!(msee < 1.0, "the liar got through W-MSR: running position MSEE {msee} m²");
+    let recent = s["recent_msee_pos"].as_f64().expect("a recent MSEE");
+    assert!(recent < 0.1, "the liar got through W-MSR: the honest agents' position MSEE over the last ticks {recent} m²: {s}");
     assert!(ids(&s["suspected"]).iter().all(|a| *a == 3), "only the liar is suspected: {s}");
     let out = net.cotrack(&["attack", "stop", "--byzantine", "3"]);
     assert!(out.status.success(), "{}", stderr(&out));

@@ -18,6 +18,9 @@ use tokio::sync::Notify;
 /// last tick complete (agents that died with it never report): far above a tick's time.
 pub const QUIET_AFTER_TARGET_SIM: std::time::Duration = std::time::Duration::from_secs(2);
 
+/// The ticks `Status::recent_msee_pos` averages over: one second at the default dt.
+pub const RECENT_TICKS: u32 = 10;
+
 #[derive(Debug, Default)]
 pub struct Collected {
     pub reports: BTreeMap<(u32, u32), TickReportMsg>,
@@ -150,6 +153,20 @@ impl Collected {
             && self.present.iter().all(|a| self.latest.get(a).is_some_and(|r| r.tick >= tick))
     }
 
+    /// Over the last `RECENT_TICKS` ticks whose log is in: the mean squared position error of
+    /// the reports of agents that did not lie at that tick.
+    fn recent_msee_pos(&self) -> Option<f64> {
+        let (&last, _) = self.truth.last_key_value()?;
+        let from = last.saturating_sub(RECENT_TICKS - 1);
+        let (sum, count) = self
+            .reports
+            .range((from, 0)..=(last, u32::MAX))
+            .filter(|(_, r)| !r.lying)
+            .filter_map(|((tick, _), r)| Some(metrics::squared_errors(&State::from(r.estimate), &State::from(self.truth.get(tick)?.state)).0))
+            .fold((0.0, 0u32), |(s, n), e| (s + e, n + 1));
+        (count > 0).then(|| sum / f64::from(count))
+    }
+
     pub fn status(&self, run: &str, mode: &str, agents: u32, dropped: u64) -> Status {
         let tick = self.latest.values().map(|r| r.tick).max().unwrap_or(0);
         let means: Vec<f64> = self.error_sums.values().filter(|(_, n)| *n > 0).map(|(s, n)| s / *n as f64).collect();
@@ -171,6 +188,7 @@ impl Collected {
                 .collect(),
             byzantine: self.latest.values().filter(|r| r.lying && r.tick + 1 >= tick).map(|r| r.agent).collect(),
             running_msee_pos: (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64),
+            recent_msee_pos: self.recent_msee_pos(),
             dropped_messages: dropped + self.latest.values().map(|r| r.dropped).sum::<u64>(),
             reported: self.latest.values().map(|r| (r.agent, r.tick)).collect(),
             rejoins: self.rejoins.clone(),
@@ -335,6 +353,27 @@ pub(crate) mod tests {
         }
         assert_eq!(c.skipped(), vec![(0, 2)], "agent 0 skipped ticks 5 and 6; agent 1 none");
         assert_eq!(c.status("r", "realtime", 2, 0).skipped, vec![(0, 2)]);
+    }
+
+    #[test]
+    fn the_recent_msee_is_the_honest_agents_last_ticks() {
+        let mut c = Collected::default();
+        let at = |agent: u32, tick: u32, error: f64, lying: bool| {
+            let AgentReport::Tick(mut r) = report(agent, tick) else { unreachable!() };
+            r.estimate[0] = error;
+            r.lying = lying;
+            AgentReport::Tick(r)
+        };
+        assert_eq!(c.status("r", "realtime", 2, 0).recent_msee_pos, None);
+        for tick in 1..=RECENT_TICKS + 5 {
+            c.on_truth(TruthMsg { tick, state: [0.0; 6], measurements: Vec::new() });
+            // Agent 0 is 10 m off in the first 5 ticks, then 1 m; agent 1 lies 100 m off.
+            c.on_report(at(0, tick, if tick <= 5 { 10.0 } else { 1.0 }, false));
+            c.on_report(at(1, tick, 100.0, true));
+        }
+        let status = c.status("r", "realtime", 2, 0);
+        assert_eq!(status.recent_msee_pos, Some(1.0), "only agent 0, only its last {RECENT_TICKS} ticks");
+        assert!(status.running_msee_pos.expect("running") > 1000.0, "the running mean keeps everything");
     }
 
     #[test]

@@ -92,6 +92,10 @@ pub fn status(args: StatusArgs) -> Result<()> {
         Some(m) => println!("running average position MSEE: {m:.4} m²"),
         None => println!("running average position MSEE: -"),
     }
+    match status.recent_msee_pos {
+        Some(m) => println!("position MSEE of the last {} ticks (honest agents): {m:.4} m²", cotrack_runtime::collector::RECENT_TICKS),
+        None => println!("position MSEE of the last {} ticks (honest agents): -", cotrack_runtime::collector::RECENT_TICKS),
+    }
     println!("dropped messages: {}", status.dropped_messages);
     let behind = status.network_tick.saturating_sub(status.tick);
     if behind > 2 {
