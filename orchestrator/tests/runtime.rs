@@ -243,9 +243,13 @@ fn an_overloaded_realtime_network_says_so_at_once() {
 
 /// Slower than dt (L = 100 as 20 processes: about 250 ms a tick against dt = 100 ms here), the
 /// agents finish the tick in hand and go on at the newest measurement: `up` says so, and they
-/// keep reporting (measured 2026-12-17 over 6 s, 4 runs: every agent finished 23% to 33% of the
-/// target-sim's ticks, the least of them 0.233 to 0.267; before, none: each measurement
-/// abandoned the tick in progress, and `up` failed with the overload error).
+/// keep reporting at the pace their consensus allows. How many ticks that is depends on the
+/// machine, so each agent's finished ticks are held against what the measured consensus time
+/// per tick leaves room for (`dt / consensus time` of the target-sim's ticks). Measured: on
+/// 2026-12-17 (4 runs, consensus about 250 ms) every agent finished 23% to 33% of the ticks,
+/// 0.58 to 0.66 of that room; on 2026-12-18 on a busier machine (450 to 580 ms a tick) 16% to
+/// 23%, 0.89 to 1.18 of it (3 runs).
+/// Before, none: each measurement abandoned the tick in progress and `up` failed.
 #[test]
 fn a_realtime_network_slower_than_dt_warns_and_reports_what_it_finishes() {
     let _one = serial();
@@ -264,6 +268,9 @@ fn a_realtime_network_slower_than_dt_warns_and_reports_what_it_finishes() {
     let last = net.status();
     let started = last["network_tick"].as_u64().expect("tick") - first["network_tick"].as_u64().expect("tick");
     assert!(started >= 40, "the target-sim ticks every dt: {started} ticks in 6 s");
+    let consensus_ms = |s: &serde_json::Value| s["consensus_ms"].as_f64().expect("a consensus time");
+    let per_tick_ms = (consensus_ms(&first) + consensus_ms(&last)) / 2.0;
+    let room = started as f64 * (100.0 / per_tick_ms).min(1.0);
     let (reported0, reported1) = (pairs(&first, "reported"), pairs(&last, "reported"));
     let (skipped0, skipped1) = (pairs(&first, "skipped"), pairs(&last, "skipped"));
     assert_eq!(reported1.len(), 20, "every agent reports: {last}");
@@ -272,7 +279,8 @@ fn a_realtime_network_slower_than_dt_warns_and_reports_what_it_finishes() {
         let skipped = skipped1.get(agent).copied().unwrap_or(0) - skipped0.get(agent).copied().unwrap_or(0);
         let finished = advanced - skipped;
         assert!(skipped > 0, "agent {agent} is behind, so it skips: {last}");
-        assert!(finished as f64 >= 0.2 * started as f64, "agent {agent} finished {finished} of {started} ticks: {last}");
+        eprintln!("agent {agent}: finished {finished} of {started} ticks, room for {room:.1} at {per_tick_ms:.0} ms a tick");
+        assert!(finished as f64 >= 0.4 * room, "agent {agent} finished {finished} of {started} ticks, room for {room:.1} at {per_tick_ms:.0} ms a tick: {last}");
     }
     let out = net.cotrack(&["down"]);
     assert!(out.status.success(), "{}", stderr(&out));
