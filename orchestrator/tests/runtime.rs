@@ -192,7 +192,9 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &["--set", "resilient_f=1"]);
     assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
-    let before = net.status();
+    // Suspicion's false alarms count after the warm-up (20 ticks), as in summary.json: on a
+    // busy machine an agent that skipped ticks in the start-up was once suspected at tick 13.
+    let before = net.wait_status("past the warm-up", Duration::from_secs(20), |s| s["tick"].as_u64().is_some_and(|t| t > 20));
     assert!(ids(&before["suspected"]).is_empty(), "nobody lies yet: {before}");
     let out = net.cotrack(&["attack", "start", "--byzantine", "3", "--strategy", "offset", "--magnitude", "20"]);
     assert!(out.status.success(), "{}", stderr(&out));
