@@ -298,7 +298,9 @@ fn live_attack_on_a_running_network() {
     let state = net.state.clone();
     assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
     assert_eq!(net.pids.len(), 24, "router, attacker, target-sim, 20 agents, collector");
-    let before = net.status();
+    // After the warm-up (20 ticks): in the first ticks Algorithm 2's threshold still carries
+    // the start-up's error bound; on a busy machine an attack sent at tick 12 was flagged at 21.
+    let before = net.wait_status("past the warm-up", Duration::from_secs(20), |s| s["tick"].as_u64().is_some_and(|t| t > 20));
     assert_eq!(ids(&before["alive"]).len(), 20);
     assert!(ids(&before["flagged"]).is_empty());
     let out = net.cotrack(&["attack", "start", "--agents", "5,17", "--level", "high"]);
