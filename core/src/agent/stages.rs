@@ -65,13 +65,16 @@ impl Agent {
     }
 
     /// After `rejoin`: the mean of the neighbours' estimates (stage 0 carries their last
-    /// tick's, trimmed by W-MSR's F with resilient consensus) becomes the agent's; true if it did. With none in (all timed out) it tries again
-    /// next tick: an own estimate from before a long absence would be flagged and never corrected.
+    /// tick's, trimmed by W-MSR's F with resilient consensus) becomes the agent's; true if it
+    /// did. With none in (all timed out) it tries again next tick: an own estimate from before a
+    /// long absence would be flagged and never corrected.
     pub(super) fn adopt_neighbours_mean(&mut self, inbox: &Inbox) -> bool {
         if !self.adopt_neighbours {
             return false;
         }
         let f = self.params.resilient_f as usize;
+        // F = 0 keeps its own sum in ascending neighbour id (the trimmed mean sums in sorted
+        // order): the runs without resilient consensus keep their bits.
         let adopted = if f == 0 {
             let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
             (count > 0).then(|| sum / count as f64)
