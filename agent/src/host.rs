@@ -266,6 +266,7 @@ impl Host {
                         fault_delayed: node.fault_stats().delayed,
                         suspects: r.suspects.iter().map(|a| a.0).collect(),
                         lying: node.agent().lies_at(r.tick),
+                        lying_since: node.agent().lying_since(r.tick).map(|t| t.0),
                     })
                 }
             };

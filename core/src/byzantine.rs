@@ -66,6 +66,11 @@ impl Liar {
         tick >= self.onset
     }
 
+    /// The first tick whose messages lie.
+    pub fn onset(&self) -> u32 {
+        self.onset
+    }
+
     /// Whether it tells each neighbour a different lie (its messages go one by one).
     pub fn equivocates(&self) -> bool {
         self.strategy == Strategy::Equivocate

@@ -86,8 +86,11 @@ pub struct TickReportMsg {
     pub fault_delayed: u64,
     /// Neighbours whose messages stood out this tick (ascending id).
     pub suspects: Vec<u32>,
-    /// Ground truth for the collector: this agent lied this tick (a live compromise).
+    /// Ground truth for the collector: this agent lied this tick (a live compromise), and the
+    /// first tick of those lies (its messages lie from then on, also in ticks it gave up on
+    /// to catch up with the run and so never reported).
     pub lying: bool,
+    pub lying_since: Option<u32>,
 }
 
 /// target-sim -> attacker: tick `tick` is next.
@@ -150,9 +153,21 @@ pub struct Status {
     pub alive: Vec<u32>,
     pub flagged: Vec<u32>,
     pub attacked: Vec<u32>,
+    /// (agent, tick) of each flagged agent: the first tick of its flags since it last reported
+    /// none, in its own reports' ticks (so the detection delay does not hang on when
+    /// `cotrack status` asked).
+    pub flagged_since: Vec<(u32, u32)>,
+    /// (agent, tick) of each agent under attack at the latest tick of the attacker's log: the
+    /// first tick of that attack (ground truth).
+    pub attacked_since: Vec<(u32, u32)>,
     /// Agents some neighbour suspected at the latest tick, and agents lying (ground truth).
     pub suspected: Vec<u32>,
     pub byzantine: Vec<u32>,
+    /// (agent, tick) of each suspected agent: the earliest first tick of the runs of suspicion
+    /// of it the honest agents who suspect it now are in; of each compromised agent: the first
+    /// tick of its lies (its own report says).
+    pub suspected_since: Vec<(u32, u32)>,
+    pub byzantine_since: Vec<(u32, u32)>,
     /// Mean over agents of the running mean of the squared position error, m^2.
     pub running_msee_pos: Option<f64>,
     /// The honest agents' mean squared position error over the last ticks with a log

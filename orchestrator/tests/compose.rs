@@ -7,10 +7,10 @@
 
 mod deployed;
 
-use deployed::{alg2_of, assert_default_equals_sim, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
+use deployed::{alg2_of, assert_default_equals_sim, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, since, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 /// Compose up of case 4 for 8 agents in lockstep gives, bit for bit, what `cotrack sim` gives
@@ -195,7 +195,6 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
         assert!(out.status.success(), "cotrack {args:?}: {}", text(&out));
         out
     };
-    let status = |out: &Output| -> Value { serde_json::from_slice(&out.stdout).expect("status JSON") };
     let long = Duration::from_secs(60);
     let s = deployed.wait_status("every agent present and ticking", long, |s| ids(&s["alive"]).len() == 8 && tick(s) >= 20);
     assert_eq!(s["mode"], "realtime");
@@ -225,14 +224,19 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     let s = deployed.status().expect("status");
     assert!(ids(&s["attacked"]).is_empty() && ids(&s["flagged"]).is_empty(), "agent 3's attack command got through: {s}");
 
+    // Delays in the run's ticks, from the attacker's log and the agents' own reports (the
+    // moment a `cotrack status` asks is a busy machine's).
+    let before = deployed.status().expect("status");
     host(&["attack", "start", "--agents", "1,4", "--level", "high"]);
-    let sent_at = tick(&status(&host(&["status", "--json"])));
     let flagged = deployed.wait_status("agents 1 and 4 flagged", long, |s| {
-        let f = ids(&s["flagged"]);
-        f.contains(&1) && f.contains(&4)
+        [1, 4].iter().all(|a| since(s, "flagged_since", *a).is_some() && since(s, "attacked_since", *a).is_some())
     });
-    eprintln!("live attack sent at tick {sent_at}, both flagged by tick {}", tick(&flagged));
-    assert!(tick(&flagged) <= sent_at + 5, "flagged at tick {}, sent at {sent_at}", tick(&flagged));
+    for agent in [1, 4] {
+        let (attacked, flagged_from) = (since(&flagged, "attacked_since", agent).expect("attacked"), since(&flagged, "flagged_since", agent).expect("flagged"));
+        eprintln!("agent {agent}: attacked from tick {attacked}, flagged from tick {flagged_from}");
+        assert!(attacked > tick(&before), "the attack began after it was sent: {flagged}");
+        assert!((attacked..=attacked + 5).contains(&flagged_from), "agent {agent} attacked from tick {attacked}, flagged from tick {flagged_from}: {flagged}");
+    }
     // The dashboard of the deployment: its telemetry, from the collector's container, pushed
     // to `cotrack watch` on the host with the CLI's credential.
     let event = first_watch_event(&state);
@@ -253,10 +257,16 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     std::thread::sleep(Duration::from_secs(2));
     let s = deployed.status().expect("status");
     assert!(ids(&s["byzantine"]).is_empty() && ids(&s["suspected"]).is_empty(), "agent 5 compromised agent 2: {s}");
+    let before = deployed.status().expect("status");
     host(&["attack", "start", "--byzantine", "3"]);
-    let sent_at = tick(&status(&host(&["status", "--json"])));
-    let suspected = deployed.wait_status("agent 3 suspected", long, |s| ids(&s["suspected"]).contains(&3) && ids(&s["byzantine"]) == [3]);
-    assert!(tick(&suspected) <= sent_at + 5, "suspected at tick {}, compromised at {sent_at}", tick(&suspected));
+    let suspected = deployed.wait_status("agent 3 suspected", long, |s| {
+        since(s, "suspected_since", 3).is_some() && since(s, "byzantine_since", 3).is_some() && ids(&s["byzantine"]) == [3]
+    });
+    let (lying_from, suspected_from) = (since(&suspected, "byzantine_since", 3).expect("lying"), since(&suspected, "suspected_since", 3).expect("suspected"));
+    eprintln!("agent 3 lies from tick {lying_from}, suspected from tick {suspected_from}");
+    let reported_3 = before["reported"].as_array().expect("reported").iter().find(|p| p[0] == 3).and_then(|p| p[1].as_u64()).expect("agent 3 reported");
+    assert!(lying_from > reported_3, "it lies after it was told to: {suspected}");
+    assert!((lying_from..=lying_from + 5).contains(&suspected_from), "agent 3 lies from tick {lying_from}, suspected from tick {suspected_from}: {suspected}");
     let later = deployed.wait_status("20 ticks of lies", long, |s| tick(s) >= tick(&suspected) + 20);
     // The honest agents' last 10 ticks (plain consensus: 10^4 m² and more). Measured
     // 2026-12-18: 0.33 and 0.50 m² with the liar, 0.07 to 0.23 m² without it (before it and

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{all_pids, alive, assert_all_gone, cotrack, ids, pids_in, run_bounded, serial, stderr, KillOnDrop, UpNetwork};
+use common::{all_pids, alive, assert_all_gone, cotrack, ids, pids_in, run_bounded, serial, since, stderr, KillOnDrop, UpNetwork};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -198,11 +198,18 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
     assert!(ids(&before["suspected"]).is_empty(), "nobody lies yet: {before}");
     let out = net.cotrack(&["attack", "start", "--byzantine", "3", "--strategy", "offset", "--magnitude", "20"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let sent_at = net.status()["tick"].as_u64().expect("tick");
     let tick = |s: &serde_json::Value| s["tick"].as_u64().expect("tick");
-    let s = net.wait_status("agent 3 suspected", Duration::from_secs(10), |s| ids(&s["suspected"]).contains(&3) && ids(&s["byzantine"]) == [3]);
+    // The delay in the run's ticks, from the liar's and its neighbours' own reports: the
+    // moments `attack start` returned and `cotrack status` asked are a busy machine's.
+    let s = net.wait_status("agent 3 suspected", Duration::from_secs(10), |s| {
+        since(s, "suspected_since", 3).is_some() && since(s, "byzantine_since", 3).is_some() && ids(&s["byzantine"]) == [3]
+    });
+    let (lying_from, suspected_from) = (since(&s, "byzantine_since", 3).expect("lying"), since(&s, "suspected_since", 3).expect("suspected"));
+    eprintln!("agent 3 lies from tick {lying_from}, suspected from tick {suspected_from}");
+    let reported_3 = before["reported"].as_array().expect("reported").iter().find(|p| p[0] == 3).and_then(|p| p[1].as_u64()).expect("agent 3 reported");
+    assert!(lying_from > reported_3, "it lies after it was told to: {s}");
+    assert!((lying_from..=lying_from + 5).contains(&suspected_from), "agent 3 lies from tick {lying_from}, suspected from tick {suspected_from}: {s}");
     let suspected_at = tick(&s);
-    assert!(suspected_at <= sent_at + 5, "suspected at tick {suspected_at}, compromised at tick {sent_at}");
     // Twenty ticks of lies later the honest network still tracks (plain consensus: 10^5 m²).
     // The running mean since tick 1 is still the start-up's here (0.6 m² over the first 36
     // ticks of `cotrack sim` without any liar):
@@ -305,18 +312,18 @@ fn live_attack_on_a_running_network() {
     assert!(ids(&before["flagged"]).is_empty());
     let out = net.cotrack(&["attack", "start", "--agents", "5,17", "--level", "high"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let sent_at = net.status()["tick"].as_u64().expect("tick");
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let flagged_at = loop {
-        let s = net.status();
-        let flagged = ids(&s["flagged"]);
-        if flagged.contains(&5) && flagged.contains(&17) {
-            break s["tick"].as_u64().expect("tick");
-        }
-        assert!(Instant::now() < deadline, "agents 5 and 17 not flagged: {s}");
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    assert!(flagged_at <= sent_at + 5, "flagged at tick {flagged_at}, attack sent at tick {sent_at}");
+    // The delay in the run's ticks, from the attacker's log and the agents' own reports: the
+    // moments `attack start` returned and `cotrack status` asked are a busy machine's (in CI
+    // an attack seen at tick 22 of the fastest agent was flagged when it had reached 29).
+    let s = net.wait_status("agents 5 and 17 flagged", Duration::from_secs(10), |s| {
+        [5, 17].iter().all(|a| since(s, "flagged_since", *a).is_some() && since(s, "attacked_since", *a).is_some())
+    });
+    for agent in [5, 17] {
+        let (attacked, flagged) = (since(&s, "attacked_since", agent).expect("attacked"), since(&s, "flagged_since", agent).expect("flagged"));
+        eprintln!("agent {agent}: attacked from tick {attacked}, flagged from tick {flagged}");
+        assert!(attacked > before["tick"].as_u64().expect("tick"), "the attack began after it was sent: {s}");
+        assert!((attacked..=attacked + 5).contains(&flagged), "agent {agent} attacked from tick {attacked}, flagged from tick {flagged}: {s}");
+    }
     let out = net.cotrack(&["attack", "stop"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let deadline = Instant::now() + Duration::from_secs(10);

@@ -110,14 +110,20 @@ fn the_live_page_attacks_an_agent_and_sees_it_flagged_then_cleared() {
         assert_eq!(flagged_before, serde_json::json!("0"), "agent {victim} is not flagged before the attack");
         browser.screenshot("watch-live-before.png").await;
         browser.type_into("victims", &victim.to_string()).await;
+        let shown_before: u64 = browser.eval("return Number(document.body.dataset.tick)").await.as_u64().expect("tick");
         browser.click("attack-start").await;
         browser.wait_until("the attack was sent", "return document.getElementById('attack-result').textContent.startsWith('sent')", Duration::from_secs(10)).await;
-        let sent_at: u64 = browser.eval("return Number(document.body.dataset.tick)").await.as_u64().expect("tick");
         let flagged = format!("return document.querySelector('#map circle.agent[data-agent=\"{victim}\"]').dataset.flagged == '1'");
         browser.wait_until("the victim flagged", &flagged, Duration::from_secs(10)).await;
-        let flagged_at: u64 = browser.eval("return Number(document.body.dataset.tick)").await.as_u64().expect("tick");
-        eprintln!("attack sent from the page at tick {sent_at}, agent {victim} flagged on the page at tick {flagged_at}");
-        assert!(flagged_at <= sent_at + 5, "flagged at tick {flagged_at}, sent at {sent_at}");
+        // The delay in the run's ticks, from the frames the page holds (the attacker's ground
+        // truth and the victim's own flag in each): the moments the page is asked are a busy
+        // machine's.
+        let first = format!("const a = history.find(f => f.agents[{victim}].attacked); const fl = a && history.find(f => f.tick >= a.tick && f.agents[{victim}].flagged); return [a ? a.tick : null, fl ? fl.tick : null]");
+        let ticks = browser.eval(&first).await;
+        let (attacked, flagged_at) = (ticks[0].as_u64().expect("an attacked frame"), ticks[1].as_u64().expect("a flagged frame"));
+        eprintln!("attack sent from the page when it showed tick {shown_before}: agent {victim} attacked from tick {attacked}, flagged from tick {flagged_at}");
+        assert!(attacked > shown_before, "the attack began after it was sent: tick {attacked}, the page showed {shown_before}");
+        assert!(flagged_at <= attacked + 5, "flagged at tick {flagged_at}, attacked from {attacked}");
         browser.screenshot("watch-live-attacked.png").await;
         // Any zenoh client with the CLI's credential reads the same telemetry: the Python example.
         let python = common::browser::python_with_zenoh();

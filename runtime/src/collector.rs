@@ -36,6 +36,13 @@ pub struct Collected {
     /// The latest tick the target-sim started (its log's tick).
     pub network_tick: u32,
     pub rejoins: Vec<Rejoin>,
+    /// Per agent flagged in its latest report, the first tick of that run of flags; per agent
+    /// under attack at the attacker's latest logged tick, the first tick of that attack.
+    /// (Each comes from one publisher, in order.)
+    flagged_since: BTreeMap<u32, u32>,
+    attacked_since: BTreeMap<u32, u32>,
+    /// Per (suspecting agent, suspect): the first tick of that run of suspicion.
+    suspecting_since: BTreeMap<(u32, u32), u32>,
     /// Latest report tick per agent, and running sums of squared position error.
     latest: BTreeMap<u32, TickReportMsg>,
     error_sums: BTreeMap<u32, (f64, u64)>,
@@ -77,6 +84,15 @@ impl Collected {
                 }
                 let count = self.report_counts.entry(agent).or_insert((tick, 0));
                 count.0 = count.0.min(tick);
+                if r.flagged {
+                    self.flagged_since.entry(agent).or_insert(tick);
+                } else {
+                    self.flagged_since.remove(&agent);
+                }
+                self.suspecting_since.retain(|(by, suspect), _| *by != agent || r.suspects.contains(suspect));
+                for suspect in &r.suspects {
+                    self.suspecting_since.entry((agent, *suspect)).or_insert(tick);
+                }
                 count.1 += 1;
                 self.latest.insert(agent, r.clone());
                 self.reports.insert((tick, agent), r);
@@ -98,6 +114,16 @@ impl Collected {
             self.pair(tick, agent);
         }
         self.prune(tick);
+    }
+
+    pub(crate) fn on_attack_log(&mut self, log: AttackLogMsg) {
+        if self.attacked.last_key_value().is_none_or(|(latest, _)| log.tick > *latest) {
+            self.attacked_since.retain(|agent, _| log.attacked.contains(agent));
+            for agent in &log.attacked {
+                self.attacked_since.entry(*agent).or_insert(log.tick);
+            }
+        }
+        self.attacked.insert(log.tick, log.attacked);
     }
 
     fn prune(&mut self, tick: u32) {
@@ -170,23 +196,25 @@ impl Collected {
     pub fn status(&self, run: &str, mode: &str, agents: u32, dropped: u64) -> Status {
         let tick = self.latest.values().map(|r| r.tick).max().unwrap_or(0);
         let means: Vec<f64> = self.error_sums.values().filter(|(_, n)| *n > 0).map(|(s, n)| s / *n as f64).collect();
+        let flagged: Vec<u32> = self.latest.values().filter(|r| r.flagged && r.tick + 1 >= tick).map(|r| r.agent).collect();
+        let fresh_honest: BTreeSet<u32> = self.latest.values().filter(|r| r.tick + 1 >= tick && !r.lying).map(|r| r.agent).collect();
+        let suspected: BTreeSet<u32> = fresh_honest.iter().flat_map(|a| self.latest[a].suspects.iter().copied()).collect();
+        let suspected: Vec<u32> = suspected.into_iter().collect();
+        let byzantine: Vec<u32> = self.latest.values().filter(|r| r.lying && r.tick + 1 >= tick).map(|r| r.agent).collect();
         Status {
             run: run.to_string(),
             mode: mode.to_string(),
             tick,
             agents,
             alive: self.present.iter().copied().collect(),
-            flagged: self.latest.values().filter(|r| r.flagged && r.tick + 1 >= tick).map(|r| r.agent).collect(),
+            flagged_since: flagged.iter().filter_map(|a| Some((*a, *self.flagged_since.get(a)?))).collect(),
+            flagged,
+            attacked_since: self.attacked_since.iter().map(|(a, t)| (*a, *t)).collect(),
             attacked: self.attacked.get(&tick).cloned().unwrap_or_default(),
-            suspected: self
-                .latest
-                .values()
-                .filter(|r| r.tick + 1 >= tick && !r.lying)
-                .flat_map(|r| r.suspects.iter().copied())
-                .collect::<std::collections::BTreeSet<u32>>()
-                .into_iter()
-                .collect(),
-            byzantine: self.latest.values().filter(|r| r.lying && r.tick + 1 >= tick).map(|r| r.agent).collect(),
+            suspected_since: suspected.iter().filter_map(|s| Some((*s, self.suspected_since(*s, &fresh_honest)?))).collect(),
+            suspected,
+            byzantine_since: byzantine.iter().filter_map(|a| Some((*a, self.latest.get(a)?.lying_since?))).collect(),
+            byzantine,
             running_msee_pos: (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64),
             recent_msee_pos: self.recent_msee_pos(),
             dropped_messages: dropped + self.latest.values().map(|r| r.dropped).sum::<u64>(),
@@ -200,6 +228,11 @@ impl Collected {
                 (!ms.is_empty()).then(|| ms[ms.len() / 2])
             },
         }
+    }
+
+    /// The earliest tick from which one of `by` has suspected `suspect` without a break.
+    fn suspected_since(&self, suspect: u32, by: &BTreeSet<u32>) -> Option<u32> {
+        self.suspecting_since.iter().filter(|((a, s), _)| *s == suspect && by.contains(a)).map(|(_, t)| *t).min()
     }
 
     /// Ticks each agent did not report between its first report and its latest (only agents
@@ -256,7 +289,7 @@ impl Collector {
         let (d, c) = (data.clone(), changed.clone());
         subscribers.push(
             cotrack_net::subscribe(session, keys.attack_log(), run.clone(), drops.clone(), move |l: AttackLogMsg, _| {
-                d.lock().unwrap_or_else(|p| p.into_inner()).attacked.insert(l.tick, l.attacked);
+                d.lock().unwrap_or_else(|p| p.into_inner()).on_attack_log(l);
                 c.notify_waiters();
                 Ok(())
             })
@@ -313,6 +346,7 @@ pub(crate) mod tests {
             fault_delayed: 0,
             suspects: Vec::new(),
             lying: false,
+            lying_since: None,
         })
     }
 
@@ -387,5 +421,49 @@ pub(crate) mod tests {
         assert_eq!(c.left.get(&4), Some(&200), "it left after reporting tick 200");
         assert!(crate::lockstep::dead_agents(&c, 200).is_empty());
         assert_eq!(crate::lockstep::dead_agents(&c, 300), vec![(4, 200)], "gone before the end of a longer run");
+    }
+
+    #[test]
+    fn status_says_since_when_an_agent_is_flagged_and_attacked() {
+        let mut c = Collected::default();
+        let at = |agent: u32, tick: u32, flagged: bool| {
+            let AgentReport::Tick(mut r) = report(agent, tick) else { unreachable!() };
+            r.flagged = flagged;
+            AgentReport::Tick(r)
+        };
+        let log = |tick: u32, attacked: Vec<u32>| AttackLogMsg { tick, attacked };
+        for tick in 1..=10 {
+            c.on_attack_log(log(tick, if (4..=6).contains(&tick) || tick >= 8 { vec![5] } else { Vec::new() }));
+            // Agent 5 is flagged at 2 (a false alarm), then from 5 with a gap at 7; it skips 9.
+            if tick != 9 {
+                c.on_report(at(5, tick, tick == 2 || (5..=6).contains(&tick) || tick >= 8));
+            }
+        }
+        // The attacker's log of an older tick, late: it does not restart the attack.
+        c.on_attack_log(log(7, Vec::new()));
+        let status = c.status("r", "realtime", 1, 0);
+        assert_eq!(status.attacked_since, vec![(5, 8)], "attacked again from tick 8");
+        assert_eq!(status.flagged_since, vec![(5, 8)], "flagged again from its report of tick 8");
+        // Agent 3 lies from tick 10 (its first report of lies is of 11); agent 0 suspects it from 12, agent 1 from 13 to 14 and
+        // from 16, agent 2 at 12 only.
+        for tick in 11..=17 {
+            let AgentReport::Tick(mut liar) = report(3, tick) else { unreachable!() };
+            liar.lying = true;
+            liar.lying_since = Some(10);
+            liar.suspects = vec![0];
+            c.on_report(AgentReport::Tick(liar));
+            for (by, suspects) in [(0, tick >= 12), (1, (13..=14).contains(&tick) || tick >= 16), (2, tick == 12)] {
+                let AgentReport::Tick(mut r) = report(by, tick) else { unreachable!() };
+                r.suspects = if suspects { vec![3] } else { Vec::new() };
+                c.on_report(AgentReport::Tick(r));
+            }
+        }
+        let status = c.status("r", "realtime", 4, 0);
+        assert_eq!((status.suspected, status.suspected_since), (vec![3], vec![(3, 12)]), "agent 0 since 12; the liar's own 'suspicion' does not count");
+        assert_eq!(status.byzantine_since, vec![(3, 10)], "its lies began at tick 10, which it did not report");
+        c.on_report(at(5, 18, false));
+        c.on_attack_log(log(18, Vec::new()));
+        let status = c.status("r", "realtime", 1, 0);
+        assert!(status.flagged_since.is_empty() && status.attacked_since.is_empty(), "{status:?}");
     }
 }

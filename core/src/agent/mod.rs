@@ -198,6 +198,11 @@ impl Agent {
         self.liar.as_ref().is_some_and(|l| l.lies_at(tick.0))
     }
 
+    /// The first tick of the lies its messages of `tick` are part of (`None`: honest then).
+    pub fn lying_since(&self, tick: Tick) -> Option<Tick> {
+        self.liar.as_ref().filter(|l| l.lies_at(tick.0)).map(|l| Tick(l.onset()))
+    }
+
     pub fn geometry(&self) -> &Geometry {
         &self.geometry
     }

@@ -82,11 +82,11 @@ pub fn status(args: StatusArgs) -> Result<()> {
     }
     println!("run {} ({}), tick {}", status.run, status.mode, status.tick);
     println!("alive:    {} of {} agents {:?}", status.alive.len(), status.agents, status.alive);
-    println!("flagged:  {:?}", status.flagged);
-    println!("attacked: {:?} (ground truth, from the attacker's log)", status.attacked);
-    println!("suspected: {:?} (by a neighbour, latest tick)", status.suspected);
+    println!("flagged:  {}", since(&status.flagged, &status.flagged_since));
+    println!("attacked: {} (ground truth, from the attacker's log)", since(&status.attacked, &status.attacked_since));
+    println!("suspected: {} (by a neighbour, latest tick)", since(&status.suspected, &status.suspected_since));
     if !status.byzantine.is_empty() {
-        println!("compromised: {:?} (ground truth, from their own reports)", status.byzantine);
+        println!("compromised: {} (ground truth, from their own reports)", since(&status.byzantine, &status.byzantine_since));
     }
     match status.running_msee_pos {
         Some(m) => println!("running average position MSEE: {m:.4} m²"),
@@ -109,6 +109,18 @@ pub fn status(args: StatusArgs) -> Result<()> {
         println!("ticks skipped (agent: ticks): {}", list.join(", "));
     }
     Ok(())
+}
+
+/// `[5 (since tick 27), 17]`: the agents, each with the first tick of its run where known.
+fn since(agents: &[u32], first: &[(u32, u32)]) -> String {
+    let named: Vec<String> = agents
+        .iter()
+        .map(|a| match first.iter().find(|(b, _)| b == a) {
+            Some((_, tick)) => format!("{a} (since tick {tick})"),
+            None => a.to_string(),
+        })
+        .collect();
+    format!("[{}]", named.join(", "))
 }
 
 #[derive(Subcommand)]
