@@ -22,6 +22,7 @@ pub mod byzantine;
 pub mod ckf;
 pub mod config;
 pub mod consensus;
+pub mod cross_check;
 pub mod detector;
 pub mod estimator;
 pub mod faults;

@@ -38,11 +38,15 @@ fn on_a_complete_graph_with_exact_averaging_every_agent_is_the_centralised_filte
     assert!(worst < 1e-9, "the dkf left the centralised filter by {worst:e} (relative)");
 }
 
-/// With no attack the NIS of a clean range is chi-square with one degree of freedom, so the
-/// share of (agent, tick) pairs flagged after the warm-up is the false-alarm probability: it
-/// must lie within 4 binomial standard deviations of it.
+/// With no attack the NIS of a clean range is chi-square with one degree of freedom, and so is
+/// its residual against the neighbours' ranges' fit; a range is flagged when both exceed the
+/// quantile of `1 - false_alarm`, so the share of (agent, tick) pairs flagged after the warm-up
+/// is at most the false-alarm probability (within 4 binomial standard deviations of it). Both
+/// share the own range's noise, so it is well above the square of it: measured 61 of 18 000
+/// (0.34%) at 1%, where the NIS alone gave 171 (0.95%); under 40 would be a detector that has
+/// stopped looking (3 Poisson standard deviations below).
 #[test]
-fn the_nis_tests_false_alarm_rate_is_its_nominal_probability() {
+fn the_range_tests_false_alarm_rate_is_at_most_its_nominal_probability() {
     let mut config = Config::default();
     config.false_alarm = 0.01;
     // The per-tick test alone: the CUSUM's alarms come on top.
@@ -59,5 +63,6 @@ fn the_nis_tests_false_alarm_rate_is_its_nominal_probability() {
     let expected = pairs as f64 * config.false_alarm;
     let sd = (expected * (1.0 - config.false_alarm)).sqrt();
     eprintln!("{flags} false alarms in {pairs} pairs, {expected:.0} +- {sd:.1} expected");
-    assert!((flags as f64 - expected).abs() <= 4.0 * sd, "{flags} false alarms in {pairs} pairs: {expected:.0} +- 4 x {sd:.1} expected");
+    assert!(flags as f64 <= expected + 4.0 * sd, "{flags} false alarms in {pairs} pairs: at most {expected:.0} + 4 x {sd:.1} expected");
+    assert!(flags >= 40, "{flags} false alarms in {pairs} pairs: 61 measured, the test has stopped looking");
 }

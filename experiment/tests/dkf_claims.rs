@@ -81,24 +81,39 @@ fn a_stealthy_bias_passes_the_per_tick_tests_and_not_the_cusum() {
     holds_at_most("stealthy: dkf / alg2 position MSEE", &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), MEASURED_STEALTHY_VS_ALG2);
 }
 
-// Measured on 2026-12-14 with cusum_drift = 2, cusum_threshold = 15, false_alarm = 1e-4 (means
-// over seeds 1..=20 of the per-seed values, standard errors in brackets). Case 5's cost is the
-// ranges the tests take out: with 10 of the 20 flagged from tick 41 the network has half the
-// measurements the CKF (fed clean ranges) has; the goal of 1.5 is not reached. Case 3's
-// clean-range flags (1.4%) miss the goal of 1% too.
-const MEASURED_DEFAULT_RATIO: f64 = 1.0016; // [0.0008]
+/// A bias growing from 0 to 3 m over 100 ticks moves the prediction with it (each tick looks
+/// like the one before), not the neighbours' ranges: the cross-check sees it.
+#[test]
+fn a_slow_ramp_is_caught_against_the_neighbours_ranges() {
+    let results = run_of("slow-ramp", None, &[Algorithm::Alg2, Algorithm::Dkf]);
+    let tpr: Vec<f64> = by_label(&results, "dkf").seeds.iter().map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs")).collect();
+    holds_at_least("slow ramp: dkf TPR", &tpr, MEASURED_SLOW_RAMP_TPR);
+    holds_at_most("slow ramp: dkf / alg2 position MSEE", &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), MEASURED_SLOW_RAMP_VS_ALG2);
+}
+
+// Measured on 2026-12-18 with cusum_drift = 2, cusum_threshold = 15, false_alarm = 1e-4 and the
+// cross-check against the neighbours' ranges (means over seeds 1..=20 of the per-seed values,
+// standard errors in brackets). Case 5's cost is the ranges the tests take out: with 10 of the
+// 20 flagged from tick 41 the network has half the measurements the CKF (fed clean ranges) has;
+// the goal of 1.5 is not reached. Before the cross-check (2026-12-14): case 3 recall
+// 0.9094, precision 0.5778, clean flags 0.0141 (the goal of 1% missed); the stealthy bias's
+// TPR 0.1544 without and 0.8293 with the CUSUM, which the cross-check's smaller statistic
+// lowers; the slow ramp's TPR 0.40 and position MSEE 1.65 m².
+const MEASURED_DEFAULT_RATIO: f64 = 1.0004; // [0.0001]
 const MEASURED_DEFAULT_LATE_RATIO: f64 = 1.0004; // [0.0002]
-const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1996; // [0.0164]
-const MEASURED_CASE5_TPR: f64 = 0.99994; // [0.00004]
-const MEASURED_CASE5_FPR: f64 = 0.0002; // [0.0001]
-const MEASURED_CASE5_COST: f64 = 1.6073; // [0.0654]
+const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1994; // [0.0164]
+const MEASURED_CASE5_TPR: f64 = 0.99997; // [0.00003]
+const MEASURED_CASE5_FPR: f64 = 0.0001; // [0.0000]
+const MEASURED_CASE5_COST: f64 = 1.6158; // [0.0662]
 const MEASURED_CASE5_VS_ALG2: f64 = 0.1225; // [0.0380]
-const MEASURED_CASE4_VS_ALG2: f64 = 0.2256; // [0.0199]
-const MEASURED_CASE6_VS_ALG2: f64 = 0.2037; // [0.0168]
+const MEASURED_CASE4_VS_ALG2: f64 = 0.2251; // [0.0198]
+const MEASURED_CASE6_VS_ALG2: f64 = 0.2029; // [0.0168]
 const MEASURED_STEALTHY_ALG2_TPR: f64 = 0.0022; // [0.0014]
-const MEASURED_STEALTHY_NIS_TPR: f64 = 0.1544; // [0.0179]
-const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.8293; // [0.0483]
-const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0676; // [0.0245]
-const MEASURED_CASE3_RECALL: f64 = 0.9094; // [0.0078]
-const MEASURED_CASE3_PRECISION: f64 = 0.5778; // [0.0224]
-const MEASURED_CASE3_CLEAN_FPR: f64 = 0.0141; // [0.0013]
+const MEASURED_STEALTHY_NIS_TPR: f64 = 0.0833; // [0.0056]
+const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.7291; // [0.0289]
+const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0916; // [0.0267] (0.0676 [0.0245] before the cross-check)
+const MEASURED_CASE3_RECALL: f64 = 0.9218; // [0.0072]
+const MEASURED_CASE3_PRECISION: f64 = 0.9192; // [0.0078]
+const MEASURED_CASE3_CLEAN_FPR: f64 = 0.0016; // [0.0002]
+const MEASURED_SLOW_RAMP_TPR: f64 = 0.7861; // [0.0045]
+const MEASURED_SLOW_RAMP_VS_ALG2: f64 = 0.0248; // [0.0057]

@@ -7,6 +7,7 @@
 //! CKF does.
 
 use super::*;
+use crate::cross_check;
 use crate::information::{self, Information};
 use nalgebra::{Matrix6, Vector3};
 
@@ -85,29 +86,44 @@ impl Agent {
         // The neighbours' ranges (each clean to this agent, or attacked only in its owner's
         // channel) tell a wrong range from a wrong prediction: when the target manoeuvres,
         // every range disagrees with the prediction, and none may be flagged for it.
-        let mut others: Vec<f64> = inbox
-            .ranges()
-            .iter()
-            .zip(&filter.neighbour_positions)
-            .filter_map(|(r, p)| information::range_nis(&predicted, &covariance, p, (*r)?, params.sigma_r))
-            .collect();
+        let other_ranges: Vec<(Vector3<f64>, f64)> = inbox.ranges().iter().zip(&filter.neighbour_positions).filter_map(|(r, p)| Some((*p, (*r)?))).collect();
+        let mut others: Vec<f64> = other_ranges.iter().filter_map(|(p, r)| information::range_nis(&predicted, &covariance, p, *r, params.sigma_r)).collect();
         let typical = median(&mut others);
         let prediction_trusted = typical.is_none_or(|m| m <= PREDICTION_GUARD);
+        // The own range against the position the neighbours' ranges alone fix (no prediction
+        // in it): after a manoeuvre the prediction is wrong for a while along the directions
+        // some ranges see and others do not, which their median does not catch.
+        let start = Vector3::new(predicted[0], predicted[1], predicted[2]);
+        let fit = cross_check::fit_position_robust(&start, &other_ranges, params.sigma_r, params.nis_threshold);
+        let cross = fit.as_ref().zip(range).and_then(|(f, r)| cross_check::check_range(f, &filter.position, r, params.sigma_r)).map(|c| c.nis());
         let mut flagged = false;
-        match nis {
-            Some(nis) if prediction_trusted => {
-                // The CUSUM adds the own NIS's excess over the neighbours' median, so a shared
-                // cause (a biased estimate, a manoeuvre) adds nothing. Capped at the threshold:
-                // its flag clears at the first tick the excess is below the drift again (an
-                // attack's end), not after the sum has drained.
+        // What was held against the threshold, reported as the tick's statistic.
+        let mut tested = nis;
+        match (nis, cross) {
+            (Some(nis), Some(cross)) => {
+                // A range is flagged when it is off the neighbours' ranges and off the
+                // prediction too (the smaller of the two statistics), or off the neighbours'
+                // alone when the prediction is what is wrong: a manoeuvre moves the one, an
+                // outlier among the neighbours' ranges the other, a wrong own range both. The
+                // CUSUM sums the same statistic's excess over its mean (1). Capped at the
+                // threshold: its flag clears at the first tick the excess is below the drift
+                // again (an attack's end), not after the sum has drained.
+                let statistic = if prediction_trusted { nis.min(cross) } else { cross };
+                tested = Some(statistic);
+                filter.cusum = (filter.cusum + statistic - 1.0 - params.cusum_drift).clamp(0.0, params.cusum_threshold);
+                // A range that fails the test or the CUSUM is left out of the update, as
+                // Algorithm 2 does.
+                flagged = statistic > params.nis_threshold || filter.cusum >= params.cusum_threshold;
+            }
+            (Some(nis), None) if prediction_trusted => {
+                // Too few neighbours' ranges to fix a position: the NIS, and the CUSUM of its
+                // excess over their median (a shared cause adds nothing).
                 let excess = nis - typical.unwrap_or(0.0);
                 filter.cusum = (filter.cusum + excess - params.cusum_drift).clamp(0.0, params.cusum_threshold);
-                // A range that fails the NIS test or the CUSUM is left out of the update, as
-                // Algorithm 2 does.
                 flagged = nis > params.nis_threshold || filter.cusum >= params.cusum_threshold;
             }
-            Some(_) => filter.cusum = 0.0,
-            None => {}
+            (Some(_), None) => filter.cusum = 0.0,
+            (None, _) => {}
         }
         let measured = range
             .filter(|_| !flagged)
@@ -125,7 +141,7 @@ impl Agent {
         self.outcome.mismatch_used = 0.0;
         self.outcome.flagged = flagged;
         self.outcome.gain = None;
-        self.outcome.statistic = nis;
+        self.outcome.statistic = tested;
     }
 
     /// One round: the pair moves towards the neighbours' (ascending id; a missing one is left out).
