@@ -119,21 +119,23 @@ fn wmsr_costs_little_without_liars() {
     }
 }
 
-// Measured on 2026-12-14, seeds 1..=20 (the mean of the per-seed ratios; the goals were 1.5
-// for one liar, 2 for two, 1.5 for the price).
+// Measured on 2026-12-14 (alg1, alg2) and on 2026-12-18 (the dkf, after its range cross-check;
+// before it one liar 1.204, two 1.610, noise / pull / equivocate 1.199 / 1.209 / 1.198), seeds
+// 1..=20 (the mean of the per-seed ratios; the goals were 1.5 for one liar, 2 for two, 1.5 for
+// the price).
 const MEASURED_ONE_LIAR_ALG1: f64 = 1.066;
 const MEASURED_ONE_LIAR_ALG2: f64 = 1.068;
-const MEASURED_ONE_LIAR_DKF: f64 = 1.204;
+const MEASURED_ONE_LIAR_DKF: f64 = 1.209;
 const MEASURED_TWO_LIARS_ALG1: f64 = 1.547;
 const MEASURED_TWO_LIARS_ALG2: f64 = 1.549;
-const MEASURED_TWO_LIARS_DKF: f64 = 1.610;
+const MEASURED_TWO_LIARS_DKF: f64 = 1.561;
 const MEASURED_PRICE_ALG1: f64 = 1.001;
 const MEASURED_PRICE_ALG2: f64 = 1.002;
 const MEASURED_PRICE_DKF: f64 = 1.304;
 /// Per strategy (one liar, F = 1): alg1, alg2, dkf.
 const STRATEGIES: [(&str, [f64; 3]); 4] = [
-    ("noise", [1.025, 1.026, 1.199]),
-    ("pull", [1.068, 1.069, 1.209]),
+    ("noise", [1.025, 1.026, 1.204]),
+    ("pull", [1.068, 1.069, 1.214]),
     ("hull", [1.001, 1.002, 1.304]),
-    ("equivocate", [1.027, 1.028, 1.198]),
+    ("equivocate", [1.027, 1.028, 1.203]),
 ];
