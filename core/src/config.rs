@@ -241,6 +241,10 @@ keys!(
         /// test lets through adds up.
         "cusum_drift" => cusum_drift: f64 = 2.0,
         "cusum_threshold" => cusum_threshold: f64 = 15.0,
+        /// The dkf's flagged own range is used again once its bias, tracked against the
+        /// neighbours' ranges, is learnt (a constant or slowly changing bias), less that bias;
+        /// false = a flagged range is left out, as Algorithm 2 does.
+        "compensate" => compensate: bool = true,
         /// W-MSR's F for every algorithm's rounds (README: Compromised agents): per component, the F
         /// largest neighbour values above one's own and the F smallest below it are left out;
         /// the hull takes the (F+1)-th largest / smallest. 0 = plain consensus.

@@ -98,8 +98,13 @@ fn range_row(predicted: &State, position: &Vector3<f64>) -> Option<(f64, Vector6
 /// predicted target): `(H^T R^{-1} (r - h(x) + H x), H^T R^{-1} H)`. `None` when the
 /// prediction sits on the sensor, where the direction is undefined.
 pub fn range_information(predicted: &State, position: &Vector3<f64>, range: f64, sigma_r: f64) -> Option<Information> {
+    range_information_with_variance(predicted, position, range, sigma_r * sigma_r)
+}
+
+/// [`range_information`] for a range of variance `variance` (m^2).
+pub fn range_information_with_variance(predicted: &State, position: &Vector3<f64>, range: f64, variance: f64) -> Option<Information> {
     let (distance, h) = range_row(predicted, position)?;
-    let r_inv = 1.0 / (sigma_r * sigma_r);
+    let r_inv = 1.0 / variance;
     let linearised = range - distance + h.dot(predicted);
     Some(Information { vector: h * (linearised * r_inv), matrix: h * h.transpose() * r_inv })
 }

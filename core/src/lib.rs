@@ -18,6 +18,7 @@
 pub mod agent;
 pub mod algorithm;
 pub mod attack;
+pub mod bias;
 pub mod byzantine;
 pub mod ckf;
 pub mod config;

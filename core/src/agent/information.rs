@@ -7,6 +7,7 @@
 //! CKF does.
 
 use super::*;
+use crate::bias::BiasTracker;
 use crate::cross_check;
 use crate::information::{self, Information};
 use nalgebra::{Matrix6, Vector3};
@@ -26,13 +27,15 @@ pub(super) struct Filter {
     predicted: (State, Matrix6<f64>),
     /// The CUSUM of the own range's NIS.
     cusum: f64,
+    /// The own range's bias while it is flagged.
+    bias: BiasTracker,
 }
 
 impl Filter {
     pub(super) fn new(params: InformationParams, position: Vector3<f64>, neighbour_positions: Vec<Vector3<f64>>, initial: &State) -> Option<Filter> {
         let covariance = information::prior_covariance(params.x0_sigma);
         let pair = Information::of_estimate(initial, &covariance, 1.0 / f64::from(params.agents))?;
-        Some(Filter { params, position, neighbour_positions, covariance, pair, predicted: (*initial, covariance), cusum: 0.0 })
+        Some(Filter { params, position, neighbour_positions, covariance, pair, predicted: (*initial, covariance), cusum: 0.0, bias: BiasTracker::default() })
     }
 }
 
@@ -66,6 +69,7 @@ impl Agent {
             let filter = self.filter();
             filter.covariance = information::prior_covariance(filter.params.x0_sigma);
             filter.cusum = 0.0;
+            filter.bias.reset();
         }
         let estimate = self.estimate;
         let filter = self.filter();
@@ -95,7 +99,8 @@ impl Agent {
         // some ranges see and others do not, which their median does not catch.
         let start = Vector3::new(predicted[0], predicted[1], predicted[2]);
         let fit = cross_check::fit_position_robust(&start, &other_ranges, params.sigma_r, params.nis_threshold);
-        let cross = fit.as_ref().zip(range).and_then(|(f, r)| cross_check::check_range(f, &filter.position, r, params.sigma_r)).map(|c| c.nis());
+        let check = fit.as_ref().zip(range).and_then(|(f, r)| cross_check::check_range(f, &filter.position, r, params.sigma_r));
+        let cross = check.map(|c| c.nis());
         let mut flagged = false;
         // What was held against the threshold, reported as the tick's statistic.
         let mut tested = nis;
@@ -125,9 +130,25 @@ impl Agent {
             (Some(_), None) => filter.cusum = 0.0,
             (None, _) => {}
         }
-        let measured = range
-            .filter(|_| !flagged)
-            .and_then(|r| information::range_information(&predicted, &filter.position, r, params.sigma_r));
+        let variance = params.sigma_r * params.sigma_r;
+        let usable = match range {
+            Some(r) if !flagged => Some((r, variance)),
+            Some(r) if params.compensate => {
+                // A flagged range less its learnt bias, if that agrees with the prediction
+                // too (a range flagged against neighbours' ranges that are wrong would learn
+                // their error; the prediction, the network's, tells).
+                let correction = filter.bias.flagged(check.as_ref(), params.nis_threshold);
+                correction.map(|c| (r - c.bias, variance + c.variance)).filter(|(r, v)| {
+                    prediction_trusted && information::range_nis(&predicted, &covariance, &filter.position, *r, v.sqrt()).is_some_and(|n| n <= params.nis_threshold)
+                })
+            }
+            _ => None,
+        };
+        if !flagged {
+            filter.bias.clean();
+        }
+        let compensated = flagged && usable.is_some();
+        let measured = usable.and_then(|(r, v)| information::range_information_with_variance(&predicted, &filter.position, r, v));
         filter.pair = match &measured {
             Some(info) => prior.add(info),
             None => prior,
@@ -135,6 +156,9 @@ impl Agent {
         filter.predicted = (predicted, covariance);
         if nis.is_none() {
             self.stats.measurements_missing += 1;
+        }
+        if compensated {
+            self.stats.ranges_compensated += 1;
         }
         self.estimate = predicted;
         self.outcome.threshold = params.nis_threshold;

@@ -41,6 +41,8 @@ pub struct AgentStats {
     pub rejoins: u64,
     /// `dkf` ticks whose fused information was not positive definite (the prediction was kept).
     pub fusions_unusable: u64,
+    /// `dkf` ticks whose flagged own range was used less its learnt bias.
+    pub ranges_compensated: u64,
 }
 
 impl AgentStats {

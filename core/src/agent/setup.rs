@@ -50,6 +50,8 @@ pub struct InformationParams {
     /// The CUSUM's drift and threshold on the NIS.
     pub cusum_drift: f64,
     pub cusum_threshold: f64,
+    /// A flagged range is used less its learnt bias (`compensate`).
+    pub compensate: bool,
 }
 
 impl AgentParams {
@@ -83,6 +85,7 @@ impl AgentParams {
                 nis_threshold: crate::information::chi_square_quantile(1, 1.0 - config.false_alarm),
                 cusum_drift: config.cusum_drift,
                 cusum_threshold: config.cusum_threshold,
+                compensate: config.compensate,
             }),
             resilient_f: config.resilient_f,
         }
