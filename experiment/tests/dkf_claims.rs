@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{by_label, holds_at_least, holds_at_most, paired, run_of};
+use common::{by_label, holds_at_least, holds_at_most, paired, run_of, run_with};
 use cotrack_experiment::runs::SeedResult;
 use cotrack_experiment::scenario::Algorithm;
 
@@ -40,6 +40,17 @@ fn case5_the_nis_test_catches_every_victim_and_isolates_it() {
     holds_at_most("case 5: dkf MSEE under attack / without", &cost, MEASURED_CASE5_COST);
     let against_alg2 = paired(&attacked, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos);
     holds_at_most("case 5: dkf / alg2 position MSEE", &against_alg2, MEASURED_CASE5_VS_ALG2);
+}
+
+/// What the compensation buys in case 5: without it the victims' flagged ranges are left out
+/// for the rest of the run, and the network has half its measurements.
+#[test]
+fn case5_without_the_compensation_half_the_ranges_are_lost() {
+    let plan = |set: &[String]| run_with("case5", set, &[Algorithm::Dkf]);
+    let without = plan(&["compensate=false".to_string()]);
+    let with = plan(&[]);
+    let cost: Vec<f64> = by_label(&without, "dkf").seeds.iter().zip(&by_label(&with, "dkf").seeds).map(|(n, c)| n.msee_pos / c.msee_pos).collect();
+    holds_at_least("case 5: dkf MSEE without / with the compensation", &cost, MEASURED_CASE5_UNCOMPENSATED_VS_COMPENSATED);
 }
 
 #[test]
@@ -91,11 +102,13 @@ fn a_slow_ramp_is_caught_against_the_neighbours_ranges() {
     holds_at_most("slow ramp: dkf / alg2 position MSEE", &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), MEASURED_SLOW_RAMP_VS_ALG2);
 }
 
-// Measured on 2026-12-18 with cusum_drift = 2, cusum_threshold = 15, false_alarm = 1e-4 and the
-// cross-check against the neighbours' ranges (means over seeds 1..=20 of the per-seed values,
-// standard errors in brackets). Case 5's cost is the ranges the tests take out: with 10 of the
-// 20 flagged from tick 41 the network has half the measurements the CKF (fed clean ranges) has;
-// the goal of 1.5 is not reached. Before the cross-check (2026-12-14): case 3 recall
+// Measured on 2026-12-18 with cusum_drift = 2, cusum_threshold = 15, false_alarm = 1e-4, the
+// cross-check against the neighbours' ranges and the compensation of flagged ranges (means over
+// seeds 1..=20 of the per-seed values, standard errors in brackets). Without the compensation
+// (`compensate = false`, as before it): case 5's cost 1.6158 [0.0662] (10 of the 20 ranges left
+// out from tick 41), 0.1225 [0.0380] times alg2; case 4 0.2251 [0.0198] times alg2; the
+// stealthy bias's TPR 0.7291 [0.0289] and 0.0916 [0.0267] times alg2; the slow ramp's TPR
+// 0.7861 [0.0045] and 0.0248 [0.0057] times alg2. Before the cross-check (2026-12-14): case 3 recall
 // 0.9094, precision 0.5778, clean flags 0.0141 (the goal of 1% missed); the stealthy bias's
 // TPR 0.1544 without and 0.8293 with the CUSUM, which the cross-check's smaller statistic
 // lowers; the slow ramp's TPR 0.40 and position MSEE 1.65 m².
@@ -103,17 +116,18 @@ const MEASURED_DEFAULT_RATIO: f64 = 1.0004; // [0.0001]
 const MEASURED_DEFAULT_LATE_RATIO: f64 = 1.0004; // [0.0002]
 const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1994; // [0.0164]
 const MEASURED_CASE5_TPR: f64 = 0.99997; // [0.00003]
-const MEASURED_CASE5_FPR: f64 = 0.0001; // [0.0000]
-const MEASURED_CASE5_COST: f64 = 1.6158; // [0.0662]
-const MEASURED_CASE5_VS_ALG2: f64 = 0.1225; // [0.0380]
-const MEASURED_CASE4_VS_ALG2: f64 = 0.2251; // [0.0198]
+const MEASURED_CASE5_FPR: f64 = 0.000025; // [0.0000] (0.00005 without the compensation)
+const MEASURED_CASE5_COST: f64 = 1.1662; // [0.0302]
+const MEASURED_CASE5_VS_ALG2: f64 = 0.0865; // [0.0242]
+const MEASURED_CASE4_VS_ALG2: f64 = 0.2196; // [0.0190]
 const MEASURED_CASE6_VS_ALG2: f64 = 0.2029; // [0.0168]
 const MEASURED_STEALTHY_ALG2_TPR: f64 = 0.0022; // [0.0014]
 const MEASURED_STEALTHY_NIS_TPR: f64 = 0.0833; // [0.0056]
-const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.7291; // [0.0289]
-const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0916; // [0.0267] (0.0676 [0.0245] before the cross-check)
+const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.7988; // [0.0140]
+const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0358; // [0.0118] (0.0676 [0.0245] before the cross-check)
 const MEASURED_CASE3_RECALL: f64 = 0.9218; // [0.0072]
 const MEASURED_CASE3_PRECISION: f64 = 0.9192; // [0.0078]
 const MEASURED_CASE3_CLEAN_FPR: f64 = 0.0016; // [0.0002]
-const MEASURED_SLOW_RAMP_TPR: f64 = 0.7861; // [0.0045]
-const MEASURED_SLOW_RAMP_VS_ALG2: f64 = 0.0248; // [0.0057]
+const MEASURED_SLOW_RAMP_TPR: f64 = 0.7882; // [0.0043]
+const MEASURED_SLOW_RAMP_VS_ALG2: f64 = 0.0210; // [0.0044]
+const MEASURED_CASE5_UNCOMPENSATED_VS_COMPENSATED: f64 = 1.3907; // [0.0518]

@@ -22,6 +22,13 @@ pub fn run_of(case: &str, profile: Option<Profile>, algorithms: &[Algorithm]) ->
     run_all(&plan.runs, &plan.seeds, None, true).expect("runs")
 }
 
+/// The case's runs of `algorithms` with keys `set` (`KEY=VALUE`) over the file's.
+pub fn run_with(case: &str, set: &[String], algorithms: &[Algorithm]) -> Vec<RunResults> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{case}.toml"));
+    let plan = plan_of(&path, None, Some(SEEDS), None, set, algorithms).expect("scenario resolves");
+    run_all(&plan.runs, &plan.seeds, None, true).expect("runs")
+}
+
 pub fn by_label<'a>(results: &'a [RunResults], label: &str) -> &'a RunResults {
     results.iter().find(|r| r.run.label == label).unwrap_or_else(|| panic!("no run {label}"))
 }
