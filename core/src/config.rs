@@ -249,6 +249,9 @@ keys!(
         /// largest neighbour values above one's own and the F smallest below it are left out;
         /// the hull takes the (F+1)-th largest / smallest. 0 = plain consensus.
         "resilient_f" => resilient_f: u32 = 0,
+        /// With `resilient_f > 0`: the rest of a tick's rounds also leave out the neighbours
+        /// whose first-round message stood out (suspected) this tick.
+        "exclude_suspects" => exclude_suspects: bool = true,
         "attack" => attack: AttackConfig = AttackConfig::default(),
         "byzantine" => byzantine: ByzantineConfig = ByzantineConfig::default(),
         /// The network's seeded faults (`[faults]`); none by default.

@@ -134,11 +134,6 @@ impl Inbox {
         self.hull.as_ref()
     }
 
-    /// The hulls received, one per neighbour that sent one, in ascending neighbour order.
-    pub(crate) fn hulls(&self) -> Vec<Hull> {
-        self.hulls.iter().flatten().copied().collect()
-    }
-
     /// Which neighbour slots have not sent yet.
     pub(crate) fn absent(&self) -> impl Iterator<Item = usize> + '_ {
         self.estimates.iter().enumerate().filter(|(_, e)| e.is_none()).map(|(i, _)| i)

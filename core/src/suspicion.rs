@@ -5,7 +5,9 @@
 //! of the neighbourhood (one's own value included) exceeds `SPREAD_FACTOR` times the median
 //! such distance plus `FLOOR_M`; for the max/min hull, when its diameter does. Robust
 //! statistics, so that up to half the neighbourhood lying cannot hide a lie by widening the
-//! spread. Suspicion is reported, not acted on: W-MSR does the defending.
+//! spread. Suspicion is reported, and with resilient consensus (`resilient_f > 0`,
+//! `exclude_suspects`) the tick's suspects are left out of its rounds, each one lowering the F
+//! that W-MSR trims for the rest.
 
 use crate::ncv::State;
 

@@ -1,12 +1,12 @@
 //! Compromised agents (`[byzantine]`) against plain and W-MSR consensus, held to what was
-//! measured on seeds 1..=20 (2026-12-14) with the margins of claims.rs (3 standard errors of
+//! measured on seeds 1..=20 (2026-12-18) with the margins of claims.rs (3 standard errors of
 //! the per-seed effect). MSEE here is the honest agents' (the liars' own rows are left out).
 
 mod common;
 
 use common::{by_label, holds_at_least, holds_at_most, paired};
 use cotrack_experiment::plan::plan_of;
-use cotrack_experiment::runs::{run_all, RunResults};
+use cotrack_experiment::runs::{run_all, RunResults, SeedResult};
 use cotrack_experiment::scenario::Algorithm;
 use std::path::Path;
 use std::sync::OnceLock;
@@ -109,6 +109,49 @@ fn every_strategy_is_held_by_wmsr() {
     }
 }
 
+/// F = 2 against the other strategies, on the seeds whose graph meets W-MSR's condition for
+/// two liars (17 of 20: not 5, 7 and 12, where the guarantee does not hold and `cotrack sim`
+/// warns; the dkf against `pull` on seed 12 measured 17 m²).
+#[test]
+fn two_liars_of_every_strategy_with_f_2_on_robust_graphs() {
+    let clean = clean();
+    for (strategy, measured) in STRATEGIES_F2 {
+        let attacked = run_with("byzantine", &["byzantine.count=2", "resilient_f=2", &format!("byzantine.strategy={strategy}")], resilient);
+        for (algorithm, cost) in ["alg1", "alg2", "dkf"].iter().zip(measured) {
+            let wmsr = by_label(&attacked, &format!("{algorithm}-wmsr"));
+            let ratios: Vec<f64> = on_robust_seeds(wmsr, by_label(clean, algorithm), |w, p| w.msee_pos / p.msee_pos);
+            assert_eq!(ratios.len(), 17, "{strategy}: the robust seeds");
+            holds_at_most(&format!("{strategy}, F = 2, robust seeds: {algorithm}-wmsr / plain without liars"), &ratios, cost);
+        }
+    }
+}
+
+/// What leaving the suspects out buys: with the trimming alone, two liars pulling slowly drag
+/// Algorithm 2's honest agents (0.709 m² mean over seeds 1..=20, 12.7 of it on seed 12), with the
+/// suspects out they do not (0.072; 0.108 on seed 12).
+#[test]
+fn leaving_suspects_out_holds_a_slow_pull_that_trimming_alone_does_not() {
+    let sets = ["byzantine.count=2", "resilient_f=2", "byzantine.strategy=pull"];
+    let with = run_with("byzantine", &sets, |label| label == "alg2-wmsr");
+    let without = run_with("byzantine", &[&sets[..], &["exclude_suspects=false"]].concat(), |label| label == "alg2-wmsr");
+    let gain = on_robust_seeds(by_label(&with, "alg2-wmsr"), by_label(&without, "alg2-wmsr"), |w, n| n.msee_pos / w.msee_pos);
+    holds_at_least("pull, F = 2, robust seeds: alg2-wmsr MSEE without / with the suspects left out", &gain, MEASURED_EXCLUSION_GAIN_PULL);
+    // Seed 12's graph is neither (3, 3)- nor 5-robust: the trimming alone lets the pull through.
+    let seed_12 = |r: &[RunResults]| by_label(r, "alg2-wmsr").seeds.iter().find(|s| s.seed == 12).expect("seed 12").msee_pos;
+    eprintln!("pull, F = 2, seed 12: alg2-wmsr {} m² with the suspects out, {} without", seed_12(&with), seed_12(&without));
+    assert!(seed_12(&with) < 0.12 && seed_12(&without) > 12.0, "seed 12: {} with, {} without", seed_12(&with), seed_12(&without));
+}
+
+/// `effect(a_s, b_s)` on the seeds s whose graph meets a W-MSR condition for the run's F.
+fn on_robust_seeds(a: &RunResults, b: &RunResults, effect: impl Fn(&SeedResult, &SeedResult) -> f64) -> Vec<f64> {
+    a.seeds
+        .iter()
+        .zip(&b.seeds)
+        .filter(|(x, _)| x.robustness.as_ref().is_some_and(|r| r.f_local.holds() == Some(true) || r.f_total.holds() == Some(true)))
+        .map(|(x, y)| effect(x, y))
+        .collect()
+}
+
 /// The price of W-MSR where nobody lies: it leaves out honest extremes too.
 #[test]
 fn wmsr_costs_little_without_liars() {
@@ -119,23 +162,28 @@ fn wmsr_costs_little_without_liars() {
     }
 }
 
-// Measured on 2026-12-14 (alg1, alg2) and on 2026-12-18 (the dkf, after its range cross-check;
-// before it one liar 1.204, two 1.610, noise / pull / equivocate 1.199 / 1.209 / 1.198), seeds
+// Measured on 2026-12-18 with the suspects left out of the rounds (`exclude_suspects`), seeds
 // 1..=20 (the mean of the per-seed ratios; the goals were 1.5 for one liar, 2 for two, 1.5 for
-// the price).
-const MEASURED_ONE_LIAR_ALG1: f64 = 1.066;
-const MEASURED_ONE_LIAR_ALG2: f64 = 1.068;
-const MEASURED_ONE_LIAR_DKF: f64 = 1.209;
-const MEASURED_TWO_LIARS_ALG1: f64 = 1.547;
-const MEASURED_TWO_LIARS_ALG2: f64 = 1.549;
-const MEASURED_TWO_LIARS_DKF: f64 = 1.561;
+// the price). With the trimming alone (before): one liar 1.066 / 1.068 / 1.209 (alg1 / alg2 /
+// dkf), two 1.547 / 1.549 / 1.561, noise 1.025 / 1.026 / 1.204, pull 1.068 / 1.069 / 1.214,
+// equivocate 1.027 / 1.028 / 1.203; the price does not change (nobody is suspected).
+const MEASURED_ONE_LIAR_ALG1: f64 = 1.061;
+const MEASURED_ONE_LIAR_ALG2: f64 = 1.062;
+const MEASURED_ONE_LIAR_DKF: f64 = 1.101;
+const MEASURED_TWO_LIARS_ALG1: f64 = 1.428;
+const MEASURED_TWO_LIARS_ALG2: f64 = 1.430;
+const MEASURED_TWO_LIARS_DKF: f64 = 1.341;
 const MEASURED_PRICE_ALG1: f64 = 1.001;
 const MEASURED_PRICE_ALG2: f64 = 1.002;
-const MEASURED_PRICE_DKF: f64 = 1.304;
+const MEASURED_PRICE_DKF: f64 = 1.302;
 /// Per strategy (one liar, F = 1): alg1, alg2, dkf.
 const STRATEGIES: [(&str, [f64; 3]); 4] = [
-    ("noise", [1.025, 1.026, 1.204]),
-    ("pull", [1.068, 1.069, 1.214]),
-    ("hull", [1.001, 1.002, 1.304]),
-    ("equivocate", [1.027, 1.028, 1.203]),
+    ("noise", [1.032, 1.033, 1.102]),
+    ("pull", [1.030, 1.031, 1.114]),
+    ("hull", [1.001, 1.002, 1.302]),
+    ("equivocate", [1.031, 1.032, 1.100]),
 ];
+/// Per strategy, two liars with F = 2 on the robust seeds: alg1, alg2, dkf.
+const STRATEGIES_F2: [(&str, [f64; 3]); 3] = [("noise", [1.2543, 1.2552, 1.3212]), ("pull", [1.2080, 1.2091, 1.3405]), ("equivocate", [1.2350, 1.2357, 1.3232])];
+/// [0.0228]
+const MEASURED_EXCLUSION_GAIN_PULL: f64 = 1.1147;

@@ -172,13 +172,15 @@ impl Agent {
     pub(super) fn dkf_consensus_step(&mut self, inbox: &Inbox) {
         let eps = self.params.eps;
         let f = self.params.resilient_f as usize;
-        let filter = self.filter();
-        filter.pair = if f == 0 {
-            information::consensus_step(&filter.pair, inbox.information(), eps)
+        if f == 0 {
+            let filter = self.filter();
+            filter.pair = information::consensus_step(&filter.pair, inbox.information(), eps);
         } else {
-            let neighbours: Vec<Information> = inbox.information().collect();
-            crate::resilient::information_step(&filter.pair, &neighbours, eps, f)
-        };
+            let neighbours: Vec<Information> = inbox.information_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, p)| p).collect();
+            let trim = self.trim_after_exclusion();
+            let filter = self.filter();
+            filter.pair = crate::resilient::information_step(&filter.pair, &neighbours, eps, trim);
+        }
     }
 
     /// After the last round: `x = V^{-1} v`, `P = (N V)^{-1}`; the prediction if `V` is not

@@ -34,6 +34,8 @@ pub struct AgentParams {
     pub information: Option<InformationParams>,
     /// W-MSR's F for the rounds and the hull (0: plain consensus).
     pub resilient_f: u32,
+    /// With `resilient_f > 0`, the tick's suspects are left out of its rounds too.
+    pub exclude_suspects: bool,
 }
 
 /// What the `dkf` needs beyond the common keys.
@@ -88,6 +90,7 @@ impl AgentParams {
                 compensate: config.compensate,
             }),
             resilient_f: config.resilient_f,
+            exclude_suspects: config.exclude_suspects,
         }
     }
 }

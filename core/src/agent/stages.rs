@@ -54,13 +54,19 @@ impl Agent {
     /// Grows the hull by the neighbours' (trimmed with resilient consensus).
     fn merge_hulls(&mut self, inbox: &Inbox) {
         let f = self.params.resilient_f as usize;
-        let Some(hull) = self.hull.as_mut() else { return };
+        if self.hull.is_none() {
+            return;
+        }
         if f == 0 {
-            if let Some(other) = inbox.hull() {
+            if let (Some(hull), Some(other)) = (self.hull.as_mut(), inbox.hull()) {
                 hull.merge(other);
             }
         } else {
-            *hull = resilient::merge_hulls(hull, &inbox.hulls(), f);
+            let hulls: Vec<Hull> = inbox.hulls_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, h)| *h).collect();
+            let trim = self.trim_after_exclusion();
+            if let Some(hull) = self.hull.as_mut() {
+                *hull = resilient::merge_hulls(hull, &hulls, trim);
+            }
         }
     }
 
@@ -174,8 +180,8 @@ impl Agent {
             self.estimate = if f == 0 {
                 consensus::consensus_step(&self.estimate, inbox.estimates(), self.params.eps)
             } else {
-                let neighbours: Vec<State> = inbox.estimates().copied().collect();
-                resilient::wmsr_step(&self.estimate, &neighbours, self.params.eps, f)
+                let neighbours: Vec<State> = inbox.estimates_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, x)| *x).collect();
+                resilient::wmsr_step(&self.estimate, &neighbours, self.params.eps, self.trim_after_exclusion())
             };
             self.merge_hulls(inbox);
         }

@@ -33,6 +33,22 @@ impl Agent {
         }
     }
 
+    /// Whether the rounds with resilient consensus take neighbour `slot`'s message: not when it
+    /// is suspected this tick and `exclude_suspects` is on.
+    pub(super) fn trusted(&self, slot: usize) -> bool {
+        !(self.params.exclude_suspects && self.outcome.suspected.get(slot).copied().unwrap_or(false))
+    }
+
+    /// W-MSR's F for the rest once the suspects are out: each one left out is one of the F
+    /// liars the trimming no longer has to allow for.
+    pub(super) fn trim_after_exclusion(&self) -> usize {
+        let f = self.params.resilient_f as usize;
+        if !self.params.exclude_suspects {
+            return f;
+        }
+        f.saturating_sub(self.outcome.suspected.iter().filter(|s| **s).count())
+    }
+
     fn mark(&mut self, own: &State, by_slot: Vec<(usize, State)>) {
         let values: Vec<State> = by_slot.iter().map(|(_, x)| *x).collect();
         for ((slot, _), out) in by_slot.iter().zip(suspicion::outlying_estimates(own, &values)) {
