@@ -109,19 +109,19 @@ fn every_strategy_is_held_by_wmsr() {
     }
 }
 
-/// F = 2 against the other strategies, on the seeds whose graph meets W-MSR's condition for
-/// two liars (17 of 20: not 5, 7 and 12, where the guarantee does not hold and `cotrack sim`
-/// warns; the dkf against `pull` on seed 12 measured 17 m²).
+/// F = 2 against the other strategies, on every seed, also 5, 7 and 12, whose graphs do not
+/// meet W-MSR's condition for two liars (`cotrack sim` warns): there the suspects left out and
+/// the confidence cap hold what the trimming alone did not (Algorithm 2 against `pull` on seed
+/// 12: 12.7 m²; the dkf, before the cap: 17.4 m²).
 #[test]
-fn two_liars_of_every_strategy_with_f_2_on_robust_graphs() {
+fn two_liars_of_every_strategy_with_f_2() {
     let clean = clean();
     for (strategy, measured) in STRATEGIES_F2 {
         let attacked = run_with("byzantine", &["byzantine.count=2", "resilient_f=2", &format!("byzantine.strategy={strategy}")], resilient);
         for (algorithm, cost) in ["alg1", "alg2", "dkf"].iter().zip(measured) {
             let wmsr = by_label(&attacked, &format!("{algorithm}-wmsr"));
-            let ratios: Vec<f64> = on_robust_seeds(wmsr, by_label(clean, algorithm), |w, p| w.msee_pos / p.msee_pos);
-            assert_eq!(ratios.len(), 17, "{strategy}: the robust seeds");
-            holds_at_most(&format!("{strategy}, F = 2, robust seeds: {algorithm}-wmsr / plain without liars"), &ratios, cost);
+            let ratios: Vec<f64> = wmsr.seeds.iter().zip(&by_label(clean, algorithm).seeds).map(|(w, p)| w.msee_pos / p.msee_pos).collect();
+            holds_at_most(&format!("{strategy}, F = 2: {algorithm}-wmsr / plain without liars"), &ratios, cost);
         }
     }
 }
@@ -160,30 +160,38 @@ fn wmsr_costs_little_without_liars() {
         let ratio = paired(&clean, algorithm, &format!("{algorithm}-wmsr"), |p, w| w.msee_pos / p.msee_pos);
         holds_at_most(&format!("no liars: {algorithm}-wmsr / {algorithm}"), &ratio, price);
     }
+    let f2 = run_with("byzantine", &["byzantine.count=0", "resilient_f=2"], resilient);
+    for (algorithm, price) in [("alg1", MEASURED_PRICE_F2_ALG1), ("alg2", MEASURED_PRICE_F2_ALG2), ("dkf", MEASURED_PRICE_F2_DKF)] {
+        holds_at_most(&format!("no liars, F = 2: {algorithm}-wmsr / {algorithm}"), &resilient_cost(&f2, clean, algorithm), price);
+    }
 }
 
-// Measured on 2026-12-18 with the suspects left out of the rounds (`exclude_suspects`), seeds
-// 1..=20 (the mean of the per-seed ratios; the goals were 1.5 for one liar, 2 for two, 1.5 for
-// the price). With the trimming alone (before): one liar 1.066 / 1.068 / 1.209 (alg1 / alg2 /
-// dkf), two 1.547 / 1.549 / 1.561, noise 1.025 / 1.026 / 1.204, pull 1.068 / 1.069 / 1.214,
-// equivocate 1.027 / 1.028 / 1.203; the price does not change (nobody is suspected).
+// Measured on 2026-12-18 with the suspects left out of the rounds (`exclude_suspects`) and the
+// dkf's confidence capped, seeds 1..=20 (the mean of the per-seed ratios; the goals were 1.5 for
+// one liar, 2 for two, 1.5 for the price). With the trimming alone (before): one liar 1.066 /
+// 1.068 / 1.209 (alg1 / alg2 / dkf), two 1.547 / 1.549 / 1.561, noise 1.025 / 1.026 / 1.204,
+// pull 1.068 / 1.069 / 1.214, equivocate 1.027 / 1.028 / 1.203; the dkf's price 1.304 (F = 1)
+// and 1.76 (F = 2, ratio of the means) with its most confident pairs left out, not capped.
 const MEASURED_ONE_LIAR_ALG1: f64 = 1.061;
 const MEASURED_ONE_LIAR_ALG2: f64 = 1.062;
-const MEASURED_ONE_LIAR_DKF: f64 = 1.101;
+const MEASURED_ONE_LIAR_DKF: f64 = 1.067;
 const MEASURED_TWO_LIARS_ALG1: f64 = 1.428;
 const MEASURED_TWO_LIARS_ALG2: f64 = 1.430;
-const MEASURED_TWO_LIARS_DKF: f64 = 1.341;
+const MEASURED_TWO_LIARS_DKF: f64 = 1.235;
 const MEASURED_PRICE_ALG1: f64 = 1.001;
 const MEASURED_PRICE_ALG2: f64 = 1.002;
-const MEASURED_PRICE_DKF: f64 = 1.302;
+const MEASURED_PRICE_DKF: f64 = 1.176;
+const MEASURED_PRICE_F2_ALG1: f64 = 1.350;
+const MEASURED_PRICE_F2_ALG2: f64 = 1.352;
+const MEASURED_PRICE_F2_DKF: f64 = 1.506;
 /// Per strategy (one liar, F = 1): alg1, alg2, dkf.
 const STRATEGIES: [(&str, [f64; 3]); 4] = [
-    ("noise", [1.032, 1.033, 1.102]),
-    ("pull", [1.030, 1.031, 1.114]),
-    ("hull", [1.001, 1.002, 1.302]),
-    ("equivocate", [1.031, 1.032, 1.100]),
+    ("noise", [1.032, 1.033, 1.068]),
+    ("pull", [1.030, 1.031, 1.069]),
+    ("hull", [1.001, 1.002, 1.175]),
+    ("equivocate", [1.031, 1.032, 1.067]),
 ];
-/// Per strategy, two liars with F = 2 on the robust seeds: alg1, alg2, dkf.
-const STRATEGIES_F2: [(&str, [f64; 3]); 3] = [("noise", [1.2543, 1.2552, 1.3212]), ("pull", [1.2080, 1.2091, 1.3405]), ("equivocate", [1.2350, 1.2357, 1.3232])];
+/// Per strategy, two liars with F = 2: alg1, alg2, dkf.
+const STRATEGIES_F2: [(&str, [f64; 3]); 3] = [("noise", [1.2271, 1.2281, 1.2245]), ("pull", [1.2271, 1.2284, 1.2308]), ("equivocate", [1.2488, 1.2498, 1.2275])];
 /// [0.0228]
 const MEASURED_EXCLUSION_GAIN_PULL: f64 = 1.1147;

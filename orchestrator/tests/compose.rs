@@ -6,9 +6,11 @@
 //! the README's test command (and CI) runs them with `--include-ignored`.
 
 mod deployed;
+mod status;
 
-use deployed::{alg2_of, assert_default_equals_sim, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, since, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
+use deployed::{alg2_of, assert_default_equals_sim, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
 use serde_json::Value;
+use status::{assert_suspected_within_5_ticks, liar_suspected, since};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -259,14 +261,8 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     assert!(ids(&s["byzantine"]).is_empty() && ids(&s["suspected"]).is_empty(), "agent 5 compromised agent 2: {s}");
     let before = deployed.status().expect("status");
     host(&["attack", "start", "--byzantine", "3"]);
-    let suspected = deployed.wait_status("agent 3 suspected", long, |s| {
-        since(s, "suspected_since", 3).is_some() && since(s, "byzantine_since", 3).is_some() && ids(&s["byzantine"]) == [3]
-    });
-    let (lying_from, suspected_from) = (since(&suspected, "byzantine_since", 3).expect("lying"), since(&suspected, "suspected_since", 3).expect("suspected"));
-    eprintln!("agent 3 lies from tick {lying_from}, suspected from tick {suspected_from}");
-    let reported_3 = before["reported"].as_array().expect("reported").iter().find(|p| p[0] == 3).and_then(|p| p[1].as_u64()).expect("agent 3 reported");
-    assert!(lying_from > reported_3, "it lies after it was told to: {suspected}");
-    assert!((lying_from..=lying_from + 5).contains(&suspected_from), "agent 3 lies from tick {lying_from}, suspected from tick {suspected_from}: {suspected}");
+    let suspected = deployed.wait_status("agent 3 suspected", long, |s| liar_suspected(s, 3));
+    assert_suspected_within_5_ticks(&before, &suspected, 3);
     let later = deployed.wait_status("20 ticks of lies", long, |s| tick(s) >= tick(&suspected) + 20);
     // The honest agents' last 10 ticks (plain consensus: 10^4 m² and more). Measured
     // 2026-12-18: 0.33 and 0.50 m² with the liar, 0.07 to 0.23 m² without it (before it and

@@ -2,8 +2,10 @@
 //! Every test bounds its time and stops what it started, by PID, also when it fails.
 
 mod common;
+mod status;
 
-use common::{all_pids, alive, assert_all_gone, cotrack, ids, pids_in, run_bounded, serial, since, stderr, KillOnDrop, UpNetwork};
+use common::{all_pids, alive, assert_all_gone, cotrack, ids, pids_in, run_bounded, serial, stderr, KillOnDrop, UpNetwork};
+use status::{assert_suspected_within_5_ticks, liar_suspected, since};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -201,14 +203,8 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
     let tick = |s: &serde_json::Value| s["tick"].as_u64().expect("tick");
     // The delay in the run's ticks, from the liar's and its neighbours' own reports: the
     // moments `attack start` returned and `cotrack status` asked are a busy machine's.
-    let s = net.wait_status("agent 3 suspected", Duration::from_secs(10), |s| {
-        since(s, "suspected_since", 3).is_some() && since(s, "byzantine_since", 3).is_some() && ids(&s["byzantine"]) == [3]
-    });
-    let (lying_from, suspected_from) = (since(&s, "byzantine_since", 3).expect("lying"), since(&s, "suspected_since", 3).expect("suspected"));
-    eprintln!("agent 3 lies from tick {lying_from}, suspected from tick {suspected_from}");
-    let reported_3 = before["reported"].as_array().expect("reported").iter().find(|p| p[0] == 3).and_then(|p| p[1].as_u64()).expect("agent 3 reported");
-    assert!(lying_from > reported_3, "it lies after it was told to: {s}");
-    assert!((lying_from..=lying_from + 5).contains(&suspected_from), "agent 3 lies from tick {lying_from}, suspected from tick {suspected_from}: {s}");
+    let s = net.wait_status("agent 3 suspected", Duration::from_secs(10), |s| liar_suspected(s, 3));
+    assert_suspected_within_5_ticks(&before, &s, 3);
     let suspected_at = tick(&s);
     // Twenty ticks of lies later the honest network still tracks (plain consensus: 10^5 m²).
     // The running mean since tick 1 is still the start-up's here (0.6 m² over the first 36

@@ -56,6 +56,12 @@ fn a_trimmed_information_round_leaves_out_the_liar() {
     all.push(sure);
     let next = information_step(&own, &all, 0.1, 1);
     assert!(next.matrix.trace() < 2.0 * own.matrix.trace(), "the confident liar's weight got in");
+    // By hand: every honest pair has the own pair's matrix, so the cap is its trace and the
+    // liar's pair is scaled by 0.05 / 5 to the same matrix; the round leaves the matrix as it
+    // is and moves the estimate as an honest neighbour at 0.2 would.
+    assert!((next.matrix - own.matrix).norm() < 1e-12 * own.matrix.norm(), "capped to an honest confidence");
+    let as_honest = information_step(&own, &[honest.as_slice(), &[pair_at(0.2, 0.05)]].concat(), 0.1, 1);
+    assert!((next.vector - as_honest.vector).norm() < 1e-12 * as_honest.vector.norm());
     // Without trimming both get in.
     let plain = information_step(&own, &[honest.as_slice(), &[far]].concat(), 0.1, 0);
     assert!(plain.estimate(1.0).expect("pd").0[0] > 3.0);

@@ -103,12 +103,6 @@ pub fn ids(v: &serde_json::Value) -> Vec<u64> {
     v.as_array().map(|a| a.iter().filter_map(|x| x.as_u64()).collect()).unwrap_or_default()
 }
 
-/// The tick `agent` has been in the status's `key` (e.g. "flagged_since") since, if it is:
-/// detection delays in the run's own ticks.
-pub fn since(s: &serde_json::Value, key: &str, agent: u64) -> Option<u64> {
-    s[key].as_array()?.iter().find(|p| p[0] == agent)?[1].as_u64()
-}
-
 /// A network started by `cotrack up` with its own state file; dropping it kills what is left.
 pub struct UpNetwork {
     pub state: PathBuf,

@@ -283,12 +283,6 @@ pub fn tick(s: &Value) -> u64 {
     s["tick"].as_u64().unwrap_or(0)
 }
 
-/// The tick `agent` has been in the status's `key` (e.g. "flagged_since") since, if it is:
-/// detection delays in the run's own ticks.
-pub fn since(s: &Value, key: &str, agent: u64) -> Option<u64> {
-    s[key].as_array()?.iter().find(|p| p[0] == agent)?[1].as_u64()
-}
-
 pub fn read_json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).expect("json")
 }
