@@ -1,8 +1,8 @@
 //! The dkf's compensation of a flagged range (DESIGN section 7): while an agent's own range is
-//! flagged, a scalar Kalman filter tracks its bias, observed as the range's residual against
-//! the position its neighbours' ranges alone fix (the cross-check, which holds no own range
-//! and no prediction), and modelled as a random walk, so that a constant or slowly changing
-//! bias is learnt and a jump starts it over. Once learnt, the range less the bias is as good as
+//! flagged, a two-state Kalman filter tracks its bias and the bias's rate, observed as the
+//! range's residual against the position its neighbours' ranges alone fix (the cross-check,
+//! which holds no own range and no prediction), each modelled as a random walk, so that a
+//! constant or slowly changing bias is learnt and a jump starts it over. Once learnt, the range less the bias is as good as
 //! a clean range with the bias estimate's variance added: a victim's sensor goes on informing
 //! the network instead of being left out for the rest of the attack.
 

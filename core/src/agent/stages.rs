@@ -54,19 +54,16 @@ impl Agent {
     /// Grows the hull by the neighbours' (trimmed with resilient consensus).
     fn merge_hulls(&mut self, inbox: &Inbox) {
         let f = self.params.resilient_f as usize;
-        if self.hull.is_none() {
-            return;
-        }
+        // The trusted hulls are gathered before `self.hull` is borrowed for the merge.
+        let trusted: Vec<Hull> = if f == 0 { Vec::new() } else { inbox.hulls_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, h)| *h).collect() };
+        let trim = self.trim_after_exclusion();
+        let Some(hull) = self.hull.as_mut() else { return };
         if f == 0 {
-            if let (Some(hull), Some(other)) = (self.hull.as_mut(), inbox.hull()) {
+            if let Some(other) = inbox.hull() {
                 hull.merge(other);
             }
         } else {
-            let hulls: Vec<Hull> = inbox.hulls_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, h)| *h).collect();
-            let trim = self.trim_after_exclusion();
-            if let Some(hull) = self.hull.as_mut() {
-                *hull = resilient::merge_hulls(hull, &hulls, trim);
-            }
+            *hull = resilient::merge_hulls(hull, &trusted, trim);
         }
     }
 
