@@ -1,7 +1,9 @@
 //! Turning what the collector has gathered into one [`Telemetry`] message per tick, in tick
 //! order: a tick goes out once every present agent has reported it with its truth and ground
-//! truth in, or, with something missing, once the network is two ticks further (a late or dead
-//! agent is shown as not reporting rather than holding the view back).
+//! truth in, or, with something missing, once the agents' reports are two ticks further (a late
+//! or dead agent is shown as not reporting rather than holding the view back). Late is counted
+//! in the agents' ticks, not the target-sim's: agents slower than dt run a few ticks behind it,
+//! and every tick would go out before their reports came.
 
 use crate::collector::Collected;
 use cotrack_core::metrics;
@@ -10,8 +12,14 @@ use cotrack_net::deployment::Deployment;
 use cotrack_net::telemetry::{self, AgentTelemetry, Telemetry, SCHEMA};
 use std::collections::BTreeSet;
 
-/// How many ticks the network may run ahead before a tick with reports missing goes out.
+/// How many ticks the agents' reports may run ahead before a tick with reports missing goes out.
 const LATE_AFTER_TICKS: u32 = 2;
+
+/// With no agent going further (every one dead, cut off or stuck), how many ticks the
+/// target-sim may run ahead before a tick goes out anyway, so that the view still moves: far
+/// beyond how far behind agents slower than dt run (they skip to the newest measurement; 5
+/// ticks measured on two loaded cores).
+const STALLED_AFTER_TICKS: u32 = 20;
 
 /// The telemetry of one run, tick after tick.
 pub struct TelemetryFeed {
@@ -42,9 +50,12 @@ impl TelemetryFeed {
         let Some(earliest) = earliest else { return Vec::new() };
         // A collector that started late, or ticks pruned from its window: go on from what it has.
         let mut next = self.next.unwrap_or(earliest).max(earliest);
-        let newest = c.reports.keys().next_back().map_or(0, |(t, _)| *t).max(c.network_tick);
+        let reported = c.reports.keys().next_back().map_or(0, |(t, _)| *t);
+        let due = |tick: u32| {
+            c.tick_complete(tick) || reported >= tick + LATE_AFTER_TICKS || c.network_tick >= tick + STALLED_AFTER_TICKS
+        };
         let mut out = Vec::new();
-        while next <= newest && (c.tick_complete(next) || newest >= next + LATE_AFTER_TICKS) {
+        while next <= reported.max(c.network_tick) && due(next) {
             out.push(self.tick(c, next, dropped));
             next += 1;
         }
@@ -164,5 +175,36 @@ mod tests {
         let json: serde_json::Value = serde_json::from_str(&out[0].to_json()).expect("json");
         assert_eq!(json["schema"], 1);
         assert!(json["agents"][1]["error_m"].is_null());
+    }
+
+    #[test]
+    fn agents_behind_the_target_sim_are_waited_for_and_a_stalled_network_still_moves() {
+        let mut f = feed(2);
+        let mut c = Collected::default();
+        for a in [0, 1] {
+            c.on_presence(Presence::Joined(Role::Agent, Some(a)));
+        }
+        let measure = |c: &mut Collected, tick| {
+            c.on_truth(TruthMsg { tick, state: [0.0; 6], measurements: Vec::new() });
+            c.attacked.insert(tick, Vec::new());
+        };
+        for tick in 1..=8 {
+            measure(&mut c, tick);
+        }
+        let ticks = |out: Vec<Telemetry>| out.iter().map(|t| (t.tick, t.agents.iter().filter(|a| a.reported).count())).collect::<Vec<_>>();
+        c.on_report(report(0, 1));
+        c.on_report(report(1, 1));
+        assert_eq!(ticks(f.due(&c, 0)), vec![(1, 2)], "the target-sim 7 ticks ahead sends out no tick the agents are still on");
+        c.on_report(report(0, 2));
+        assert!(f.due(&c, 0).is_empty(), "agent 1 is one tick behind agent 0: waited for");
+        c.on_report(report(1, 2));
+        assert_eq!(ticks(f.due(&c, 0)), vec![(2, 2)]);
+        // Nobody reports again: the view moves on once the target-sim is 20 ticks further.
+        for tick in 9..=22 {
+            measure(&mut c, tick);
+        }
+        assert!(f.due(&c, 0).is_empty(), "target-sim at 22, next tick 3");
+        measure(&mut c, 23);
+        assert_eq!(ticks(f.due(&c, 0)), vec![(3, 0)]);
     }
 }
