@@ -284,10 +284,15 @@ impl Node {
         self.settle(now);
     }
 
-    /// Joins the run at `to`, dropping what was buffered for earlier ticks.
+    /// Joins the run at `to`, dropping what was buffered for earlier ticks. In realtime an
+    /// agent under way only skips ticks (it was slow, not away) and keeps its error bound.
     fn rejoin_at(&mut self, to: Tick) {
         self.notices.push_back(Notice::Rejoined { from: self.agent.tick(), to });
-        self.agent.rejoin(to);
+        if self.when_behind == WhenBehind::FinishThenNewest && self.agent.tick().0 >= 1 {
+            self.agent.skip_to(to);
+        } else {
+            self.agent.rejoin(to);
+        }
         // Cut off, it saw its neighbours leave; those present now are waited for again.
         for &j in self.agent.neighbours().to_vec().iter() {
             self.agent.set_neighbour_alive(j, self.present.contains(&j));

@@ -394,6 +394,18 @@ impl Agent {
         self.release_buffered();
     }
 
+    /// Goes on at `tick`, ahead of the tick in hand, because the run is (realtime, slower than
+    /// dt): as [`Agent::rejoin`], the neighbours' mean becoming its estimate, but with its error
+    /// bound kept. It was not away: the mean it adopts is as good as theirs, whose bounds run
+    /// as its own did. Back at `rho0` at every skip, the threshold stayed near its start-up
+    /// value (18 against 3.6 between skips, measured on the default scenario with the network
+    /// skipping every other tick), and only attacks far above that were flagged.
+    pub fn skip_to(&mut self, tick: Tick) {
+        let bound = self.error_bound;
+        self.rejoin(tick);
+        self.error_bound = bound;
+    }
+
     /// Counts an input its driver could not use (a measurement for a tick long past, say).
     pub(crate) fn count_drop(&mut self, why: Dropped) {
         self.stats.drop(why);

@@ -193,6 +193,27 @@ fn behind_in_realtime_a_node_finishes_its_tick_then_goes_on_at_the_newest_measur
     }
 }
 
+/// Eq. 9's threshold of tick k is `||A|| (rho_{k-1} + f + b_w + b_v)`: after a realtime skip
+/// from tick 1 to 3 it is built on tick 1's bound, not on `rho0` as after a rejoin.
+#[test]
+fn a_realtime_skip_keeps_the_error_bound() {
+    let mut nodes = realtime_pair();
+    for n in nodes.iter_mut() {
+        for tick in 1..=3 {
+            n.handle_measurement(Duration::ZERO, measurement(tick));
+        }
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    let reports: Vec<crate::agent::TickReport> = std::iter::from_fn(|| nodes[0].poll_event()).filter_map(|e| if let Event::Tick(r) = e { Some(r) } else { None }).collect();
+    let [first, after_skip] = &reports[..] else { panic!("ticks 1 and 3 reported: {reports:?}") };
+    assert_eq!((first.tick, after_skip.tick), (Tick(1), Tick(3)));
+    let c = config();
+    assert!(first.error_bound < c.rho0 - 1.0, "tick 1's bound {} is below rho0 {}: the check below tells them apart", first.error_bound, c.rho0);
+    let norm_a = first.threshold / (c.rho0 + first.mismatch_used + c.b_w + c.b_v);
+    let expected = norm_a * (first.error_bound + after_skip.mismatch_used + c.b_w + c.b_v);
+    assert!((after_skip.threshold - expected).abs() <= 1e-12 * expected, "threshold {} after the skip, {expected} from tick 1's bound", after_skip.threshold);
+}
+
 #[test]
 fn in_lockstep_a_later_measurement_abandons_the_tick_in_progress() {
     let mut nodes = [node(0, None), node(1, None)];
