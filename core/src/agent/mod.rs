@@ -399,7 +399,8 @@ impl Agent {
     /// bound kept. It was not away: the mean it adopts is as good as theirs, whose bounds run
     /// as its own did. Back at `rho0` at every skip, the threshold stayed near its start-up
     /// value (18 against 3.6 between skips, measured on the default scenario with the network
-    /// skipping every other tick), and only attacks far above that were flagged.
+    /// skipping every other tick), and only attacks far above that were flagged. The dkf still
+    /// takes the prior's covariance with the adopted mean, as after a rejoin.
     pub fn skip_to(&mut self, tick: Tick) {
         let bound = self.error_bound;
         self.rejoin(tick);
