@@ -21,6 +21,13 @@ pub const QUIET_AFTER_TARGET_SIM: std::time::Duration = std::time::Duration::fro
 /// The ticks `Status::recent_msee_pos` averages over: one second at the default dt.
 pub const RECENT_TICKS: u32 = 10;
 
+/// How many ticks an agent's latest report may be behind the newest and still say what it is
+/// now (flagged, lying, suspecting): one second at the default dt, as `RECENT_TICKS`. Slower
+/// than dt, agents skip ticks, not all the same ones: with 1 tick `status` left a flagged
+/// victim out of 3 of 6 answers on two loaded cores, with 3 out of 2 of 12. A dead agent
+/// leaves `alive` at once; its last report ages out of these lists within a second.
+const FRESH_TICKS: u32 = 10;
+
 #[derive(Debug, Default)]
 pub struct Collected {
     pub reports: BTreeMap<(u32, u32), TickReportMsg>,
@@ -196,11 +203,11 @@ impl Collected {
     pub fn status(&self, run: &str, mode: &str, agents: u32, dropped: u64) -> Status {
         let tick = self.latest.values().map(|r| r.tick).max().unwrap_or(0);
         let means: Vec<f64> = self.error_sums.values().filter(|(_, n)| *n > 0).map(|(s, n)| s / *n as f64).collect();
-        let flagged: Vec<u32> = self.latest.values().filter(|r| r.flagged && r.tick + 1 >= tick).map(|r| r.agent).collect();
-        let fresh_honest: BTreeSet<u32> = self.latest.values().filter(|r| r.tick + 1 >= tick && !r.lying).map(|r| r.agent).collect();
+        let flagged: Vec<u32> = self.latest.values().filter(|r| r.flagged && r.tick + FRESH_TICKS >= tick).map(|r| r.agent).collect();
+        let fresh_honest: BTreeSet<u32> = self.latest.values().filter(|r| r.tick + FRESH_TICKS >= tick && !r.lying).map(|r| r.agent).collect();
         let suspected: BTreeSet<u32> = fresh_honest.iter().flat_map(|a| self.latest[a].suspects.iter().copied()).collect();
         let suspected: Vec<u32> = suspected.into_iter().collect();
-        let byzantine: Vec<u32> = self.latest.values().filter(|r| r.lying && r.tick + 1 >= tick).map(|r| r.agent).collect();
+        let byzantine: Vec<u32> = self.latest.values().filter(|r| r.lying && r.tick + FRESH_TICKS >= tick).map(|r| r.agent).collect();
         Status {
             run: run.to_string(),
             mode: mode.to_string(),
@@ -465,5 +472,20 @@ pub(crate) mod tests {
         c.on_attack_log(log(18, Vec::new()));
         let status = c.status("r", "realtime", 1, 0);
         assert!(status.flagged_since.is_empty() && status.attacked_since.is_empty(), "{status:?}");
+    }
+
+    #[test]
+    fn status_keeps_an_agent_that_skipped_the_latest_ticks_but_not_one_long_silent() {
+        let mut c = Collected::default();
+        let flagged = |agent: u32, tick: u32| {
+            let AgentReport::Tick(mut r) = report(agent, tick) else { unreachable!() };
+            r.flagged = true;
+            AgentReport::Tick(r)
+        };
+        c.on_report(flagged(1, 10));
+        c.on_report(flagged(2, 9));
+        c.on_report(report(0, 20));
+        let status = c.status("r", "realtime", 3, 0);
+        assert_eq!(status.flagged, vec![1], "agent 1's report is 10 ticks old (it skipped them), agent 2's 11 (silent)");
     }
 }
