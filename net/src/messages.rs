@@ -151,6 +151,7 @@ pub struct Status {
     pub tick: u32,
     pub agents: u32,
     pub alive: Vec<u32>,
+    /// Agents whose latest report, if it is of the last 10 ticks, is flagged.
     pub flagged: Vec<u32>,
     pub attacked: Vec<u32>,
     /// (agent, tick) of each flagged agent: the first tick of its flags since it last reported
@@ -160,7 +161,8 @@ pub struct Status {
     /// (agent, tick) of each agent under attack at the latest tick of the attacker's log: the
     /// first tick of that attack (ground truth).
     pub attacked_since: Vec<(u32, u32)>,
-    /// Agents some neighbour suspected at the latest tick, and agents lying (ground truth).
+    /// Agents some neighbour suspected in its latest report, and agents lying (ground truth):
+    /// of each agent, its latest report if it is of the last 10 ticks (agents skip ticks).
     pub suspected: Vec<u32>,
     pub byzantine: Vec<u32>,
     /// (agent, tick) of each suspected agent: the earliest first tick of the runs of suspicion

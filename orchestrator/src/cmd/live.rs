@@ -84,7 +84,7 @@ pub fn status(args: StatusArgs) -> Result<()> {
     println!("alive:    {} of {} agents {:?}", status.alive.len(), status.agents, status.alive);
     println!("flagged:  {}", since(&status.flagged, &status.flagged_since));
     println!("attacked: {} (ground truth, from the attacker's log)", since(&status.attacked, &status.attacked_since));
-    println!("suspected: {} (by a neighbour, latest tick)", since(&status.suspected, &status.suspected_since));
+    println!("suspected: {} (by a neighbour, in its latest report)", since(&status.suspected, &status.suspected_since));
     if !status.byzantine.is_empty() {
         println!("compromised: {} (ground truth, from their own reports)", since(&status.byzantine, &status.byzantine_since));
     }
