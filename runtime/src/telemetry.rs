@@ -55,7 +55,8 @@ impl TelemetryFeed {
             c.tick_complete(tick) || reported >= tick + LATE_AFTER_TICKS || c.network_tick >= tick + STALLED_AFTER_TICKS
         };
         let mut out = Vec::new();
-        while next <= reported.max(c.network_tick) && due(next) {
+        // Each condition needs `next` at or below the newest tick anything came for.
+        while due(next) {
             out.push(self.tick(c, next, dropped));
             next += 1;
         }

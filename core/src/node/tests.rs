@@ -151,9 +151,14 @@ fn a_delayed_message_is_released_at_its_time() {
     assert_eq!(nodes[0].stats().stages_timed_out, 0);
 }
 
+/// The reports a node has emitted since the last call.
+fn reports(node: &mut Node) -> Vec<crate::agent::TickReport> {
+    std::iter::from_fn(|| node.poll_event()).filter_map(|e| if let Event::Tick(r) = e { Some(r) } else { None }).collect()
+}
+
 /// The ticks of the reports a node has emitted since the last call.
 fn reported(node: &mut Node) -> Vec<u32> {
-    std::iter::from_fn(|| node.poll_event()).filter_map(|e| if let Event::Tick(r) = e { Some(r.tick.0) } else { None }).collect()
+    reports(node).iter().map(|r| r.tick.0).collect()
 }
 
 /// Two realtime nodes, each seeing the other present, past the start-up phase.
@@ -204,7 +209,7 @@ fn a_realtime_skip_keeps_the_error_bound() {
         }
     }
     exchange(&mut nodes, Duration::ZERO);
-    let reports: Vec<crate::agent::TickReport> = std::iter::from_fn(|| nodes[0].poll_event()).filter_map(|e| if let Event::Tick(r) = e { Some(r) } else { None }).collect();
+    let reports = reports(&mut nodes[0]);
     let [first, after_skip] = &reports[..] else { panic!("ticks 1 and 3 reported: {reports:?}") };
     assert_eq!((first.tick, after_skip.tick), (Tick(1), Tick(3)));
     let c = config();
