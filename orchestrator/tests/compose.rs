@@ -257,8 +257,12 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     let out = deployed.compose(&["exec", "-T", "agent-5", "cotrack", "attack", "start", "--byzantine", "2"]);
     assert!(out.status.success(), "{}", text(&out));
     std::thread::sleep(Duration::from_secs(2));
+    // Agent 2 neither lies (its own report) nor is seen to. Not "nobody suspected": this
+    // draw's sparse graph (8 agents, 2-3 neighbours) has benign suspicions of its own, the
+    // same in `cotrack sim` (agent 5 at ticks 79, 105, 238 and 241: 5 of 2400 pairs), and
+    // CI's status once landed on tick 238.
     let s = deployed.status().expect("status");
-    assert!(ids(&s["byzantine"]).is_empty() && ids(&s["suspected"]).is_empty(), "agent 5 compromised agent 2: {s}");
+    assert!(ids(&s["byzantine"]).is_empty() && !ids(&s["suspected"]).contains(&2), "agent 5 compromised agent 2: {s}");
     let before = deployed.status().expect("status");
     host(&["attack", "start", "--byzantine", "3"]);
     let suspected = deployed.wait_status("agent 3 suspected", long, |s| liar_suspected(s, 3));
