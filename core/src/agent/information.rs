@@ -64,8 +64,9 @@ impl Agent {
     pub(super) fn dkf_measurement_update(&mut self, inbox: &Inbox) {
         let inputs = std::mem::take(&mut self.inputs);
         let dt = self.params.dt;
-        if self.adopt_neighbours_mean(inbox) {
-            // Back from an absence, with the prior's uncertainty.
+        if self.adopt_neighbours_mean(inbox) == Some(Return::Rejoined) {
+            // Back from an absence, with the prior's uncertainty (a skip keeps its own: see
+            // `Agent::skip_to`).
             let filter = self.filter();
             filter.covariance = information::prior_covariance(filter.params.x0_sigma);
             filter.cusum = 0.0;

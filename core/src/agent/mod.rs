@@ -44,6 +44,15 @@ struct TickInputs {
     exact_mismatch: Option<f64>,
 }
 
+/// How an agent came to take its neighbours' mean: back from an absence (a restarted process:
+/// its own state is stale) or on at a later tick because the run is (realtime, slower than dt:
+/// it was not away, only behind).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Return {
+    Rejoined,
+    Skipped,
+}
+
 /// The detection results of the tick in progress, reported when its rounds are done.
 #[derive(Clone, Debug, Default)]
 struct TickOutcome {
@@ -77,8 +86,9 @@ pub struct Agent {
     inbox: Inbox,
     /// Neighbours the driver believes present; a stage does not wait for the others.
     alive: Vec<bool>,
-    /// After `rejoin`: start from the neighbours' estimates at the next range exchange.
-    adopt_neighbours: bool,
+    /// After `rejoin` or `skip_to`: start from the neighbours' estimates at the next range
+    /// exchange, and how it got there.
+    adopting: Option<Return>,
     /// Messages for the stage right after the current one: in a synchronous exchange a
     /// neighbour is at most one stage ahead, so this is where nearly all early ones go.
     next_inbox: Inbox,
@@ -146,7 +156,7 @@ impl Agent {
             hull: None,
             inbox: Inbox::new(degree),
             alive: vec![true; degree],
-            adopt_neighbours: false,
+            adopting: None,
             next_inbox: Inbox::new(degree),
             ahead: BTreeMap::new(),
             inputs: TickInputs::default(),
@@ -376,6 +386,10 @@ impl Agent {
     /// earlier stages, skips the start-up phase, and at its first range exchange takes the
     /// mean of its neighbours' estimates as its own, with the error bound back at `rho0`.
     pub fn rejoin(&mut self, tick: Tick) {
+        self.go_on_at(tick, Return::Rejoined);
+    }
+
+    fn go_on_at(&mut self, tick: Tick, how: Return) {
         if self.started && tick <= self.tick {
             return;
         }
@@ -388,8 +402,10 @@ impl Agent {
         self.inbox.clear();
         self.next_inbox.clear();
         self.ahead.retain(|(t, _), _| *t >= tick.0);
-        self.adopt_neighbours = true;
-        self.error_bound = self.params.rho0;
+        self.adopting = Some(how);
+        if how == Return::Rejoined {
+            self.error_bound = self.params.rho0;
+        }
         self.stats.rejoins += 1;
         self.release_buffered();
     }
@@ -399,12 +415,13 @@ impl Agent {
     /// bound kept. It was not away: the mean it adopts is as good as theirs, whose bounds run
     /// as its own did. Back at `rho0` at every skip, the threshold stayed near its start-up
     /// value (18 against 3.6 between skips, measured on the default scenario with the network
-    /// skipping every other tick), and only attacks far above that were flagged. The dkf still
-    /// takes the prior's covariance with the adopted mean, as after a rejoin.
+    /// skipping every other tick), and only attacks far above that were flagged. The dkf keeps
+    /// its covariance, CUSUM and learnt bias for the same reason: back at the prior's
+    /// covariance (25 m² per axis) a range 3 m off had a NIS of about 0.3 at every tick after
+    /// a skip, against 40 to 80 between skips (measured on `cotrack up --algorithm dkf`, the
+    /// machine busy).
     pub fn skip_to(&mut self, tick: Tick) {
-        let bound = self.error_bound;
-        self.rejoin(tick);
-        self.error_bound = bound;
+        self.go_on_at(tick, Return::Skipped);
     }
 
     /// Counts an input its driver could not use (a measurement for a tick long past, say).

@@ -67,14 +67,12 @@ impl Agent {
         }
     }
 
-    /// After `rejoin`: the mean of the neighbours' estimates (stage 0 carries their last
-    /// tick's, trimmed by W-MSR's F with resilient consensus) becomes the agent's; true if it
-    /// did. With none in (all timed out) it tries again next tick: an own estimate from before a
-    /// long absence would be flagged and never corrected.
-    pub(super) fn adopt_neighbours_mean(&mut self, inbox: &Inbox) -> bool {
-        if !self.adopt_neighbours {
-            return false;
-        }
+    /// After `rejoin` or `skip_to`: the mean of the neighbours' estimates (stage 0 carries
+    /// their last tick's, trimmed by W-MSR's F with resilient consensus) becomes the agent's;
+    /// how it came back if it did. With none in (all timed out) it tries again next tick: an
+    /// own estimate from before a long absence would be flagged and never corrected.
+    pub(super) fn adopt_neighbours_mean(&mut self, inbox: &Inbox) -> Option<Return> {
+        let how = self.adopting?;
         let f = self.params.resilient_f as usize;
         // F = 0 keeps its own sum in ascending neighbour id (the trimmed mean sums in sorted
         // order): the runs without resilient consensus keep their bits.
@@ -85,10 +83,9 @@ impl Agent {
             // A liar among them must not set the estimate of an agent that has none to trust.
             resilient::trimmed_mean(&inbox.estimates().copied().collect::<Vec<_>>(), f)
         };
-        let Some(estimate) = adopted else { return false };
-        self.estimate = estimate;
-        self.adopt_neighbours = false;
-        true
+        self.estimate = adopted?;
+        self.adopting = None;
+        Some(how)
     }
 
     pub(super) fn finish_startup(&mut self) {

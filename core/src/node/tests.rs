@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::agent::{AgentParams, AgentSetup};
+use crate::algorithm::Algorithm;
 use crate::config::Config;
 use crate::faults::{FaultConfig, Silence};
 use crate::ids::Tick;
@@ -16,15 +17,20 @@ fn config() -> Config {
 }
 
 fn node(id: u32, faults: Option<FaultPlan>) -> Node {
-    let c = config();
+    node_of(id, Algorithm::Alg2, crate::ncv::State::zeros(), faults)
+}
+
+fn node_of(id: u32, algorithm: Algorithm, initial_estimate: crate::ncv::State, faults: Option<FaultPlan>) -> Node {
+    let mut c = config();
+    c.agents = 2;
     let other = 1 - id;
     let position = |i: u32| Vector3::new(f64::from(i) * 10.0, 0.0, 0.0);
     let agent = Agent::new(AgentSetup {
         id: AgentId(id),
         position: position(id),
         neighbours: vec![(AgentId(other), position(other))],
-        initial_estimate: crate::ncv::State::zeros(),
-        params: AgentParams::new(&c, crate::algorithm::Algorithm::Alg2, 1),
+        initial_estimate,
+        params: AgentParams::new(&c, algorithm, 1),
         liar: None,
     })
     .expect("agent");
@@ -163,7 +169,10 @@ fn reported(node: &mut Node) -> Vec<u32> {
 
 /// Two realtime nodes, each seeing the other present, past the start-up phase.
 fn realtime_pair() -> [Node; 2] {
-    let mut nodes = [node(0, None), node(1, None)];
+    realtime([node(0, None), node(1, None)])
+}
+
+fn realtime(mut nodes: [Node; 2]) -> [Node; 2] {
     for n in nodes.iter_mut() {
         n.set_when_behind(WhenBehind::FinishThenNewest);
         n.start(Duration::ZERO);
@@ -243,4 +252,36 @@ fn behind_in_realtime_a_node_a_tick_behind_its_neighbours_catches_up_with_them()
         assert_eq!(reported(n), [3], "both on at tick 3");
         assert_eq!(n.stats().stages_timed_out, 0, "no one waited for a deadline");
     }
+}
+
+/// The dkf after a realtime skip keeps its covariance: its own range 3 m off (ten range
+/// sigmas) is flagged at the tick it goes on at. Back at the prior's covariance (25 m² per
+/// axis) its NIS would be about 9 / 25, far under the threshold, at every tick after a skip.
+/// The target stands still 10 m from both agents, at (5, 8.66, 0).
+#[test]
+fn a_realtime_skip_keeps_the_dkf_covariance() {
+    let start = crate::ncv::State::new(5.5, 8.0, 0.5, 0.0, 0.0, 0.0);
+    let mut nodes = realtime([node_of(0, Algorithm::Dkf, start, None), node_of(1, Algorithm::Dkf, start, None)]);
+    for tick in 1..=5 {
+        nodes.iter_mut().for_each(|n| n.handle_measurement(Duration::ZERO, measurement(tick)));
+        exchange(&mut nodes, Duration::ZERO);
+    }
+    let before = reports(&mut nodes[0]);
+    assert_eq!(before.iter().map(|r| r.tick.0).collect::<Vec<_>>(), [1, 2, 3, 4, 5]);
+    assert!(before.iter().all(|r| !r.flagged), "clean ranges: {before:?}");
+    // Ticks 7 and 8 come while both are at tick 6; tick 8 with agent 0's range 3 m long.
+    nodes[0].handle_injection(Duration::ZERO, Tick(8), &[3.0]);
+    for n in nodes.iter_mut() {
+        n.handle_measurement(Duration::ZERO, measurement(6));
+        n.handle_measurement(Duration::ZERO, measurement(7));
+        let attacked = u32::from(n.agent().id() == AgentId(0));
+        n.handle_measurement(Duration::ZERO, MeasurementInput { injections_expected: attacked, ..measurement(8) });
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    let after = reports(&mut nodes[0]);
+    let [sixth, skipped_to] = &after[..] else { panic!("ticks 6 and 8 reported: {after:?}") };
+    assert_eq!((sixth.tick, skipped_to.tick), (Tick(6), Tick(8)), "tick 6 finished, then on at the newest");
+    let statistic = skipped_to.statistic.expect("a NIS");
+    // Measured: 67.5 (the prior's covariance: 0.36), against a threshold of 15.1.
+    assert!(skipped_to.flagged && statistic > 50.0, "the bias right after the skip: NIS {statistic}, threshold {}", skipped_to.threshold);
 }
