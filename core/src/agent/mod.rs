@@ -402,7 +402,8 @@ impl Agent {
         self.inbox.clear();
         self.next_inbox.clear();
         self.ahead.retain(|(t, _), _| *t >= tick.0);
-        self.adopting = Some(how);
+        // A skip before a rejoin's adoption could take place leaves the state as stale.
+        self.adopting = Some(if self.adopting == Some(Return::Rejoined) { Return::Rejoined } else { how });
         if how == Return::Rejoined {
             self.error_bound = self.params.rho0;
         }
