@@ -130,6 +130,11 @@ impl Node {
         &self.agent
     }
 
+    #[cfg(test)]
+    fn agent_mut(&mut self) -> &mut Agent {
+        &mut self.agent
+    }
+
     /// See [`Agent::set_liar`].
     pub fn set_liar(&mut self, liar: Option<crate::byzantine::Liar>) {
         self.agent.set_liar(liar);

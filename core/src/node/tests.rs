@@ -254,12 +254,9 @@ fn behind_in_realtime_a_node_a_tick_behind_its_neighbours_catches_up_with_them()
     }
 }
 
-/// The dkf after a realtime skip keeps its covariance: its own range 3 m off (ten range
-/// sigmas) is flagged at the tick it goes on at. Back at the prior's covariance (25 m² per
-/// axis) its NIS would be about 9 / 25, far under the threshold, at every tick after a skip.
-/// The target stands still 10 m from both agents, at (5, 8.66, 0).
-#[test]
-fn a_realtime_skip_keeps_the_dkf_covariance() {
+/// Five clean ticks of a realtime dkf pair; then ticks 6, 7 and 8 come while both are busy,
+/// tick 8 with agent 0's range 3 m long. Agent 0's reports from tick 6 on.
+fn dkf_pair_attacked_at_8_after(before_8: impl FnOnce(&mut Node)) -> Vec<crate::agent::TickReport> {
     let start = crate::ncv::State::new(5.5, 8.0, 0.5, 0.0, 0.0, 0.0);
     let mut nodes = realtime([node_of(0, Algorithm::Dkf, start, None), node_of(1, Algorithm::Dkf, start, None)]);
     for tick in 1..=5 {
@@ -269,16 +266,41 @@ fn a_realtime_skip_keeps_the_dkf_covariance() {
     let before = reports(&mut nodes[0]);
     assert_eq!(before.iter().map(|r| r.tick.0).collect::<Vec<_>>(), [1, 2, 3, 4, 5]);
     assert!(before.iter().all(|r| !r.flagged), "clean ranges: {before:?}");
-    // Ticks 7 and 8 come while both are at tick 6; tick 8 with agent 0's range 3 m long.
+    before_8(&mut nodes[0]);
     nodes[0].handle_injection(Duration::ZERO, Tick(8), &[3.0]);
     for n in nodes.iter_mut() {
-        n.handle_measurement(Duration::ZERO, measurement(6));
-        n.handle_measurement(Duration::ZERO, measurement(7));
+        for tick in 6..=7 {
+            n.handle_measurement(Duration::ZERO, measurement(tick));
+        }
         let attacked = u32::from(n.agent().id() == AgentId(0));
         n.handle_measurement(Duration::ZERO, MeasurementInput { injections_expected: attacked, ..measurement(8) });
     }
     exchange(&mut nodes, Duration::ZERO);
-    let after = reports(&mut nodes[0]);
+    reports(&mut nodes[0])
+}
+
+/// A rejoined agent whose neighbours' mean has not come in yet, then behind and on at a later
+/// tick, is still back from an absence: it starts over from the prior's covariance (its NIS
+/// of the 3 m bias about 9 / 25), not from its stale own.
+#[test]
+fn a_skip_before_a_rejoins_adoption_still_starts_over() {
+    let after = dkf_pair_attacked_at_8_after(|n| {
+        n.agent_mut().rejoin(Tick(7));
+        n.agent_mut().skip_to(Tick(8));
+    });
+    let [at_8] = &after[..] else { panic!("tick 8 reported: {after:?}") };
+    assert_eq!(at_8.tick, Tick(8));
+    let statistic = at_8.statistic.expect("a NIS");
+    assert!(statistic < 1.0, "NIS {statistic}: the prior's covariance gives 0.36, the stale own 63");
+}
+
+/// The dkf after a realtime skip keeps its covariance: its own range 3 m off (ten range
+/// sigmas) is flagged at the tick it goes on at. Back at the prior's covariance (25 m² per
+/// axis) its NIS would be about 9 / 25, far under the threshold, at every tick after a skip.
+/// The target stands still 10 m from both agents, at (5, 8.66, 0).
+#[test]
+fn a_realtime_skip_keeps_the_dkf_covariance() {
+    let after = dkf_pair_attacked_at_8_after(|_| {});
     let [sixth, skipped_to] = &after[..] else { panic!("ticks 6 and 8 reported: {after:?}") };
     assert_eq!((sixth.tick, skipped_to.tick), (Tick(6), Tick(8)), "tick 6 finished, then on at the newest");
     let statistic = skipped_to.statistic.expect("a NIS");
