@@ -67,6 +67,10 @@ pub struct Target {
     outlier_sigma: f64,
     velocity_jump: Vector3<f64>,
     velocity_jump_tick: u32,
+    /// The scenario's last tick: past it (only a network that keeps running gets there) the
+    /// target is kept near the agents' box, see [`Target::keeping_near`].
+    last_tick: u32,
+    box_size: f64,
     process: ChaCha8Rng,
     noise: ChaCha8Rng,
     outliers: ChaCha8Rng,
@@ -75,6 +79,9 @@ pub struct Target {
 fn normal<R: Rng>(rng: &mut R) -> f64 {
     StandardNormal.sample(rng)
 }
+
+/// Past the scenario's last tick, the time constant that draws the target's velocity back.
+pub const VELOCITY_RECALL_S: f64 = 20.0;
 
 impl Target {
     pub fn new(config: &Config, seed: u64) -> Target {
@@ -91,6 +98,8 @@ impl Target {
             outlier_sigma: config.outlier_sigma,
             velocity_jump: Vector3::from(config.velocity_jump),
             velocity_jump_tick: config.velocity_jump_tick,
+            last_tick: config.ticks,
+            box_size: config.box_size,
             process: rng::stream(seed, Stream::Process),
             noise: rng::stream(seed, Stream::RangeNoise),
             outliers: rng::stream(seed, Stream::Outliers),
@@ -100,6 +109,28 @@ impl Target {
     /// `x(k)` of the last step (`x(0)` before the first).
     pub fn state(&self) -> &State {
         &self.state
+    }
+
+    /// Past the scenario's last tick, an acceleration added to the process noise that keeps the
+    /// target near the agents: toward the box, `sigma_w` per axis outside it, and its velocity
+    /// drawn back toward rest at rate 1 / `VELOCITY_RECALL_S`, so that it wanders at about
+    /// `sigma_w sqrt(VELOCITY_RECALL_S / 2)`, 0.95 m/s per axis by default (without it the
+    /// random walk's speed grows as `sigma_w sqrt(t)`, 7 m/s after ten minutes). Unchanged, the
+    /// target left the 100 m box of `default.toml` within a minute, 595 m out by tick 1800, and
+    /// alg2 lost it (position MSEE 13 m² over ticks 1800-2099, 7900 m² by tick 3000). Both terms
+    /// are of the order of the modelled process noise, so the trackers see a target like the
+    /// scenario's. A run of `ticks` ticks never gets here: its bits are the same.
+    fn keeping_near(&self) -> Vector3<f64> {
+        let mut a = -self.state.fixed_rows::<3>(3) / VELOCITY_RECALL_S;
+        for axis in 0..3 {
+            let p = self.state[axis];
+            if p < 0.0 {
+                a[axis] += self.sigma_w;
+            } else if p > self.box_size {
+                a[axis] -= self.sigma_w;
+            }
+        }
+        a
     }
 
     /// Moves the target to the next tick and returns each agent's TOA measurement of it.
@@ -114,6 +145,7 @@ impl Target {
             self.sigma_w * normal(&mut self.process),
             self.sigma_w * normal(&mut self.process),
         );
+        let w = if self.tick >= self.last_tick { w + self.keeping_near() } else { w };
         self.state = ncv::propagate(&self.state, &w, self.dt);
         self.tick += 1;
         if self.tick == self.velocity_jump_tick {

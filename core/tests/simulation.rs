@@ -349,3 +349,32 @@ fn phased_parallel_delivery_equals_one_message_at_a_time() {
         assert!(phased.reports.iter().flatten().any(|r| r.flagged), "{algorithm:?}: the attack is flagged");
     }
 }
+
+/// A network that keeps running steps the target past the scenario's `ticks`: there it stays
+/// near the agents' box (it left it within a minute before), and up to `ticks` it is the
+/// scenario's to the bit, whatever happens after.
+#[test]
+fn past_the_scenarios_ticks_the_target_stays_near_the_agents() {
+    use cotrack_core::world::Target;
+    let scenario = Config::default();
+    let mut longer = scenario.clone();
+    longer.ticks = 10 * 60 * 60;
+    let positions = [Vector3::zeros()];
+    for seed in 1..=5 {
+        let (mut kept, mut free) = (Target::new(&scenario, seed), Target::new(&longer, seed));
+        let outside = |t: &Target| (0..3).map(|a| (-t.state()[a]).max(t.state()[a] - scenario.box_size)).fold(0.0, f64::max);
+        let (mut furthest, mut free_furthest): (f64, f64) = (0.0, 0.0);
+        for tick in 1..=6000u32 {
+            kept.step(&positions);
+            free.step(&positions);
+            if tick <= scenario.ticks {
+                assert_eq!(kept.state(), free.state(), "seed {seed}, tick {tick}: a scenario's own ticks unchanged");
+            }
+            furthest = furthest.max(outside(&kept));
+            free_furthest = free_furthest.max(outside(&free));
+        }
+        eprintln!("seed {seed}: at most {furthest:.1} m outside the box in ten minutes (unkept: {free_furthest:.0} m)");
+        assert!(furthest < 10.0, "seed {seed}: {furthest} m outside the box");
+        assert!(free_furthest > 300.0, "seed {seed}: without it the target is {free_furthest} m out");
+    }
+}
