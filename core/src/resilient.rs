@@ -120,18 +120,29 @@ pub fn merge_hulls(own: &Hull, hulls: &[Hull], f: usize) -> Hull {
     merged
 }
 
-/// One round of consensus on information pairs with whole pairs trimmed: the F neighbours
+/// How much further than the (F+1)-th furthest neighbour (squared, in one's own information
+/// metric) one of the F furthest may be and still be kept: a factor of `sqrt(1.5)`, about 1.22,
+/// in distance. Measured on `scenarios/byzantine.toml`, seeds 1..=20 (README: Compromised
+/// agents): F = 2 without liars costs the dkf 1.28 times its plain MSEE, against 1.51 when the
+/// F furthest always go; the liars of every strategy do less harm, not more; at 3 (1.73 in
+/// distance) two equivocating liars break through on seed 7, whose graph is not 5-robust.
+pub const SPREAD_TOLERANCE: f64 = 1.5;
+
+/// One round of consensus on information pairs with whole pairs trimmed: of the F neighbours
 /// whose implied estimates (`V^{-1} v`) are furthest from one's own (in one's own information
-/// metric) are left out, as is any whose matrix is not positive definite; of the rest, a pair
-/// more confident (trace of `V`) than the (F+1)-th most confident of them, or one's own if
-/// larger, is scaled down to that trace, its implied estimate unchanged. Whole pairs, so that
-/// the result stays a combination of valid pairs (positive definite). With at most F liars, a
-/// liar that is kept has an honest neighbour at least as far away among those left out, and
-/// weighs no more than some honest neighbour or oneself: it can pull no further than an honest
-/// neighbour could, and cannot outweigh the honest ones by claiming certainty. Capping rather
-/// than leaving out the most confident (as before) keeps the round nearer to symmetric where
-/// nobody lies: measured, the price of F = 2 without liars 1.51 times the plain dkf, against
-/// 1.76. Without a usable own pair the round keeps its own.
+/// metric), those further than [`SPREAD_TOLERANCE`] times the (F+1)-th furthest are left out,
+/// as is any whose matrix is not positive definite; of the rest, a pair more confident (trace
+/// of `V`) than the (F+1)-th most confident of them, or one's own if larger, is scaled down to
+/// that trace, its implied estimate unchanged. Whole pairs, so that the result stays a
+/// combination of valid pairs (positive definite). With at most F liars, at least one of the
+/// F+1 furthest is honest, so a liar that is kept is at most `sqrt(SPREAD_TOLERANCE)` times as
+/// far as some honest neighbour, and weighs no more than some honest neighbour or oneself: it
+/// can pull hardly further than an honest neighbour could, and cannot outweigh the honest ones
+/// by claiming certainty. Always leaving out the F furthest (W-MSR's rule) also left out the
+/// honest neighbours whose information differs most, which 20 rounds did not get back: the
+/// price of F = 2 without liars was 1.51 times the plain dkf. Capping rather than leaving out
+/// the most confident keeps the round nearer to symmetric where nobody lies (1.76 before).
+/// Without a usable own pair the round keeps its own.
 pub fn information_step(own: &Information, neighbours: &[Information], eps: f64, f: usize) -> Information {
     let Some((mine, _)) = own.estimate(1.0) else { return *own };
     let own_trace = own.matrix.trace();
@@ -145,9 +156,11 @@ pub fn information_step(own: &Information, neighbours: &[Information], eps: f64,
             d.dot(&(own.matrix * d))
         })
         .collect();
-    // Distances are never below one's own (0): W-MSR's upper side alone.
-    for (k, &j) in kept(0.0, &distance, f).iter().zip(&usable) {
-        keep[j] &= *k;
+    // Distances are never below one's own (0): W-MSR's upper side alone, with the tolerance.
+    let mut by_distance = distance.clone();
+    let within = nth_largest(&mut by_distance, f).map(|d| SPREAD_TOLERANCE * d);
+    for ((k, &j), &d) in kept(0.0, &distance, f).iter().zip(&usable).zip(&distance) {
+        keep[j] &= *k || within.is_some_and(|limit| d <= limit);
     }
     // Confidence is capped, not trimmed: a pair whose trace is above the (F+1)-th largest of
     // the kept ones (or one's own, if larger) is scaled down to it, its implied estimate

@@ -168,30 +168,32 @@ fn wmsr_costs_little_without_liars() {
 
 // Measured on 2026-12-18 with the suspects left out of the rounds (`exclude_suspects`) and the
 // dkf's confidence capped, seeds 1..=20 (the mean of the per-seed ratios; the goals were 1.5 for
-// one liar, 2 for two, 1.5 for the price). With the trimming alone (before): one liar 1.066 /
+// one liar, 2 for two, 1.5 for the price); the dkf's keeping a furthest pair within the honest
+// spread (`resilient::SPREAD_TOLERANCE`) measured later the same day: before it, one liar 1.067, two
+// 1.235, the price 1.176 (F = 1) and 1.506 (F = 2). With the trimming alone (before): one liar 1.066 /
 // 1.068 / 1.209 (alg1 / alg2 / dkf), two 1.547 / 1.549 / 1.561, noise 1.025 / 1.026 / 1.204,
 // pull 1.068 / 1.069 / 1.214, equivocate 1.027 / 1.028 / 1.203; the dkf's price 1.304 (F = 1)
 // and 1.76 (F = 2, ratio of the means) with its most confident pairs left out, not capped.
 const MEASURED_ONE_LIAR_ALG1: f64 = 1.061;
 const MEASURED_ONE_LIAR_ALG2: f64 = 1.062;
-const MEASURED_ONE_LIAR_DKF: f64 = 1.067;
+const MEASURED_ONE_LIAR_DKF: f64 = 1.053;
 const MEASURED_TWO_LIARS_ALG1: f64 = 1.428;
 const MEASURED_TWO_LIARS_ALG2: f64 = 1.430;
-const MEASURED_TWO_LIARS_DKF: f64 = 1.235;
+const MEASURED_TWO_LIARS_DKF: f64 = 1.184;
 const MEASURED_PRICE_ALG1: f64 = 1.001;
 const MEASURED_PRICE_ALG2: f64 = 1.002;
-const MEASURED_PRICE_DKF: f64 = 1.176;
+const MEASURED_PRICE_DKF: f64 = 1.093;
 const MEASURED_PRICE_F2_ALG1: f64 = 1.350;
 const MEASURED_PRICE_F2_ALG2: f64 = 1.352;
-const MEASURED_PRICE_F2_DKF: f64 = 1.506;
+const MEASURED_PRICE_F2_DKF: f64 = 1.277;
 /// Per strategy (one liar, F = 1): alg1, alg2, dkf.
 const STRATEGIES: [(&str, [f64; 3]); 4] = [
-    ("noise", [1.032, 1.033, 1.068]),
-    ("pull", [1.030, 1.031, 1.069]),
-    ("hull", [1.001, 1.002, 1.175]),
-    ("equivocate", [1.031, 1.032, 1.067]),
+    ("noise", [1.032, 1.033, 1.055]),
+    ("pull", [1.030, 1.031, 1.055]),
+    ("hull", [1.001, 1.002, 1.093]),
+    ("equivocate", [1.031, 1.032, 1.053]),
 ];
 /// Per strategy, two liars with F = 2: alg1, alg2, dkf.
-const STRATEGIES_F2: [(&str, [f64; 3]); 3] = [("noise", [1.2271, 1.2281, 1.2245]), ("pull", [1.2271, 1.2284, 1.2308]), ("equivocate", [1.2488, 1.2498, 1.2275])];
+const STRATEGIES_F2: [(&str, [f64; 3]); 3] = [("noise", [1.2271, 1.2281, 1.1745]), ("pull", [1.2271, 1.2284, 1.1791]), ("equivocate", [1.2488, 1.2498, 1.1776])];
 /// [0.0228]
 const MEASURED_EXCLUSION_GAIN_PULL: f64 = 1.1147;

@@ -67,6 +67,21 @@ fn a_trimmed_information_round_leaves_out_the_liar() {
     assert!(plain.estimate(1.0).expect("pd").0[0] > 3.0);
 }
 
+/// By hand, F = 1, equal confidence (so the cap scales nobody), estimates on the diagonal: the
+/// squared distances go as the square of the offset. Neighbours at 1.0, 0.9 and 0.5: the
+/// furthest (1.0) is within 1.5 times the second's (0.81 x 1.5 = 1.215 >= 1) and stays; at 1.0,
+/// 0.7 and 0.5 it is not (0.49 x 1.5 = 0.735 < 1) and is left out, as W-MSR would.
+#[test]
+fn the_furthest_pair_stays_when_the_honest_spread_covers_it() {
+    let own = pair_at(0.0, 0.05);
+    let close = [pair_at(1.0, 0.05), pair_at(0.9, 0.05), pair_at(0.5, 0.05)];
+    let all_in = crate::information::consensus_step(&own, close.iter().copied(), 0.1);
+    assert_eq!(information_step(&own, &close, 0.1, 1), all_in);
+    let spread = [pair_at(1.0, 0.05), pair_at(0.7, 0.05), pair_at(0.5, 0.05)];
+    let without_furthest = crate::information::consensus_step(&own, spread[1..].iter().copied(), 0.1);
+    assert_eq!(information_step(&own, &spread, 0.1, 1), without_furthest);
+}
+
 proptest! {
     /// With at most F liars among the neighbours, each component of a W-MSR round stays within
     /// one's own and the honest neighbours' values, whatever the liars send.
