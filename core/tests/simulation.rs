@@ -213,7 +213,9 @@ fn a_rejoining_agent_skips_start_up_and_adopts_its_neighbours_estimates() {
     assert_eq!(fresh.stage(), 1, "the range exchange closed");
     // It started from its neighbours' estimate (predicted and updated), not its stale x0 of 5 m.
     assert!((fresh.estimate()[0] - 40.0).abs() < 5.0, "{:?}", fresh.estimate());
-    assert_eq!(fresh.stats().rejoins, 1);
+    assert_eq!((fresh.stats().rejoins, fresh.stats().skips), (1, 0));
+    fresh.skip_to(Tick(7));
+    assert_eq!((fresh.stats().rejoins, fresh.stats().skips), (1, 1), "a skip is no rejoin");
     // A late start-up message from before the rejoin is just dropped.
     fresh.on_neighbor_message(&NeighborMessage { sender: AgentId(0), tick: Tick(0), body: Body::Startup { round: Round(1), estimate: [0.0; 6], hull: Box::new(cotrack_core::consensus::Hull::point(&State::zeros())) } });
     assert_eq!(fresh.stats().dropped.get(&Dropped::Late), Some(&1));

@@ -407,7 +407,10 @@ impl Agent {
         if how == Return::Rejoined {
             self.error_bound = self.params.rho0;
         }
-        self.stats.rejoins += 1;
+        match how {
+            Return::Rejoined => self.stats.rejoins += 1,
+            Return::Skipped => self.stats.skips += 1,
+        }
         self.release_buffered();
     }
 

@@ -39,6 +39,8 @@ pub struct AgentStats {
     pub measurements_missing: u64,
     /// Times the agent joined a run under way.
     pub rejoins: u64,
+    /// Times a realtime agent went on at a later tick than its next, the run being ahead.
+    pub skips: u64,
     /// `dkf` ticks whose fused information was not positive definite (the prediction was kept).
     pub fusions_unusable: u64,
     /// `dkf` ticks whose flagged own range was used less its learnt bias.
