@@ -404,11 +404,11 @@ impl Agent {
         self.ahead.retain(|(t, _), _| *t >= tick.0);
         // A skip before a rejoin's adoption could take place leaves the state as stale.
         self.adopting = Some(if self.adopting == Some(Return::Rejoined) { Return::Rejoined } else { how });
-        if how == Return::Rejoined {
-            self.error_bound = self.params.rho0;
-        }
         match how {
-            Return::Rejoined => self.stats.rejoins += 1,
+            Return::Rejoined => {
+                self.error_bound = self.params.rho0;
+                self.stats.rejoins += 1;
+            }
             Return::Skipped => self.stats.skips += 1,
         }
         self.release_buffered();
