@@ -56,7 +56,7 @@ impl Host {
         for (slot, &id) in ids.iter().enumerate() {
             let setup = deployment.agent_setup(id)?;
             let position = setup.position;
-            let neighbours: Vec<u32> = setup.neighbours.iter().map(|(n, _)| n.0).collect();
+            let neighbours: Vec<u32> = setup.neighbours.iter().map(|n| n.id.0).collect();
             let local: Vec<usize> = neighbours.iter().filter_map(|&j| slot_of(j)).collect();
             let remote: Vec<u32> = neighbours.iter().copied().filter(|&j| slot_of(j).is_none()).collect();
             let agent = Agent::new(setup).with_context(|| format!("agent {id}"))?;

@@ -49,6 +49,13 @@ named_values!(
     Step { InvLmax = "inv_lmax", One = "one" }
 );
 named_values!(
+    /// The weights of the dkf's consensus rounds: `metropolis` gives the link between agents of
+    /// degrees `d_i` and `d_j` the weight `1 / (1 + max(d_i, d_j))` (local, symmetric, so the
+    /// average is kept, and much faster to agree on these graphs); `eps` gives every link `eps`,
+    /// as Algorithms 1 and 2 do.
+    ConsensusWeights { Metropolis = "metropolis", Eps = "eps" }
+);
+named_values!(
     /// The factor on `rho_{k-1}` in eq. 11: `forget` uses `lambda_rho`, `paper` uses `||A||_2`.
     RhoMode { Forget = "forget", Paper = "paper" }
 );
@@ -245,6 +252,9 @@ keys!(
         /// neighbours' ranges, is learnt (a constant or slowly changing bias), less that bias;
         /// false = a flagged range is left out, as Algorithm 2 does.
         "compensate" => compensate: bool = true,
+        /// The dkf's plain rounds: `metropolis` (local weights from both ends' degrees) or
+        /// `eps` (every link `eps`, as Algorithms 1 and 2). W-MSR's rounds always use `eps`.
+        "dkf_weights" => dkf_weights: ConsensusWeights = ConsensusWeights::Metropolis,
         /// W-MSR's F for every algorithm's rounds (README: Compromised agents): per component, the F
         /// largest neighbour values above one's own and the F smallest below it are left out;
         /// the hull takes the (F+1)-th largest / smallest. 0 = plain consensus.

@@ -137,6 +137,18 @@ pub fn consensus_step(own: &Information, neighbours: impl Iterator<Item = Inform
     Information { vector: own.vector + dv * eps, matrix: own.matrix + dm * eps }
 }
 
+/// One consensus round with a weight per neighbour, `x_i + sum_j w_ij (x_j - x_i)`, the
+/// neighbours in ascending id order (a missing one is left out of the sum).
+pub fn weighted_consensus_step(own: &Information, neighbours: impl Iterator<Item = (Information, f64)>) -> Information {
+    let mut dv = Vector6::zeros();
+    let mut dm = Matrix6::zeros();
+    for (n, w) in neighbours {
+        dv += (n.vector - own.vector) * w;
+        dm += (n.matrix - own.matrix) * w;
+    }
+    Information { vector: own.vector + dv, matrix: own.matrix + dm }
+}
+
 /// The prior covariance every agent starts from: the CKF's (`x0_sigma` on position, the CKF's
 /// velocity standard deviation), so that both start from the same information.
 pub fn prior_covariance(x0_sigma: f64) -> Matrix6<f64> {
@@ -191,5 +203,29 @@ mod tests {
         let halves = [prior.add(&a).add(&a), prior.add(&b).add(&b)];
         let mixed = consensus_step(&halves[0], [halves[1]].into_iter(), 0.5);
         assert_relative_eq!(mixed.vector[0], (halves[0].vector[0] + halves[1].vector[0]) / 2.0, epsilon = 1e-12);
+    }
+
+    /// A path 0 - 1 - 2 (degrees 1, 2, 1): Metropolis gives both links 1/3, so the middle agent
+    /// keeps 1/3 of its own and the ends 2/3. The weights are symmetric, so every round keeps
+    /// the sum (the filter needs the average), and the agents tend to it.
+    #[test]
+    fn metropolis_rounds_keep_the_sum_and_reach_the_average() {
+        let pair = |x: f64| Information { vector: Vector6::repeat(x), matrix: Matrix6::identity() * x };
+        let mut agents = [pair(3.0), pair(-1.0), pair(10.0)];
+        let links: [&[usize]; 3] = [&[1], &[0, 2], &[1]];
+        let w = 1.0 / 3.0;
+        let total = |a: &[Information; 3]| a.iter().map(|p| p.vector[0]).sum::<f64>();
+        let before = total(&agents);
+        for _ in 0..80 {
+            let last = agents;
+            for (i, own) in agents.iter_mut().enumerate() {
+                *own = weighted_consensus_step(&last[i], links[i].iter().map(|&j| (last[j], w)));
+            }
+            assert_relative_eq!(total(&agents), before, epsilon = 1e-12);
+        }
+        for a in &agents {
+            assert_relative_eq!(a.vector[0], 4.0, epsilon = 1e-9);
+            assert_relative_eq!(a.matrix[(2, 2)], 4.0, epsilon = 1e-9);
+        }
     }
 }

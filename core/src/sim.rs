@@ -5,7 +5,7 @@
 //! is a [`Node`], as in the agent process, on a virtual clock.
 
 use crate::byzantine::Liar;
-use crate::agent::{Agent, AgentParams, AgentSetup, AgentStats, Event, SetupError, TickReport, Waiting};
+use crate::agent::{Agent, AgentParams, AgentSetup, AgentStats, Neighbour, Event, SetupError, TickReport, Waiting};
 use crate::node::{FaultStats, MeasurementInput, Node, DEFAULT_SLOT};
 use crate::config::{Config, FMode};
 use crate::consensus;
@@ -78,7 +78,7 @@ pub fn build_agents(world: &World, config: &Config, algorithm: Algorithm) -> Res
                 .graph
                 .neighbours(i)
                 .iter()
-                .map(|&j| (AgentId(j), world.positions[j as usize]))
+                .map(|&j| Neighbour { id: AgentId(j), position: world.positions[j as usize], degree: world.graph.neighbours(j as usize).len() as u32 })
                 .collect();
             Agent::new(AgentSetup {
                 id: AgentId(i as u32),

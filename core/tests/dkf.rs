@@ -2,7 +2,7 @@
 //! NIS test against the false-alarm probability it is given.
 
 use cotrack_core::ckf;
-use cotrack_core::config::Config;
+use cotrack_core::config::{Config, ConsensusWeights};
 use cotrack_core::sim::{self, Algorithm, Delivery};
 use cotrack_core::world::World;
 
@@ -10,12 +10,20 @@ fn ranges(world: &World, config: &Config) -> Vec<Vec<Option<f64>>> {
     world.measurements.iter().map(|tick| tick.iter().map(|m| m.range(config.signal_speed)).collect()).collect()
 }
 
-/// On a complete graph with eps = 1/N one round is the exact average, so the dkf's agents hold
-/// the centralised information every tick: every agent's estimate equals the CKF's (the same
-/// EKF linearisation at the same prediction) up to rounding, at every tick.
+/// On a complete graph with eps = 1/N one round is the exact average (and so are Metropolis
+/// weights, 1/(1 + (N - 1)) = 1/N), so the dkf's agents hold the centralised information every
+/// tick: every agent's estimate equals the CKF's (the same EKF linearisation at the same
+/// prediction) up to rounding, at every tick.
 #[test]
 fn on_a_complete_graph_with_exact_averaging_every_agent_is_the_centralised_filter() {
+    for weights in [ConsensusWeights::Eps, ConsensusWeights::Metropolis] {
+        exact_averaging_is_the_centralised_filter(weights);
+    }
+}
+
+fn exact_averaging_is_the_centralised_filter(weights: ConsensusWeights) {
     let mut config = Config::default();
+    config.dkf_weights = weights;
     config.agents = 6;
     config.p = 1.0;
     config.eps = 1.0 / 6.0;
@@ -34,7 +42,7 @@ fn on_a_complete_graph_with_exact_averaging_every_agent_is_the_centralised_filte
             worst = worst.max(relative);
         }
     }
-    eprintln!("largest relative difference to the CKF over 100 ticks: {worst:e}");
+    eprintln!("{weights:?}: largest relative difference to the CKF over 100 ticks: {worst:e}");
     assert!(worst < 1e-9, "the dkf left the centralised filter by {worst:e} (relative)");
 }
 

@@ -1,7 +1,7 @@
 //! Deterministic simulation: the same inputs give the same bits, whatever order the network
 //! delivers messages in; the exact-f mode runs; bad inputs are counted, not fatal.
 
-use cotrack_core::agent::{Agent, AgentParams, AgentSetup, Dropped, Event};
+use cotrack_core::agent::{Agent, AgentParams, AgentSetup, Dropped, Neighbour, Event};
 use cotrack_core::config::{Config, FMode};
 use cotrack_core::ids::{AgentId, Round, Tick};
 use cotrack_core::ncv::State;
@@ -94,7 +94,7 @@ fn line() -> Vec<Agent> {
             Agent::new(AgentSetup {
                 id: AgentId(i as u32),
                 position: positions[i],
-                neighbours: links[i].iter().map(|&j| (AgentId(j as u32), positions[j])).collect(),
+                neighbours: links[i].iter().map(|&j| Neighbour { id: AgentId(j as u32), position: positions[j], degree: links[j].len() as u32 }).collect(),
                 initial_estimate: State::new(5.0, 5.0, 5.0, 0.0, 0.0, 0.0),
                 params: params.clone(),
                 liar: None,
@@ -280,7 +280,8 @@ fn a_rejoining_agent_with_resilient_consensus_is_not_set_by_a_lying_neighbour() 
         let mut fresh = Agent::new(AgentSetup {
             id: AgentId(0),
             position: positions[0],
-            neighbours: (1..4).map(|j| (AgentId(j), positions[j as usize])).collect(),
+            // Only agent 0 is built; its neighbours' other links do not matter to Algorithm 2.
+            neighbours: (1..4).map(|j| Neighbour { id: AgentId(j), position: positions[j as usize], degree: 1 }).collect(),
             initial_estimate: State::new(5.0, 5.0, 5.0, 0.0, 0.0, 0.0),
             params: AgentParams::new(&config, Algorithm::Alg2, 2),
             liar: None,

@@ -26,6 +26,31 @@ fn without_attack_the_dkf_is_the_centralised_filter() {
     holds_at_most("default: dkf / alg2 position MSEE", &against_alg2, MEASURED_DEFAULT_VS_ALG2);
 }
 
+/// With the Metropolis weights 20 rounds are exact averaging to about 1e-6: with the detector
+/// out of reach (no range the CKF uses left out) every seed is the centralised filter.
+#[test]
+fn with_metropolis_weights_twenty_rounds_are_the_centralised_filter() {
+    let set = ["false_alarm=1e-12".to_string(), "cusum_threshold=1e9".to_string()];
+    let results = run_with("default", &set, &[Algorithm::Ckf, Algorithm::Dkf]);
+    let all = paired(&results, "ckf", "dkf", |c, d| d.msee_pos / c.msee_pos);
+    let late = paired(&results, "ckf", "dkf", |c, d| window(d, 101, 200) / window(c, 101, 200));
+    let furthest = |ratios: &[f64]| ratios.iter().map(|r| (r - 1.0).abs()).fold(0.0, f64::max);
+    eprintln!("largest |dkf / ckf - 1| per seed: ticks 1..200 {:e}, 101..200 {:e}", furthest(&all), furthest(&late));
+    assert!(furthest(&all) < MEASURED_EXACT_ALL * 3.0, "ticks 1..200: {all:.7?}");
+    assert!(furthest(&late) < MEASURED_EXACT_LATE * 3.0, "ticks 101..200: {late:.7?}");
+}
+
+/// What the weights buy: at L = 5 the paper's eps = 0.04 on every link leaves the agents far
+/// from the average (1.10 times the CKF), the Metropolis weights do not.
+#[test]
+fn metropolis_weights_agree_in_fewer_rounds_than_eps() {
+    let of = |weights: &str| run_with("default", &["rounds=5".to_string(), format!("dkf_weights={weights}")], &[Algorithm::Ckf, Algorithm::Dkf]);
+    let metropolis = paired(&of("metropolis"), "ckf", "dkf", |c, d| d.msee_pos / c.msee_pos);
+    let eps = paired(&of("eps"), "ckf", "dkf", |c, d| d.msee_pos / c.msee_pos);
+    holds_at_most("default, L = 5: dkf / ckf with Metropolis weights", &metropolis, MEASURED_L5_METROPOLIS);
+    holds_at_least("default, L = 5: dkf / ckf with eps weights", &eps, MEASURED_L5_EPS);
+}
+
 #[test]
 fn case5_the_nis_test_catches_every_victim_and_isolates_it() {
     let attacked = run_of("case5", None, ALL);
@@ -102,7 +127,8 @@ fn a_slow_ramp_is_caught_against_the_neighbours_ranges() {
     holds_at_most("slow ramp: dkf / alg2 position MSEE", &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), MEASURED_SLOW_RAMP_VS_ALG2);
 }
 
-// Measured on 2026-12-18 with cusum_drift = 2, cusum_threshold = 15, false_alarm = 1e-4, the
+// Measured on 2026-12-18 (on 2026-12-19 with Metropolis weights, `dkf_weights`' default, for
+// the default, cases 4-6 and the stealthy bias) with cusum_drift = 2, cusum_threshold = 15, false_alarm = 1e-4, the
 // cross-check against the neighbours' ranges and the compensation of flagged ranges (means over
 // seeds 1..=20 of the per-seed values, standard errors in brackets). Without the compensation
 // (`compensate = false`, as before it): case 5's cost 1.6158 [0.0662] (10 of the 20 ranges left
@@ -112,25 +138,31 @@ fn a_slow_ramp_is_caught_against_the_neighbours_ranges() {
 // 0.9094, precision 0.5778, clean flags 0.0141 (the goal of 1% missed); the stealthy bias's
 // TPR 0.1544 without and 0.8293 with the CUSUM, which the cross-check's smaller statistic
 // lowers; the slow ramp's TPR 0.40 and position MSEE 1.65 m².
-const MEASURED_DEFAULT_RATIO: f64 = 1.0004; // [0.0001]
-const MEASURED_DEFAULT_LATE_RATIO: f64 = 1.0004; // [0.0002]
-const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1994; // [0.0164]
+const MEASURED_DEFAULT_RATIO: f64 = 1.0001; // [0.0001] (1.0004 [0.0001] with eps weights)
+const MEASURED_DEFAULT_LATE_RATIO: f64 = 1.0001; // [0.0001] (1.0004 [0.0002] with eps weights)
+const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1993; // [0.0164]
+// Measured on 2026-12-19: the largest |dkf / ckf - 1| of a seed with the detector out of reach
+// (seed 11 over 1..200, seed 12 over 101..200), and L = 5 (per-seed means).
+const MEASURED_EXACT_ALL: f64 = 3.3e-6;
+const MEASURED_EXACT_LATE: f64 = 8e-7;
+const MEASURED_L5_METROPOLIS: f64 = 1.0034; // [0.0007]
+const MEASURED_L5_EPS: f64 = 1.0991; // [0.0110]
 const MEASURED_CASE5_TPR: f64 = 0.99997; // [0.00003]
 const MEASURED_CASE5_FPR: f64 = 0.000025; // [0.0000] (0.00005 without the compensation)
-const MEASURED_CASE5_COST: f64 = 1.1662; // [0.0302]
+const MEASURED_CASE5_COST: f64 = 1.1663; // [0.0302]
 const MEASURED_CASE5_VS_ALG2: f64 = 0.0865; // [0.0242]
-const MEASURED_CASE4_VS_ALG2: f64 = 0.2196; // [0.0190]
-const MEASURED_CASE6_VS_ALG2: f64 = 0.2029; // [0.0168]
+const MEASURED_CASE4_VS_ALG2: f64 = 0.2195; // [0.0190]
+const MEASURED_CASE6_VS_ALG2: f64 = 0.2028; // [0.0168]
 const MEASURED_STEALTHY_ALG2_TPR: f64 = 0.0022; // [0.0014]
-const MEASURED_STEALTHY_NIS_TPR: f64 = 0.0833; // [0.0056]
-const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.7988; // [0.0140]
-const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0358; // [0.0118] (0.0676 [0.0245] before the cross-check)
+const MEASURED_STEALTHY_NIS_TPR: f64 = 0.0832; // [0.0056]
+const MEASURED_STEALTHY_CUSUM_TPR: f64 = 0.7997; // [0.0137]
+const MEASURED_STEALTHY_VS_ALG2: f64 = 0.0351; // [0.0112] (0.0676 [0.0245] before the cross-check)
 const MEASURED_CASE3_RECALL: f64 = 0.9218; // [0.0072]
 const MEASURED_CASE3_PRECISION: f64 = 0.9192; // [0.0078]
 const MEASURED_CASE3_CLEAN_FPR: f64 = 0.0016; // [0.0002]
 const MEASURED_SLOW_RAMP_TPR: f64 = 0.7882; // [0.0043]
 const MEASURED_SLOW_RAMP_VS_ALG2: f64 = 0.0210; // [0.0044]
-const MEASURED_CASE5_UNCOMPENSATED_VS_COMPENSATED: f64 = 1.3907; // [0.0518]
+const MEASURED_CASE5_UNCOMPENSATED_VS_COMPENSATED: f64 = 1.3908; // [0.0518]
 
 /// The README's results table is `cotrack compare`'s output today: regenerated in memory with
 /// the command its marker line records, it must leave the README as it is (after a change of

@@ -5,7 +5,7 @@
 //! the same seed and keys, so the run sees exactly the inputs `cotrack sim` would.
 
 use anyhow::{bail, Context, Result};
-use cotrack_core::agent::{AgentParams, AgentSetup};
+use cotrack_core::agent::{AgentParams, AgentSetup, Neighbour};
 use cotrack_core::algorithm::Algorithm;
 use cotrack_core::byzantine::Liar;
 use cotrack_core::config::{Config, FMode};
@@ -139,7 +139,11 @@ impl Deployment {
         Ok(AgentSetup {
             id: AgentId(id),
             position: positions[i],
-            neighbours: graph.neighbours(i).iter().map(|&j| (AgentId(j), positions[j as usize])).collect(),
+            neighbours: graph
+                .neighbours(i)
+                .iter()
+                .map(|&j| Neighbour { id: AgentId(j), position: positions[j as usize], degree: graph.neighbours(j as usize).len() as u32 })
+                .collect(),
             initial_estimate: State::from(self.x0[i]),
             params: AgentParams::new(config, self.algorithm, self.hull_rounds),
             liar: Liar::of_agent(config, self.seed, id, positions[i]),

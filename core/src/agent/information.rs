@@ -9,6 +9,7 @@
 use super::*;
 use crate::bias::BiasTracker;
 use crate::cross_check;
+use crate::config::ConsensusWeights;
 use crate::information::{self, Information};
 use nalgebra::{Matrix6, Vector3};
 
@@ -19,6 +20,8 @@ pub(super) struct Filter {
     pub(super) position: Vector3<f64>,
     /// The neighbours' positions, in ascending id order (for their ranges' NIS).
     neighbour_positions: Vec<Vector3<f64>>,
+    /// Each neighbour's weight in a plain round, by slot (`eps` or Metropolis).
+    weights: Vec<f64>,
     /// `P_i` after the last fusion.
     pub(super) covariance: Matrix6<f64>,
     /// `(v_i, V_i)` after the rounds closed so far.
@@ -32,10 +35,20 @@ pub(super) struct Filter {
 }
 
 impl Filter {
-    pub(super) fn new(params: InformationParams, position: Vector3<f64>, neighbour_positions: Vec<Vector3<f64>>, initial: &State) -> Option<Filter> {
+    /// `neighbours` in ascending id order; `eps` is the uniform weight.
+    pub(super) fn new(params: InformationParams, position: Vector3<f64>, neighbours: &[Neighbour], eps: f64, initial: &State) -> Option<Filter> {
         let covariance = information::prior_covariance(params.x0_sigma);
         let pair = Information::of_estimate(initial, &covariance, 1.0 / f64::from(params.agents))?;
-        Some(Filter { params, position, neighbour_positions, covariance, pair, predicted: (*initial, covariance), cusum: 0.0, bias: BiasTracker::default() })
+        let degree = neighbours.len() as u32;
+        let weights = neighbours
+            .iter()
+            .map(|n| match params.weights {
+                ConsensusWeights::Eps => eps,
+                ConsensusWeights::Metropolis => 1.0 / f64::from(1 + degree.max(n.degree)),
+            })
+            .collect();
+        let neighbour_positions = neighbours.iter().map(|n| n.position).collect();
+        Some(Filter { params, position, neighbour_positions, weights, covariance, pair, predicted: (*initial, covariance), cusum: 0.0, bias: BiasTracker::default() })
     }
 }
 
@@ -175,7 +188,12 @@ impl Agent {
         let f = self.params.resilient_f as usize;
         if f == 0 {
             let filter = self.filter();
-            filter.pair = information::consensus_step(&filter.pair, inbox.information(), eps);
+            filter.pair = if filter.params.weights == ConsensusWeights::Eps {
+                information::consensus_step(&filter.pair, inbox.information(), eps)
+            } else {
+                let weights = &filter.weights;
+                information::weighted_consensus_step(&filter.pair, inbox.information_by_slot().map(|(slot, pair)| (pair, weights[slot])))
+            };
         } else {
             let neighbours: Vec<Information> = inbox.information_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, p)| p).collect();
             let trim = self.trim_after_exclusion();

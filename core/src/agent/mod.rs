@@ -30,7 +30,7 @@ mod stages;
 mod suspecting;
 
 pub use outputs::{AgentStats, Dropped, Event, TickReport, Waiting};
-pub use setup::{AgentParams, AgentSetup, InformationParams, SetupError};
+pub use setup::{AgentParams, AgentSetup, InformationParams, Neighbour, SetupError};
 
 /// The measurement-side inputs of the tick in progress.
 #[derive(Clone, Debug, Default)]
@@ -109,21 +109,24 @@ pub struct Agent {
 impl Agent {
     pub fn new(setup: AgentSetup) -> Result<Agent, SetupError> {
         let AgentSetup { id, position, mut neighbours, initial_estimate, params, liar } = setup;
-        neighbours.sort_by_key(|(n, _)| *n);
+        neighbours.sort_by_key(|n| n.id);
         if neighbours.is_empty() {
             return Err(SetupError::NoNeighbours(id));
         }
         for pair in neighbours.windows(2) {
-            if pair[0].0 == pair[1].0 {
-                return Err(SetupError::BadNeighbour { agent: id, neighbour: pair[0].0 });
+            if pair[0].id == pair[1].id {
+                return Err(SetupError::BadNeighbour { agent: id, neighbour: pair[0].id });
             }
         }
-        for (n, p) in &neighbours {
-            if *n == id {
-                return Err(SetupError::BadNeighbour { agent: id, neighbour: *n });
+        for n in &neighbours {
+            if n.id == id {
+                return Err(SetupError::BadNeighbour { agent: id, neighbour: n.id });
             }
-            if *p == position {
-                return Err(SetupError::Colocated { agent: id, neighbour: *n });
+            if n.position == position {
+                return Err(SetupError::Colocated { agent: id, neighbour: n.id });
+            }
+            if n.degree == 0 {
+                return Err(SetupError::NeighbourDegree { agent: id, neighbour: n.id });
             }
         }
         if params.eps * neighbours.len() as f64 >= 1.0 {
@@ -132,18 +135,18 @@ impl Agent {
         if !initial_estimate.iter().all(|v| v.is_finite()) {
             return Err(SetupError::NonFiniteEstimate(id));
         }
-        let positions: Vec<_> = neighbours.iter().map(|(_, p)| *p).collect();
+        let positions: Vec<_> = neighbours.iter().map(|n| n.position).collect();
         let geometry = Geometry::new(position, &positions, params.row_norm);
         let all_rows = vec![true; geometry.rows()];
         let mu_all_rows = estimator::step_size(params.step, &geometry, &all_rows);
         let degree = neighbours.len();
         let filter = match &params.information {
-            Some(p) => Some(information::Filter::new(*p, position, positions.clone(), &initial_estimate).ok_or(SetupError::NonFiniteEstimate(id))?),
+            Some(p) => Some(information::Filter::new(*p, position, &neighbours, params.eps, &initial_estimate).ok_or(SetupError::NonFiniteEstimate(id))?),
             None => None,
         };
         let mut agent = Agent {
             id,
-            neighbours: neighbours.into_iter().map(|(n, _)| n).collect(),
+            neighbours: neighbours.into_iter().map(|n| n.id).collect(),
             geometry,
             norm_a: ncv::transition_norm(params.dt),
             mu_all_rows,

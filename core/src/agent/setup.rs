@@ -2,7 +2,7 @@
 //! in the network.
 
 use crate::algorithm::Algorithm;
-use crate::config::{Config, FMode, RhoMode, Statistic, Step};
+use crate::config::{Config, ConsensusWeights, FMode, RhoMode, Statistic, Step};
 use crate::ids::AgentId;
 use crate::ncv::{self, State};
 use nalgebra::Vector3;
@@ -54,6 +54,8 @@ pub struct InformationParams {
     pub cusum_threshold: f64,
     /// A flagged range is used less its learnt bias (`compensate`).
     pub compensate: bool,
+    /// The weights of the plain rounds (`dkf_weights`; W-MSR's rounds always use `eps`).
+    pub weights: ConsensusWeights,
 }
 
 impl AgentParams {
@@ -88,6 +90,7 @@ impl AgentParams {
                 cusum_drift: config.cusum_drift,
                 cusum_threshold: config.cusum_threshold,
                 compensate: config.compensate,
+                weights: config.dkf_weights,
             }),
             resilient_f: config.resilient_f,
             exclude_suspects: config.exclude_suspects,
@@ -95,13 +98,22 @@ impl AgentParams {
     }
 }
 
+/// A neighbour as an agent is told of it at start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Neighbour {
+    pub id: AgentId,
+    pub position: Vector3<f64>,
+    /// How many neighbours it has itself: the dkf's Metropolis weights need both ends' degrees.
+    pub degree: u32,
+}
+
 /// What an agent knows at start: who it is, where it and its neighbours are, its first guess.
 #[derive(Clone, Debug)]
 pub struct AgentSetup {
     pub id: AgentId,
     pub position: Vector3<f64>,
-    /// Neighbours with their positions, in any order (the agent sorts them by id).
-    pub neighbours: Vec<(AgentId, Vector3<f64>)>,
+    /// Neighbours in any order (the agent sorts them by id).
+    pub neighbours: Vec<Neighbour>,
     pub initial_estimate: State,
     pub params: AgentParams,
     /// Set for a compromised agent: what it sends instead of its honest messages.
@@ -116,6 +128,8 @@ pub enum SetupError {
     BadNeighbour { agent: AgentId, neighbour: AgentId },
     #[error("agent {agent}: neighbour {neighbour} is at the agent's own position")]
     Colocated { agent: AgentId, neighbour: AgentId },
+    #[error("agent {agent}: neighbour {neighbour} is said to have no neighbours")]
+    NeighbourDegree { agent: AgentId, neighbour: AgentId },
     #[error("agent {agent}: eps = {eps} must be below 1/degree = 1/{degree}")]
     StepTooLarge { agent: AgentId, eps: f64, degree: usize },
     #[error("agent {0}: the initial estimate is not finite")]

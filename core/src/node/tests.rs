@@ -1,7 +1,7 @@
 //! The node's timing policy on a two-agent line, driven by hand.
 
 use super::*;
-use crate::agent::{AgentParams, AgentSetup};
+use crate::agent::{AgentParams, AgentSetup, Neighbour};
 use crate::algorithm::Algorithm;
 use crate::config::Config;
 use crate::faults::{FaultConfig, Silence};
@@ -28,7 +28,7 @@ fn node_of(id: u32, algorithm: Algorithm, initial_estimate: crate::ncv::State, f
     let agent = Agent::new(AgentSetup {
         id: AgentId(id),
         position: position(id),
-        neighbours: vec![(AgentId(other), position(other))],
+        neighbours: vec![Neighbour { id: AgentId(other), position: position(other), degree: 1 }],
         initial_estimate,
         params: AgentParams::new(&c, algorithm, 1),
         liar: None,
