@@ -53,7 +53,7 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
                 if status.tick >= 1 {
                     return Ok(status);
                 }
-                if status.network_tick >= OVERLOADED_AFTER_TICKS {
+                if status.network_tick >= overloaded_after_ticks(run.config.dt) {
                     return Err(crate::failure(overloaded(&status, &run.config, &dir)));
                 }
             }
@@ -81,8 +81,17 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
 }
 
 /// How many ticks the target-sim may start with no agent finishing one before `up` says the
-/// agents cannot keep up (a second at the usual dt; start-up takes a tick or two).
-pub const OVERLOADED_AFTER_TICKS: u32 = 10;
+/// agents cannot keep up: 10 ticks, and at least 3 s. One second was too little: on a busy
+/// machine (2026-12-19, two busy loops on the two cores) the first tick of L = 100 took more
+/// than 1.2 s, where later ticks took 0.65 s, and `up` refused a network that runs, slower
+/// than dt, which is the case `behind` reports. A tick of more than 3 s is a network that
+/// cannot track at all, and 3 s is well inside the 60 s start-up deadline.
+pub fn overloaded_after_ticks(dt: f64) -> u32 {
+    const AT_LEAST_TICKS: u32 = 10;
+    const AT_LEAST_SECONDS: f64 = 3.0;
+    // dt is checked positive by the scenario's validation; the cap keeps a tiny dt finite.
+    AT_LEAST_TICKS.max((AT_LEAST_SECONDS / dt).ceil().min(f64::from(u32::MAX)) as u32)
+}
 
 /// How many ticks `up` watches a network that ticks before saying whether it keeps up.
 pub const BEHIND_AFTER_TICKS: u32 = 10;
@@ -170,4 +179,17 @@ pub fn down(target: &RunAddress, state: Option<&Running>) -> Result<Option<Stopp
     Running::forget();
     RunSecrets::of(dir, false).remove();
     Ok(Some(Stopped { processes: pids.len(), killed }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::overloaded_after_ticks;
+
+    #[test]
+    fn overload_waits_ten_ticks_and_at_least_three_seconds() {
+        assert_eq!(overloaded_after_ticks(0.1), 30);
+        assert_eq!(overloaded_after_ticks(0.25), 12);
+        assert_eq!(overloaded_after_ticks(1.0), 10);
+        assert_eq!(overloaded_after_ticks(2.0), 10);
+    }
 }
