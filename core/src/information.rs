@@ -138,7 +138,9 @@ pub fn consensus_step(own: &Information, neighbours: impl Iterator<Item = Inform
 }
 
 /// One consensus round with a weight per neighbour, `x_i + sum_j w_ij (x_j - x_i)`, the
-/// neighbours in ascending id order (a missing one is left out of the sum).
+/// neighbours in ascending id order (a missing one is left out of the sum). Uniform weights
+/// keep [`consensus_step`]: it multiplies the sum, not each term, and so gives `eps` runs the
+/// bits they always had.
 pub fn weighted_consensus_step(own: &Information, neighbours: impl Iterator<Item = (Information, f64)>) -> Information {
     let mut dv = Vector6::zeros();
     let mut dm = Matrix6::zeros();

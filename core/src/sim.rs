@@ -74,12 +74,7 @@ pub fn build_agents(world: &World, config: &Config, algorithm: Algorithm) -> Res
     let params = AgentParams::new(config, algorithm, hull_rounds);
     let agents = (0..world.agents())
         .map(|i| {
-            let neighbours = world
-                .graph
-                .neighbours(i)
-                .iter()
-                .map(|&j| Neighbour { id: AgentId(j), position: world.positions[j as usize], degree: world.graph.neighbours(j as usize).len() as u32 })
-                .collect();
+            let neighbours = Neighbour::all_of(&world.graph, &world.positions, i);
             Agent::new(AgentSetup {
                 id: AgentId(i as u32),
                 position: world.positions[i],

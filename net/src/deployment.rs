@@ -139,11 +139,7 @@ impl Deployment {
         Ok(AgentSetup {
             id: AgentId(id),
             position: positions[i],
-            neighbours: graph
-                .neighbours(i)
-                .iter()
-                .map(|&j| Neighbour { id: AgentId(j), position: positions[j as usize], degree: graph.neighbours(j as usize).len() as u32 })
-                .collect(),
+            neighbours: Neighbour::all_of(&graph, &positions, i),
             initial_estimate: State::from(self.x0[i]),
             params: AgentParams::new(config, self.algorithm, self.hull_rounds),
             liar: Liar::of_agent(config, self.seed, id, positions[i]),

@@ -3,6 +3,7 @@
 
 use crate::algorithm::Algorithm;
 use crate::config::{Config, ConsensusWeights, FMode, RhoMode, Statistic, Step};
+use crate::graph::Graph;
 use crate::ids::AgentId;
 use crate::ncv::{self, State};
 use nalgebra::Vector3;
@@ -105,6 +106,14 @@ pub struct Neighbour {
     pub position: Vector3<f64>,
     /// How many neighbours it has itself: the dkf's Metropolis weights need both ends' degrees.
     pub degree: u32,
+}
+
+impl Neighbour {
+    /// Agent `i`'s neighbours in `graph` with their positions and degrees, as the simulator
+    /// and the runtime both tell an agent of them.
+    pub fn all_of(graph: &Graph, positions: &[Vector3<f64>], i: usize) -> Vec<Neighbour> {
+        graph.neighbours(i).iter().map(|&j| Neighbour { id: AgentId(j), position: positions[j as usize], degree: graph.degree(j as usize) as u32 }).collect()
+    }
 }
 
 /// What an agent knows at start: who it is, where it and its neighbours are, its first guess.
