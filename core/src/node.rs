@@ -82,6 +82,9 @@ pub struct Node {
     /// Neighbours whose processes the driver reported present (the simulator reports none:
     /// its agents never leave, so it never rejoins).
     present: BTreeSet<AgentId>,
+    /// Neighbours whose token went away and has not come back. Not waited for, whatever of
+    /// theirs still arrives: a message in step would make the agent wait for the sender again.
+    gone: BTreeSet<AgentId>,
     /// Delayed messages by (release time, arrival order).
     delayed: BTreeMap<(Duration, u64), NeighborMessage>,
     arrivals: u64,
@@ -106,6 +109,7 @@ impl Node {
             measurements: BTreeMap::new(),
             injections: BTreeMap::new(),
             present: BTreeSet::new(),
+            gone: BTreeSet::new(),
             delayed: BTreeMap::new(),
             arrivals: 0,
             notices: VecDeque::new(),
@@ -277,10 +281,12 @@ impl Node {
         if present {
             // Waited for again once its messages are in step (the agent sees to that); its
             // token alone says nothing about where it is.
+            self.gone.remove(&neighbour);
             if self.present.insert(neighbour) {
                 self.notices.push_back(Notice::NeighbourPresent { neighbour, tick });
             }
         } else {
+            self.gone.insert(neighbour);
             if self.present.remove(&neighbour) {
                 self.notices.push_back(Notice::NeighbourLeft { neighbour, tick });
             }
@@ -311,6 +317,13 @@ impl Node {
     fn settle(&mut self, now: Duration) {
         self.catch_up_with_neighbours();
         loop {
+            // A gone neighbour's last messages can come after its token (which can overtake
+            // them), in step or buffered for a stage that has just begun.
+            for &j in &self.gone {
+                if self.agent.waits_for(j) {
+                    self.agent.set_neighbour_alive(j, false);
+                }
+            }
             self.follow(now);
             if !self.agent.needs_measurement() {
                 return;

@@ -307,3 +307,33 @@ fn a_realtime_skip_keeps_the_dkf_covariance() {
     // Measured: 67.5 (the prior's covariance: 0.36), against a threshold of 15.1.
     assert!(skipped_to.flagged && statistic > 50.0, "the bias right after the skip: NIS {statistic}, threshold {}", skipped_to.threshold);
 }
+
+/// A neighbour's last message can reach an agent after its liveliness token has gone (the
+/// token can overtake it, through another router most of all). Its contents are used, but the
+/// neighbour is not waited for again before its token is back: else every later stage waits
+/// for it until its slot ends, and a run that lost an agent goes on at one stage per slot.
+#[test]
+fn a_message_of_a_neighbour_whose_token_has_gone_does_not_make_it_waited_for() {
+    let mut nodes = realtime_pair();
+    for n in nodes.iter_mut() {
+        n.handle_measurement(Duration::ZERO, measurement(1));
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    // Agent 1 is a tick ahead: it sends its ranges of tick 2, then stops.
+    nodes[1].handle_measurement(Duration::ZERO, measurement(2));
+    let ranges = nodes[1].poll_transmit().expect("agent 1's ranges of tick 2");
+    assert_eq!((ranges.tick, ranges.stage()), (Tick(2), 0));
+    nodes[0].handle_presence(Duration::ZERO, AgentId(1), false);
+    nodes[0].handle_neighbour(Duration::ZERO, &ranges);
+    nodes[0].handle_measurement(Duration::ZERO, measurement(2));
+    assert_eq!(nodes[0].tick(), Tick(3), "agent 0 finished tick 2 with agent 1's ranges, not waiting for its rounds");
+    assert_eq!(nodes[0].poll_timeout(), None, "waiting for its next measurement only");
+    let notices: Vec<Notice> = std::iter::from_fn(|| nodes[0].poll_notice()).collect();
+    assert!(!notices.iter().any(|n| matches!(n, Notice::StageDeadline { .. })), "{notices:?}");
+    // Back (its token again, then a message in step), it is waited for again.
+    nodes[0].handle_presence(Duration::ZERO, AgentId(1), true);
+    nodes[0].handle_neighbour(Duration::ZERO, &NeighborMessage { tick: Tick(3), ..ranges });
+    nodes[0].handle_measurement(Duration::ZERO, measurement(3));
+    assert_eq!((nodes[0].tick(), nodes[0].agent().stage()), (Tick(3), 1), "agent 0 used agent 1's ranges of tick 3");
+    assert!(nodes[0].poll_timeout().is_some(), "and waits for agent 1's round 1");
+}
