@@ -143,8 +143,11 @@ fn the_live_page_attacks_an_agent_and_sees_it_flagged_then_cleared() {
         browser.wait_until("the flag cleared", &cleared, Duration::from_secs(10)).await;
         browser.screenshot("watch-live-cleared.png").await;
         // Every tick of the 10-a-second run reached the page, and it is not behind the network.
-        let shown: u64 = browser.eval("return Number(document.body.dataset.tick)").await.as_u64().expect("tick");
+        // The page is read after `cotrack status` has answered: that command starts a process
+        // and opens a session, and a page read before it was compared with a network that had
+        // gone on meanwhile (5 ticks in a hand-in CI on a busy machine).
         let network = net.status()["tick"].as_u64().expect("tick");
+        let shown: u64 = browser.eval("return Number(document.body.dataset.tick)").await.as_u64().expect("tick");
         let (updates, gaps) = (browser.eval("return Number(document.body.dataset.updates)").await, browser.eval("return Number(document.body.dataset.gaps)").await);
         eprintln!("the page: {updates} updates, {gaps} ticks missing, showing tick {shown} with the network at {network}");
         assert_eq!(gaps, serde_json::json!(0), "ticks missing on the page");
