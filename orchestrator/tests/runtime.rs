@@ -226,7 +226,10 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
 
 /// A realtime network whose agents cannot finish a tick within dt (2001 exchanges in 100 ms, far
 /// beyond any router hop) fails at once and says why and what to change, instead of waiting a
-/// minute; it leaves no process and no state file behind.
+/// minute; it leaves no process and no state file behind. "At once" is counted in the run's
+/// ticks from tick 1, which the error names: before tick 1 come the 2000 start-up rounds, whose
+/// time is the machine's (`up` failed after 21 s, 41 s and 25 s in three runs of 2026-12-19,
+/// the 41 s one the only one past the old 30 s bound), not the check's.
 #[test]
 fn an_overloaded_realtime_network_says_so_at_once() {
     let _one = serial();
@@ -239,7 +242,10 @@ fn an_overloaded_realtime_network_says_so_at_once() {
     for words in ["cannot keep up with dt", "no agent has finished one", "2001 exchanges", "--set rounds=N", "--set dt=S", "--agents-per-process K"] {
         assert!(error.contains(words), "the error does not say {words:?}: {error}");
     }
-    assert!(started.elapsed() < Duration::from_secs(30), "it took {:?} to say so", started.elapsed());
+    // The rule is 3 s of ticks (30); `up` asks every 200 ms plus a status query: 32 and 30 measured.
+    let ticks: u32 = error.split("has started ").nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).expect("the error names the ticks started");
+    let rule = cotrack_runtime::live::overloaded_after_ticks(0.1);
+    assert!((rule..=rule + 10).contains(&ticks), "said so after {ticks} ticks of the run (the rule is {rule}): {error}");
     assert!(!net.state.exists(), "no state file of a network that is not up");
     assert_all_gone(&net.pids);
     let logs = std::fs::read_dir(net.dir.join("logs")).expect("logs").count();
