@@ -115,15 +115,22 @@ fn the_live_page_attacks_an_agent_and_sees_it_flagged_then_cleared() {
         browser.wait_until("the attack was sent", "return document.getElementById('attack-result').textContent.startsWith('sent')", Duration::from_secs(10)).await;
         let flagged = format!("return document.querySelector('#map circle.agent[data-agent=\"{victim}\"]').dataset.flagged == '1'");
         browser.wait_until("the victim flagged", &flagged, Duration::from_secs(10)).await;
-        // The delay in the run's ticks, from the frames the page holds (the attacker's ground
-        // truth and the victim's own flag in each): the moments the page is asked are a busy
-        // machine's.
-        let first = format!("const a = history.find(f => f.agents[{victim}].attacked); const fl = a && history.find(f => f.tick >= a.tick && f.agents[{victim}].flagged); return [a ? a.tick : null, fl ? fl.tick : null]");
+        // The delay from the frames the page holds (the attacker's ground truth and the victim's
+        // own flag in each): the moments the page is asked are a busy machine's. It is counted
+        // in the victim's own reports under attack before the flagged one: an agent slower than
+        // dt skips ticks, which it never sees, and in a hand-in CI on a loaded machine the
+        // victim was attacked from tick 119 and flagged at 127, the run's ticks between skipped.
+        let first = format!(
+            "const a = history.find(f => f.agents[{victim}].attacked); const fl = a && history.find(f => f.tick >= a.tick && f.agents[{victim}].flagged); \
+             const before = a && fl ? history.filter(f => f.tick >= a.tick && f.tick < fl.tick && f.agents[{victim}].reported).length : null; \
+             return [a ? a.tick : null, fl ? fl.tick : null, before]"
+        );
         let ticks = browser.eval(&first).await;
         let (attacked, flagged_at) = (ticks[0].as_u64().expect("an attacked frame"), ticks[1].as_u64().expect("a flagged frame"));
-        eprintln!("attack sent from the page when it showed tick {shown_before}: agent {victim} attacked from tick {attacked}, flagged from tick {flagged_at}");
+        let reports_before = ticks[2].as_u64().expect("the victim's reports before the flag");
+        eprintln!("attack sent from the page when it showed tick {shown_before}: agent {victim} attacked from tick {attacked}, flagged from tick {flagged_at}, after {reports_before} of its reports under attack");
         assert!(attacked > shown_before, "the attack began after it was sent: tick {attacked}, the page showed {shown_before}");
-        assert!(flagged_at <= attacked + 5, "flagged at tick {flagged_at}, attacked from {attacked}");
+        assert!(reports_before <= 5, "flagged at tick {flagged_at}, attacked from {attacked}: {reports_before} of the victim's reports under attack before");
         browser.screenshot("watch-live-attacked.png").await;
         // Any zenoh client with the CLI's credential reads the same telemetry: the Python example.
         let python = common::browser::python_with_zenoh();
