@@ -320,9 +320,7 @@ impl Node {
             // A gone neighbour's last messages can come after its token (which can overtake
             // them), in step or buffered for a stage that has just begun.
             for &j in &self.gone {
-                if self.agent.waits_for(j) {
-                    self.agent.set_neighbour_alive(j, false);
-                }
+                self.agent.set_neighbour_alive(j, false);
             }
             self.follow(now);
             if !self.agent.needs_measurement() {

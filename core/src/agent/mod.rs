@@ -374,11 +374,6 @@ impl Agent {
         }
     }
 
-    /// Whether a stage waits for `neighbour`'s message (see [`Agent::set_neighbour_alive`]).
-    pub fn waits_for(&self, neighbour: AgentId) -> bool {
-        self.neighbours.binary_search(&neighbour).is_ok_and(|slot| self.alive[slot])
-    }
-
     /// The driver learnt that a neighbour left (`false`) or is back (`true`). Stages do not
     /// wait for a neighbour that left; whatever it still sends is used.
     pub fn set_neighbour_alive(&mut self, neighbour: AgentId, alive: bool) {
