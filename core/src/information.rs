@@ -60,6 +60,13 @@ impl Information {
         x.iter().all(|v| v.is_finite()).then_some((x, covariance))
     }
 
+    /// The state `V^{-1} v` alone: [`Information::estimate`]'s, without the inverse it does not
+    /// need (the dkf's suspicion and W-MSR ask for every neighbour's implied state each round).
+    pub fn state(&self) -> Option<State> {
+        let x = Cholesky::new(self.matrix)?.solve(&self.vector);
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    }
+
     pub fn add(&self, other: &Information) -> Information {
         Information { vector: self.vector + other.vector, matrix: self.matrix + other.matrix }
     }
@@ -201,6 +208,9 @@ mod tests {
         let (x, p) = prior.add(&a).add(&b).estimate(1.0).expect("PD");
         assert_relative_eq!(x[0], 10.6 / 9.0, epsilon = 1e-12);
         assert_relative_eq!(p[(0, 0)], 1.0 / 9.0, epsilon = 1e-12);
+        // The state alone is the estimate's, to the bit; neither exists without a positive definite V.
+        assert_eq!(prior.add(&a).add(&b).state(), Some(x));
+        assert_eq!(a.state(), None, "one range informs x alone: V is singular");
         // Consensus between the two agents' halves with eps = 1/2 gives the average at once.
         let halves = [prior.add(&a).add(&a), prior.add(&b).add(&b)];
         let mixed = consensus_step(&halves[0], [halves[1]].into_iter(), 0.5);

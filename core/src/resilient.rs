@@ -144,9 +144,9 @@ pub const SPREAD_TOLERANCE: f64 = 1.5;
 /// the most confident keeps the round nearer to symmetric where nobody lies (1.76 before).
 /// Without a usable own pair the round keeps its own.
 pub fn information_step(own: &Information, neighbours: &[Information], eps: f64, f: usize) -> Information {
-    let Some((mine, _)) = own.estimate(1.0) else { return *own };
+    let Some(mine) = own.state() else { return *own };
     let own_trace = own.matrix.trace();
-    let implied: Vec<Option<State>> = neighbours.iter().map(|p| p.estimate(1.0).map(|(x, _)| x)).collect();
+    let implied: Vec<Option<State>> = neighbours.iter().map(Information::state).collect();
     let mut keep: Vec<bool> = implied.iter().map(Option::is_some).collect();
     let usable: Vec<usize> = (0..neighbours.len()).filter(|&j| keep[j]).collect();
     let distance: Vec<f64> = usable

@@ -13,8 +13,8 @@ impl Agent {
         }
         if self.stage == 1 {
             let estimates = match &self.filter {
-                Some(filter) => filter.pair.estimate(1.0).map(|(own, _)| {
-                    let implied = inbox.information_by_slot().filter_map(|(slot, pair)| Some((slot, pair.estimate(1.0)?.0))).collect();
+                Some(filter) => filter.pair.state().map(|own| {
+                    let implied = inbox.information_by_slot().filter_map(|(slot, pair)| Some((slot, pair.state()?))).collect();
                     (own, implied)
                 }),
                 None => Some((self.estimate, inbox.estimates_by_slot().map(|(slot, x)| (slot, *x)).collect())),
