@@ -29,6 +29,9 @@ fn distributed_run_equals_in_process_simulation_case4_and_case5() {
         let out = run_bounded(run, Duration::from_secs(240));
         assert!(out.status.success(), "{case}: cotrack run failed: {}", stderr(&out));
         assert_all_gone(&all_pids(&run_dir));
+        // Told to stop once the others had left, not killed after waiting out their grace.
+        let router_log = std::fs::read_to_string(run_dir.join("processes").join("alg2").join("logs").join("router.log")).expect("router.log");
+        assert!(router_log.contains("cotrack router: SIGTERM: shutting down"), "{case}: the router was not stopped by SIGTERM: {router_log}");
         let mut sim = cotrack();
         sim.args(["sim", &scenario, "--algorithm", algorithms, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
         let out = run_bounded(sim, Duration::from_secs(60));

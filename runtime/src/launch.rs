@@ -103,6 +103,24 @@ impl Launcher {
         self.children.clear();
     }
 
+    /// Stops a run told to shut down: every child but the router leaves on the shutdown
+    /// message, so waits up to `grace` for those, then sends the router SIGTERM (it serves until
+    /// told otherwise) and gives it a bounded moment before `stop_all` kills what is left.
+    /// Waiting the whole grace for a router that was never going to leave cost every lockstep
+    /// network 3 s.
+    pub fn stop_after_shutdown(&mut self, grace: Duration) {
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline && self.children.iter_mut().any(|s| s.name != "router" && matches!(s.child.try_wait(), Ok(None))) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        for s in &mut self.children {
+            if s.name == "router" && matches!(s.child.try_wait(), Ok(None)) {
+                terminate(s.child.id());
+            }
+        }
+        self.stop_all(Duration::from_secs(2));
+    }
+
     /// Lets the children run on after this launcher is gone.
     pub fn detach(mut self) -> Vec<(String, u32)> {
         let pids = self.pids();

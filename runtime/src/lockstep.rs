@@ -103,7 +103,7 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     progress.finish_and_clear();
     // Stop everything, also on failure: a shutdown message first, then by PID.
     let _ = session.put(keys.control(), messages::encode(&run_id, &Control::Shutdown)?).await;
-    net.launcher.stop_all(Duration::from_secs(3));
+    net.launcher.stop_after_shutdown(Duration::from_secs(3));
     outcome?;
     let collected = std::mem::take(&mut *collector.data.lock().unwrap_or_else(|p| p.into_inner()));
     let dropped = collector.drops.total();

@@ -28,10 +28,11 @@ pub fn run(mut args: RouterArgs) -> Result<()> {
         let session = cotrack_net::open(&args.zenoh).await?;
         eprintln!("cotrack router: listening on {:?}", args.zenoh.listen);
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
-        tokio::select! {
-            _ = tokio::signal::ctrl_c() => {}
-            _ = term.recv() => {}
-        }
+        let why = tokio::select! {
+            _ = tokio::signal::ctrl_c() => "interrupted",
+            _ = term.recv() => "SIGTERM",
+        };
+        eprintln!("cotrack router: {why}: shutting down");
         let _ = session.close().await;
         Ok(())
     })
