@@ -227,22 +227,26 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
     assert_all_gone(&net.pids);
 }
 
-/// A realtime network whose agents cannot finish a tick within dt (2001 exchanges in 100 ms, far
+/// A realtime network whose agents cannot finish a tick within dt (6001 exchanges in 100 ms, far
 /// beyond any router hop) fails at once and says why and what to change, instead of waiting a
 /// minute; it leaves no process and no state file behind. "At once" is counted in the run's
-/// ticks from tick 1, which the error names: before tick 1 come the 2000 start-up rounds, whose
-/// time is the machine's (`up` failed after 21 s, 41 s and 25 s in three runs of 2026-12-19,
-/// the 41 s one the only one past the old 30 s bound), not the check's.
+/// ticks from tick 1, which the error names: before tick 1 come the start-up rounds, whose
+/// time is the machine's, not the check's. The rounds are chosen for a margin both ways: `up`
+/// calls a network overloaded when no tick is done within 3 s, and gives the start-up 60 s.
+/// With 2000 rounds, once zenoh's spans were no longer built, CI's agents finished a tick in
+/// 2.8 s (1.4 ms an exchange) and `up` rightly only warned (2026-12-20); an idle machine took
+/// more than 3 s. With 6000 a tick takes about 8.4 s at CI's pace, and `up` failed after 15.4 s
+/// and 13.1 s in all, the start-up included (two runs here, idle): a quarter of its deadline.
 #[test]
 fn an_overloaded_realtime_network_says_so_at_once() {
     let _one = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
     let started = Instant::now();
-    let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &["--set", "rounds=2000"]);
+    let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &["--set", "rounds=6000"]);
     let error = stderr(&out);
     eprintln!("after {:.1} s: {error}", started.elapsed().as_secs_f64());
     assert_eq!(out.status.code(), Some(1), "a run that cannot keep up is a failure of the run: {error}");
-    for words in ["cannot keep up with dt", "no agent has finished one", "2001 exchanges", "--set rounds=N", "--set dt=S", "--agents-per-process K"] {
+    for words in ["cannot keep up with dt", "no agent has finished one", "6001 exchanges", "--set rounds=N", "--set dt=S", "--agents-per-process K"] {
         assert!(error.contains(words), "the error does not say {words:?}: {error}");
     }
     // The rule is 3 s of ticks (30); `up` asks every 200 ms plus a status query: 32 and 30 measured.
