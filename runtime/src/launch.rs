@@ -42,6 +42,10 @@ pub fn wait_for_port(port: u16, timeout: Duration) -> Result<()> {
     bail!("nothing listens on 127.0.0.1:{port} after {timeout:?}")
 }
 
+/// The name the router's process is launched and recorded under: the one process that does
+/// not leave on the shutdown message, so stopping a run treats it apart.
+pub const ROUTER: &str = "router";
+
 pub struct Spawned {
     pub name: String,
     pub child: Child,
@@ -110,11 +114,11 @@ impl Launcher {
     /// network 3 s.
     pub fn stop_after_shutdown(&mut self, grace: Duration) {
         let deadline = Instant::now() + grace;
-        while Instant::now() < deadline && self.children.iter_mut().any(|s| s.name != "router" && matches!(s.child.try_wait(), Ok(None))) {
+        while Instant::now() < deadline && self.children.iter_mut().any(|s| s.name != ROUTER && matches!(s.child.try_wait(), Ok(None))) {
             std::thread::sleep(Duration::from_millis(20));
         }
         for s in &mut self.children {
-            if s.name == "router" && matches!(s.child.try_wait(), Ok(None)) {
+            if s.name == ROUTER && matches!(s.child.try_wait(), Ok(None)) {
                 terminate(s.child.id());
             }
         }

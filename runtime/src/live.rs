@@ -156,11 +156,11 @@ pub fn down(target: &RunAddress, state: Option<&Running>) -> Result<Option<Stopp
     };
     // Everything but the router exits on the shutdown message; the router gets SIGTERM.
     let deadline = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < deadline && pids.iter().any(|(name, pid)| name != "router" && launch::alive(*pid)) {
+    while Instant::now() < deadline && pids.iter().any(|(name, pid)| name != launch::ROUTER && launch::alive(*pid)) {
         std::thread::sleep(Duration::from_millis(50));
     }
     for (name, pid) in pids {
-        if name == "router" {
+        if name == launch::ROUTER {
             launch::terminate(*pid);
         }
     }

@@ -74,7 +74,7 @@ pub fn start(dir: &Path, deployment: &Deployment, detached: bool, port: Option<u
         router.extend(["--config".into(), l.router_config.display().to_string()]);
         router.extend(["--credentials".into(), l.credential(Identity::Router).display().to_string()]);
     }
-    launcher.spawn("router", &cotrack, &router)?;
+    launcher.spawn(launch::ROUTER, &cotrack, &router)?;
     launch::wait_for_port(port, Duration::from_secs(10)).context("the zenoh router did not start")?;
     std::fs::write(dir.join("endpoint"), &endpoint)?;
     let with = |identity: Identity, extra: &[String]| -> Vec<String> {
