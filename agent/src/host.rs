@@ -267,6 +267,7 @@ impl Host {
                         suspects: r.suspects.iter().map(|a| a.0).collect(),
                         lying: node.agent().lies_at(r.tick),
                         lying_since: node.agent().lying_since(r.tick).map(|t| t.0),
+                        reacquired: r.reacquired,
                     })
                 }
             };
@@ -274,6 +275,10 @@ impl Host {
         }
         while let Some(notice) = hosted.node.poll_notice() {
             log_notice(id, &notice);
+            if let Notice::Gap(gap) = notice {
+                let report = AgentReport::Gap { agent: id, first: gap.first.0, last: gap.last.0, cause: gap.cause };
+                hosted.link.reports.put(messages::encode(run, &report)?).wait().map_err(|e| anyhow::anyhow!("agent {id} reporting a gap: {e}"))?;
+            }
         }
         Ok(())
     }
@@ -325,5 +330,6 @@ fn log_notice(id: u32, notice: &Notice) {
         Notice::Rejoined { from, to } => tracing::warn!(agent = id, at = from.0, to = to.0, "the run is ahead: joining it at tick {} ({} skipped)", to.0, to.0.saturating_sub(from.0.max(1))),
         Notice::NeighbourLeft { neighbour, tick } => tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour left"),
         Notice::NeighbourPresent { neighbour, tick } => tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour present"),
+        Notice::Gap(gap) => tracing::warn!(agent = id, first = gap.first.0, last = gap.last.0, cause = gap.cause.name(), "went on without ticks {}..={}", gap.first.0, gap.last.0),
     }
 }

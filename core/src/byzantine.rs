@@ -138,7 +138,7 @@ impl Liar {
                     cover(hull, estimate);
                 }
             }
-            Body::Ranges { range, previous } => {
+            Body::Ranges { range, previous, .. } => {
                 // The range a sensor would measure if the target were where the lie puts it:
                 // the honest range moved by the lie's change of distance at the prediction.
                 let predicted = crate::ncv::predict(&State::from(*previous), self.dt);

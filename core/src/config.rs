@@ -350,6 +350,11 @@ impl Config {
             ));
         }
         self.faults.validate(self.agents).map_err(|(key, message)| ConfigError::new(key, message))?;
+        if !self.faults.outages.is_empty() && self.f_mode == FMode::Exact {
+            // The exact f(k-1) is handed to every agent each tick; one that an outage silences
+            // would wait for one it never gets.
+            return Err(ConfigError::new("faults.outages", "outages need f_mode = \"distributed\" (the exact f is the simulator's comparison)"));
+        }
         self.validate_byzantine()?;
         self.validate_attack()
     }

@@ -1,7 +1,7 @@
 //! Seeded faults of the network between agents (the `[faults]` table of a scenario): message
-//! loss per message kind, silent agents, partitions and delays. Each is decided per (sender,
-//! receiver, tick, stage) from the fault seed alone, never from arrival order or a clock, so
-//! the simulator's network and the agent process's receive path (both through
+//! loss per message kind, silent agents, partitions, delays and outages. Each is decided per
+//! (sender, receiver, tick, stage) from the fault seed alone, never from arrival order or a
+//! clock, so the simulator's network and the agent process's receive path (both through
 //! [`crate::node::Node`]) lose and delay exactly the same messages.
 
 use crate::ids::AgentId;
@@ -29,6 +29,25 @@ pub struct Silence {
     pub ticks: [u32; 2],
 }
 
+/// Agents that hear nothing for ticks `ticks[0]..=ticks[1]`: neither their measurements nor any
+/// neighbour's message reach them (a dead router, a cut cable, a jammer). Their neighbours do
+/// not wait for them meanwhile (their tokens would be gone too). No agent listed (the default)
+/// means every agent. They come back as a realtime agent does after a gap: the next measurement
+/// they get is of tick `ticks[1] + 1`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Outage {
+    pub ticks: [u32; 2],
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub agents: Vec<u32>,
+}
+
+impl Outage {
+    pub fn covers(&self, agent: AgentId, tick: u32) -> bool {
+        (self.ticks[0]..=self.ticks[1]).contains(&tick) && (self.agents.is_empty() || self.agents.contains(&agent.0))
+    }
+}
+
 /// The `[faults]` keys. All zero or empty (the default) is a perfect network.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -51,6 +70,7 @@ pub struct FaultConfig {
     pub reorder: bool,
     pub silent: Vec<Silence>,
     pub partitions: Vec<Partition>,
+    pub outages: Vec<Outage>,
 }
 
 /// What happens to one message on its way to one receiver.
@@ -63,7 +83,7 @@ pub enum Fate {
 
 impl FaultConfig {
     pub const KEYS: &'static [&'static str] =
-        &["seed", "loss", "loss_startup", "loss_ranges", "loss_consensus", "delay", "delay_ms", "reorder", "silent", "partitions"];
+        &["seed", "loss", "loss_startup", "loss_ranges", "loss_consensus", "delay", "delay_ms", "reorder", "silent", "partitions", "outages"];
 
     /// Whether any fault is configured.
     pub fn any(&self) -> bool {
@@ -73,6 +93,7 @@ impl FaultConfig {
             || self.reorder
             || !self.silent.is_empty()
             || !self.partitions.is_empty()
+            || !self.outages.is_empty()
     }
 
     /// The checks that need the number of agents: `(key, message)` on failure.
@@ -89,7 +110,12 @@ impl FaultConfig {
                 return Err((format!("faults.{key}"), format!("a probability in [0, 1], found {p}")));
             }
         }
-        let ticks = self.silent.iter().map(|s| ("silent", s.ticks)).chain(self.partitions.iter().map(|p| ("partitions", p.ticks)));
+        let ticks = self
+            .silent
+            .iter()
+            .map(|s| ("silent", s.ticks))
+            .chain(self.partitions.iter().map(|p| ("partitions", p.ticks)))
+            .chain(self.outages.iter().map(|o| ("outages", o.ticks)));
         for (key, [first, last]) in ticks {
             if last < first {
                 return Err((format!("faults.{key}"), format!("ticks [{first}, {last}] is empty (the last tick is before the first)")));
@@ -106,6 +132,14 @@ impl FaultConfig {
             }
             if p.agents.is_empty() || p.agents.len() >= agents as usize {
                 return Err(("faults.partitions".into(), format!("a partition cuts off some agents, not none or all: {:?}", p.agents)));
+            }
+        }
+        for o in &self.outages {
+            if o.ticks[0] == 0 {
+                return Err(("faults.outages".into(), "an outage starts at tick 1 or later (tick 0 is the start-up phase)".into()));
+            }
+            if let Some(bad) = o.agents.iter().find(|a| **a >= agents) {
+                return Err(("faults.outages".into(), format!("agent {bad} does not exist (agents are 0..{agents})")));
             }
         }
         if self.delay > 0.0 && self.delay_ms == 0 {
@@ -136,11 +170,24 @@ impl FaultPlan {
         self.seed
     }
 
+    /// Whether `agent` hears nothing at `tick` (an outage).
+    pub fn out(&self, agent: AgentId, tick: u32) -> bool {
+        self.config.outages.iter().any(|o| o.covers(agent, tick))
+    }
+
+    /// Whether the plan has outages at all.
+    pub fn has_outages(&self) -> bool {
+        !self.config.outages.is_empty()
+    }
+
     /// The fate of `message` on its way to `receiver`.
     pub fn fate(&self, message: &NeighborMessage, receiver: AgentId) -> Fate {
         let c = &self.config;
         let (sender, tick) = (message.sender.0, message.tick.0);
         let within = |ticks: [u32; 2]| (ticks[0]..=ticks[1]).contains(&tick);
+        if self.out(receiver, tick) || self.out(message.sender, tick) {
+            return Fate::Lost;
+        }
         if c.silent.iter().any(|s| s.agent == sender && within(s.ticks)) {
             return Fate::Lost;
         }

@@ -3,14 +3,17 @@
 //! arrival order); hulls are merged on arrival, since max and min do not depend on order.
 
 use crate::consensus::Hull;
+use crate::ids::Tick;
 use crate::information::{unpack, Information, PACKED};
-use crate::ncv::State;
+use crate::ncv::{self, State};
 use crate::wire::Body;
 
 #[derive(Clone, Debug)]
 pub(crate) struct Inbox {
     estimates: Vec<Option<State>>,
     ranges: Vec<Option<f64>>,
+    /// Stage 0: the tick each neighbour's estimate is of (valid where an estimate is in).
+    as_of: Vec<Tick>,
     /// The `dkf`'s information matrices (its vectors are kept in `estimates`).
     matrices: Vec<Option<[f64; PACKED]>>,
     /// Each neighbour's hull too, for the trimmed merge of resilient consensus.
@@ -27,6 +30,7 @@ impl Inbox {
         Inbox {
             estimates: vec![None; neighbours],
             ranges: vec![None; neighbours],
+            as_of: vec![Tick(0); neighbours],
             matrices: vec![None; neighbours],
             hulls: vec![None; neighbours],
             hull: None,
@@ -57,8 +61,9 @@ impl Inbox {
         let (estimate, hull) = match body {
             Body::Startup { estimate, hull, .. } => (estimate, Some(&**hull)),
             Body::Consensus { estimate, hull, .. } => (estimate, hull.as_deref()),
-            Body::Ranges { range, previous } => {
+            Body::Ranges { range, previous, as_of } => {
                 self.ranges[slot] = *range;
+                self.as_of[slot] = *as_of;
                 self.side_data = true;
                 (previous, None)
             }
@@ -122,6 +127,25 @@ impl Inbox {
     /// The information pairs received (`dkf`), in ascending neighbour order.
     pub(crate) fn information(&self) -> impl Iterator<Item = Information> + '_ {
         self.information_by_slot().map(|(_, pair)| pair)
+    }
+
+    /// Stage 0: the oldest tick the received estimates are of (`None` with none in).
+    pub(crate) fn oldest_as_of(&self) -> Option<Tick> {
+        self.estimates.iter().zip(&self.as_of).filter(|(e, _)| e.is_some()).map(|(_, t)| *t).min()
+    }
+
+    /// Stage 0: whether every received estimate is of tick `tick`.
+    pub(crate) fn all_as_of(&self, tick: Tick) -> bool {
+        self.estimates.iter().zip(&self.as_of).all(|(e, t)| e.is_none() || *t == tick)
+    }
+
+    /// Stage 0: the received estimates, in ascending neighbour order, each carried by the
+    /// motion model from the tick it is of to `tick` (as they are where already of `tick`).
+    pub(crate) fn estimates_at(&self, tick: Tick, dt: f64) -> impl Iterator<Item = State> + '_ {
+        self.estimates.iter().zip(&self.as_of).filter_map(move |(e, t)| {
+            let e = e.as_ref()?;
+            Some(if *t < tick { ncv::predict(e, dt * f64::from(tick.0 - t.0)) } else { *e })
+        })
     }
 
     /// Each neighbour's range (stage 0), `None` where missing.

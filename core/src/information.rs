@@ -88,6 +88,27 @@ pub fn predict_covariance(covariance: &Matrix6<f64>, dt: f64, sigma_w: f64) -> M
     (p + p.transpose()) * 0.5
 }
 
+/// [`predict_covariance`] over `steps` ticks at once (a gap): `A^n P A^n^T` plus the process
+/// noise of n ticks, `sigma_w^2 dt^2 [[dt^2 (n^3/3 - n/12), dt n^2/2], [dt n^2/2, n]]` per axis
+/// (the sum over i < n of `A^i B B^T A^i^T`, the acceleration held through each tick).
+pub fn predict_covariance_over(covariance: &Matrix6<f64>, dt: f64, sigma_w: f64, steps: u32) -> Matrix6<f64> {
+    if steps <= 1 {
+        return predict_covariance(covariance, dt, sigma_w);
+    }
+    let n = f64::from(steps);
+    let a = ncv::transition(dt * n);
+    let mut p = a * covariance * a.transpose();
+    let q = sigma_w * sigma_w * dt * dt;
+    for axis in 0..3 {
+        let (x, v) = (axis, axis + 3);
+        p[(x, x)] += q * dt * dt * (n * n * n / 3.0 - n / 12.0);
+        p[(x, v)] += q * dt * n * n / 2.0;
+        p[(v, x)] += q * dt * n * n / 2.0;
+        p[(v, v)] += q * n;
+    }
+    (p + p.transpose()) * 0.5
+}
+
 /// The predicted range from `position` and its EKF row `H = [u^T 0 0 0]`; `None` when the
 /// prediction sits on the sensor, where the direction is undefined.
 fn range_row(predicted: &State, position: &Vector3<f64>) -> Option<(f64, Vector6<f64>)> {
@@ -174,6 +195,18 @@ pub fn prior_covariance(x0_sigma: f64) -> Matrix6<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_gap_predicts_the_covariance_as_its_ticks_one_by_one() {
+        let p0 = prior_covariance(0.7);
+        let mut stepped = p0;
+        for _ in 0..37 {
+            stepped = predict_covariance(&stepped, 0.1, 0.3);
+        }
+        let at_once = predict_covariance_over(&p0, 0.1, 0.3, 37);
+        assert!((stepped - at_once).abs().max() < 1e-9 * stepped.abs().max(), "{stepped} vs {at_once}");
+        assert_eq!(predict_covariance_over(&p0, 0.1, 0.3, 1), predict_covariance(&p0, 0.1, 0.3));
+    }
     use approx::assert_relative_eq;
 
     #[test]

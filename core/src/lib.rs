@@ -27,6 +27,7 @@ pub mod cross_check;
 pub mod detector;
 pub mod estimator;
 pub mod faults;
+pub mod fix;
 pub mod graph;
 pub mod ids;
 pub mod information;

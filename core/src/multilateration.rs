@@ -24,6 +24,8 @@ struct Row {
     neighbour_norm_sq: f64,
     /// `||p_j - p_i||`.
     length: f64,
+    /// `p_j`.
+    position: Vector3<f64>,
 }
 
 impl Geometry {
@@ -35,7 +37,7 @@ impl Geometry {
                 let diff = p_j - own;
                 let length = diff.norm();
                 let h = if row_norm { diff / length } else { diff };
-                Row { h, neighbour_norm_sq: p_j.norm_squared(), length }
+                Row { h, neighbour_norm_sq: p_j.norm_squared(), length, position: *p_j }
             })
             .collect();
         Geometry { own_position: own, own_norm_sq: own.norm_squared(), rows, row_norm }
@@ -52,6 +54,11 @@ impl Geometry {
     /// Row `row` of `H_i` (position part; the velocity part is zero).
     pub fn h_row(&self, row: usize) -> Vector3<f64> {
         self.rows[row].h
+    }
+
+    /// The position of row `row`'s neighbour.
+    pub fn neighbour_position(&self, row: usize) -> Vector3<f64> {
+        self.rows[row].position
     }
 
     /// `||p_j - p_i||` for row `row`.

@@ -44,6 +44,49 @@ pub enum Notice {
     Rejoined { from: Tick, to: Tick },
     NeighbourLeft { neighbour: AgentId, tick: Tick },
     NeighbourPresent { neighbour: AgentId, tick: Tick },
+    /// Ticks the agent will never report, and why.
+    Gap(Gap),
+}
+
+/// Ticks `first..=last` that an agent went on without: it reports none of them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Gap {
+    pub agent: AgentId,
+    pub first: Tick,
+    pub last: Tick,
+    pub cause: GapCause,
+}
+
+/// Why an agent went on without some ticks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GapCause {
+    /// The scenario's `[faults] outages` kept its inputs from it.
+    Outage,
+    /// No measurement came for those ticks (the target-sim, or the router between, was silent).
+    NoMeasurement,
+    /// Their measurements came while it was still busy with an earlier tick (realtime, slower
+    /// than dt).
+    Behind,
+    /// The run went on without it: a restarted process, or one cut off in lockstep.
+    Rejoined,
+}
+
+impl GapCause {
+    pub const ALL: [GapCause; 4] = [GapCause::Outage, GapCause::NoMeasurement, GapCause::Behind, GapCause::Rejoined];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GapCause::Outage => "outage",
+            GapCause::NoMeasurement => "no_measurement",
+            GapCause::Behind => "behind",
+            GapCause::Rejoined => "rejoined",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<GapCause> {
+        GapCause::ALL.into_iter().find(|c| c.name() == name)
+    }
 }
 
 /// What a node does with a measurement of a later tick that comes while it is still in one.
@@ -66,6 +109,8 @@ pub enum WhenBehind {
 pub struct FaultStats {
     pub lost: u64,
     pub delayed: u64,
+    /// Measurements and injections an outage kept from the agent.
+    pub inputs_lost: u64,
 }
 
 pub struct Node {
@@ -82,6 +127,10 @@ pub struct Node {
     /// Neighbours whose processes the driver reported present (the simulator reports none:
     /// its agents never leave, so it never rejoins).
     present: BTreeSet<AgentId>,
+    /// Whether the driver reports presence at all (the agent process does, the simulator not).
+    tracks_presence: bool,
+    /// Neighbours an outage keeps silent at the agent's tick: not waited for meanwhile.
+    out_neighbours: BTreeSet<AgentId>,
     /// Neighbours whose token went away and has not come back. Not waited for, whatever of
     /// theirs still arrives: a message in step would make the agent wait for the sender again.
     gone: BTreeSet<AgentId>,
@@ -109,6 +158,8 @@ impl Node {
             measurements: BTreeMap::new(),
             injections: BTreeMap::new(),
             present: BTreeSet::new(),
+            tracks_presence: false,
+            out_neighbours: BTreeSet::new(),
             gone: BTreeSet::new(),
             delayed: BTreeMap::new(),
             arrivals: 0,
@@ -158,6 +209,22 @@ impl Node {
 
     pub fn waiting(&self) -> Waiting {
         self.agent.waiting()
+    }
+
+    /// Whether the node has nothing left to do before the measurement of `tick` (the
+    /// simulator's barrier between ticks): it waits for that one, or for an earlier one that an
+    /// outage keeps from it until then.
+    pub fn ready_for(&self, tick: Tick) -> bool {
+        if !self.agent.needs_measurement() {
+            return false;
+        }
+        let at = self.agent.tick().0;
+        at == tick.0 || (at < tick.0 && self.faults.as_ref().is_some_and(|f| (at..tick.0).all(|t| f.out(self.agent.id(), t))))
+    }
+
+    /// Whether an outage keeps this agent's inputs of `tick` from it.
+    fn out_at(&self, tick: Tick) -> bool {
+        self.faults.as_ref().is_some_and(|f| f.out(self.agent.id(), tick.0))
     }
 
     /// Whether every neighbour is present (the driver's start-up barrier).
@@ -238,6 +305,10 @@ impl Node {
     }
 
     pub fn handle_measurement(&mut self, now: Duration, input: MeasurementInput) {
+        if self.out_at(input.tick) {
+            self.fault_stats.inputs_lost += 1;
+            return;
+        }
         let (k, at) = (input.tick.0, self.agent.tick());
         // A measurement ahead of this agent: see WhenBehind. A tick in progress is finished
         // first only when so told, and a restarted agent (at tick 0) always joins.
@@ -255,6 +326,10 @@ impl Node {
     }
 
     pub fn handle_injection(&mut self, now: Duration, tick: Tick, values: &[f64]) {
+        if self.out_at(tick) {
+            self.fault_stats.inputs_lost += 1;
+            return;
+        }
         let at = self.agent.tick();
         if tick == at && self.agent.stage() == 0 && !self.agent.needs_measurement() {
             self.agent.on_injection(tick, values);
@@ -274,6 +349,7 @@ impl Node {
 
     /// A neighbour's process appeared or went away (its liveliness token).
     pub fn handle_presence(&mut self, now: Duration, neighbour: AgentId, present: bool) {
+        self.tracks_presence = true;
         if !self.agent.neighbours().contains(&neighbour) {
             return;
         }
@@ -295,21 +371,66 @@ impl Node {
         self.settle(now);
     }
 
-    /// Joins the run at `to`, dropping what was buffered for earlier ticks. In realtime an
-    /// agent under way only skips ticks (it was slow, not away) and keeps its error bound.
+    /// Joins the run at `to`, dropping what was buffered for earlier ticks. An agent under way
+    /// only skips ticks, its state intact: in realtime (it was slow, not away), or after a gap
+    /// in which no measurement came (an outage). A restarted one, or one whose tick in
+    /// progress the lockstep run left behind, rejoins.
     fn rejoin_at(&mut self, to: Tick) {
-        self.notices.push_back(Notice::Rejoined { from: self.agent.tick(), to });
-        if self.when_behind == WhenBehind::FinishThenNewest && self.agent.tick().0 >= 1 {
+        let from = self.agent.tick();
+        let waiting = self.agent.needs_measurement();
+        self.notices.push_back(Notice::Rejoined { from, to });
+        let (first, last) = (from.0.max(1), to.0 - 1);
+        if first <= last {
+            let cause = if self.faults.as_ref().is_some_and(|f| (first..=last).all(|t| f.out(self.agent.id(), t))) {
+                GapCause::Outage
+            } else if from.0 == 0 || (self.when_behind == WhenBehind::Rejoin && !waiting) {
+                GapCause::Rejoined
+            } else if waiting && self.measurements.range(first..=last).next().is_none() {
+                GapCause::NoMeasurement
+            } else {
+                GapCause::Behind
+            };
+            self.notices.push_back(Notice::Gap(Gap { agent: self.agent.id(), first: Tick(first), last: Tick(last), cause }));
+        }
+        if from.0 >= 1 && (self.when_behind == WhenBehind::FinishThenNewest || waiting) {
             self.agent.skip_to(to);
         } else {
             self.agent.rejoin(to);
         }
         // Cut off, it saw its neighbours leave; those present now are waited for again.
+        self.out_neighbours.clear();
         for &j in self.agent.neighbours().to_vec().iter() {
-            self.agent.set_neighbour_alive(j, self.present.contains(&j));
+            let expected = !self.tracks_presence || self.present.contains(&j);
+            self.agent.set_neighbour_alive(j, expected);
         }
         self.measurements.retain(|t, _| *t >= to.0);
         self.injections.retain(|t, _| *t >= to.0);
+    }
+
+    /// At the start of `tick`: the neighbours an outage keeps silent then are not waited for,
+    /// and those back from one are waited for again.
+    fn apply_outages(&mut self, tick: Tick) {
+        let Some(plan) = self.faults.as_ref().filter(|f| f.has_outages()) else { return };
+        let changes: Vec<(AgentId, bool)> = self
+            .agent
+            .neighbours()
+            .iter()
+            .filter_map(|&j| match (plan.out(j, tick.0), self.out_neighbours.contains(&j)) {
+                (true, _) => Some((j, true)),
+                (false, true) => Some((j, false)),
+                (false, false) => None,
+            })
+            .collect();
+        for (j, out) in changes {
+            if out {
+                self.out_neighbours.insert(j);
+                self.agent.set_neighbour_alive(j, false);
+            } else {
+                self.out_neighbours.remove(&j);
+                let expected = !self.gone.contains(&j) && (!self.tracks_presence || self.present.contains(&j));
+                self.agent.set_neighbour_alive(j, expected);
+            }
+        }
     }
 
     /// Hands the agent a buffered measurement (with its injections first) once it can take
@@ -336,6 +457,7 @@ impl Node {
             for values in self.injections.remove(&k).unwrap_or_default() {
                 self.agent.on_injection(Tick(k), &values);
             }
+            self.apply_outages(Tick(k));
             self.anchor = Some(now);
             self.agent.on_measurement(input.tick, input.measurement, input.injections_expected);
         }

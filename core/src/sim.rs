@@ -6,7 +6,7 @@
 
 use crate::byzantine::Liar;
 use crate::agent::{Agent, AgentParams, AgentSetup, AgentStats, Neighbour, Event, SetupError, TickReport, Waiting};
-use crate::node::{FaultStats, MeasurementInput, Node, DEFAULT_SLOT};
+use crate::node::{FaultStats, Gap, GapCause, MeasurementInput, Node, Notice, DEFAULT_SLOT};
 use crate::config::{Config, FMode};
 use crate::consensus;
 use crate::ids::{AgentId, Tick};
@@ -50,8 +50,11 @@ pub enum SimError {
 /// Everything one consensus run produced.
 #[derive(Clone, Debug)]
 pub struct RunOutput {
-    /// `reports[k - 1][i]`: agent i's report of tick k.
-    pub reports: Vec<Vec<TickReport>>,
+    /// `reports[k - 1][i]`: agent i's report of tick k (`None` for a tick it went on without:
+    /// see `gaps`).
+    pub reports: Vec<Vec<Option<TickReport>>>,
+    /// Every run of ticks an agent went on without, and why, by agent and tick.
+    pub gaps: Vec<Gap>,
     /// Each agent's `f^(0)` from the start-up phase (or the exact `f(0)`).
     pub startup_mismatch: Vec<f64>,
     pub stats: Vec<AgentStats>,
@@ -61,6 +64,13 @@ pub struct RunOutput {
     pub hull_rounds: u32,
     /// Messages the network carried (one broadcast counts once per receiving neighbour).
     pub deliveries: u64,
+}
+
+impl RunOutput {
+    /// Every report that came in, tick by tick, each tick's in agent order.
+    pub fn all_reports(&self) -> impl Iterator<Item = &TickReport> {
+        self.reports.iter().flatten().flatten()
+    }
 }
 
 /// Builds the agents of `world` for `algorithm`.
@@ -198,8 +208,8 @@ impl Network<'_> {
     fn settle(&mut self, nodes: &mut [Node], expected: Tick) -> Result<(), SimError> {
         loop {
             self.drain(nodes);
-            let Some(behind) = nodes.iter().find(|n| n.tick() != expected) else { return Ok(()) };
-            let Some(next) = nodes.iter().filter(|n| n.tick() != expected).filter_map(Node::poll_timeout).min() else {
+            let Some(behind) = nodes.iter().find(|n| !n.ready_for(expected)) else { return Ok(()) };
+            let Some(next) = nodes.iter().filter(|n| !n.ready_for(expected)).filter_map(Node::poll_timeout).min() else {
                 return Err(SimError::Stalled { tick: behind.tick().0, agent: behind.agent().id(), waiting: behind.waiting() });
             };
             self.now = self.now.max(next);
@@ -254,6 +264,7 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
         .map(|i| (1..=world.ticks() as u32).any(|k| world.attacked(i, k)).then(|| world.normalised_geometry(i)))
         .collect();
     let mut reports = Vec::with_capacity(world.ticks());
+    let mut gaps = Vec::new();
     for k in 1..=world.ticks() as u32 {
         for (i, node) in nodes.iter_mut().enumerate() {
             let injection = match (algorithm, &geometries[i]) {
@@ -268,23 +279,38 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
             node.handle_measurement(network.now, input);
         }
         network.settle(&mut nodes, Tick(k + 1))?;
-        let mut tick_reports = Vec::with_capacity(n);
-        for node in nodes.iter_mut() {
+        let mut tick_reports = vec![None; n];
+        for (i, node) in nodes.iter_mut().enumerate() {
             while let Some(event) = node.poll_event() {
                 if let Event::Tick(report) = event {
-                    tick_reports.push(report);
+                    tick_reports[i] = Some(report);
+                }
+            }
+            while let Some(notice) = node.poll_notice() {
+                if let Notice::Gap(gap) = notice {
+                    gaps.push(gap);
                 }
             }
         }
         if exact {
-            let finals: Vec<_> = tick_reports.iter().map(|r| r.estimate).collect();
+            let finals: Vec<_> = tick_reports.iter().flatten().map(|r| r.estimate).collect();
             let f = consensus::global_mismatch(&finals);
             nodes.iter_mut().for_each(|a| a.handle_exact_mismatch(network.now, Tick(k), f));
         }
         reports.push(tick_reports);
     }
+    // An outage that lasts past the last tick ends no gap by a measurement.
+    let last = world.ticks() as u32;
+    for node in &nodes {
+        let at = node.tick().0;
+        if at >= 1 && at <= last {
+            gaps.push(Gap { agent: node.agent().id(), first: Tick(at), last: Tick(last), cause: GapCause::Outage });
+        }
+    }
+    gaps.sort_by_key(|g| (g.agent, g.first));
     Ok(RunOutput {
         reports,
+        gaps,
         startup_mismatch,
         stats: nodes.iter().map(|a| a.stats().clone()).collect(),
         faults: nodes.iter().map(|a| a.fault_stats().clone()).collect(),

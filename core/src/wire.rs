@@ -23,8 +23,9 @@ pub enum Body {
     /// The start-up phase (tick 0): the initial estimate and the max/min hull, round by round.
     Startup { round: Round, estimate: [f64; 6], hull: Box<Hull> },
     /// The first exchange of tick k >= 1: the sender's range this tick (`None` if it had no
-    /// valid measurement) and its final estimate of tick k-1 (for `delta_{k-1}`, eq. 12).
-    Ranges { range: Option<f64>, previous: [f64; 6] },
+    /// valid measurement) and its latest final estimate (for `delta_{k-1}`, eq. 12), which is
+    /// of tick `as_of`: k-1 unless the sender missed ticks (an outage, a skip).
+    Ranges { range: Option<f64>, previous: [f64; 6], as_of: Tick },
     /// Consensus round `round` of tick k: the sender's estimate after round-1 and, in the last
     /// D rounds, its max/min hull. (Boxed: only D of the L rounds carry one, and a small
     /// message is cheaper to move; postcard encodes a box as its contents.)
@@ -51,7 +52,7 @@ impl NeighborMessage {
         let all = |v: &[f64; 6]| v.iter().all(|x| x.is_finite());
         match &self.body {
             Body::Startup { estimate, hull, .. } => all(estimate) && hull.is_finite(),
-            Body::Ranges { range, previous } => range.is_none_or(f64::is_finite) && all(previous),
+            Body::Ranges { range, previous, .. } => range.is_none_or(f64::is_finite) && all(previous),
             Body::Consensus { estimate, hull, .. } => all(estimate) && hull.as_ref().is_none_or(|h| h.is_finite()),
             Body::Information { vector, matrix, .. } => all(vector) && matrix.iter().all(|x| x.is_finite()),
         }
@@ -107,7 +108,7 @@ mod tests {
         let m = NeighborMessage {
             sender: AgentId(3),
             tick: Tick(7),
-            body: Body::Ranges { range: Some(1.5), previous: [0.0; 6] },
+            body: Body::Ranges { range: Some(1.5), previous: [0.0; 6], as_of: Tick(6) },
         };
         let mut bytes = encode(&m).expect("encodes");
         assert_eq!(decode::<NeighborMessage>(&bytes), Ok(m));

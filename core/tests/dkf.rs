@@ -36,7 +36,7 @@ fn exact_averaging_is_the_centralised_filter(weights: ConsensusWeights) {
     let reference = ckf::run_ckf(&config, &world.positions, &world.initial_estimates, &ranges(&world, &config));
     let mut worst: f64 = 0.0;
     for (tick, (reports, x)) in out.reports.iter().zip(&reference).enumerate() {
-        for r in reports {
+        for r in reports.iter().flatten() {
             assert!(!r.flagged, "tick {}: agent {} flagged", tick + 1, r.agent);
             let relative = (r.estimate - x).norm() / x.norm();
             worst = worst.max(relative);
@@ -64,8 +64,8 @@ fn the_range_tests_false_alarm_rate_is_at_most_its_nominal_probability() {
         let world = World::draw(&config, seed).expect("a world");
         let out = sim::run_consensus(&world, &config, Algorithm::Dkf, Delivery::Fifo).expect("runs");
         for reports in out.reports.iter().skip(config.warmup as usize) {
-            pairs += reports.len() as u64;
-            flags += reports.iter().filter(|r| r.flagged).count() as u64;
+            pairs += reports.iter().flatten().count() as u64;
+            flags += reports.iter().flatten().filter(|r| r.flagged).count() as u64;
         }
     }
     let expected = pairs as f64 * config.false_alarm;

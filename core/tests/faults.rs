@@ -11,12 +11,12 @@ use cotrack_core::world::World;
 
 /// Position MSEE of a run, over agents and ticks.
 fn msee(run: &RunOutput, world: &World) -> f64 {
-    let estimates: Vec<Vec<State>> = run.reports.iter().map(|tick| tick.iter().map(|r| r.estimate).collect()).collect();
+    let estimates: Vec<Vec<State>> = run.reports.iter().map(|tick| tick.iter().flatten().map(|r| r.estimate).collect()).collect();
     metrics::average_msee(&estimates, &world.truth).0
 }
 
 fn bits(run: &RunOutput) -> Vec<u64> {
-    run.reports.iter().flatten().flat_map(|r| r.estimate.iter().map(|x| x.to_bits()).collect::<Vec<_>>()).collect()
+    run.all_reports().flat_map(|r| r.estimate.iter().map(|x| x.to_bits()).collect::<Vec<_>>()).collect()
 }
 
 fn sum(run: &RunOutput, f: impl Fn(usize) -> u64) -> u64 {
@@ -102,7 +102,7 @@ fn partitions_and_silent_agents_end_in_deadlines_not_a_stall() {
     assert!(missed_from_7 >= 6 * 21 * degree_7, "{missed_from_7} missed by 7's neighbours");
     let lost = sum(&run, |i| run.faults[i].lost);
     assert!(lost >= 6 * 21 * degree_7, "{lost} lost");
-    assert!(run.reports.iter().flatten().all(|r| r.estimate.iter().all(|x| x.is_finite())));
+    assert!(run.all_reports().all(|r| r.estimate.iter().all(|x| x.is_finite())));
 }
 
 #[test]

@@ -78,7 +78,7 @@ proptest! {
         let hull = Hull { max: b, min: c };
         let body = match kind {
             0 => Body::Startup { round: Round(round), estimate: a, hull: Box::new(hull) },
-            1 => Body::Ranges { range, previous: a },
+            1 => Body::Ranges { range, previous: a, as_of: Tick(round) },
             _ => Body::Consensus { round: Round(round), estimate: a, hull: with_hull.then(|| Box::new(hull)) },
         };
         let message = NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body };
@@ -136,9 +136,9 @@ proptest! {
             prop_assert!(*f_hat >= f0, "agent {i}: f^(0) = {f_hat} < f(0) = {f0}");
         }
         for k in 1..run.reports.len() {
-            let finals: Vec<State> = run.reports[k - 1].iter().map(|r| r.estimate).collect();
+            let finals: Vec<State> = run.reports[k - 1].iter().flatten().map(|r| r.estimate).collect();
             let f = consensus::global_mismatch(&finals);
-            for report in &run.reports[k] {
+            for report in run.reports[k].iter().flatten() {
                 prop_assert!(report.mismatch_used >= f, "tick {}: agent {}: f^ = {} < f = {}", k + 1, report.agent, report.mismatch_used, f);
             }
         }

@@ -20,9 +20,7 @@ fn attacked_config() -> Config {
 }
 
 fn bits(run: &RunOutput) -> Vec<u64> {
-    run.reports
-        .iter()
-        .flatten()
+    run.all_reports()
         .flat_map(|r| {
             let mut v: Vec<u64> = r.estimate.iter().map(|x| x.to_bits()).collect();
             v.push(r.statistic.map_or(0, f64::to_bits));
@@ -44,7 +42,7 @@ fn delivery_order_does_not_change_a_single_bit() {
             assert_eq!(bits(&fifo), bits(&shuffled), "seed {seed}, order {order}");
             assert!(shuffled.stats.iter().all(|s| s.dropped_total() == 0 && s.stages_timed_out == 0));
         }
-        assert!(fifo.reports.iter().flatten().any(|r| r.flagged), "seed {seed}: the attack is flagged");
+        assert!(fifo.all_reports().any(|r| r.flagged), "seed {seed}: the attack is flagged");
     }
 }
 
@@ -65,9 +63,9 @@ fn exact_f_mode_runs_and_uses_the_true_mismatch() {
     config.f_mode = FMode::Exact;
     let world = World::draw(&config, 3).expect("world");
     let run = sim::run_consensus(&world, &config, Algorithm::Alg2, Delivery::Fifo).expect("runs");
-    let finals: Vec<State> = run.reports[9].iter().map(|r| r.estimate).collect();
+    let finals: Vec<State> = run.reports[9].iter().flatten().map(|r| r.estimate).collect();
     let f = cotrack_core::consensus::global_mismatch(&finals);
-    assert!(run.reports[10].iter().all(|r| r.mismatch_used == f));
+    assert!(run.reports[10].iter().flatten().all(|r| r.mismatch_used == f));
 }
 
 #[test]
@@ -170,14 +168,14 @@ fn bad_inputs_are_dropped_and_counted() {
     assert_eq!(a.tick(), Tick(1));
     // A stranger, a late start-up message, a message from too far ahead, a NaN estimate.
     let msg = |sender, tick, body| NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body };
-    a.on_neighbor_message(&msg(7, 1, Body::Ranges { range: Some(1.0), previous: [0.0; 6] }));
+    a.on_neighbor_message(&msg(7, 1, Body::Ranges { range: Some(1.0), previous: [0.0; 6], as_of: Tick(0) }));
     a.on_neighbor_message(&msg(0, 0, Body::Consensus { round: Round(1), estimate: [0.0; 6], hull: None }));
     // Far ahead, only the latest tick is kept (for rejoining): tick 9 is evicted by tick 12,
     // and tick 7, older than the kept one, is dropped.
     for tick in [9, 12, 7] {
-        a.on_neighbor_message(&msg(0, tick, Body::Ranges { range: Some(1.0), previous: [0.0; 6] }));
+        a.on_neighbor_message(&msg(0, tick, Body::Ranges { range: Some(1.0), previous: [0.0; 6], as_of: Tick(tick - 1) }));
     }
-    a.on_neighbor_message(&msg(0, 1, Body::Ranges { range: Some(1.0), previous: [f64::NAN; 6] }));
+    a.on_neighbor_message(&msg(0, 1, Body::Ranges { range: Some(1.0), previous: [f64::NAN; 6], as_of: Tick(0) }));
     a.on_injection(Tick(1), &[1.0]);
     a.on_injection(Tick(5), &[1.0, 2.0]);
     // A NaN measurement: counted, the tick goes on as a prediction.
@@ -208,7 +206,7 @@ fn a_rejoining_agent_skips_start_up_and_adopts_its_neighbours_estimates() {
     assert!(fresh.needs_measurement());
     fresh.on_measurement(Tick(5), Measurement::Range { metres: 8.0 }, 0);
     for sender in [0u32, 2] {
-        fresh.on_neighbor_message(&NeighborMessage { sender: AgentId(sender), tick: Tick(5), body: Body::Ranges { range: Some(8.0), previous: far.into() } });
+        fresh.on_neighbor_message(&NeighborMessage { sender: AgentId(sender), tick: Tick(5), body: Body::Ranges { range: Some(8.0), previous: far.into(), as_of: Tick(4) } });
     }
     assert_eq!(fresh.stage(), 1, "the range exchange closed");
     // It started from its neighbours' estimate (predicted and updated), not its stale x0 of 5 m.
@@ -222,7 +220,7 @@ fn a_rejoining_agent_skips_start_up_and_adopts_its_neighbours_estimates() {
 }
 
 fn ranges(sender: u32, tick: u32, previous: State) -> NeighborMessage {
-    NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body: Body::Ranges { range: Some(8.0), previous: previous.into() } }
+    NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body: Body::Ranges { range: Some(8.0), previous: previous.into(), as_of: Tick(tick - 1) } }
 }
 
 #[test]
@@ -349,7 +347,7 @@ fn phased_parallel_delivery_equals_one_message_at_a_time() {
         assert_eq!(phased.faults, serial.faults, "{algorithm:?}: the same messages lost and delayed");
         let (lost, delayed): (u64, u64) = (phased.faults.iter().map(|f| f.lost).sum(), phased.faults.iter().map(|f| f.delayed).sum());
         assert!(lost > 0 && delayed > 0, "{algorithm:?}: the faults did nothing ({lost} lost, {delayed} delayed)");
-        assert!(phased.reports.iter().flatten().any(|r| r.flagged), "{algorithm:?}: the attack is flagged");
+        assert!(phased.all_reports().any(|r| r.flagged), "{algorithm:?}: the attack is flagged");
     }
 }
 

@@ -3,6 +3,7 @@
 //! draw). Floats are written so that they read back to the same bits.
 
 use crate::runs::{NetworkView, RunResults, TickRow};
+use cotrack_core::node::GapCause;
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -20,8 +21,13 @@ pub fn float(x: f64) -> String {
     }
 }
 
+/// `reacquired` is 1 where an agent started its track again from its neighbours' ranges; `gap`
+/// names why an agent has no estimate at a tick (its numeric fields are then empty): `outage`,
+/// `no_measurement`, `behind` or `rejoined`.
 pub const CSV_HEADER: &str =
-    "run,seed,tick,agent,x,y,z,vx,vy,vz,err_pos,err_full,statistic,threshold,flagged,attacked,byzantine,suspects";
+    "run,seed,tick,agent,x,y,z,vx,vy,vz,err_pos,err_full,statistic,threshold,flagged,attacked,byzantine,suspects,reacquired,gap";
+
+const COLUMNS: usize = 20;
 
 pub fn write_ticks_csv(path: &Path, results: &[RunResults]) -> Result<()> {
     let file = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
@@ -38,7 +44,9 @@ pub fn write_ticks_csv(path: &Path, results: &[RunResults]) -> Result<()> {
                 }
                 for v in row.estimate.iter().chain([&row.err_pos, &row.err_full]) {
                     line.push(',');
-                    line.push_str(&float(*v));
+                    if row.gap.is_none() {
+                        line.push_str(&float(*v));
+                    }
                 }
                 for v in [row.statistic, row.threshold] {
                     line.push(',');
@@ -51,6 +59,7 @@ pub fn write_ticks_csv(path: &Path, results: &[RunResults]) -> Result<()> {
                 for (n, id) in row.suspects.iter().enumerate() {
                     let _ = write!(line, "{}{id}", if n > 0 { " " } else { "" });
                 }
+                let _ = write!(line, ",{},{}", u8::from(row.reacquired), row.gap.map_or("", GapCause::name));
                 line.push('\n');
                 out.write_all(line.as_bytes())?;
             }
@@ -76,8 +85,8 @@ pub fn read_ticks_csv(path: &Path) -> Result<(Vec<String>, TickTable)> {
         let line = line?;
         let number = index + 2;
         let cols: Vec<&str> = line.split(',').collect();
-        if cols.len() != 18 {
-            bail!("{}:{number}: expected 18 columns, found {}", path.display(), cols.len());
+        if cols.len() != COLUMNS {
+            bail!("{}:{number}: expected {COLUMNS} columns, found {}", path.display(), cols.len());
         }
         let parse = |i: usize| -> Result<f64> {
             cols[i].parse::<f64>().with_context(|| format!("{}:{number}: column {} is not a number: {:?}", path.display(), i + 1, cols[i]))
@@ -86,16 +95,22 @@ pub fn read_ticks_csv(path: &Path) -> Result<(Vec<String>, TickTable)> {
         let int = |i: usize| -> Result<u64> {
             cols[i].parse::<u64>().with_context(|| format!("{}:{number}: column {} is not a whole number: {:?}", path.display(), i + 1, cols[i]))
         };
+        let gap = match cols[19] {
+            "" => None,
+            name => Some(GapCause::parse(name).with_context(|| format!("{}:{number}: column 20 is not a gap's cause: {name:?}", path.display()))?),
+        };
+        // A gap's numbers are empty: it has no estimate.
+        let number_or_gap = |i: usize| -> Result<f64> { if gap.is_some() && cols[i].is_empty() { Ok(f64::NAN) } else { parse(i) } };
         let mut estimate = [0.0; 6];
         for (c, slot) in estimate.iter_mut().enumerate() {
-            *slot = parse(4 + c)?;
+            *slot = number_or_gap(4 + c)?;
         }
         let row = TickRow {
             tick: int(2)? as u32,
             agent: if cols[3].is_empty() { None } else { Some(int(3)? as u32) },
             estimate,
-            err_pos: parse(10)?,
-            err_full: parse(11)?,
+            err_pos: number_or_gap(10)?,
+            err_full: number_or_gap(11)?,
             statistic: optional(12)?,
             threshold: optional(13)?,
             flagged: int(14)? == 1,
@@ -105,6 +120,8 @@ pub fn read_ticks_csv(path: &Path) -> Result<(Vec<String>, TickTable)> {
                 .split_whitespace()
                 .map(|id| id.parse::<u32>().with_context(|| format!("{}:{number}: column 18 is not a list of agent ids: {:?}", path.display(), cols[17])))
                 .collect::<Result<_>>()?,
+            reacquired: int(18)? == 1,
+            gap,
         };
         let run = cols[0].to_string();
         if !table.contains_key(&run) {

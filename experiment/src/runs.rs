@@ -10,6 +10,7 @@ use cotrack_core::ckf;
 use cotrack_core::robustness::Robustness;
 use cotrack_core::metrics::{self, Detection};
 use cotrack_core::ncv::State;
+use cotrack_core::node::{Gap, GapCause};
 use cotrack_core::sim::{self, Delivery};
 use cotrack_core::world::World;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -33,6 +34,32 @@ pub struct TickRow {
     pub byzantine: bool,
     /// The neighbours this agent suspected at this tick.
     pub suspects: Vec<u32>,
+    /// The agent started its track again from its neighbours' ranges at this tick (after a gap).
+    pub reacquired: bool,
+    /// A tick the agent went on without, and why: it has no estimate (the row's numbers are
+    /// NaN and written empty).
+    pub gap: Option<GapCause>,
+}
+
+impl TickRow {
+    /// A tick an agent went on without.
+    pub fn gap(tick: u32, agent: u32, cause: GapCause, attacked: bool, byzantine: bool) -> TickRow {
+        TickRow {
+            tick,
+            agent: Some(agent),
+            estimate: [f64::NAN; 6],
+            err_pos: f64::NAN,
+            err_full: f64::NAN,
+            statistic: None,
+            threshold: None,
+            flagged: false,
+            attacked,
+            byzantine,
+            suspects: Vec::new(),
+            reacquired: false,
+            gap: Some(cause),
+        }
+    }
 }
 
 /// The network a seed drew, for the figures.
@@ -66,6 +93,8 @@ pub struct SeedResult {
     pub robustness: Option<Robustness>,
     /// How the honest agents' suspicions match the liars (distributed runs).
     pub suspicion: Option<metrics::Suspicion>,
+    /// Every run of ticks an agent went on without (an outage, a skip), by agent and tick.
+    pub gaps: Vec<Gap>,
 }
 
 /// What a faulty network did to one run, summed over its agents.
@@ -138,6 +167,7 @@ pub struct AgentTick {
     pub flagged: bool,
     /// Neighbours it suspected this tick.
     pub suspects: Vec<u32>,
+    pub reacquired: bool,
 }
 
 /// Runs one resolved run on one seed.
@@ -163,17 +193,20 @@ pub fn run_on_world(run: &ResolvedRun, world: &World) -> Result<SeedResult> {
                 .iter()
                 .map(|tick| {
                     tick.iter()
-                        .map(|r| Some(AgentTick {
-                            estimate: r.estimate.into(),
-                            statistic: r.statistic,
-                            threshold: r.threshold,
-                            flagged: r.flagged,
-                            suspects: r.suspects.iter().map(|a| a.0).collect(),
-                        }))
+                        .map(|r| {
+                            r.as_ref().map(|r| AgentTick {
+                                estimate: r.estimate.into(),
+                                statistic: r.statistic,
+                                threshold: r.threshold,
+                                flagged: r.flagged,
+                                suspects: r.suspects.iter().map(|a| a.0).collect(),
+                                reacquired: r.reacquired,
+                            })
+                        })
                         .collect()
                 })
                 .collect();
-            let mut result = consensus_result(run, world, &reports, &attacked_grid(world));
+            let mut result = consensus_result(run, world, &reports, &output.gaps, &attacked_grid(world));
             if run.config.faults.any() {
                 result.links = Some(LinkCounts {
                     lost: output.faults.iter().map(|f| f.lost).sum(),
@@ -197,20 +230,47 @@ pub fn ckf_result(run: &ResolvedRun, world: &World) -> SeedResult {
         .enumerate()
         .map(|(k, x)| {
             let (err_pos, err_full) = metrics::squared_errors(x, &world.truth[k + 1]);
-            TickRow { tick: k as u32 + 1, agent: None, estimate: (*x).into(), err_pos, err_full, statistic: None, threshold: None, flagged: false, attacked: false, byzantine: false, suspects: Vec::new() }
+            TickRow {
+                tick: k as u32 + 1,
+                agent: None,
+                estimate: (*x).into(),
+                err_pos,
+                err_full,
+                statistic: None,
+                threshold: None,
+                flagged: false,
+                attacked: false,
+                byzantine: false,
+                suspects: Vec::new(),
+                reacquired: false,
+                gap: None,
+            }
         })
         .collect();
     let per_tick: Vec<Vec<State>> = estimates.iter().map(|x| vec![*x]).collect();
     let (msee_pos, msee_full) = metrics::average_msee(&per_tick, &world.truth);
-    SeedResult { seed: world.seed, rows, msee_pos, msee_full, detection: None, network: network_view(world), dead_agents: Vec::new(), links: None, outliers: None, robustness: None, suspicion: None }
+    SeedResult {
+        seed: world.seed,
+        rows,
+        msee_pos,
+        msee_full,
+        detection: None,
+        network: network_view(world),
+        dead_agents: Vec::new(),
+        links: None,
+        outliers: None,
+        robustness: None,
+        suspicion: None,
+        gaps: Vec::new(),
+    }
 }
 
 /// Rows and metrics of a consensus run from its reports, `reports[k - 1][i]` (`None` where an
-/// agent did not report: dead or silent in a distributed run). MSEE is the mean over the
-/// reported (agent, tick) pairs: with every report in, eq. 15 of eq. 14. A compromised agent's
-/// reports while it lies are written (marked) but left out of the MSEE and the detection rates:
-/// they measure the honest agents.
-pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<AgentTick>>], attacked: &[Vec<bool>]) -> SeedResult {
+/// agent did not report: dead or silent in a distributed run, or a tick of one of its `gaps`,
+/// which get a row of their own). MSEE is the mean over the reported (agent, tick) pairs: with
+/// every report in, eq. 15 of eq. 14. A compromised agent's reports while it lies are written
+/// (marked) but left out of the MSEE and the detection rates: they measure the honest agents.
+pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<AgentTick>>], gaps: &[Gap], attacked: &[Vec<bool>]) -> SeedResult {
     let liars = byzantine::members(&run.config.byzantine, world.seed, world.agents() as u32);
     let lying = |i: usize, tick: usize| tick as u32 >= run.config.byzantine.onset && liars.contains(&(i as u32));
     let mut rows = Vec::new();
@@ -219,7 +279,13 @@ pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<
     for (k, tick) in reports.iter().enumerate() {
         flagged.push(tick.iter().enumerate().map(|(i, r)| r.as_ref().filter(|_| !lying(i, k + 1)).map(|r| r.flagged)).collect());
         for (i, report) in tick.iter().enumerate() {
-            let Some(r) = report else { continue };
+            let Some(r) = report else {
+                let gap = gaps.iter().find(|g| g.agent.index() == i && (g.first.0..=g.last.0).contains(&(k as u32 + 1)));
+                if let Some(gap) = gap {
+                    rows.push(TickRow::gap(k as u32 + 1, i as u32, gap.cause, attacked[k][i], lying(i, k + 1)));
+                }
+                continue;
+            };
             let (err_pos, err_full) = metrics::squared_errors(&State::from(r.estimate), &world.truth[k + 1]);
             let byzantine = lying(i, k + 1);
             if !byzantine {
@@ -240,6 +306,8 @@ pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<
                 attacked: attacked[k][i],
                 byzantine,
                 suspects: r.suspects.clone(),
+                reacquired: r.reacquired,
+                gap: None,
             });
         }
     }
@@ -258,7 +326,20 @@ pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<
     let suspicion = Some(metrics::suspicion(&suspects, &neighbours, &|i, k| lying(i as usize, k as usize), run.config.warmup));
     network.byzantine_agents = liars;
     let mean = |sum: f64| if count > 0 { sum / count as f64 } else { f64::NAN };
-    SeedResult { seed: world.seed, rows, msee_pos: mean(sum_pos), msee_full: mean(sum_full), detection, network, dead_agents: Vec::new(), links: None, outliers, robustness, suspicion }
+    SeedResult {
+        seed: world.seed,
+        rows,
+        msee_pos: mean(sum_pos),
+        msee_full: mean(sum_full),
+        detection,
+        network,
+        dead_agents: Vec::new(),
+        links: None,
+        outliers,
+        robustness,
+        suspicion,
+        gaps: gaps.to_vec(),
+    }
 }
 
 /// Every run on every seed, seeds in parallel.

@@ -3,6 +3,7 @@
 //! (postcard encodes variants by index, fields in order); new variants go at the end.
 
 use cotrack_core::config::Shape;
+use cotrack_core::node::GapCause;
 use cotrack_core::toa::Measurement;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -40,21 +41,24 @@ pub enum AgentReport {
     /// Start-up done: `f^(0)` known, ready for tick 1.
     Started { agent: u32, f_hat: f64 },
     Tick(TickReportMsg),
+    /// Ticks `first..=last` the agent went on without (it reports none of them), and why.
+    Gap { agent: u32, first: u32, last: u32, cause: GapCause },
 }
 
 impl AgentReport {
     pub fn agent(&self) -> u32 {
         match self {
-            AgentReport::Started { agent, .. } => *agent,
+            AgentReport::Started { agent, .. } | AgentReport::Gap { agent, .. } => *agent,
             AgentReport::Tick(r) => r.agent,
         }
     }
 
-    /// 0 for `Started`.
+    /// The latest tick the agent is done with: 0 for `Started`, a gap's last tick.
     pub fn tick(&self) -> u32 {
         match self {
             AgentReport::Started { .. } => 0,
             AgentReport::Tick(r) => r.tick,
+            AgentReport::Gap { last, .. } => *last,
         }
     }
 }
@@ -91,6 +95,8 @@ pub struct TickReportMsg {
     /// to catch up with the run and so never reported).
     pub lying: bool,
     pub lying_since: Option<u32>,
+    /// The track was started again from the neighbours' ranges this tick, after a gap.
+    pub reacquired: bool,
 }
 
 /// target-sim -> attacker: tick `tick` is next.

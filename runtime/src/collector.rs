@@ -5,7 +5,9 @@
 
 use anyhow::Result;
 use cotrack_core::metrics;
+use cotrack_core::ids::{AgentId, Tick};
 use cotrack_core::ncv::State;
+use cotrack_core::node::Gap;
 use cotrack_net::keys::{Keys, Role};
 use cotrack_net::messages::{self, AgentReport, AttackLogMsg, Drops, Rejoin, Status, TickReportMsg, TruthMsg};
 use cotrack_net::presence::{self, Presence};
@@ -43,6 +45,10 @@ pub struct Collected {
     /// The latest tick the target-sim started (its log's tick).
     pub network_tick: u32,
     pub rejoins: Vec<Rejoin>,
+    /// Every run of ticks an agent said it went on without, by agent and first tick.
+    pub gaps: BTreeMap<(u32, u32), Gap>,
+    /// Per agent, the latest tick it is done with: reported, or gone without in a gap.
+    done_through: BTreeMap<u32, u32>,
     /// Per agent flagged in its latest report, the first tick of that run of flags; per agent
     /// under attack at the attacker's latest logged tick, the first tick of that attack.
     /// (Each comes from one publisher, in order.)
@@ -77,6 +83,11 @@ impl Collected {
             AgentReport::Started { agent, .. } => {
                 self.started.insert(agent);
             }
+            AgentReport::Gap { agent, first, last, cause } => {
+                self.gaps.insert((agent, first), Gap { agent: AgentId(agent), first: Tick(first), last: Tick(last), cause });
+                let done = self.done_through.entry(agent).or_insert(last);
+                *done = (*done).max(last);
+            }
             AgentReport::Tick(r) => {
                 self.last_report_at = Some(std::time::Instant::now());
                 let (tick, agent) = (r.tick, r.agent);
@@ -101,6 +112,8 @@ impl Collected {
                     self.suspecting_since.entry((agent, *suspect)).or_insert(tick);
                 }
                 count.1 += 1;
+                let done = self.done_through.entry(agent).or_insert(tick);
+                *done = (*done).max(tick);
                 self.latest.insert(agent, r.clone());
                 self.reports.insert((tick, agent), r);
                 self.pair(tick, agent);
@@ -179,11 +192,17 @@ impl Collected {
         self.tick_complete(self.network_tick) || self.last_report_at.is_none_or(|at| now.saturating_duration_since(at) >= quiet)
     }
 
-    /// Every agent still present has reported `tick`, and its log and ground truth are in.
+    /// The latest tick `agent` is done with (0 before its first report).
+    pub fn done_through(&self, agent: u32) -> u32 {
+        self.done_through.get(&agent).copied().unwrap_or(0)
+    }
+
+    /// Every agent still present is done with `tick` (reported it, or said it went on without
+    /// it), and its log and ground truth are in.
     pub fn tick_complete(&self, tick: u32) -> bool {
         self.truth.contains_key(&tick)
             && self.attacked.contains_key(&tick)
-            && self.present.iter().all(|a| self.latest.get(a).is_some_and(|r| r.tick >= tick))
+            && self.present.iter().all(|a| self.done_through.get(a).is_some_and(|t| *t >= tick))
     }
 
     /// Over the last `RECENT_TICKS` ticks whose log is in: the mean squared position error of
@@ -354,6 +373,7 @@ pub(crate) mod tests {
             suspects: Vec::new(),
             lying: false,
             lying_since: None,
+            reacquired: false,
         })
     }
 

@@ -7,6 +7,8 @@ use crate::collector::{Collected, Collector};
 use crate::network;
 use crate::security::Security;
 use anyhow::{Context, Result};
+use cotrack_core::ids::{AgentId, Tick};
+use cotrack_core::node::{Gap, GapCause};
 use cotrack_core::world::World;
 use cotrack_experiment::plan::Plan;
 use cotrack_experiment::runs::{self, AgentTick, RunResults, SeedResult};
@@ -158,7 +160,14 @@ pub fn network_result(run: &ResolvedRun, world: &World, net: &NetworkRun) -> Res
         .map(|k| {
             (0..n as u32)
                 .map(|i| {
-                    net.collected.reports.get(&(k, i)).map(|r| AgentTick { estimate: r.estimate, statistic: r.statistic, threshold: r.threshold, flagged: r.flagged, suspects: r.suspects.clone() })
+                    net.collected.reports.get(&(k, i)).map(|r| AgentTick {
+                        estimate: r.estimate,
+                        statistic: r.statistic,
+                        threshold: r.threshold,
+                        flagged: r.flagged,
+                        suspects: r.suspects.clone(),
+                        reacquired: r.reacquired,
+                    })
                 })
                 .collect()
         })
@@ -169,7 +178,8 @@ pub fn network_result(run: &ResolvedRun, world: &World, net: &NetworkRun) -> Res
             (0..n as u32).map(|i| list.contains(&i)).collect()
         })
         .collect();
-    let mut result = runs::consensus_result(run, &logged, &reports, &attacked);
+    let gaps = gaps_of(run, world.seed, &net.collected, n as u32, ticks);
+    let mut result = runs::consensus_result(run, &logged, &reports, &gaps, &attacked);
     result.dead_agents = net.dead.clone();
     if run.config.faults.any() {
         // Each agent's totals as of its last report: the same counters the simulator sums.
@@ -185,6 +195,23 @@ pub fn network_result(run: &ResolvedRun, world: &World, net: &NetworkRun) -> Res
         });
     }
     Ok(result)
+}
+
+/// The gaps the agents reported, and those of outages that last to the run's end (an agent
+/// silent to the last tick never comes back to say so), as the simulator lists them.
+fn gaps_of(run: &ResolvedRun, seed: u64, collected: &Collected, agents: u32, ticks: u32) -> Vec<Gap> {
+    let mut gaps: Vec<Gap> = collected.gaps.values().copied().collect();
+    if let Some(plan) = run.config.faults.plan(seed) {
+        for agent in (0..agents).map(AgentId) {
+            let done = collected.done_through(agent.0);
+            let from = done + 1;
+            if from <= ticks && (from..=ticks).all(|t| plan.out(agent, t)) {
+                gaps.push(Gap { agent, first: Tick(from), last: Tick(ticks), cause: GapCause::Outage });
+            }
+        }
+    }
+    gaps.sort_by_key(|g| (g.agent, g.first));
+    gaps
 }
 
 /// Runs every consensus run of `plan` (its first seed) as a network of its own, one after the

@@ -85,11 +85,24 @@ impl Agent {
             filter.cusum = 0.0;
             filter.bias.reset();
         }
-        let estimate = self.estimate;
+        let predicted = self.predicted();
+        let age = self.information_age();
+        let params = self.filter().params;
+        // After a gap the covariance grows over every tick that passed.
+        let mut covariance = information::predict_covariance_over(&self.filter().covariance, dt, params.sigma_w, age);
+        // Where the ranges are linearised and tested: the prediction, or after a gap the
+        // position the neighbours' ranges fix.
+        let reacquired_at = self.dkf_reacquisition(inbox, &predicted, &covariance, params.sigma_r);
+        let reacquired = reacquired_at.is_some();
+        let at = match reacquired_at {
+            Some(fixed) => {
+                self.outcome.reacquired = true;
+                self.stats.reacquisitions += 1;
+                fixed
+            }
+            None => predicted,
+        };
         let filter = self.filter();
-        let params = filter.params;
-        let predicted = ncv::predict(&estimate, dt);
-        let mut covariance = information::predict_covariance(&filter.covariance, dt, params.sigma_w);
         let weight = 1.0 / f64::from(params.agents);
         let prior = match Information::of_estimate(&predicted, &covariance, weight) {
             Some(prior) => prior,
@@ -100,18 +113,19 @@ impl Agent {
             }
         };
         let range = inputs.own_range.map(|r| r + inputs.injection.as_ref().map_or(0.0, |v| v[0]));
-        let nis = range.and_then(|r| information::range_nis(&predicted, &covariance, &filter.position, r, params.sigma_r));
+        let nis = range.and_then(|r| information::range_nis(&at, &covariance, &filter.position, r, params.sigma_r));
         // The neighbours' ranges (each clean to this agent, or attacked only in its owner's
         // channel) tell a wrong range from a wrong prediction: when the target manoeuvres,
         // every range disagrees with the prediction, and none may be flagged for it.
         let other_ranges: Vec<(Vector3<f64>, f64)> = inbox.ranges().iter().zip(&filter.neighbour_positions).filter_map(|(r, p)| Some((*p, (*r)?))).collect();
-        let mut others: Vec<f64> = other_ranges.iter().filter_map(|(p, r)| information::range_nis(&predicted, &covariance, p, *r, params.sigma_r)).collect();
+        let mut others: Vec<f64> = other_ranges.iter().filter_map(|(p, r)| information::range_nis(&at, &covariance, p, *r, params.sigma_r)).collect();
         let typical = median(&mut others);
-        let prediction_trusted = typical.is_none_or(|m| m <= PREDICTION_GUARD);
+        // A stale prediction that a fix replaced is not trusted either.
+        let prediction_trusted = !reacquired && typical.is_none_or(|m| m <= PREDICTION_GUARD);
         // The own range against the position the neighbours' ranges alone fix (no prediction
         // in it): after a manoeuvre the prediction is wrong for a while along the directions
         // some ranges see and others do not, which their median does not catch.
-        let start = Vector3::new(predicted[0], predicted[1], predicted[2]);
+        let start = Vector3::new(at[0], at[1], at[2]);
         let fit = cross_check::fit_position_robust(&start, &other_ranges, params.sigma_r, params.nis_threshold);
         let check = fit.as_ref().zip(range).and_then(|(f, r)| cross_check::check_range(f, &filter.position, r, params.sigma_r));
         let cross = check.map(|c| c.nis());
@@ -153,7 +167,7 @@ impl Agent {
                 // their error; the prediction, the network's, tells).
                 let correction = filter.bias.flagged(check.as_ref(), params.nis_threshold);
                 correction.map(|c| (r - c.bias, variance + c.variance)).filter(|(r, v)| {
-                    prediction_trusted && information::range_nis(&predicted, &covariance, &filter.position, *r, v.sqrt()).is_some_and(|n| n <= params.nis_threshold)
+                    prediction_trusted && information::range_nis(&at, &covariance, &filter.position, *r, v.sqrt()).is_some_and(|n| n <= params.nis_threshold)
                 })
             }
             _ => None,
@@ -162,7 +176,7 @@ impl Agent {
             filter.bias.clean();
         }
         let compensated = flagged && usable.is_some();
-        let measured = usable.and_then(|(r, v)| information::range_information_with_variance(&predicted, &filter.position, r, v));
+        let measured = usable.and_then(|(r, v)| information::range_information_with_variance(&at, &filter.position, r, v));
         filter.pair = match &measured {
             Some(info) => prior.add(info),
             None => prior,

@@ -23,6 +23,7 @@ use crate::wire::{Body, NeighborMessage};
 use std::collections::{BTreeMap, VecDeque};
 
 mod ahead;
+mod gap;
 mod information;
 mod outputs;
 mod setup;
@@ -64,6 +65,8 @@ struct TickOutcome {
     messages_missed: u32,
     /// Per neighbour slot: its message stood out this tick.
     suspected: Vec<bool>,
+    /// The track was started again from the ranges this tick (see `Agent::reacquisition`).
+    reacquired: bool,
 }
 
 pub struct Agent {
@@ -75,6 +78,11 @@ pub struct Agent {
     mu_all_rows: f64,
     /// `x_i`: after the last completed round, the final estimate between ticks.
     estimate: State,
+    /// The tick `estimate` is of: k-1 in stage 0 of tick k, unless ticks were missed.
+    estimate_of: Tick,
+    /// The oldest tick whose information `estimate` carries (its own, or the neighbours' it
+    /// adopted): how far its uncertainty has grown since measurements last corrected it.
+    informed: Tick,
     /// `rho_{k-1,i}`.
     error_bound: f64,
     /// `f(k-1)` as this agent knows it.
@@ -151,6 +159,8 @@ impl Agent {
             norm_a: ncv::transition_norm(params.dt),
             mu_all_rows,
             estimate: initial_estimate,
+            estimate_of: Tick(0),
+            informed: Tick(0),
             error_bound: params.rho0,
             mismatch: 0.0,
             tick: Tick(0),
@@ -285,7 +295,7 @@ impl Agent {
         self.inputs.measurement_in = true;
         self.inputs.own_range = range;
         self.inputs.injections_expected = injections_expected;
-        self.send(Body::Ranges { range, previous: self.estimate.into() });
+        self.send(Body::Ranges { range, previous: self.estimate.into(), as_of: self.estimate_of });
         self.advance(false);
     }
 
@@ -336,7 +346,8 @@ impl Agent {
         let stage = message.stage();
         let kind_fits = match message.body {
             Body::Startup { .. } => !dkf && message.tick.0 == 0,
-            Body::Ranges { .. } => message.tick.0 > 0,
+            // An estimate is of a tick before the ranges' own.
+            Body::Ranges { as_of, .. } => message.tick.0 > 0 && as_of < message.tick,
             Body::Consensus { .. } => !dkf && message.tick.0 > 0 && stage > 0,
             Body::Information { .. } => dkf && stage > 0,
         };
@@ -417,14 +428,17 @@ impl Agent {
         self.release_buffered();
     }
 
-    /// Goes on at `tick`, ahead of the tick in hand, because the run is (realtime, slower than
-    /// dt): as [`Agent::rejoin`], the neighbours' mean becoming its estimate, but with its error
-    /// bound kept. It was not away: the mean it adopts is as good as theirs, whose bounds run
-    /// as its own did. Back at `rho0` at every skip, the threshold stayed near its start-up
-    /// value (18 against 3.6 between skips, measured on the default scenario with the network
-    /// skipping every other tick), and only attacks far above that were flagged. The dkf keeps
-    /// its covariance, CUSUM and learnt bias for the same reason: back at the prior's
-    /// covariance (25 m² per axis) a range 3 m off had a NIS of about 0.3 at every tick after
+    /// Goes on at `tick`, ahead of the tick in hand, after a gap: the run is ahead (realtime,
+    /// slower than dt) or nothing reached the agent for a while (an outage). As
+    /// [`Agent::rejoin`], the neighbours' mean becomes its estimate, carried to the tick before
+    /// `tick` by the motion model, but its error bound is not reset: it grows with the age of
+    /// what the agent holds (see `gap.rs`). Behind by a tick or two, the mean it adopts is as
+    /// good as its neighbours', whose bounds ran as its own did, and the threshold stays
+    /// tight. Back at `rho0` at every skip, it stayed near its start-up value (18 against 3.6
+    /// between skips, measured on the default scenario with the network skipping every other
+    /// tick), and only attacks far above that were flagged. The dkf keeps its CUSUM and
+    /// learnt bias for the same reason, and its covariance grows with the same age: back at
+    /// the prior's (25 m² per axis) a range 3 m off had a NIS of about 0.3 at every tick after
     /// a skip, against 40 to 80 between skips (measured on `cotrack up --algorithm dkf`, the
     /// machine busy).
     pub fn skip_to(&mut self, tick: Tick) {
@@ -488,7 +502,10 @@ impl Agent {
             }
             if !self.inbox.is_complete() {
                 let missed = self.inbox.missing() as u64;
-                self.stats.stages_timed_out += 1;
+                // Without the missing ones' being gone, only the deadline closes it.
+                if !ready {
+                    self.stats.stages_timed_out += 1;
+                }
                 self.stats.messages_missed += missed;
                 self.outcome.messages_missed += missed as u32;
             }

@@ -31,7 +31,8 @@ pub enum Dropped {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct AgentStats {
     pub dropped: BTreeMap<Dropped, u64>,
-    /// Stages closed by the deadline with at least one neighbour's message missing.
+    /// Stages closed by the deadline with at least one neighbour's message missing (not those
+    /// that closed without a neighbour known to be gone or silenced).
     pub stages_timed_out: u64,
     /// Neighbour messages that a closed stage had to do without.
     pub messages_missed: u64,
@@ -39,8 +40,11 @@ pub struct AgentStats {
     pub measurements_missing: u64,
     /// Times the agent joined a run under way.
     pub rejoins: u64,
-    /// Times a realtime agent went on at a later tick than its next, the run being ahead.
+    /// Times the agent went on at a later tick than its next after a gap: the run was ahead
+    /// (realtime, slower than dt) or nothing reached it for a while (an outage).
     pub skips: u64,
+    /// Ticks at which the track was started again from the neighbours' ranges after a gap.
+    pub reacquisitions: u64,
     /// `dkf` ticks whose fused information was not positive definite (the prediction was kept).
     pub fusions_unusable: u64,
     /// `dkf` ticks whose flagged own range was used less its learnt bias.
@@ -78,6 +82,8 @@ pub struct TickReport {
     pub messages_missed: u32,
     /// Neighbours whose messages this tick stood out from the others' (ascending id).
     pub suspects: Vec<AgentId>,
+    /// The track was started again from the neighbours' ranges this tick, after a gap.
+    pub reacquired: bool,
 }
 
 /// An output for the driver.

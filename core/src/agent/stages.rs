@@ -68,24 +68,42 @@ impl Agent {
     }
 
     /// After `rejoin` or `skip_to`: the mean of the neighbours' estimates (stage 0 carries
-    /// their last tick's, trimmed by W-MSR's F with resilient consensus) becomes the agent's;
-    /// how it came back if it did. With none in (all timed out) it tries again next tick: an
-    /// own estimate from before a long absence would be flagged and never corrected.
+    /// their latest, each carried to the tick before this one, trimmed by W-MSR's F with
+    /// resilient consensus) becomes the agent's; how it came back if it did. Its information
+    /// is then as old as the oldest of theirs. With none in (all timed out) it tries again
+    /// next tick: an own estimate from before a long absence would be flagged and never
+    /// corrected.
     pub(super) fn adopt_neighbours_mean(&mut self, inbox: &Inbox) -> Option<Return> {
         let how = self.adopting?;
         let f = self.params.resilient_f as usize;
+        let last = Tick(self.tick.0 - 1);
         // F = 0 keeps its own sum in ascending neighbour id (the trimmed mean sums in sorted
         // order): the runs without resilient consensus keep their bits.
         let adopted = if f == 0 {
-            let (sum, count) = inbox.estimates().fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
+            let (sum, count) = inbox.estimates_at(last, self.params.dt).fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
             (count > 0).then(|| sum / count as f64)
         } else {
             // A liar among them must not set the estimate of an agent that has none to trust.
-            resilient::trimmed_mean(&inbox.estimates().copied().collect::<Vec<_>>(), f)
+            resilient::trimmed_mean(&inbox.estimates_at(last, self.params.dt).collect::<Vec<_>>(), f)
         };
         self.estimate = adopted?;
+        self.estimate_of = last;
+        self.informed = inbox.oldest_as_of().unwrap_or(last);
         self.adopting = None;
         Some(how)
+    }
+
+    /// `delta_{k-1}` of eq. 12: the largest distance from the own estimate to a neighbour's,
+    /// both of the tick before this one (carried there by the motion model after a gap).
+    fn previous_mismatch(&self, inbox: &Inbox) -> f64 {
+        let last = Tick(self.tick.0 - 1);
+        if self.estimate_of == last && inbox.all_as_of(last) {
+            return consensus::local_mismatch(&self.estimate, inbox.estimates());
+        }
+        let dt = self.params.dt;
+        let own = ncv::predict(&self.estimate, dt * f64::from(last.0 - self.estimate_of.0));
+        let theirs: Vec<State> = inbox.estimates_at(last, dt).collect();
+        consensus::local_mismatch(&own, &theirs)
     }
 
     pub(super) fn finish_startup(&mut self) {
@@ -104,23 +122,34 @@ impl Agent {
         let p = &self.params;
         let inputs = std::mem::take(&mut self.inputs);
         let ranges = inbox.ranges();
-        let delta_prev = consensus::local_mismatch(&self.estimate, inbox.estimates());
+        let delta_prev = self.previous_mismatch(inbox);
         if let Some(exact) = inputs.exact_mismatch {
             self.mismatch = exact;
         }
-        let predicted = ncv::predict(&self.estimate, p.dt);
-        let threshold = detector::threshold(self.norm_a, self.error_bound, self.mismatch, p.b_w, p.b_v);
+        let predicted = self.predicted();
+        let rho_before = self.bound_before();
+        // After a gap the neighbours' ranges may fix the target better than the prediction
+        // can: the rows are then tested against that fix, and it becomes the estimate.
+        let reacquired = self.reacquisition(inbox, &predicted, rho_before);
+        let (reference, threshold, rho_used) = match &reacquired {
+            Some(r) => (r.state, r.threshold, r.bound),
+            None => (predicted, detector::threshold(self.norm_a, rho_before, self.mismatch, p.b_w, p.b_v), rho_before),
+        };
         self.outcome.threshold = threshold;
         self.outcome.mismatch_used = self.mismatch;
         self.outcome.flagged = false;
         self.outcome.gain = None;
         self.outcome.statistic = None;
-        self.estimate = predicted;
+        self.outcome.reacquired = reacquired.is_some();
+        if reacquired.is_some() {
+            self.stats.reacquisitions += 1;
+        }
+        self.estimate = reference;
         match inputs.own_range {
             None => self.stats.measurements_missing += 1,
             Some(own_range) => {
                 let mut innovation =
-                    Innovation::new(&self.geometry, own_range, ranges, inputs.injection.as_deref(), &predicted);
+                    Innovation::new(&self.geometry, own_range, ranges, inputs.injection.as_deref(), &reference);
                 if p.resilient_f > 0 {
                     innovation.trim_largest(p.resilient_f as usize);
                 }
@@ -130,7 +159,8 @@ impl Agent {
                     self.outcome.statistic = Some(statistic);
                     let flagged = p.detect && statistic > threshold;
                     self.outcome.flagged = flagged;
-                    if !flagged {
+                    // A re-acquired estimate is the fix alone: the own rows only test it.
+                    if !flagged && reacquired.is_none() {
                         let mu = if innovation.rows() == self.geometry.rows() {
                             self.mu_all_rows
                         } else {
@@ -145,7 +175,8 @@ impl Agent {
                 }
             }
         }
-        self.error_bound = detector::next_error_bound(p.rho_factor, self.error_bound, p.eps, delta_prev, p.b_w);
+        let p = &self.params;
+        self.error_bound = detector::next_error_bound(p.rho_factor, rho_used, p.eps, delta_prev, p.b_w);
     }
 
     /// Sends this round's message; the hull starts at round L - D + 1 from `x_{i,L-D}`.
@@ -202,7 +233,10 @@ impl Agent {
             error_bound: self.error_bound,
             messages_missed: outcome.messages_missed,
             suspects: outcome.suspected.iter().enumerate().filter(|(_, s)| **s).map(|(slot, _)| self.neighbours[slot]).collect(),
+            reacquired: outcome.reacquired,
         }));
+        self.estimate_of = self.tick;
+        self.informed = self.tick;
         self.tick = Tick(self.tick.0 + 1);
         self.stage = 0;
     }

@@ -201,16 +201,18 @@ fn behind_in_realtime_a_node_finishes_its_tick_then_goes_on_at_the_newest_measur
     exchange(&mut nodes, Duration::ZERO);
     for n in nodes.iter_mut() {
         assert_eq!(reported(n), [1, 3], "tick 1 finished and reported, 2 skipped, 3 done");
-        assert_eq!(std::iter::from_fn(|| n.poll_notice()).collect::<Vec<_>>(), [Notice::Rejoined { from: Tick(2), to: Tick(3) }]);
+        let gap = Gap { agent: n.agent().id(), first: Tick(2), last: Tick(2), cause: GapCause::Behind };
+        assert_eq!(std::iter::from_fn(|| n.poll_notice()).collect::<Vec<_>>(), [Notice::Rejoined { from: Tick(2), to: Tick(3) }, Notice::Gap(gap)]);
         assert_eq!(n.tick(), Tick(4));
         assert_eq!(n.stats().stages_timed_out, 0, "both went on at the same tick: no one waited");
     }
 }
 
 /// Eq. 9's threshold of tick k is `||A|| (rho_{k-1} + f + b_w + b_v)`: after a realtime skip
-/// from tick 1 to 3 it is built on tick 1's bound, not on `rho0` as after a rejoin.
+/// from tick 1 to 3 it is built on tick 1's bound carried through the one tick missed
+/// (`||A|| rho_1 + b_w`), not on `rho0` as after a rejoin.
 #[test]
-fn a_realtime_skip_keeps_the_error_bound() {
+fn a_realtime_skip_grows_the_error_bound_by_the_ticks_missed_only() {
     let mut nodes = realtime_pair();
     for n in nodes.iter_mut() {
         for tick in 1..=3 {
@@ -224,7 +226,8 @@ fn a_realtime_skip_keeps_the_error_bound() {
     let c = config();
     assert!(first.error_bound < c.rho0 - 1.0, "tick 1's bound {} is below rho0 {}: the check below tells them apart", first.error_bound, c.rho0);
     let norm_a = first.threshold / (c.rho0 + first.mismatch_used + c.b_w + c.b_v);
-    let expected = norm_a * (first.error_bound + after_skip.mismatch_used + c.b_w + c.b_v);
+    let grown = norm_a * first.error_bound + c.b_w;
+    let expected = norm_a * (grown + after_skip.mismatch_used + c.b_w + c.b_v);
     assert!((after_skip.threshold - expected).abs() <= 1e-12 * expected, "threshold {} after the skip, {expected} from tick 1's bound", after_skip.threshold);
 }
 
@@ -233,10 +236,14 @@ fn in_lockstep_a_later_measurement_abandons_the_tick_in_progress() {
     let mut nodes = [node(0, None), node(1, None)];
     nodes.iter_mut().for_each(|n| n.start(Duration::ZERO));
     exchange(&mut nodes, Duration::ZERO);
+    nodes[0].handle_presence(Duration::ZERO, AgentId(1), true);
     nodes[0].handle_measurement(Duration::ZERO, measurement(1));
     let _ = std::iter::from_fn(|| nodes[0].poll_notice()).count();
     nodes[0].handle_measurement(Duration::ZERO, measurement(2));
     assert_eq!(nodes[0].poll_notice(), Some(Notice::Rejoined { from: Tick(1), to: Tick(2) }), "the run went on without it");
+    let gap = Gap { agent: AgentId(0), first: Tick(1), last: Tick(1), cause: GapCause::Rejoined };
+    assert_eq!(nodes[0].poll_notice(), Some(Notice::Gap(gap)));
+    nodes[0].handle_presence(Duration::ZERO, AgentId(1), false);
     assert_eq!(reported(&mut nodes[0]), [2], "tick 1 abandoned (alone now, it did tick 2 at once)");
 }
 
@@ -294,18 +301,19 @@ fn a_skip_before_a_rejoins_adoption_still_starts_over() {
     assert!(statistic < 1.0, "NIS {statistic}: the prior's covariance gives 0.36, the stale own 63");
 }
 
-/// The dkf after a realtime skip keeps its covariance: its own range 3 m off (ten range
-/// sigmas) is flagged at the tick it goes on at. Back at the prior's covariance (25 m² per
-/// axis) its NIS would be about 9 / 25, far under the threshold, at every tick after a skip.
-/// The target stands still 10 m from both agents, at (5, 8.66, 0).
+/// The dkf after a realtime skip keeps its covariance, grown over the tick it missed: its own
+/// range 3 m off (ten range sigmas) is flagged at the tick it goes on at. Back at the prior's
+/// covariance (25 m² per axis) its NIS would be about 9 / 25, far under the threshold, at
+/// every tick after a skip. The target stands still 10 m from both agents, at (5, 8.66, 0).
 #[test]
 fn a_realtime_skip_keeps_the_dkf_covariance() {
     let after = dkf_pair_attacked_at_8_after(|_| {});
     let [sixth, skipped_to] = &after[..] else { panic!("ticks 6 and 8 reported: {after:?}") };
     assert_eq!((sixth.tick, skipped_to.tick), (Tick(6), Tick(8)), "tick 6 finished, then on at the newest");
     let statistic = skipped_to.statistic.expect("a NIS");
-    // Measured: 67.5 (the prior's covariance: 0.36), against a threshold of 15.1.
-    assert!(skipped_to.flagged && statistic > 50.0, "the bias right after the skip: NIS {statistic}, threshold {}", skipped_to.threshold);
+    // Measured: 46.9 (67.5 with the covariance not grown over the missed tick; the prior's
+    // covariance: 0.36), against a threshold of 15.1.
+    assert!(skipped_to.flagged && statistic > 40.0, "the bias right after the skip: NIS {statistic}, threshold {}", skipped_to.threshold);
 }
 
 /// A neighbour's last message can reach an agent after its liveliness token has gone (the
