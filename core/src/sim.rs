@@ -58,7 +58,8 @@ pub struct RunOutput {
     /// Each agent's `f^(0)` from the start-up phase (or the exact `f(0)`).
     pub startup_mismatch: Vec<f64>,
     pub stats: Vec<AgentStats>,
-    /// What the `[faults]` did to each agent's incoming messages.
+    /// What the `[faults]` did to each agent's incoming messages. (With `stats`, as of the
+    /// agent's last report for one an outage silences to the end.)
     pub faults: Vec<FaultStats>,
     /// The D used for the distributed f^.
     pub hull_rounds: u32,
@@ -265,6 +266,9 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
         .collect();
     let mut reports = Vec::with_capacity(world.ticks());
     let mut gaps = Vec::new();
+    // The counters of an agent an outage silences to the end, as of its last report: what a
+    // distributed run's collector knows of them.
+    let mut as_last_reported: Vec<Option<(AgentStats, FaultStats)>> = vec![None; n];
     for k in 1..=world.ticks() as u32 {
         for (i, node) in nodes.iter_mut().enumerate() {
             let injection = match (algorithm, &geometries[i]) {
@@ -283,6 +287,8 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
         for (i, node) in nodes.iter_mut().enumerate() {
             while let Some(event) = node.poll_event() {
                 if let Event::Tick(report) = event {
+                    let silenced_next = faults.as_ref().is_some_and(|f| f.out(report.agent, k + 1));
+                    as_last_reported[i] = silenced_next.then(|| (node.stats().clone(), node.fault_stats().clone()));
                     tick_reports[i] = Some(report);
                 }
             }
@@ -301,19 +307,29 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
     }
     // An outage that lasts past the last tick ends no gap by a measurement.
     let last = world.ticks() as u32;
-    for node in &nodes {
+    let mut stats = Vec::with_capacity(n);
+    let mut fault_stats = Vec::with_capacity(n);
+    for (node, reported) in nodes.iter().zip(as_last_reported) {
         let at = node.tick().0;
-        if at >= 1 && at <= last {
+        let silenced_to_the_end = at >= 1 && at <= last;
+        if silenced_to_the_end {
             gaps.push(Gap { agent: node.agent().id(), first: Tick(at), last: Tick(last), cause: GapCause::Outage });
         }
+        let (s, f) = match reported {
+            Some(counts) if silenced_to_the_end => counts,
+            None if silenced_to_the_end => Default::default(),
+            _ => (node.stats().clone(), node.fault_stats().clone()),
+        };
+        stats.push(s);
+        fault_stats.push(f);
     }
     gaps.sort_by_key(|g| (g.agent, g.first));
     Ok(RunOutput {
         reports,
         gaps,
         startup_mismatch,
-        stats: nodes.iter().map(|a| a.stats().clone()).collect(),
-        faults: nodes.iter().map(|a| a.fault_stats().clone()).collect(),
+        stats,
+        faults: fault_stats,
         hull_rounds,
         deliveries: network.deliveries,
     })

@@ -8,6 +8,7 @@ use cotrack_core::config::{Config, Profile};
 use cotrack_core::metrics::{Detection, Summary};
 use cotrack_core::robustness::Robustness;
 use cotrack_core::algorithm::Algorithm;
+use cotrack_core::node::GapCause;
 use serde::{Deserialize, Deserializer, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -51,6 +52,9 @@ pub struct RunSummary {
     /// Per seed (distributed runs where an agent died).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dead_agents: Option<Vec<Vec<DeadAgent>>>,
+    /// Per seed, every run of ticks an agent went on without and why (where there were any).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gaps: Option<Vec<Vec<GapRecord>>>,
     /// With `[faults]`: what they did, per agent summed, over the seeds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub faults: Option<FaultSummary>,
@@ -78,6 +82,15 @@ pub struct RunSummary {
 pub struct DeadAgent {
     pub agent: u32,
     pub last_tick: u32,
+}
+
+/// Ticks `first..=last` that `agent` did not report, and why.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GapRecord {
+    pub agent: u32,
+    pub first: u32,
+    pub last: u32,
+    pub cause: GapCause,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -137,6 +150,13 @@ impl RunSummary {
                     .seeds
                     .iter()
                     .map(|s| s.dead_agents.iter().map(|&(agent, last_tick)| DeadAgent { agent, last_tick }).collect())
+                    .collect()
+            }),
+            gaps: result.seeds.iter().any(|s| !s.gaps.is_empty()).then(|| {
+                result
+                    .seeds
+                    .iter()
+                    .map(|s| s.gaps.iter().map(|g| GapRecord { agent: g.agent.0, first: g.first.0, last: g.last.0, cause: g.cause }).collect())
                     .collect()
             }),
             faults: result.seeds.iter().any(|s| s.links.is_some()).then(|| FaultSummary {

@@ -114,6 +114,43 @@ fn a_lossy_distributed_run_equals_the_lossy_simulation() {
     assert!(a == b, "summary.json (with the fault counts) differs");
 }
 
+/// Outages (`[faults] outages`) in the agents' receive path as in the simulator's network:
+/// the silenced agents come back through the same gap path, their neighbours do not wait for
+/// them (no stage closed by a deadline, so no slot waited per silent tick), the gaps are
+/// recorded with their cause, and an outage that lasts to the last tick leaves no agent "dead".
+#[test]
+fn a_distributed_run_with_outages_equals_the_simulation() {
+    let _one = serial();
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
+    let outages = "faults.outages=[{ ticks = [10, 14] }, { ticks = [20, 24], agents = [2, 5] }, { ticks = [28, 30], agents = [1] }]";
+    let keys = ["agents=8", "rounds=5", "ticks=30", "attack.onset=4", outages];
+    let sets: Vec<&str> = keys.iter().flat_map(|k| ["--set", *k]).collect();
+    let mut run = cotrack();
+    run.args(["run", "scenarios/case4.toml", "--algorithm", "alg2,dkf", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
+    let out = run_bounded(run, Duration::from_secs(180));
+    assert!(out.status.success(), "cotrack run failed: {}", stderr(&out));
+    assert_all_gone(&all_pids(&run_dir));
+    let mut sim = cotrack();
+    sim.args(["sim", "scenarios/case4.toml", "--algorithm", "alg2,dkf", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
+    let out = run_bounded(sim, Duration::from_secs(60));
+    assert!(out.status.success(), "{}", stderr(&out));
+    let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
+    let text = String::from_utf8_lossy(&a);
+    // Per network: ticks 10-14 of 8 agents, 20-24 of two, 28-30 of one.
+    let gap_rows = text.lines().filter(|l| l.ends_with(",outage")).count();
+    assert_eq!(gap_rows, 2 * (5 * 8 + 5 * 2 + 3), "every silent tick is a row of its own");
+    assert!(a == b, "the distributed run's ticks.csv with outages differs from the simulator's");
+    let (a, b) = (std::fs::read(run_dir.join("summary.json")).expect("run"), std::fs::read(sim_dir.join("summary.json")).expect("sim"));
+    assert!(a == b, "summary.json with outages differs");
+    let summary = cotrack_experiment::summary::read(&run_dir).expect("summary");
+    let alg2 = summary.run("alg2").expect("alg2");
+    assert_eq!(alg2.faults.as_ref().and_then(|f| f.stages_closed_by_deadline.as_ref()).map(|s| s.max), Some(0.0), "a stage waited for its deadline");
+    assert!(alg2.dead_agents.is_none(), "agent 1, silent to the end, is not dead: {:?}", alg2.dead_agents);
+    let gaps = &alg2.gaps.as_ref().expect("gaps")[0];
+    assert_eq!(gaps.len(), 8 + 2 + 1, "{gaps:?}");
+}
+
 /// How far the others' MSEE after a `kill -9` may be from the simulator's with the agent
 /// silent: measured 0.9975, 0.9990 and 1.0005 in three runs (2026-12-13), the difference being
 /// the messages 7 did or did not send in the tick it died in.

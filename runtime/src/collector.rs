@@ -6,6 +6,7 @@
 use anyhow::Result;
 use cotrack_core::metrics;
 use cotrack_core::ids::{AgentId, Tick};
+use cotrack_core::faults::FaultPlan;
 use cotrack_core::ncv::State;
 use cotrack_core::node::Gap;
 use cotrack_net::keys::{Keys, Role};
@@ -49,6 +50,8 @@ pub struct Collected {
     pub gaps: BTreeMap<(u32, u32), Gap>,
     /// Per agent, the latest tick it is done with: reported, or gone without in a gap.
     done_through: BTreeMap<u32, u32>,
+    /// The run's faults: the ticks an outage silences an agent for it will never report.
+    pub faults: Option<FaultPlan>,
     /// Per agent flagged in its latest report, the first tick of that run of flags; per agent
     /// under attack at the attacker's latest logged tick, the first tick of that attack.
     /// (Each comes from one publisher, in order.)
@@ -192,9 +195,16 @@ impl Collected {
         self.tick_complete(self.network_tick) || self.last_report_at.is_none_or(|at| now.saturating_duration_since(at) >= quiet)
     }
 
-    /// The latest tick `agent` is done with (0 before its first report).
-    pub fn done_through(&self, agent: u32) -> u32 {
-        self.done_through.get(&agent).copied().unwrap_or(0)
+    /// The latest tick `agent` is done with (0 before its first report), up to `tick`: the
+    /// ticks after its last report that an outage of the run's silences it for count too.
+    pub fn done_through(&self, agent: u32, tick: u32) -> u32 {
+        let mut done = self.done_through.get(&agent).copied().unwrap_or(0);
+        if let Some(plan) = &self.faults {
+            while done < tick && plan.out(AgentId(agent), done + 1) {
+                done += 1;
+            }
+        }
+        done
     }
 
     /// Every agent still present is done with `tick` (reported it, or said it went on without
@@ -202,7 +212,7 @@ impl Collected {
     pub fn tick_complete(&self, tick: u32) -> bool {
         self.truth.contains_key(&tick)
             && self.attacked.contains_key(&tick)
-            && self.present.iter().all(|a| self.done_through.get(a).is_some_and(|t| *t >= tick))
+            && self.present.iter().all(|a| self.done_through(*a, tick) >= tick)
     }
 
     /// Over the last `RECENT_TICKS` ticks whose log is in: the mean squared position error of

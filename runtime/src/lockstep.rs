@@ -69,6 +69,7 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     let keys = Keys::new(&run_id).map_err(anyhow::Error::msg)?;
     let session = cotrack_net::open(&net.client(Identity::Collector)).await?;
     let collector = Collector::start(&session, &keys, None).await?;
+    collector.data.lock().unwrap_or_else(|p| p.into_inner()).faults = run.config.faults.plan(world.seed);
     let progress = if quiet { ProgressBar::hidden() } else { ProgressBar::new(u64::from(ticks)) };
     progress.set_style(
         ProgressStyle::with_template(&format!("{{spinner}} {}: {{bar:40}} tick {{pos}}/{{len}} {{per_sec}} {{msg}}", run.label))
@@ -130,9 +131,10 @@ pub fn runtime_entry(r: &NetworkRun, ticks: u32) -> serde_json::Value {
     })
 }
 
-/// Agents that left before the last tick and did not come back, with the last tick they reported.
+/// Agents that left before the last tick and did not come back, with the last tick they
+/// reported (not those an outage silenced to the end: they left when the run did).
 pub fn dead_agents(collected: &Collected, ticks: u32) -> Vec<(u32, u32)> {
-    collected.left.iter().filter(|(_, t)| **t < ticks).map(|(a, t)| (*a, *t)).collect()
+    collected.left.iter().filter(|(a, t)| **t < ticks && collected.done_through(**a, ticks) < ticks).map(|(a, t)| (*a, *t)).collect()
 }
 
 /// The drawn world with the run's logged truth and measurements in place of the drawn ones.
@@ -203,8 +205,8 @@ fn gaps_of(run: &ResolvedRun, seed: u64, collected: &Collected, agents: u32, tic
     let mut gaps: Vec<Gap> = collected.gaps.values().copied().collect();
     if let Some(plan) = run.config.faults.plan(seed) {
         for agent in (0..agents).map(AgentId) {
-            let done = collected.done_through(agent.0);
-            let from = done + 1;
+            // Carried through nothing (up to tick 0): the tick after its last report or gap.
+            let from = collected.done_through(agent.0, 0) + 1;
             if from <= ticks && (from..=ticks).all(|t| plan.out(agent, t)) {
                 gaps.push(Gap { agent, first: Tick(from), last: Tick(ticks), cause: GapCause::Outage });
             }

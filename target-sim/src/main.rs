@@ -9,6 +9,8 @@
 
 use anyhow::{bail, Result};
 use clap::Parser;
+use cotrack_core::faults::FaultPlan;
+use cotrack_core::ids::AgentId;
 use cotrack_core::world::Target;
 use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::{Keys, Role};
@@ -54,6 +56,8 @@ struct Network {
     reported: BTreeMap<u32, u32>,
     /// The attacker's announcements not yet used, by tick.
     announced: BTreeMap<u32, Announce>,
+    /// The scenario's faults: an agent that an outage silences reports nothing meanwhile.
+    faults: Option<FaultPlan>,
 }
 
 impl Network {
@@ -94,11 +98,27 @@ impl Network {
     /// Every present agent that is in step has reported `tick` (0: finished start-up). An
     /// agent is in step if it reported `tick - 1` or later; one that fell further behind (a
     /// restarted process, say) is not waited for: it joins again when it sees the next tick.
+    /// The ticks an outage of the scenario's silences it for count as reported: it comes
+    /// back in step after them, as in the simulator.
     fn all_reported(&self, tick: u32) -> bool {
         self.agents.iter().all(|a| match self.reported.get(a) {
-            Some(t) => *t >= tick || t + 1 < tick,
+            Some(t) => {
+                let t = self.through_outages(*a, *t, tick);
+                t >= tick || t + 1 < tick
+            }
             None => tick > 0,
         })
+    }
+
+    /// `reported` carried through the ticks after it that an outage silences `agent` for, up
+    /// to `tick`.
+    fn through_outages(&self, agent: u32, reported: u32, tick: u32) -> u32 {
+        let Some(plan) = self.faults.as_ref() else { return reported };
+        let mut t = reported;
+        while t < tick && plan.out(AgentId(agent), t + 1) {
+            t += 1;
+        }
+        t
     }
 }
 
@@ -157,7 +177,7 @@ async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -
     let truth_out = cotrack_net::publisher(&session, keys.truth()).await?;
     let _token = presence::announce(&session, &keys, Role::TargetSim, None).await?;
 
-    let mut net = Network::default();
+    let mut net = Network { faults: config.faults.plan(deployment.seed), ..Network::default() };
     // Start-up barrier: every agent, the attacker and the collector present, every agent done
     // with its start-up rounds.
     loop {
