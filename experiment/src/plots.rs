@@ -33,9 +33,10 @@ pub struct PlotRun<'a> {
     pub is_ckf: bool,
 }
 
+/// The rows with an estimate (not a gap's), by agent, in tick order.
 fn by_agent<'a>(rows: &'a [TickRow]) -> BTreeMap<Option<u32>, Vec<&'a TickRow>> {
     let mut map: BTreeMap<Option<u32>, Vec<&TickRow>> = BTreeMap::new();
-    for row in rows {
+    for row in rows.iter().filter(|r| r.gap.is_none()) {
         map.entry(row.agent).or_default().push(row);
     }
     for list in map.values_mut() {
@@ -51,7 +52,7 @@ fn running_msee(rows: &[&TickRow]) -> Vec<(f64, f64)> {
 
 fn average_curve(rows: &[TickRow]) -> Vec<(f64, f64)> {
     let mut per_tick: BTreeMap<u32, (f64, usize)> = BTreeMap::new();
-    for row in rows {
+    for row in rows.iter().filter(|r| r.gap.is_none()) {
         let entry = per_tick.entry(row.tick).or_insert((0.0, 0));
         entry.0 += row.err_pos;
         entry.1 += 1;

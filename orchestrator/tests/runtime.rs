@@ -456,19 +456,24 @@ fn a_restarted_agent_rejoins_the_run() {
     guard.0.extend(all_pids(&out_dir));
     assert_all_gone(&guard.0.clone());
     let csv = std::fs::read_to_string(out_dir.join("ticks.csv")).expect("csv");
-    let ticks_of_7: Vec<u64> = csv
+    // (tick, the gap's cause or "") of agent 7's rows.
+    let rows_of_7: Vec<(u64, String)> = csv
         .lines()
         .filter(|l| l.starts_with("alg1,"))
         .filter_map(|l| {
             let cols: Vec<&str> = l.split(',').collect();
-            (cols[3] == "7").then(|| cols[2].parse().ok()).flatten()
+            (cols[3] == "7").then(|| Some((cols[2].parse().ok()?, cols[19].to_string()))).flatten()
         })
         .collect();
+    let ticks_of_7: Vec<u64> = rows_of_7.iter().filter(|(_, gap)| gap.is_empty()).map(|(t, _)| *t).collect();
     let gap = ticks_of_7.windows(2).find(|w| w[1] > w[0] + 1).map(|w| (w[0], w[1])).expect("agent 7 missed some ticks while it was down");
     eprintln!("agent 7: last report before the kill at tick {}, first after the restart at tick {}", gap.0, gap.1);
+    // Nothing silently missing: each tick it went without is a row saying why.
+    let missing: Vec<u64> = rows_of_7.iter().filter(|(_, cause)| cause == "rejoined").map(|(t, _)| *t).collect();
+    assert_eq!(missing, (gap.0 + 1..gap.1).collect::<Vec<_>>(), "agent 7's gap rows");
     assert_eq!(ticks_of_7.last(), Some(&300), "agent 7 reported to the end after rejoining");
     assert!(gap.1 - gap.0 < 100, "agent 7 was out from tick {} to {}", gap.0, gap.1);
-    let others = csv.lines().filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7")).count();
+    let others = csv.lines().filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7") && !l.ends_with(",rejoined")).count();
     assert_eq!(others, 19 * 300, "the other agents reported every tick");
     // The others against the simulator with agent 7 silent while it was away. Not bit for bit:
     // the simulator's 7 goes on estimating while silent, the restarted one starts from its

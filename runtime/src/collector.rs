@@ -87,6 +87,12 @@ impl Collected {
                 self.started.insert(agent);
             }
             AgentReport::Gap { agent, first, last, cause } => {
+                // A restarted process knows nothing of what it reported before it died: its
+                // gap starts after its last report.
+                let first = first.max(self.done_through(agent, 0) + 1);
+                if first > last {
+                    return;
+                }
                 self.gaps.insert((agent, first), Gap { agent: AgentId(agent), first: Tick(first), last: Tick(last), cause });
                 let done = self.done_through.entry(agent).or_insert(last);
                 *done = (*done).max(last);

@@ -59,7 +59,8 @@ pub fn load(dir: &Path, label: Option<&str>, seed: Option<u64>) -> Result<Replay
     let world = World::draw(&info.config, seed).ok().filter(|w| w.positions.iter().zip(&network.positions).all(|(a, b)| a.as_slice() == b.as_slice()) && w.positions.len() == network.positions.len());
     let edges = telemetry::edges(&network.adjacency);
     let mut by_tick: BTreeMap<u32, Vec<&TickRow>> = BTreeMap::new();
-    for row in rows.iter().filter(|r| r.agent.is_some()) {
+    // A gap's row has no estimate: in its frame the agent has not reported.
+    for row in rows.iter().filter(|r| r.agent.is_some() && r.gap.is_none()) {
         by_tick.entry(row.tick).or_default().push(row);
     }
     let n = network.positions.len();
