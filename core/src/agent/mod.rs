@@ -357,8 +357,12 @@ impl Agent {
         }
         let key = (message.tick.0, stage);
         let current = (self.tick.0, self.stage);
-        if !self.alive[slot] && key == current {
-            // A neighbour that left is back, in step with this agent: wait for it again.
+        if !self.alive[slot] && self.started && message.tick.0 + 1 >= self.tick.0 {
+            // A neighbour that left is back, a tick behind at most: wait for it again. Not only
+            // once its message is exactly in step: after a router's death every agent saw its
+            // neighbours leave and come back, closed its stages alone at once, and received
+            // their messages late, never in step, for good (measured: every neighbour message
+            // dropped as late, no range in any update, the track lost within a minute).
             self.alive[slot] = true;
         }
         if key < current {

@@ -345,3 +345,37 @@ fn a_message_of_a_neighbour_whose_token_has_gone_does_not_make_it_waited_for() {
     assert_eq!((nodes[0].tick(), nodes[0].agent().stage()), (Tick(3), 1), "agent 0 used agent 1's ranges of tick 3");
     assert!(nodes[0].poll_timeout().is_some(), "and waits for agent 1's round 1");
 }
+
+/// After a router's death every agent sees its neighbours leave and come back at once. Each
+/// then closes its stages alone, and their messages reach it late: a neighbour whose token is
+/// back is waited for again at its first message of the tick in hand, so by the next tick the
+/// two are in step again, each using the other's range.
+#[test]
+fn neighbours_that_left_and_came_back_together_wait_for_each_other_again() {
+    let mut nodes = realtime_pair();
+    for n in nodes.iter_mut() {
+        n.handle_measurement(Duration::ZERO, measurement(1));
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    for n in nodes.iter_mut() {
+        let other = AgentId(1 - n.agent().id().0);
+        n.handle_presence(Duration::ZERO, other, false);
+        n.handle_presence(Duration::ZERO, other, true);
+    }
+    // Tick 2: each runs alone before the other's messages come.
+    for n in nodes.iter_mut() {
+        n.handle_measurement(Duration::ZERO, measurement(2));
+        assert_eq!(n.tick(), Tick(3), "alone: tick 2 done at once");
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    let _ = nodes.iter_mut().map(reports).count();
+    for n in nodes.iter_mut() {
+        n.handle_measurement(Duration::ZERO, measurement(3));
+    }
+    exchange(&mut nodes, Duration::ZERO);
+    for n in nodes.iter_mut() {
+        let [third] = &reports(n)[..] else { panic!("tick 3 reported") };
+        assert!(third.statistic.is_some(), "agent {}: tick 3's update used the other's range", n.agent().id());
+        assert_eq!(n.stats().messages_missed, 4 * 1, "only tick 2's four stages went without the other");
+    }
+}
