@@ -167,7 +167,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     write_file("zenoh.json5", spec::zenoh_config(options.lease_ms)?)?;
 
     // A second host's router connects to this one with the router's credential.
-    let identities = Identity::of_run(&deployment, &[Identity::Router]);
+    let identities = Identity::of_run(&deployment, &[Identity::Router(0)]);
     let locked = match security {
         Security::Open => {
             let _ = std::fs::remove_file(dir.join("router.json5"));
@@ -182,7 +182,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
             let secrets = if options.keep_credentials {
                 secrets::existing(&dir, &identities, tls)?
             } else {
-                secrets::generate(&dir, &run_id, &identities, tls.then_some(names.as_slice()))?
+                secrets::generate(&dir, &run_id, &identities, 1, tls.then_some(names.as_slice()))?
             };
             write_file("router.json5", spec::router_config(options.lease_ms, security::router_settings(&deployment, &identities, tls)?)?)?;
             Some(secrets)
@@ -449,7 +449,7 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
         w.compose(&args)?;
     }
     if let Some(endpoint) = w.endpoint() {
-        Running::Compose { run: w.run.clone(), endpoint, dir: w.dir.clone(), agents: w.agents, file: w.file.clone(), credentials: w.credentials() }.save()?;
+        Running::Compose { run: w.run.clone(), endpoints: vec![endpoint], dir: w.dir.clone(), agents: w.agents, file: w.file.clone(), credentials: w.credentials() }.save()?;
     }
     let kind = if w.swarm { "stack" } else { "project" };
     println!("deployment {} is up: {} agents ({kind} {})", w.run, w.agents, w.project);

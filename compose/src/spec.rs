@@ -8,6 +8,7 @@
 //! With [`ComposeSpec::swarm`], the same services as a Docker Swarm stack ([`crate::swarm`]).
 
 use crate::swarm::{self, Swarm};
+use cotrack_net::access::Identity;
 use serde_json::{json, Map, Value};
 
 /// The router's port inside the network (and, by default, on the host's loopback).
@@ -23,51 +24,7 @@ pub const HOST_CREDENTIALS: &str = "/run/secrets/agents";
 /// Where the router finds its dictionary (beside its credential, which names it relatively).
 pub const DICTIONARY: &str = "/run/secrets/router.dict";
 
-/// The zenoh settings every process of a compose deployment reads (`zenoh.json5`).
-/// The lease is short so that a partitioned or killed agent is declared gone within seconds
-/// instead of zenoh's default 10 s, during which a lockstep network would wait for it.
-pub fn zenoh_settings(lease_ms: u64) -> Value {
-    json!({
-        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false }, "delay": 0 },
-        "transport": { "link": { "tx": { "lease": lease_ms, "keep_alive": 4 } } },
-        // A client cut off from the router retries at most a second apart (zenoh: 4 s), so a
-        // healed partition is noticed within about a second.
-        "connect": { "retry": { "period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2 } },
-    })
-}
-
-/// `zenoh.json5` of a deployment, every process's settings.
-pub fn zenoh_config(lease_ms: u64) -> anyhow::Result<String> {
-    Ok(format!(
-        "// zenoh settings of every cotrack process of this deployment (client or router).\n\
-         // Multicast scouting stays off: every process connects to the router by name.\n{}\n",
-        serde_json::to_string_pretty(&zenoh_settings(lease_ms))?
-    ))
-}
-
-/// `router.json5` of a locked-down deployment: the same settings, and the router's own
-/// (`security::router_settings`: access control, listener limits).
-pub fn router_config(lease_ms: u64, router: Value) -> anyhow::Result<String> {
-    let mut settings = zenoh_settings(lease_ms);
-    merge(&mut settings, router);
-    Ok(format!(
-        "// zenoh settings of this deployment's router: those of zenoh.json5, its access control\n\
-         // (default deny, one policy per process) and the limits of its listener. No secret.\n{}\n",
-        serde_json::to_string_pretty(&settings)?
-    ))
-}
-
-/// Adds `extra` into `base`, object by object.
-fn merge(base: &mut Value, extra: Value) {
-    match (base, extra) {
-        (Value::Object(b), Value::Object(e)) => {
-            for (key, value) in e {
-                merge(b.entry(key).or_insert(Value::Null), value);
-            }
-        }
-        (b, e) => *b = e,
-    }
-}
+pub use cotrack_net::settings::{router_config, zenoh_config, zenoh_settings};
 
 pub struct ComposeSpec<'a> {
     /// The compose project name (also the network's name prefix).
@@ -265,7 +222,7 @@ impl ComposeSpec<'_> {
         router_command.extend(self.credential_flags());
         let mut router = self.common("router", "cotrack", router_command, "unless-stopped");
         self.mount_file(&mut router, config_name, &config_file);
-        self.mount_credential(&mut router, "router");
+        self.mount_credential(&mut router, &Identity::Router(0).name());
         if self.locked {
             self.mount_secret(&mut router, "router.dict", DICTIONARY);
         }
@@ -379,7 +336,9 @@ mod tests {
         let v = spec().to_value();
         for (name, s) in v["services"].as_object().expect("services") {
             let secrets: Vec<&str> = volumes(s).into_iter().filter(|m| m.starts_with("./secrets/")).collect();
-            let own = format!("./secrets/{name}.json:{CREDENTIAL}:ro");
+            // The router service holds router 0's credential.
+            let file = if name == "router" { "router-0" } else { name.as_str() };
+            let own = format!("./secrets/{file}.json:{CREDENTIAL}:ro");
             assert!(secrets.contains(&own.as_str()), "{name} mounts {secrets:?}");
             let expected = if name == "router" { 2 } else { 1 };
             assert_eq!(secrets.len(), expected, "{name} mounts only its own: {secrets:?}");

@@ -205,7 +205,9 @@ mod tests {
         for (name, s) in services {
             let secrets = s["secrets"].as_array().expect("secrets");
             let own = secrets.iter().find(|r| r["target"] == CREDENTIAL).unwrap_or_else(|| panic!("{name} has no credential"));
-            assert_eq!(own["source"], format!("{name}-json"), "{name}");
+            // The router service holds router 0's credential.
+            let file = if name == "router" { "router-0" } else { name.as_str() };
+            assert_eq!(own["source"], format!("{file}-json"), "{name}");
             assert_eq!((own["uid"].as_str(), own["gid"].as_str(), own["mode"].as_u64()), (Some("1000"), Some("1000"), Some(0o400)), "{name}");
             assert_eq!(secrets.len(), if name == "router" { 2 } else { 1 }, "{name}: only its own");
             assert!(s["configs"].as_array().expect("configs").iter().all(|c| c["mode"] == 0o444));

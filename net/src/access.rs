@@ -17,8 +17,9 @@ use serde_json::{json, Value};
 /// One process of a run, as the router knows it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Identity {
-    /// A router of the run: another host's router connecting to this one (compose).
-    Router,
+    /// Router `k` of the run: the routers of a network mesh with each other (`cotrack up`'s
+    /// two), and a deployment's routers on several hosts connect to each other.
+    Router(u32),
     Agent(u32),
     TargetSim,
     /// The modelled threat: it may inject on every measurement channel, and nothing else.
@@ -35,7 +36,7 @@ impl Identity {
     /// The user name, certificate common name and file name of this identity.
     pub fn name(self) -> String {
         match self {
-            Identity::Router => "router".into(),
+            Identity::Router(k) => format!("router-{k}"),
             Identity::Agent(i) => format!("agent-{i}"),
             Identity::TargetSim => "target-sim".into(),
             Identity::Attacker => "attacker".into(),
@@ -90,7 +91,7 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
         vec![grant(In, &[TOKEN, LIVELINESS_QUERY], vec![keys.alive(role, id)]), grant(Out, &[TOKEN], vec![keys.alive(role, id)])]
     };
     match identity {
-        Identity::Router => vec![grant(In, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], vec![keys.everything()]), grant(Out, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], vec![keys.everything()])],
+        Identity::Router(_) => vec![grant(In, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], vec![keys.everything()]), grant(Out, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], vec![keys.everything()])],
         Identity::Agent(i) => {
             let around = &neighbours[i as usize];
             let mut from_neighbours: Vec<String> = around.iter().map(|&j| keys.neighbour(j)).collect();
@@ -122,6 +123,9 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
                 grant(Out, &[SUB], out),
                 grant(In, &[SUB], inbound.clone()),
                 grant(Out, &[PUT], inbound),
+                // Restarted into a realtime run, it asks the collector which tick it was at.
+                grant(In, &[QUERY], vec![keys.status()]),
+                grant(Out, &[QUERYABLE, REPLY], vec![keys.status()]),
                 grant(In, &[WATCH], vec![keys.alive_all()]),
                 grant(Out, &[TOKEN], vec![keys.alive_every(Role::Agent), keys.alive(Role::Attacker, None), keys.alive(Role::Collector, None)]),
             ];
@@ -173,9 +177,11 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
 }
 
 /// The `access_control` section for `identities` of the run of `deployment`. With `tls`, a
-/// subject is its user name *and* its certificate's common name, over TLS links only (a
-/// router: its common name only). Without TLS a router cannot identify a router it connects to,
-/// so routers of a run connect to each other over TLS only.
+/// subject is its user name *and* its certificate's common name, over TLS links only. A router
+/// is its certificate's common name over TLS links, with or without `tls`: zenoh's password
+/// proves only the side that opens a link, so a router that connects to another knows that
+/// one by its certificate alone, and routers of a run connect to each other over mutual TLS
+/// whether their clients use it or not.
 pub fn access_control(deployment: &Deployment, identities: &[Identity], tls: bool) -> anyhow::Result<Value> {
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let graph = deployment.graph()?;
@@ -194,17 +200,14 @@ pub fn access_control(deployment: &Deployment, identities: &[Identity], tls: boo
             rules.push(json!({ "id": id, "messages": g.messages, "flows": [flow], "permission": "allow", "key_exprs": g.keys }));
             ids.push(id);
         }
-        let mut subject = json!({ "id": name, "usernames": [name] });
-        if tls {
-            subject["cert_common_names"] = json!([name]);
-            subject["link_protocols"] = json!(["tls"]);
-            if identity == Identity::Router {
-                // zenoh's password proves only the side that opens a link: a router that
-                // connects to another knows that one by its certificate alone (only the run's
-                // router certificate has this common name).
-                subject.as_object_mut().map(|s| s.remove("usernames"));
-            }
-        }
+        let subject = if matches!(identity, Identity::Router(_)) {
+            // Only the run's CA signs a certificate of this common name.
+            json!({ "id": name, "cert_common_names": [name], "link_protocols": ["tls"] })
+        } else if tls {
+            json!({ "id": name, "usernames": [name], "cert_common_names": [name], "link_protocols": ["tls"] })
+        } else {
+            json!({ "id": name, "usernames": [name] })
+        };
         subjects.push(subject);
         policies.push(json!({ "id": name, "rules": ids, "subjects": [name] }));
     }
@@ -222,19 +225,22 @@ mod tests {
     }
 
     #[test]
-    fn with_tls_a_subject_needs_name_and_certificate_but_a_router_its_certificate() {
+    fn a_subject_is_its_name_and_with_tls_its_certificate_too_a_router_its_certificate_always() {
         let mut config = cotrack_core::config::Config::default();
         config.agents = 4;
         let world = cotrack_core::world::World::draw(&config, 1).expect("world");
         let d = Deployment::of_world("t", cotrack_core::algorithm::Algorithm::Alg2, crate::deployment::TickMode::Lockstep, Some(5), 100, &config, &world).expect("deployment");
-        let acl = access_control(&d, &Identity::of_run(&d, &[Identity::Router]), true).expect("acl");
+        let acl = access_control(&d, &Identity::of_run(&d, &[Identity::Router(0)]), true).expect("acl");
         let subject = |id: &str| acl["subjects"].as_array().expect("subjects").iter().find(|s| s["id"] == id).cloned().expect("subject");
         assert_eq!(subject("agent-2")["usernames"], json!(["agent-2"]));
         assert_eq!(subject("agent-2")["cert_common_names"], json!(["agent-2"]));
-        assert!(subject("router").get("usernames").is_none());
-        assert_eq!(subject("router")["cert_common_names"], json!(["router"]));
-        let plain = access_control(&d, &Identity::of_run(&d, &[]), false).expect("acl");
-        assert!(plain["subjects"].as_array().expect("subjects").iter().all(|s| s.get("cert_common_names").is_none()));
+        assert!(subject("router-0").get("usernames").is_none());
+        assert_eq!(subject("router-0")["cert_common_names"], json!(["router-0"]));
+        let plain = access_control(&d, &Identity::of_run(&d, &[Identity::Router(0), Identity::Router(1)]), false).expect("acl");
+        let plain_subject = |id: &str| plain["subjects"].as_array().expect("subjects").iter().find(|s| s["id"] == id).cloned().expect("subject");
+        assert!(plain_subject("agent-2").get("cert_common_names").is_none());
+        // Without TLS for the clients, routers still know each other by certificate only.
+        assert_eq!(plain_subject("router-1"), json!({ "id": "router-1", "cert_common_names": ["router-1"], "link_protocols": ["tls"] }));
         assert_eq!(plain["default_permission"], "deny");
     }
 }

@@ -68,7 +68,13 @@ fn list(items: &[String]) -> String {
 impl ZenohArgs {
     /// Flags for a client connecting to `endpoint` (what the orchestrator passes its children).
     pub fn client_of(endpoint: &str) -> ZenohArgs {
-        ZenohArgs { mode: Some(Mode::Client), connect: vec![endpoint.to_string()], ..ZenohArgs::default() }
+        ZenohArgs::client_of_any(&[endpoint.to_string()])
+    }
+
+    /// Flags for a client of whichever of `endpoints` answers (a network's routers, in order of
+    /// preference): cut off from its router, a client tries them all again.
+    pub fn client_of_any(endpoints: &[String]) -> ZenohArgs {
+        ZenohArgs { mode: Some(Mode::Client), connect: endpoints.to_vec(), ..ZenohArgs::default() }
     }
 
     /// The same flags with this credential file.

@@ -23,6 +23,7 @@ pub mod logging;
 pub mod messages;
 pub mod presence;
 pub mod process;
+pub mod settings;
 pub mod telemetry;
 
 pub use args::{ProcessArgs, ZenohArgs};

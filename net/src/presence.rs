@@ -19,26 +19,77 @@ pub async fn announce(session: &zenoh::Session, keys: &Keys, role: Role, id: Opt
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))
 }
 
-/// Calls `on_change` with every presence change of the run (first, with everyone already present).
+/// How many tokens of each key are alive. zenoh tells a liveliness subscriber of each token
+/// (by its id), not of each key: a process that fails over to another router declares its
+/// token anew there, and the removal of the old one, which came over the mesh, can arrive
+/// after the new one's declaration. Counted, the process is still there; taken one by one, it
+/// would have left for good (measured: neighbours then never waited for, their messages
+/// dropped as late, the track lost within seconds).
+#[derive(Debug, Default)]
+pub struct Tokens {
+    alive: std::collections::HashMap<String, u32>,
+}
+
+impl Tokens {
+    /// A token of `key` came (`true`) or went: whether the key just became alive (`Some(true)`)
+    /// or dead (`Some(false)`), or neither.
+    pub fn change(&mut self, key: &str, came: bool) -> Option<bool> {
+        let count = self.alive.entry(key.to_string()).or_insert(0);
+        let before = *count;
+        *count = if came { before + 1 } else { before.saturating_sub(1) };
+        match (before, *count) {
+            (0, 1) => Some(true),
+            (_, 0) => {
+                self.alive.remove(key);
+                // A removal of a key never seen alive still says it is not there.
+                Some(false)
+            }
+            _ => None,
+        }
+    }
+}
+
+/// Calls `on_change` with every presence change of the run (first, with everyone already
+/// present): a process joins when its first token comes and leaves when its last goes.
 pub async fn watch(
     session: &zenoh::Session,
     keys: &Keys,
     on_change: impl Fn(Presence) + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
     let parse_keys = keys.clone();
+    let tokens = std::sync::Mutex::new(Tokens::default());
     session
         .liveliness()
         .declare_subscriber(keys.alive_all())
         .history(true)
         .callback(move |sample| {
-            if let Some((role, id)) = parse_keys.parse_alive(sample.key_expr().as_str()) {
-                let event = match sample.kind() {
-                    SampleKind::Put => Presence::Joined(role, id),
-                    SampleKind::Delete => Presence::Left(role, id),
-                };
-                on_change(event);
+            let key = sample.key_expr().as_str();
+            let Some((role, id)) = parse_keys.parse_alive(key) else { return };
+            let came = sample.kind() == SampleKind::Put;
+            let changed = tokens.lock().unwrap_or_else(|p| p.into_inner()).change(key, came);
+            match changed {
+                Some(true) => on_change(Presence::Joined(role, id)),
+                Some(false) => on_change(Presence::Left(role, id)),
+                None => {}
             }
         })
         .await
         .map_err(|e| anyhow::anyhow!("watching liveliness: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Tokens;
+
+    #[test]
+    fn a_process_whose_new_token_came_before_its_old_one_went_is_still_there() {
+        let mut t = Tokens::default();
+        assert_eq!(t.change("alive/agent/3", true), Some(true));
+        // Failed over: the new token first, the old one's removal after it.
+        assert_eq!(t.change("alive/agent/3", true), None);
+        assert_eq!(t.change("alive/agent/3", false), None, "still there");
+        assert_eq!(t.change("alive/agent/3", false), Some(false), "now gone");
+        assert_eq!(t.change("alive/agent/3", true), Some(true), "back");
+        assert_eq!(t.change("alive/agent/7", false), Some(false), "never seen, still not there");
+    }
 }

@@ -34,7 +34,7 @@ impl RunSecrets {
         RunSecrets { dir: run_dir.join(SECRETS), tls }
     }
 
-    /// The credential file of `identity` (the router's is `router.json`).
+    /// The credential file of `identity` (router k's is `router-k.json`).
     pub fn credential(&self, identity: Identity) -> PathBuf {
         self.dir.join(format!("{}.json", identity.name()))
     }
@@ -74,35 +74,43 @@ fn password() -> Result<String> {
     Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
-/// Writes fresh secrets for `identities` (and the router's own) under `run_dir/secrets`,
-/// replacing any earlier ones. With `tls_names`, TLS too: the router's certificate is valid for
-/// [`ROUTER_NAMES`] and these. `Identity::Router` in `identities` puts the router's own user in
-/// the dictionary, so that routers of the run on other hosts can connect to this one.
-pub fn generate(run_dir: &Path, label: &str, identities: &[Identity], tls_names: Option<&[String]>) -> Result<RunSecrets> {
+/// Writes fresh secrets for `identities` and routers `0..routers` under `run_dir/secrets`,
+/// replacing any earlier ones. With `tls_names`, TLS for every process: the routers'
+/// certificates are valid for [`ROUTER_NAMES`] and these. Routers that mesh (more than one, or
+/// a router among `identities`: routers of the run on other hosts connect to this one) get
+/// their users in the dictionary and certificates whatever the clients use: they know each
+/// other by certificate only (see `cotrack_net::access`).
+pub fn generate(run_dir: &Path, label: &str, identities: &[Identity], routers: u32, tls_names: Option<&[String]>) -> Result<RunSecrets> {
     let secrets = RunSecrets::of(run_dir, tls_names.is_some());
     if secrets.dir.exists() {
         std::fs::remove_dir_all(&secrets.dir).with_context(|| format!("cannot remove the earlier secrets in {}", secrets.dir.display()))?;
     }
     create_private_dir(&secrets.dir)?;
-    let ca = match tls_names {
-        Some(names) => Some(Ca::new(label, names)?),
-        None => None,
+    let mesh = routers > 1 || identities.iter().any(|i| matches!(i, Identity::Router(_)));
+    let ca = match (tls_names, mesh) {
+        (Some(names), _) => Some(Ca::new(label, names)?),
+        (None, true) => Some(Ca::new(label, &[])?),
+        (None, false) => None,
     };
     let mut dictionary = String::new();
-    let mut all: Vec<Identity> = identities.to_vec();
-    if !all.contains(&Identity::Router) {
-        all.push(Identity::Router);
+    let mut all: Vec<Identity> = identities.iter().copied().filter(|i| !matches!(i, Identity::Router(_))).collect();
+    let mut router_ids: Vec<Identity> = (0..routers.max(1)).map(Identity::Router).collect();
+    for id in identities.iter().copied().filter(|i| matches!(i, Identity::Router(_))) {
+        if !router_ids.contains(&id) {
+            router_ids.push(id);
+        }
     }
+    all.extend(router_ids);
     for identity in all {
         let name = identity.name();
         let password = password()?;
-        let is_router = identity == Identity::Router;
-        if !is_router || identities.contains(&Identity::Router) {
+        let is_router = matches!(identity, Identity::Router(_));
+        if !is_router || mesh {
             dictionary.push_str(&format!("{name}:{password}\n"));
         }
         let tls = match &ca {
-            Some(ca) => Some(ca.identity(&name, is_router)?),
-            None => None,
+            Some(ca) if is_router || tls_names.is_some() => Some(ca.identity(&name, is_router)?),
+            _ => None,
         };
         let credential = Credential { user: name, password, tls, dictionary: is_router.then(|| DICTIONARY.to_string()) };
         credential.save(&secrets.credential(identity))?;
@@ -115,10 +123,11 @@ pub fn generate(run_dir: &Path, label: &str, identities: &[Identity], tls_names:
 /// or without as asked (`deploy compose --keep-credentials`).
 pub fn existing(run_dir: &Path, identities: &[Identity], tls: bool) -> Result<RunSecrets> {
     let secrets = RunSecrets::of(run_dir, tls);
-    for identity in identities.iter().copied().chain([Identity::Router]) {
+    for identity in identities.iter().copied().chain([Identity::Router(0)]) {
         let path = secrets.credential(identity);
         let credential = Credential::load(&path).with_context(|| format!("--keep-credentials: the credential of {}", identity.name()))?;
-        if credential.tls.is_some() != tls {
+        // A router meshes by certificate whatever its clients use.
+        if credential.tls.is_some() != tls && !matches!(identity, Identity::Router(_)) {
             bail!("--keep-credentials: {} was made {} TLS; make new credentials (drop --keep-credentials)", path.display(), if tls { "without" } else { "with" });
         }
     }
@@ -192,29 +201,46 @@ mod tests {
     fn fresh_private_credentials_for_every_identity_and_a_dictionary_of_them() {
         let tmp = tempfile::tempdir().expect("tempdir");
         let ids = [Identity::Agent(0), Identity::Agent(1), Identity::Cli];
-        let s = generate(tmp.path(), "t", &ids, None).expect("secrets");
+        let s = generate(tmp.path(), "t", &ids, 1, None).expect("secrets");
         assert_eq!(std::fs::metadata(&s.dir).expect("dir").permissions().mode() & 0o777, 0o700);
         for file in s.files().expect("files") {
             assert_eq!(std::fs::metadata(&file).expect("file").permissions().mode() & 0o777, 0o600, "{}", file.display());
         }
         let dictionary = std::fs::read_to_string(s.dictionary()).expect("dictionary");
-        assert_eq!(dictionary.lines().count(), 3, "the router's own user is not in it unless asked");
+        assert_eq!(dictionary.lines().count(), 3, "a router that meshes with none is not in it");
         let a0 = Credential::load(&s.credential(Identity::Agent(0))).expect("agent 0");
         assert_eq!(a0.password.len(), 64);
         assert!(dictionary.contains(&format!("agent-0:{}\n", a0.password)));
-        let again = generate(tmp.path(), "t", &ids, None).expect("again");
+        let again = generate(tmp.path(), "t", &ids, 1, None).expect("again");
         assert_ne!(Credential::load(&again.credential(Identity::Agent(0))).expect("agent 0").password, a0.password, "a new run, new passwords");
-        let router = Credential::load(&s.credential(Identity::Router)).expect("router");
+        let router = Credential::load(&s.credential(Identity::Router(0))).expect("router");
         assert_eq!(router.dictionary.as_deref(), Some(DICTIONARY));
+        assert!(router.tls.is_none(), "one router, no TLS asked: no certificate");
+    }
+
+    #[test]
+    fn meshed_routers_get_certificates_and_dictionary_entries_without_tls_for_the_clients() {
+        let tmp = tempfile::tempdir().expect("tempdir");
+        let s = generate(tmp.path(), "t", &[Identity::Agent(0), Identity::Cli], 2, None).expect("secrets");
+        let dictionary = std::fs::read_to_string(s.dictionary()).expect("dictionary");
+        assert_eq!(dictionary.lines().count(), 4, "two clients and two routers");
+        let r0 = Credential::load(&s.credential(Identity::Router(0))).expect("router 0");
+        let r1 = Credential::load(&s.credential(Identity::Router(1))).expect("router 1");
+        assert_eq!((r0.user.as_str(), r1.user.as_str()), ("router-0", "router-1"));
+        assert_ne!(r0.password, r1.password, "each router its own credential");
+        let (t0, t1) = (r0.tls.expect("router 0's certificate"), r1.tls.expect("router 1's certificate"));
+        assert_eq!(t0.ca, t1.ca);
+        assert_ne!(t0.cert, t1.cert);
+        assert!(Credential::load(&s.credential(Identity::Agent(0))).expect("agent").tls.is_none(), "the clients stay on passwords");
     }
 
     #[test]
     fn with_tls_every_process_gets_a_certificate_of_its_own_name() {
         let tmp = tempfile::tempdir().expect("tempdir");
-        let s = generate(tmp.path(), "t", &[Identity::Agent(3), Identity::Router], Some(&["10.0.0.1".to_string()])).expect("secrets");
+        let s = generate(tmp.path(), "t", &[Identity::Agent(3), Identity::Router(0)], 1, Some(&["10.0.0.1".to_string()])).expect("secrets");
         let agent = Credential::load(&s.credential(Identity::Agent(3))).expect("agent").tls.expect("tls");
         assert!(agent.cert.starts_with("-----BEGIN CERTIFICATE-----") && agent.key.contains("PRIVATE KEY"));
-        let router = Credential::load(&s.credential(Identity::Router)).expect("router").tls.expect("tls");
+        let router = Credential::load(&s.credential(Identity::Router(0))).expect("router").tls.expect("tls");
         assert_eq!(router.ca, agent.ca, "one CA for the run");
         assert_ne!(router.cert, agent.cert);
         assert!(existing(tmp.path(), &[Identity::Agent(3)], true).is_ok());

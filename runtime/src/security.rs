@@ -69,16 +69,24 @@ pub fn router_settings(deployment: &Deployment, identities: &[Identity], tls: bo
 pub const ACCEPT_TIMEOUT_MS: u64 = 5000;
 pub const ACCEPT_PENDING: usize = 1024;
 
-/// Writes the run's secrets and the router's config into `dir` (nothing for an open run).
-/// `extra` are identities besides the run's processes and the CLI (a latency probe).
-pub fn prepare(dir: &Path, deployment: &Deployment, security: Security, extra: &[Identity]) -> Result<Option<Locked>> {
+/// Writes the run's secrets and the routers' config into `dir` (nothing for an open run):
+/// `routers` routers, each with a credential of its own and the same access control.
+/// `extra` are identities besides the run's processes and the CLI (a latency probe); `lease_ms`
+/// goes into the routers' settings as into every process's (`cotrack_net::settings`).
+pub fn prepare(dir: &Path, deployment: &Deployment, security: Security, extra: &[Identity], routers: u32, lease_ms: Option<u64>) -> Result<Option<Locked>> {
     let Security::Locked { tls } = security else { return Ok(None) };
-    let identities = Identity::of_run(deployment, extra);
+    let mut identities = Identity::of_run(deployment, extra);
+    if routers > 1 {
+        identities.extend((0..routers).map(Identity::Router));
+    }
     let names: Vec<String> = Vec::new();
-    let secrets = secrets::generate(dir, &deployment.run, &identities, tls.then_some(names.as_slice()))?;
+    let secrets = secrets::generate(dir, &deployment.run, &identities, routers, tls.then_some(names.as_slice()))?;
     let router_config = dir.join("router.json5");
     let settings = router_settings(deployment, &identities, tls)?;
-    let text = serde_json::to_string_pretty(&settings).context("serialising the router's settings")?;
-    std::fs::write(&router_config, text + "\n").with_context(|| format!("cannot write {}", router_config.display()))?;
+    let text = match lease_ms {
+        Some(lease) => cotrack_net::settings::router_config(lease, settings)?,
+        None => serde_json::to_string_pretty(&settings).context("serialising the router's settings")? + "\n",
+    };
+    std::fs::write(&router_config, text).with_context(|| format!("cannot write {}", router_config.display()))?;
     Ok(Some(Locked { secrets, router_config }))
 }
