@@ -132,6 +132,24 @@ async fn run(args: Args) -> Result<()> {
     outcome
 }
 
+/// How long a target-sim that starts asks the collector whether the network is under way.
+const RESUME_QUERY: Duration = Duration::from_secs(2);
+
+/// The last tick a realtime network under way was measured at, as its collector logged it
+/// (`None`: a network that has not started ticking, or no collector answered).
+async fn last_started_tick(session: &zenoh::Session, keys: &Keys, run: &str) -> Option<u32> {
+    let replies = session.get(keys.status()).timeout(RESUME_QUERY).await.ok()?;
+    let mut last = None;
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            if let Ok(status) = messages::decode::<cotrack_net::messages::Status>(run, &sample.payload().to_bytes()) {
+                last = last.max(Some(status.network_tick));
+            }
+        }
+    }
+    last.filter(|t| *t > 0)
+}
+
 /// Everything between opening the session and closing it; returns on the run's end, its
 /// shutdown message, SIGTERM or SIGINT.
 async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -> Result<()> {
@@ -178,10 +196,15 @@ async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -
     let _token = presence::announce(&session, &keys, Role::TargetSim, None).await?;
 
     let mut net = Network { faults: config.faults.plan(deployment.seed), ..Network::default() };
+    // Restarted into a realtime network that runs (after a crash): on where the run is.
+    let resume = match deployment.mode {
+        TickMode::Realtime => last_started_tick(session, &keys, &run_id).await,
+        TickMode::Lockstep => None,
+    };
     // Start-up barrier: every agent, the attacker and the collector present, every agent done
-    // with its start-up rounds.
+    // with its start-up rounds (those of a run under way are long done).
     loop {
-        let all_started = net.agents.iter().all(|a| net.reported.contains_key(a));
+        let all_started = resume.is_some() || net.agents.iter().all(|a| net.reported.contains_key(a));
         if net.agents.len() == n as usize && net.attacker && net.collector && all_started {
             break;
         }
@@ -189,17 +212,28 @@ async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -
             return Ok(());
         }
     }
-    tracing::info!("all {n} agents started; tick 1");
     let mut target = Target::new(&config, deployment.seed);
+    let mut k: u32 = 0;
+    match resume {
+        Some(last) => {
+            // The same world: the target's course and the draws up to the last tick, replayed.
+            for _ in 0..last {
+                let _ = target.step(&positions);
+            }
+            k = last;
+            tracing::warn!(tick = last + 1, "the network was under way: going on at tick {}", last + 1);
+        }
+        None => tracing::info!("all {n} agents started; tick 1"),
+    }
+    let first = k;
     let dt = Duration::from_secs_f64(config.dt);
     let start = Instant::now();
     let announce_timeout = Duration::from_millis(args.announce_timeout_ms);
-    let mut k: u32 = 0;
     while deployment.ticks.is_none_or(|last| k < last) {
         k += 1;
         // When may tick k start?
         let ready_at = match deployment.mode {
-            TickMode::Realtime => Some(start + dt * k),
+            TickMode::Realtime => Some(start + dt * (k - first)),
             TickMode::Lockstep => None,
         };
         loop {
