@@ -27,10 +27,11 @@ def state_file():
     return os.environ.get("COTRACK_STATE") or os.path.join(tempfile.gettempdir(), "cotrack-up.json")
 
 
-def config_for(endpoint, credentials):
+def config_for(endpoints, credentials):
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    # The run's routers in order: cut off from one, the session goes to another.
+    conf.insert_json5("connect/endpoints", json.dumps(endpoints))
     # Explicit endpoints only: no multicast scouting, no gossip (the router enforces access).
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
@@ -48,7 +49,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=0, help="exit after this many ticks (0: run until ctrl-c)")
     parser.add_argument("--run", help="run id (default: from the state file)")
-    parser.add_argument("--connect", help="router endpoint, e.g. tcp/127.0.0.1:7447 (default: from the state file)")
+    parser.add_argument("--connect", action="append", help="a router endpoint of the run, e.g. tcp/127.0.0.1:7447, repeatable (default: the run's routers, from the state file)")
     parser.add_argument("--credentials", help="the run's secrets/cli.json (default: from the state file)")
     parser.add_argument("--timeout", type=float, default=30.0, help="give up after this many seconds without telemetry")
     parser.add_argument("--validate", action="store_true", help="check each message against examples/telemetry.schema.json (needs the jsonschema package) and that ticks come one by one, none missing")
@@ -62,7 +63,7 @@ def main():
         except OSError as e:
             sys.exit(f"no running network: cannot read {path} ({e.strerror}); start one with cotrack up, or pass --run and --connect")
     run = args.run or state["run"]
-    endpoint = args.connect or state["endpoint"]
+    endpoints = args.connect or state["endpoints"]
     credentials = args.credentials or state.get("credentials")
     key = f"cotrack/{run}/telemetry"
     validator = None
@@ -75,9 +76,9 @@ def main():
     previous = None
     seen = 0
     last = time.monotonic()
-    with zenoh.open(config_for(endpoint, credentials)) as session:
+    with zenoh.open(config_for(endpoints, credentials)) as session:
         subscriber = session.declare_subscriber(key)
-        print(f"watching {key} on {endpoint}", flush=True)
+        print(f"watching {key} on {', '.join(endpoints)}", flush=True)
         while args.ticks == 0 or seen < args.ticks:
             sample = subscriber.try_recv()
             if sample is None:

@@ -139,9 +139,10 @@ pub struct Target {
     /// The run id (default: from the state file of `cotrack up` / `cotrack deploy up`).
     #[arg(long, env = "COTRACK_RUN")]
     pub run: Option<String>,
-    /// The router to connect to (default: from the state file).
-    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT", env = "COTRACK_CONNECT")]
-    pub connect: Option<String>,
+    /// A router of the run to connect to, repeatable or comma-separated; tried in order
+    /// (default: the run's routers, from the state file).
+    #[arg(short = 'e', long = "connect", value_name = "ENDPOINT", env = "COTRACK_CONNECT", value_delimiter = ',')]
+    pub connect: Vec<String>,
     /// The CLI's credential file of the run (default: from the state file; it is the run's
     /// secrets/cli.json).
     #[arg(long, value_name = "FILE", env = "COTRACK_CREDENTIALS")]
@@ -150,16 +151,16 @@ pub struct Target {
 
 impl Target {
     pub fn resolve(&self) -> Result<RunAddress> {
-        match (&self.run, &self.connect) {
-            (Some(run), Some(endpoint)) => Ok(RunAddress { run: run.clone(), endpoint: endpoint.clone(), credentials: self.credentials.clone() }),
+        match (&self.run, self.connect.is_empty()) {
+            (Some(run), false) => Ok(RunAddress { run: run.clone(), endpoints: self.connect.clone(), credentials: self.credentials.clone() }),
             _ => {
                 let state = Running::load()?;
-                // The state's credential belongs to the state's run and router only.
-                let same = self.run.as_ref().is_none_or(|r| r == state.run()) && self.connect.as_ref().is_none_or(|c| c == state.endpoint());
+                // The state's credential belongs to the state's run and routers only.
+                let same = self.run.as_ref().is_none_or(|r| r == state.run()) && self.connect.iter().all(|c| state.endpoints().contains(c));
                 let credentials = self.credentials.clone().or(if same { state.credentials().map(Into::into) } else { None });
                 Ok(RunAddress {
                     run: self.run.clone().unwrap_or_else(|| state.run().to_string()),
-                    endpoint: self.connect.clone().unwrap_or_else(|| state.endpoint().to_string()),
+                    endpoints: if self.connect.is_empty() { state.endpoints().to_vec() } else { self.connect.clone() },
                     credentials,
                 })
             }

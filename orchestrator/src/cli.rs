@@ -60,6 +60,9 @@ enum Command {
     /// The collector process of `cotrack up` and of compose deployments (started by them).
     #[command(hide = true)]
     Collect(crate::cmd::collect::CollectArgs),
+    /// The supervisor of `cotrack up` (started by it): starts the network, restarts what crashes.
+    #[command(hide = true)]
+    Supervise(crate::cmd::supervise::SuperviseArgs),
     /// Deploy a scenario as containers: docker compose, a swarm stack or Kubernetes (compose,
     /// swarm, k8s; then up, down, logs, status).
     #[command(subcommand)]
@@ -96,6 +99,7 @@ pub fn main() -> ExitCode {
         Command::Down(args) => crate::cmd::live::down(args),
         Command::Router(args) => crate::cmd::router::run(args),
         Command::Collect(args) => crate::cmd::collect::collect(args),
+        Command::Supervise(args) => crate::cmd::supervise::run(args),
         Command::Deploy(args) => crate::cmd::deploy::run(args),
         Command::Health(args) => return crate::cmd::health::run(args),
         Command::Report(args) => crate::cmd::report::run(args),

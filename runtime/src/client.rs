@@ -12,7 +12,8 @@ use std::time::Duration;
 #[derive(Clone, Debug)]
 pub struct RunAddress {
     pub run: String,
-    pub endpoint: String,
+    /// The run's routers, in the order to try them.
+    pub endpoints: Vec<String>,
     /// The CLI's credential file (`None`: an open run).
     pub credentials: Option<PathBuf>,
 }
@@ -24,13 +25,13 @@ pub struct Unreachable(String);
 
 /// A session with the router of `target`, as the CLI; a refusal says what to do about it.
 pub async fn connect(target: &RunAddress) -> Result<zenoh::Session> {
-    let mut args = cotrack_net::ZenohArgs::client_of(&target.endpoint).with_credentials(target.credentials.as_deref());
-    // The router of a running network is there: a refused session need not be retried for long.
+    let mut args = cotrack_net::ZenohArgs::client_of_any(&target.endpoints).with_credentials(target.credentials.as_deref());
+    // The routers of a running network are there: a refused session need not be retried for long.
     args.cfg.push("connect/timeout_ms:{ router: -1, peer: -1, client: 3000 }".into());
     let config = args.to_config()?;
     zenoh::open(config).await.map_err(|_refused| {
-        let (run, endpoint) = (&target.run, &target.endpoint);
-        let why = if !listening(endpoint) {
+        let (run, endpoint) = (&target.run, target.endpoints.join(", "));
+        let why = if !target.endpoints.iter().any(|e| listening(e)) {
             format!("nothing listens at {endpoint} (is run {run} up? cotrack status shows what the state file names)")
         } else {
             match &target.credentials {
@@ -63,7 +64,7 @@ pub async fn query_status(target: &RunAddress) -> Result<Status> {
         }
     }
     let _ = session.close().await;
-    status.with_context(|| format!("no collector of run {run} answered on {} (is its collector up? a credential other than the CLI's may not ask)", target.endpoint))
+    status.with_context(|| format!("no collector of run {run} answered on {} (is its collector up? a credential other than the CLI's may not ask)", target.endpoints.join(", ")))
 }
 
 /// Sends a live attack command to the run's attacker.

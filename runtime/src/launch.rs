@@ -42,9 +42,15 @@ pub fn wait_for_port(port: u16, timeout: Duration) -> Result<()> {
     bail!("nothing listens on 127.0.0.1:{port} after {timeout:?}")
 }
 
-/// The name the router's process is launched and recorded under: the one process that does
-/// not leave on the shutdown message, so stopping a run treats it apart.
+/// The prefix of the names the routers' processes are launched and recorded under
+/// (`router-0`, `router-1`): the processes that do not leave on the shutdown message, so
+/// stopping a run treats them apart.
 pub const ROUTER: &str = "router";
+
+/// Whether a process of this name is one of a network's routers.
+pub fn is_router(name: &str) -> bool {
+    name.strip_prefix(ROUTER).is_some_and(|rest| rest.is_empty() || rest.starts_with('-'))
+}
 
 pub struct Spawned {
     pub name: String,
@@ -68,6 +74,20 @@ impl Launcher {
     pub fn spawn(&mut self, name: &str, program: &Path, args: &[String]) -> Result<u32> {
         let log_path = self.log_dir.join(format!("{name}.log"));
         let log = File::create(&log_path).with_context(|| format!("cannot create {}", log_path.display()))?;
+        self.spawn_logging(name, program, args, log)
+    }
+
+    /// Starts `name` again after it died: its log goes on after a line that says so, so that
+    /// what it wrote before it crashed stays.
+    pub fn spawn_again(&mut self, name: &str, program: &Path, args: &[String]) -> Result<u32> {
+        use std::io::Write;
+        let log_path = self.log_dir.join(format!("{name}.log"));
+        let mut log = std::fs::OpenOptions::new().create(true).append(true).open(&log_path).with_context(|| format!("cannot open {}", log_path.display()))?;
+        let _ = writeln!(log, "--- cotrack supervise: {name} started again ---");
+        self.spawn_logging(name, program, args, log)
+    }
+
+    fn spawn_logging(&mut self, name: &str, program: &Path, args: &[String], log: File) -> Result<u32> {
         let mut command = Command::new(program);
         command.args(args).stdin(Stdio::null()).stdout(log.try_clone()?).stderr(log);
         // Each child gets its own credential on its command line; none inherits ours.
@@ -92,6 +112,28 @@ impl Launcher {
         self.children.iter_mut().filter_map(|s| s.child.try_wait().ok().flatten().map(|st| (s.name.clone(), st))).collect()
     }
 
+    /// The children that have exited since the last call, with their status; they are no
+    /// longer this launcher's.
+    pub fn reap(&mut self) -> Vec<(String, std::process::ExitStatus)> {
+        let mut gone = Vec::new();
+        self.children.retain_mut(|s| match s.child.try_wait() {
+            Ok(Some(status)) => {
+                gone.push((s.name.clone(), status));
+                false
+            }
+            _ => true,
+        });
+        gone
+    }
+
+    /// Waits up to `grace` for the children whose names `which` selects to exit.
+    pub fn wait_for(&mut self, which: impl Fn(&str) -> bool, grace: Duration) {
+        let deadline = Instant::now() + grace;
+        while Instant::now() < deadline && self.children.iter_mut().any(|s| which(&s.name) && matches!(s.child.try_wait(), Ok(None))) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     /// Waits up to `grace` for every child to exit, then kills (SIGKILL, by PID) and reaps the rest.
     pub fn stop_all(&mut self, grace: Duration) {
         let deadline = Instant::now() + grace;
@@ -107,18 +149,18 @@ impl Launcher {
         self.children.clear();
     }
 
-    /// Stops a run told to shut down: every child but the router leaves on the shutdown
-    /// message, so waits up to `grace` for those, then sends the router SIGTERM (it serves until
-    /// told otherwise) and gives it a bounded moment before `stop_all` kills what is left.
+    /// Stops a run told to shut down: every child but the routers leaves on the shutdown
+    /// message, so waits up to `grace` for those, then sends the routers SIGTERM (they serve
+    /// until told otherwise) and gives them a bounded moment before `stop_all` kills what is left.
     /// Waiting the whole grace for a router that was never going to leave cost every lockstep
     /// network 3 s.
     pub fn stop_after_shutdown(&mut self, grace: Duration) {
         let deadline = Instant::now() + grace;
-        while Instant::now() < deadline && self.children.iter_mut().any(|s| s.name != ROUTER && matches!(s.child.try_wait(), Ok(None))) {
+        while Instant::now() < deadline && self.children.iter_mut().any(|s| !is_router(&s.name) && matches!(s.child.try_wait(), Ok(None))) {
             std::thread::sleep(Duration::from_millis(20));
         }
         for s in &mut self.children {
-            if s.name == ROUTER && matches!(s.child.try_wait(), Ok(None)) {
+            if is_router(&s.name) && matches!(s.child.try_wait(), Ok(None)) {
                 terminate(s.child.id());
             }
         }

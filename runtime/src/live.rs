@@ -1,13 +1,16 @@
-//! A network of processes that keeps running (`cotrack up`): start it detached, record it in
-//! the state file, return once it ticks; and stop it again (`cotrack down`): a shutdown over
-//! zenoh, then SIGTERM to the router, then SIGKILL by PID to whatever is left.
+//! A network of processes that keeps running (`cotrack up`): plan it, hand it to a detached
+//! supervisor that starts it and restarts what crashes, record it in the state file, return
+//! once it ticks; and stop it again (`cotrack down`): a shutdown over zenoh, SIGTERM to the
+//! supervisor (which stops the rest), then SIGTERM to the routers and SIGKILL by PID to
+//! whatever is left.
 
 use crate::client::{self, RunAddress};
-use crate::launch;
-use crate::network;
+use crate::launch::{self, Launcher};
+use crate::network::{self, StartOptions};
 use crate::running::Running;
 use crate::secrets::RunSecrets;
 use crate::security::Security;
+use crate::supervisor;
 use anyhow::{bail, Result};
 use cotrack_core::world::World;
 use cotrack_experiment::scenario::ResolvedRun;
@@ -22,11 +25,13 @@ use std::time::{Duration, Instant};
 pub struct UpOptions {
     /// Where the deployment, the secrets and the logs go.
     pub dir: PathBuf,
-    /// The router's port on 127.0.0.1 (`None`: a free one).
+    /// Router 0's port on 127.0.0.1, router k's the k-th after it (`None`: free ones).
     pub port: Option<u16>,
     pub round_timeout_ms: u64,
     pub security: Security,
     pub hosting: network::Hosting,
+    /// How many routers, meshed: every process fails over between them.
+    pub routers: u32,
 }
 
 /// Starts a realtime network of `run` on `world`, records it as the running network and
@@ -40,11 +45,35 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
     let run_id = format!("{}-up-{}", scenario.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
     let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Realtime, None, options.round_timeout_ms, &run.config, world)?;
     let dir = options.dir.clone();
-    let net = network::start(&dir, &deployment, true, options.port, true, options.security, &[], options.hosting)?;
-    let credentials = net.locked.as_ref().map(|l| l.credential(Identity::Cli));
-    let state = Running::Processes { run: run_id.clone(), endpoint: net.endpoint.clone(), dir: dir.clone(), agents: deployment.agents(), pids: net.launcher.pids(), credentials: credentials.clone() };
+    let start = StartOptions {
+        detached: true,
+        port: options.port,
+        collector_process: true,
+        security: options.security,
+        extra: &[],
+        hosting: options.hosting,
+        routers: options.routers,
+        lease_ms: Some(cotrack_net::settings::LEASE_MS),
+    };
+    let plan = network::plan(&dir, &deployment, &start)?;
+    supervisor::write_plan(&dir, &plan.processes)?;
+    network::record_endpoints(&dir, &plan.endpoints)?;
+    let credentials = plan.locked.as_ref().map(|l| l.credential(Identity::Cli));
+    let state = Running::Processes {
+        run: run_id.clone(),
+        endpoints: plan.endpoints.clone(),
+        dir: dir.clone(),
+        agents: deployment.agents(),
+        pids: Vec::new(),
+        credentials: credentials.clone(),
+        supervisor: None,
+    };
+    // Saved before the supervisor starts: it fills in the PIDs.
     state.save()?;
-    let target = RunAddress { run: run_id, endpoint: net.endpoint.clone(), credentials };
+    let mut launcher = Launcher::new(&dir.join("logs"), true)?;
+    let args = ["supervise".to_string(), "--dir".into(), dir.display().to_string(), "--state".into(), Running::path().display().to_string()];
+    let supervisor = launcher.spawn("supervisor", &launch::binary("cotrack")?, &args)?;
+    let target = RunAddress { run: run_id, endpoints: plan.endpoints.clone(), credentials };
     // Wait for the first ticks, so that `up` returning means the network runs.
     let ticking = cotrack_net::runtime()?.block_on(async {
         let deadline = Instant::now() + Duration::from_secs(60);
@@ -63,16 +92,22 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
     });
     match ticking {
         Ok(status) => {
-            net.launcher.detach();
+            launcher.detach();
             // A few ticks more, so that an agent slower than dt shows in the status `up` prints.
             let later = cotrack_net::runtime()?.block_on(async {
                 tokio::time::sleep(Duration::from_secs_f64((run.config.dt * f64::from(BEHIND_AFTER_TICKS)).clamp(0.5, 5.0))).await;
                 client::query_status(&target).await.ok()
             });
-            Ok((state, later.unwrap_or(status)))
+            Ok((Running::load().unwrap_or(state), later.unwrap_or(status)))
         }
         Err(e) => {
-            drop(net);
+            // The supervisor stops what it started; the launcher's drop kills it if it does not.
+            launch::terminate(supervisor);
+            launcher.wait_for(|_| true, Duration::from_secs(10));
+            drop(launcher);
+            if let Ok(Running::Processes { pids, .. }) = Running::load() {
+                pids.iter().filter(|(_, pid)| launch::alive(*pid)).for_each(|(_, pid)| launch::kill(*pid));
+            }
             Running::forget();
             RunSecrets::of(&dir, false).remove();
             Err(e)
@@ -150,17 +185,35 @@ pub fn down(target: &RunAddress, state: Option<&Running>) -> Result<Option<Stopp
     if let Err(e) = &sent {
         eprintln!("could not send the shutdown over zenoh ({e:#}); stopping by PID");
     }
-    let Some(Running::Processes { pids, dir, .. }) = state else {
+    let Some(Running::Processes { dir, supervisor, pids: at_start, .. }) = state else {
         sent?;
         return Ok(None);
     };
-    // Everything but the router exits on the shutdown message; the router gets SIGTERM.
+    let stopping = at_start.len() + usize::from(supervisor.is_some());
+    // The supervisor first, so that nothing is restarted; on SIGTERM it stops the rest itself.
+    if let Some(supervisor) = supervisor.filter(|pid| launch::alive(*pid)) {
+        launch::terminate(supervisor);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline && launch::alive(supervisor) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    // What runs now, as the supervisor last wrote it.
+    let pids = match Running::load() {
+        Ok(Running::Processes { pids, .. }) => pids,
+        _ => match state {
+            Some(Running::Processes { pids, .. }) => pids.clone(),
+            _ => Vec::new(),
+        },
+    };
+    let pids = &pids;
+    // Everything but the routers exits on the shutdown message; the routers get SIGTERM.
     let deadline = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < deadline && pids.iter().any(|(name, pid)| name != launch::ROUTER && launch::alive(*pid)) {
+    while Instant::now() < deadline && pids.iter().any(|(name, pid)| !launch::is_router(name) && launch::alive(*pid)) {
         std::thread::sleep(Duration::from_millis(50));
     }
     for (name, pid) in pids {
-        if name == launch::ROUTER {
+        if launch::is_router(name) {
             launch::terminate(*pid);
         }
     }
@@ -178,7 +231,7 @@ pub fn down(target: &RunAddress, state: Option<&Running>) -> Result<Option<Stopp
     }
     Running::forget();
     RunSecrets::of(dir, false).remove();
-    Ok(Some(Stopped { processes: pids.len(), killed }))
+    Ok(Some(Stopped { processes: stopping.max(pids.len()), killed }))
 }
 
 #[cfg(test)]

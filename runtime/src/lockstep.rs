@@ -62,7 +62,10 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     let ticks = run.config.ticks;
     let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Lockstep, Some(ticks), round_timeout_ms, &run.config, world)?;
     let started = Instant::now();
-    let mut net = network::start(dir, &deployment, false, None, false, security, extra, hosting)?;
+    // One router: a lockstep run is a measurement that ends, and any process's death ends it
+    // (or leaves it behind, as a killed agent's); a second router would only cost its hop.
+    let start = network::StartOptions { detached: false, port: None, collector_process: false, security, extra, hosting, routers: 1, lease_ms: None };
+    let mut net = network::start(dir, &deployment, &start)?;
     let processes = Some(net.launcher.children.len());
     // However the run ends, its credentials are of no further use.
     let _secrets = crate::secrets::RemoveOnDrop(net.locked.as_ref().map(|l| l.secrets.clone()));

@@ -13,17 +13,22 @@ pub enum Running {
     /// Processes of ours on this host (`cotrack up`), stopped by PID when all else fails.
     Processes {
         run: String,
-        endpoint: String,
+        /// The routers' endpoints, in the order clients try them.
+        endpoints: Vec<String>,
         dir: PathBuf,
         agents: u32,
+        /// The processes running now (the supervisor keeps them current).
         pids: Vec<(String, u32)>,
         /// The CLI's credential file; `None` for `--open`.
         credentials: Option<PathBuf>,
+        /// The supervisor that restarts what crashes (`cotrack supervise`).
+        #[serde(default)]
+        supervisor: Option<u32>,
     },
     /// A compose project (`cotrack deploy up`), which owns no PID of ours.
     Compose {
         run: String,
-        endpoint: String,
+        endpoints: Vec<String>,
         dir: PathBuf,
         agents: u32,
         /// The deployment's compose.yaml.
@@ -39,9 +44,10 @@ impl Running {
         }
     }
 
-    pub fn endpoint(&self) -> &str {
+    /// The routers' endpoints, in the order clients try them.
+    pub fn endpoints(&self) -> &[String] {
         match self {
-            Running::Processes { endpoint, .. } | Running::Compose { endpoint, .. } => endpoint,
+            Running::Processes { endpoints, .. } | Running::Compose { endpoints, .. } => endpoints,
         }
     }
 
@@ -54,7 +60,7 @@ impl Running {
     /// Whether processes of this state still run (a compose project's are the engine's).
     pub fn has_live_processes(&self) -> bool {
         match self {
-            Running::Processes { pids, .. } => pids.iter().any(|(_, pid)| crate::launch::alive(*pid)),
+            Running::Processes { pids, supervisor, .. } => pids.iter().map(|(_, pid)| pid).chain(supervisor).any(|pid| crate::launch::alive(*pid)),
             Running::Compose { .. } => false,
         }
     }
@@ -65,15 +71,26 @@ impl Running {
     }
 
     pub fn load() -> Result<Running> {
-        let path = Running::path();
-        let text = std::fs::read_to_string(&path)
+        Running::load_from(&Running::path())
+    }
+
+    pub fn load_from(path: &Path) -> Result<Running> {
+        let text = std::fs::read_to_string(path)
             .with_context(|| format!("no running network: {} is missing (start one with cotrack up, or pass --run and --connect)", path.display()))?;
         serde_json::from_str(&text).with_context(|| format!("{} is not a cotrack up state file", path.display()))
     }
 
     pub fn save(&self) -> Result<()> {
-        let path = Running::path();
-        std::fs::write(&path, serde_json::to_string_pretty(self)? + "\n").with_context(|| format!("cannot write the state file {}", path.display()))
+        self.save_to(&Running::path())
+    }
+
+    /// Written whole and renamed (the supervisor rewrites it while the CLI reads it).
+    pub fn save_to(&self, path: &Path) -> Result<()> {
+        let mut partial = path.as_os_str().to_owned();
+        partial.push(".partial");
+        let partial = PathBuf::from(partial);
+        std::fs::write(&partial, serde_json::to_string_pretty(self)? + "\n").with_context(|| format!("cannot write the state file {}", partial.display()))?;
+        std::fs::rename(&partial, path).with_context(|| format!("cannot write the state file {}", path.display()))
     }
 
     /// Removes the state file (the network is down).
@@ -88,7 +105,15 @@ mod tests {
 
     #[test]
     fn the_state_file_says_which_kind_of_network_and_keeps_its_fields_at_the_top() {
-        let up = Running::Processes { run: "r".into(), endpoint: "tcp/127.0.0.1:1".into(), dir: "d".into(), agents: 2, pids: vec![("router".into(), 7)], credentials: Some("d/secrets/cli.json".into()) };
+        let up = Running::Processes {
+            run: "r".into(),
+            endpoints: vec!["tcp/127.0.0.1:1".into(), "tcp/127.0.0.1:2".into()],
+            dir: "d".into(),
+            agents: 2,
+            pids: vec![("router-0".into(), 7)],
+            credentials: Some("d/secrets/cli.json".into()),
+            supervisor: Some(6),
+        };
         let v = serde_json::to_value(&up).expect("json");
         assert_eq!(v["kind"], "processes");
         assert_eq!(v["pids"][0][1], 7);

@@ -68,7 +68,7 @@ async fn page() -> impl IntoResponse {
 
 async fn info(State(app): State<App>) -> Json<serde_json::Value> {
     Json(match app.source.as_ref() {
-        Source::Live(feed) => json!({ "mode": "live", "run": feed.target.run, "endpoint": feed.target.endpoint }),
+        Source::Live(feed) => json!({ "mode": "live", "run": feed.target.run, "endpoint": feed.target.endpoints.join(", "), "endpoints": feed.target.endpoints }),
         Source::Replay(r) => json!({ "mode": "replay", "run": r.run, "runs": r.runs, "seed": r.seed, "dir": r.dir, "scenario": r.scenario, "ticks": r.frames.len(), "has_truth": r.has_truth }),
     })
 }

@@ -178,7 +178,7 @@ pub fn run(args: DeployArgs) -> Result<()> {
             w.ps()?;
             let status = match w.endpoint() {
                 Some(endpoint) => {
-                    let target = RunAddress { run: w.run.clone(), endpoint, credentials: w.credentials() };
+                    let target = RunAddress { run: w.run.clone(), endpoints: vec![endpoint], credentials: w.credentials() };
                     cotrack_net::runtime()?.block_on(client::query_status(&target)).map(|s| {
                         println!("run {} ({}), tick {}; alive {:?}; flagged {:?}; attacked {:?}", s.run, s.mode, s.tick, s.alive, s.flagged, s.attacked);
                     })

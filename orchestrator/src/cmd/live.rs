@@ -15,9 +15,13 @@ use std::path::PathBuf;
 pub struct UpArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// The router's port on 127.0.0.1 (default: a free one).
+    /// Router 0's port on 127.0.0.1, router k's the k-th after it (default: free ones).
     #[arg(long)]
     pub port: Option<u16>,
+    /// How many routers, meshed with each other: every process fails over to another when its
+    /// router dies, and the supervisor restarts the dead one on its endpoint.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub routers: u32,
     /// Where the deployment, the credentials and the logs go (default: results/<scenario>-up).
     #[arg(long, alias = "dir", value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -35,7 +39,7 @@ pub fn up(args: UpArgs) -> Result<()> {
     let (plan, run, world) = args.scenario.one_run(&[])?;
     let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
     let round_timeout_ms = args.round_timeout_ms.unwrap_or_else(|| cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt));
-    let options = UpOptions { dir: dir.clone(), port: args.port, round_timeout_ms, security: args.security.security(), hosting: args.hosting.hosting() };
+    let options = UpOptions { dir: dir.clone(), port: args.port, round_timeout_ms, security: args.security.security(), hosting: args.hosting.hosting(), routers: args.routers };
     let (state, status) = live::up(&plan.name, &run, &world, &options)?;
     let processes = if args.hosting.agents_per_process > 1 {
         let hosts = match &state {
@@ -46,7 +50,9 @@ pub fn up(args: UpArgs) -> Result<()> {
     } else {
         "agent processes".to_string()
     };
-    println!("network {} is up: {} {processes} on {}, tick {}", state.run(), status.agents, state.endpoint(), status.tick);
+    let routers = state.endpoints().len();
+    println!("network {} is up: {} {processes}, {routers} router{} on {}, tick {}", state.run(), status.agents, if routers == 1 { "" } else { "s" }, state.endpoints().join(" and "), status.tick);
+    println!("  supervised: a process that crashes is restarted (logs/supervisor.log)");
     println!("  cotrack status | cotrack attack start --agents 5,17 --level high | cotrack attack stop | cotrack down");
     println!("  logs: {}", dir.join("logs").display());
     if let Some(warning) = live::behind(&status, &run.config) {
@@ -76,8 +82,17 @@ pub struct StatusArgs {
 pub fn status(args: StatusArgs) -> Result<()> {
     let target = args.target.resolve()?;
     let status = cotrack_net::runtime()?.block_on(client::query_status(&target))?;
+    // What this machine's supervisor restarted (a network of `cotrack up` only).
+    let restarts = match Running::load() {
+        Ok(Running::Processes { dir, run, .. }) if run == status.run => Some(cotrack_runtime::supervisor::restarts(&dir)),
+        _ => None,
+    };
     if args.json {
-        println!("{}", serde_json::to_string(&status)?);
+        let mut value = serde_json::to_value(&status)?;
+        if let Some(restarts) = &restarts {
+            value["restarts"] = serde_json::to_value(restarts)?;
+        }
+        println!("{}", serde_json::to_string(&value)?);
         return Ok(());
     }
     println!("run {} ({}), tick {}", status.run, status.mode, status.tick);
@@ -107,6 +122,22 @@ pub fn status(args: StatusArgs) -> Result<()> {
     if !status.skipped.is_empty() {
         let list: Vec<String> = status.skipped.iter().map(|(a, n)| format!("{a}: {n}")).collect();
         println!("ticks skipped (agent: ticks): {}", list.join(", "));
+    }
+    match restarts.as_deref() {
+        Some([]) => println!("restarts: none (the supervisor restarts a process that crashes)"),
+        Some(list) => {
+            let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
+            let named: Vec<String> = list
+                .iter()
+                .map(|r| {
+                    let ago = r.last_restart_unix_s.map(|t| format!(", last {:.0} s ago", (now - t).max(0.0))).unwrap_or_default();
+                    let down = if r.down { ", down now" } else { "" };
+                    format!("{} {}x{ago}{down}", r.name, r.restarts)
+                })
+                .collect();
+            println!("restarts: {} (by the supervisor; logs/supervisor.log)", named.join("; "));
+        }
+        None => {}
     }
     Ok(())
 }

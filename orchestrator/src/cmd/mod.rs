@@ -8,4 +8,5 @@ pub mod report;
 pub mod router;
 pub mod run;
 pub mod sim;
+pub mod supervise;
 pub mod watch;

@@ -155,7 +155,8 @@ async fn probe_args(dir: &Path, security: Security) -> Result<(cotrack_net::Zeno
     let deployment = cotrack_net::deployment::Deployment::load(&dir.join("deployment.json"))?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let credentials = (security != Security::Open).then(|| cotrack_runtime::secrets::RunSecrets::of(dir, security.tls()).credential(Identity::Probe));
-    Ok((cotrack_net::ZenohArgs::client_of(&endpoint).with_credentials(credentials.as_deref()), keys))
+    let endpoints: Vec<String> = endpoint.lines().map(str::to_string).collect();
+    Ok((cotrack_net::ZenohArgs::client_of_any(&endpoints).with_credentials(credentials.as_deref()), keys))
 }
 
 /// Every agent's round times of the run, ms, sorted.
