@@ -113,10 +113,10 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     let rows: Vec<(u64, u64, f64)> = csv
         .lines()
         .skip(1)
-        .map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            (c[2].parse().expect("tick"), c[3].parse().expect("agent"), c[10].parse().expect("err_pos"))
-        })
+        .map(|l| l.split(',').collect::<Vec<&str>>())
+        // A gap row (its cause in the last column) has no estimate and so no error.
+        .filter(|c| c[19].is_empty())
+        .map(|c| (c[2].parse().expect("tick"), c[3].parse().expect("agent"), c[10].parse().expect("err_pos")))
         .collect();
     assert!(rows.iter().all(|r| r.2.is_finite()), "every reported error is finite");
     for r in &rejoins {
