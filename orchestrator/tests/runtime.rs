@@ -30,7 +30,7 @@ fn distributed_run_equals_in_process_simulation_case4_and_case5() {
         assert!(out.status.success(), "{case}: cotrack run failed: {}", stderr(&out));
         assert_all_gone(&all_pids(&run_dir));
         // Told to stop once the others had left, not killed after waiting out their grace.
-        let router_log = std::fs::read_to_string(run_dir.join("processes").join("alg2").join("logs").join("router.log")).expect("router.log");
+        let router_log = std::fs::read_to_string(run_dir.join("processes").join("alg2").join("logs").join("router-0.log")).expect("router-0.log");
         assert!(router_log.contains("cotrack router: SIGTERM: shutting down"), "{case}: the router was not stopped by SIGTERM: {router_log}");
         let mut sim = cotrack();
         sim.args(["sim", &scenario, "--algorithm", algorithms, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
@@ -350,7 +350,7 @@ fn live_attack_on_a_running_network() {
     let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &[]);
     let state = net.state.clone();
     assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
-    assert_eq!(net.pids.len(), 24, "router, attacker, target-sim, 20 agents, collector");
+    assert_eq!(net.pids.len(), 1 + 25, "the supervisor; two routers, attacker, target-sim, 20 agents, collector");
     // After the warm-up (20 ticks): in the first ticks Algorithm 2's threshold still carries
     // the start-up's error bound; on a busy machine an attack sent at tick 12 was flagged at 21.
     let before = net.wait_status("past the warm-up", Duration::from_secs(20), |s| s["tick"].as_u64().is_some_and(|t| t > 20));
@@ -383,7 +383,7 @@ fn live_attack_on_a_running_network() {
     }
     // SIGTERM (what `docker stop` and `kill` send) makes an agent leave as on a shutdown: it
     // says so, exits without an error, and the others go on without it.
-    let agent_3 = net.state()["pids"].as_array().expect("pids").iter().find(|p| p[0] == "agent-3").and_then(|p| p[1].as_u64()).expect("agent-3") as u32;
+    let agent_3 = net.pid_of("agent-3");
     let tick_before = net.status()["tick"].as_u64().expect("tick");
     assert!(Command::new("kill").args(["-TERM", &agent_3.to_string()]).status().expect("kill").success());
     let deadline = Instant::now() + Duration::from_secs(5);

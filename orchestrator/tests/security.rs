@@ -115,9 +115,11 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
     let tmp = tempfile::tempdir().expect("tempdir");
     let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &[]);
     assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
-    assert_eq!(net.pids.len(), 24);
+    assert_eq!(net.pids.len(), 1 + 25, "the supervisor and the network's 25 processes");
     let state = net.state();
-    let (run, endpoint) = (state["run"].as_str().expect("run").to_string(), state["endpoint"].as_str().expect("endpoint").to_string());
+    // Router 0: every process's first choice.
+    let (run, endpoint) = (state["run"].as_str().expect("run").to_string(), state["endpoints"][0].as_str().expect("endpoint").to_string());
+    let router_0 = net.pid_of("router-0");
     let cli = PathBuf::from(state["credentials"].as_str().expect("the state file names the CLI credential"));
     let rt = runtime();
 
@@ -185,7 +187,7 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
     };
     assert_eq!(ids(&after["alive"]).len(), 20, "{after}");
     assert_eq!(after["rejoins"], serde_json::json!([]), "nobody was cut off: {after}");
-    assert!(common::alive(net.pids[0]), "the router survived");
+    assert!(common::alive(router_0), "the router survived (the same process: not restarted)");
 
     let out = net.cotrack(&["down"]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -205,7 +207,7 @@ fn start_router(dir: &Path, scheme: &str) -> Router {
     let log = std::fs::File::create(dir.join("router.log")).expect("log");
     let child: Child = Command::new(binary("cotrack"))
         .args(["router", "--config", dir.join("router.json5").to_str().expect("utf-8"), "--listen", &endpoint])
-        .args(["--credentials", dir.join("secrets").join("router.json").to_str().expect("utf-8")])
+        .args(["--credentials", dir.join("secrets").join("router-0.json").to_str().expect("utf-8")])
         .stdout(log.try_clone().expect("log"))
         .stderr(log)
         .spawn()

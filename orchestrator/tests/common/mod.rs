@@ -118,9 +118,28 @@ impl UpNetwork {
         let mut up = cotrack();
         up.args(["up", scenario, "--out", dir.to_str().expect("utf-8")]).args(extra).env("COTRACK_STATE", &state);
         let out = run_bounded(up, Duration::from_secs(90));
-        let state_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&state).unwrap_or_default()).unwrap_or_default();
-        let pids: Vec<u32> = state_json["pids"].as_array().map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect()).unwrap_or_default();
-        (UpNetwork { state, dir, pids }, out)
+        let mut net = UpNetwork { state, dir, pids: Vec::new() };
+        net.pids = net.current_pids();
+        (net, out)
+    }
+
+    /// The supervisor's PID (first: stopped first, so that it restarts nothing), then every
+    /// process of the network now, as the supervisor last recorded them.
+    pub fn current_pids(&self) -> Vec<u32> {
+        let state_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&self.state).unwrap_or_default()).unwrap_or_default();
+        let mut pids: Vec<u32> = state_json["supervisor"].as_u64().map(|p| p as u32).into_iter().collect();
+        pids.extend(state_json["pids"].as_array().map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect::<Vec<_>>()).unwrap_or_default());
+        for (_, pid) in pids_in(&self.dir.join("processes.json")) {
+            if !pids.contains(&pid) {
+                pids.push(pid);
+            }
+        }
+        pids
+    }
+
+    /// The PID of the process named `name` now.
+    pub fn pid_of(&self, name: &str) -> u32 {
+        pids_in(&self.dir.join("processes.json")).into_iter().find(|(n, _)| n == name).map(|(_, p)| p).unwrap_or_else(|| panic!("no process {name} in {}", self.dir.display()))
     }
 
     pub fn cotrack(&self, args: &[&str]) -> Output {
@@ -155,7 +174,9 @@ impl UpNetwork {
 
 impl Drop for UpNetwork {
     fn drop(&mut self) {
-        let _ = KillOnDrop(self.pids.clone());
+        let mut pids = self.current_pids();
+        pids.extend(self.pids.iter().copied());
+        let _ = KillOnDrop(pids);
     }
 }
 
