@@ -52,19 +52,22 @@ pub struct NetworkOptions<'a> {
     /// Identities besides the run's processes that may use the router (a latency probe).
     pub extra: &'a [Identity],
     pub hosting: network::Hosting,
+    /// Routers, meshed: 1 but to measure what more cost.
+    pub routers: u32,
 }
 
 /// Runs one consensus run as a network of processes and collects it (this process's session
 /// is the run's collector).
 pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: &Path, options: NetworkOptions<'_>) -> Result<NetworkRun> {
-    let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra, hosting } = options;
+    let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra, hosting, routers } = options;
     let run_id = unique_run_id(scenario, &run.label);
     let ticks = run.config.ticks;
     let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Lockstep, Some(ticks), round_timeout_ms, &run.config, world)?;
     let started = Instant::now();
-    // One router: a lockstep run is a measurement that ends, and any process's death ends it
-    // (or leaves it behind, as a killed agent's); a second router would only cost its hop.
-    let start = network::StartOptions { detached: false, port: None, collector_process: false, security, extra, hosting, routers: 1, lease_ms: None };
+    // One router in cotrack run: a lockstep run is a measurement that ends, and any process's
+    // death ends it (or leaves it behind, as a killed agent's); a second router is for the
+    // benchmark that measures what it costs.
+    let start = network::StartOptions { detached: false, port: None, collector_process: false, security, extra, hosting, routers, lease_ms: None };
     let mut net = network::start(dir, &deployment, &start)?;
     let processes = Some(net.launcher.children.len());
     // However the run ends, its credentials are of no further use.

@@ -47,7 +47,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let runtime = cotrack_net::runtime()?;
     let round_timeout_ms = args.round_timeout_ms.unwrap_or(cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS);
-    let options = NetworkOptions { round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[], hosting: args.hosting.hosting() };
+    let options = NetworkOptions { round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[], hosting: args.hosting.hosting(), routers: 1 };
     let (results, runs) = runtime.block_on(lockstep::run_plan(&plan, &out, options))?;
     let runtime_info: serde_json::Map<String, serde_json::Value> = runs
         .iter()

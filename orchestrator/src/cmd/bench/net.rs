@@ -3,7 +3,8 @@
 //! mutual TLS), run back to back in this one invocation, so that the ratios between them are
 //! measured on the same machine under the same load. Round times come from the agents
 //! themselves (each times its rounds); CPU from the reaped children; the plain one-hop zenoh
-//! latency is measured through the same router while the network runs.
+//! latency is measured through the same router while the network runs. With `--routers 1,2`
+//! every mode also runs with two meshed routers, to measure what the second one costs.
 
 use cotrack_experiment::scenario::{Algorithm, ResolvedRun};
 use cotrack_runtime::lockstep::{network_run, NetworkOptions, NetworkRun};
@@ -53,6 +54,10 @@ pub struct NetBench {
     /// and the ratios of runs made side by side.
     #[arg(long, default_value_t = 3)]
     pub repeat: u32,
+    /// Routers of each network, meshed (the clients use the first and fail over to the next);
+    /// several values run every mode with each, interleaved, against the first.
+    #[arg(long, value_delimiter = ',', default_value = "1", value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub routers: Vec<u32>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -179,9 +184,10 @@ fn config_p(b: &NetBench) -> f64 {
     b.p.unwrap_or(0.3)
 }
 
-/// One mode's run, measured.
+/// One mode's run with some routers, measured.
 struct Measured {
     mode: Mode,
+    routers: u32,
     round_ms: Vec<f64>,
     ticks_per_s: f64,
     startup_s: f64,
@@ -192,14 +198,14 @@ struct Measured {
     net: NetworkRun,
 }
 
-fn measure(b: &NetBench, run: &ResolvedRun, world: &World, mode: Mode, index: u32) -> Result<Measured> {
+fn measure(b: &NetBench, run: &ResolvedRun, world: &World, (mode, routers): (Mode, u32), index: u32) -> Result<Measured> {
     let dir = std::env::temp_dir().join(format!("cotrack-bench-net-{}-{index}", std::process::id()));
     let security = mode.security();
     let runtime = cotrack_net::runtime()?;
     let cpu_before = children_cpu_s();
     let (net, latency) = runtime.block_on(async {
         let hosting = cotrack_runtime::network::Hosting { per_process: b.agents_per_process.first().copied().unwrap_or(1), placement: b.placement };
-        let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security, extra: &[Identity::Probe], hosting };
+        let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security, extra: &[Identity::Probe], hosting, routers };
         let network = network_run(run, world, "bench", &dir, options);
         let probe = async {
             let (args, keys) = probe_args(&dir, security).await?;
@@ -216,19 +222,29 @@ fn measure(b: &NetBench, run: &ResolvedRun, world: &World, mode: Mode, index: u3
     let cpu_s = children_cpu_s() - cpu_before;
     let _ = std::fs::remove_dir_all(&dir);
     let net = net?;
-    let mut latency_ms = latency.with_context(|| format!("{mode:?}: the latency probe"))?;
+    let mut latency_ms = latency.with_context(|| format!("{}: the latency probe", label(mode, routers)))?;
     latency_ms.sort_by(f64::total_cmp);
     let round_ms = round_ms(&net);
     let mut rss_mib: Vec<f64> = net.collected.reports.values().map(|r| r.max_rss_kib as f64 / 1024.0).collect();
     rss_mib.sort_by(f64::total_cmp);
     let ticking_s = ticking_s(&net);
-    Ok(Measured { mode, round_ms, ticks_per_s: f64::from(b.ticks) / ticking_s, startup_s: net.startup_s, cpu_s, wall_s: net.wall_s, rss_mib, latency_ms, net })
+    Ok(Measured { mode, routers, round_ms, ticks_per_s: f64::from(b.ticks) / ticking_s, startup_s: net.startup_s, cpu_s, wall_s: net.wall_s, rss_mib, latency_ms, net })
+}
+
+/// A variant's name: the mode, and the routers where there are several.
+fn label(mode: Mode, routers: u32) -> String {
+    let mode = format!("{mode:?}").to_lowercase();
+    if routers == 1 { mode } else { format!("{mode}/{routers}r") }
 }
 
 pub fn run(b: NetBench) -> Result<()> {
     if b.modes.is_empty() {
         bail!("--modes: name at least one of open, locked, tls");
     }
+    if b.routers.is_empty() {
+        bail!("--routers: give at least one number of routers");
+    }
+    let variants: Vec<(Mode, u32)> = b.modes.iter().flat_map(|&m| b.routers.iter().map(move |&r| (m, r))).collect();
     if b.agents.len() > 1 || b.agents_per_process.len() > 1 {
         return super::scale::sweep(&b);
     }
@@ -243,16 +259,24 @@ pub fn run(b: NetBench) -> Result<()> {
     let world = World::draw(&config, b.seed).context("drawing the network")?;
     let run = ResolvedRun { label: "bench".into(), variant: None, algorithm: Algorithm::Alg2, config, profile: Profile::Stable };
     println!(
-        "N = {}, p = {}, L = {}, {} ticks; {} edges, max degree {}; {} agent processes + router, target-sim, attacker; modes {:?} x {}",
-        agents, config_p(&b), b.rounds, b.ticks, world.graph.edge_count(), world.graph.max_degree(), agents, b.modes, b.repeat
+        "N = {}, p = {}, L = {}, {} ticks; {} edges, max degree {}; {} agent processes + routers, target-sim, attacker; {} x {}",
+        agents,
+        config_p(&b),
+        b.rounds,
+        b.ticks,
+        world.graph.edge_count(),
+        world.graph.max_degree(),
+        agents,
+        variants.iter().map(|&(m, r)| label(m, r)).collect::<Vec<_>>().join(", "),
+        b.repeat
     );
     let mut all: Vec<Measured> = Vec::new();
     for r in 0..b.repeat {
-        for (m, &mode) in b.modes.iter().enumerate() {
-            let one = measure(&b, &run, &world, mode, r * 10 + m as u32)?;
+        for (m, &variant) in variants.iter().enumerate() {
+            let one = measure(&b, &run, &world, variant, r * 100 + m as u32)?;
             println!(
-                "{:<6} round median {:.3} ms, p99 {:.3} ms ({} rounds); {:.2} ticks/s; start-up {:.2} s; CPU {:.1} core-s ({:.2} cores); agent RSS median {:.1} MiB; one-hop latency median {:.3} ms, p99 {:.3} ms; dead {:?}, dropped {}",
-                format!("{mode:?}").to_lowercase(),
+                "{:<9} round median {:.3} ms, p99 {:.3} ms ({} rounds); {:.2} ticks/s; start-up {:.2} s; CPU {:.1} core-s ({:.2} cores); agent RSS median {:.1} MiB; one-hop latency median {:.3} ms, p99 {:.3} ms; dead {:?}, dropped {}",
+                label(variant.0, variant.1),
                 percentile(&one.round_ms, 0.5),
                 percentile(&one.round_ms, 0.99),
                 one.round_ms.len(),
@@ -269,27 +293,27 @@ pub fn run(b: NetBench) -> Result<()> {
             all.push(one);
         }
     }
-    let per_mode = |mode: Mode, f: &dyn Fn(&Measured) -> f64| median(&all.iter().filter(|m| m.mode == mode).map(f).collect::<Vec<_>>());
+    let per_mode = |(mode, routers): (Mode, u32), f: &dyn Fn(&Measured) -> f64| median(&all.iter().filter(|m| m.mode == mode && m.routers == routers).map(f).collect::<Vec<_>>());
     let round_of = |m: &Measured| percentile(&m.round_ms, 0.5);
-    let base = b.modes[0];
+    let base = variants[0];
     let base_round = per_mode(base, &round_of);
-    println!("against {}, over {} run(s) of each:", format!("{base:?}").to_lowercase(), b.repeat);
-    for (index, &mode) in b.modes.iter().enumerate().skip(1) {
-        let round = per_mode(mode, &round_of);
-        // Each repeat ran the modes back to back: their ratio there is the least noisy figure.
-        let mut paired: Vec<f64> = all.chunks(b.modes.len()).map(|r| round_of(&r[index]) / round_of(&r[0])).collect();
+    println!("against {}, over {} run(s) of each:", label(base.0, base.1), b.repeat);
+    for (index, &variant) in variants.iter().enumerate().skip(1) {
+        let round = per_mode(variant, &round_of);
+        // Each repeat ran the variants back to back: their ratio there is the least noisy figure.
+        let mut paired: Vec<f64> = all.chunks(variants.len()).map(|r| round_of(&r[index]) / round_of(&r[0])).collect();
         paired.sort_by(f64::total_cmp);
         println!(
-            "  {:<6} median round {:.3} ms / {:.3} ms = {:.3}; side by side: median {:.3} (from {:.3} to {:.3}); ticks/s ratio {:.3}; start-up {:.2} s against {:.2} s",
-            format!("{mode:?}").to_lowercase(),
+            "  {:<9} median round {:.3} ms / {:.3} ms = {:.3}; side by side: median {:.3} (from {:.3} to {:.3}); ticks/s ratio {:.3}; start-up {:.2} s against {:.2} s",
+            label(variant.0, variant.1),
             round,
             base_round,
             round / base_round,
             percentile(&paired, 0.5),
             paired[0],
             paired[paired.len() - 1],
-            per_mode(mode, &|m| m.ticks_per_s) / per_mode(base, &|m| m.ticks_per_s),
-            per_mode(mode, &|m| m.startup_s),
+            per_mode(variant, &|m| m.ticks_per_s) / per_mode(base, &|m| m.ticks_per_s),
+            per_mode(variant, &|m| m.startup_s),
             per_mode(base, &|m| m.startup_s)
         );
     }

@@ -55,7 +55,7 @@ pub fn sweep(b: &NetBench) -> Result<()> {
             let hosting = Hosting { per_process: k, placement: b.placement };
             let groups = placement::place(&world.graph, k as usize, b.placement);
             let dir = std::env::temp_dir().join(format!("cotrack-bench-scale-{}-{agents}-{k}", std::process::id()));
-            let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security: mode.security(), extra: &[], hosting };
+            let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security: mode.security(), extra: &[], hosting, routers: 1 };
             let cpu_before = children_cpu_s();
             let net = cotrack_net::runtime()?.block_on(network_run(&run, &world, "scale", &dir, options));
             let cpu_s = children_cpu_s() - cpu_before;
