@@ -70,10 +70,13 @@ pub enum GapCause {
     Behind,
     /// The run went on without it: a restarted process, or one cut off in lockstep.
     Rejoined,
+    /// Its report of the tick never reached the collector (lost on the way, as in a
+    /// partition): the agent may have done the tick, nobody knows what it estimated.
+    Unreported,
 }
 
 impl GapCause {
-    pub const ALL: [GapCause; 4] = [GapCause::Outage, GapCause::NoMeasurement, GapCause::Behind, GapCause::Rejoined];
+    pub const ALL: [GapCause; 5] = [GapCause::Outage, GapCause::NoMeasurement, GapCause::Behind, GapCause::Rejoined, GapCause::Unreported];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -81,6 +84,7 @@ impl GapCause {
             GapCause::NoMeasurement => "no_measurement",
             GapCause::Behind => "behind",
             GapCause::Rejoined => "rejoined",
+            GapCause::Unreported => "unreported",
         }
     }
 

@@ -119,6 +119,19 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
         .map(|c| (c[2].parse().expect("tick"), c[3].parse().expect("agent"), c[10].parse().expect("err_pos")))
         .collect();
     assert!(rows.iter().all(|r| r.2.is_finite()), "every reported error is finite");
+    // Nothing silently missing: each agent has a row for every tick, a report or a gap that
+    // says why; the two that were away have gap rows.
+    for agent in 0..8u64 {
+        let cols = |l: &&str| l.split(',').map(String::from).collect::<Vec<String>>();
+        let of_agent: Vec<Vec<String>> = csv.lines().skip(1).map(|l| cols(&l)).filter(|c| c[3] == agent.to_string()).collect();
+        let ticks: Vec<u64> = of_agent.iter().map(|c| c[2].parse().expect("tick")).collect();
+        assert_eq!(ticks, (1..=1400).collect::<Vec<u64>>(), "agent {agent}: one row per tick");
+        let gaps = of_agent.iter().filter(|c| !c[19].is_empty()).count();
+        eprintln!("agent {agent}: {gaps} gap rows");
+        if agent == 3 || agent == 6 {
+            assert!(gaps > 0, "agent {agent} was away, and no gap row says so");
+        }
+    }
     for r in &rejoins {
         let (agent, from) = (r["agent"].as_u64().expect("agent"), r["reported_at"].as_u64().expect("tick") + 5);
         let window = |mine: bool| {
@@ -156,7 +169,7 @@ fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
     let mut host = KillOnDrop(Vec::new());
     // The second router authenticates to the first as the run's router, and enforces the same
     // access control on its own clients.
-    let router_credential = deployed.credential("router").to_str().expect("utf-8").to_string();
+    let router_credential = deployed.credential("router-0").to_str().expect("utf-8").to_string();
     let router_args = vec!["router".into(), "--config".into(), file("router.json5"), "--listen".into(), second.clone(), "--connect".into(), first.clone(), "--credentials".into(), router_credential];
     host.0.push(spawn(bin("cotrack"), router_args, "router-2.log"));
     for (id, endpoint) in [(6, &first), (7, &second)] {

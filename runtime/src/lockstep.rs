@@ -218,8 +218,30 @@ fn gaps_of(run: &ResolvedRun, seed: u64, collected: &Collected, agents: u32, tic
             }
         }
     }
+    gaps.extend(unreported(collected, &gaps, agents, ticks));
     gaps.sort_by_key(|g| (g.agent, g.first));
     gaps
+}
+
+/// Ticks up to an agent's last report or gap that have neither: their reports were lost on
+/// the way (a partition cut the agent off after it sent them), which a row must say rather
+/// than leave the tick silently out. After the last, an agent is dead, as `dead_agents` says.
+fn unreported(collected: &Collected, gaps: &[Gap], agents: u32, ticks: u32) -> Vec<Gap> {
+    let mut lost = Vec::new();
+    for agent in (0..agents).map(AgentId) {
+        let covered = |t: u32| collected.reports.contains_key(&(t, agent.0)) || gaps.iter().any(|g| g.agent == agent && (g.first.0..=g.last.0).contains(&t));
+        let mut run: Option<Gap> = None;
+        for t in 1..=collected.done_through(agent.0, 0).min(ticks) {
+            match (&mut run, covered(t)) {
+                (Some(gap), false) => gap.last = Tick(t),
+                (None, false) => run = Some(Gap { agent, first: Tick(t), last: Tick(t), cause: GapCause::Unreported }),
+                (Some(_), true) => lost.extend(run.take()),
+                (None, true) => {}
+            }
+        }
+        lost.extend(run);
+    }
+    lost
 }
 
 /// Runs every consensus run of `plan` (its first seed) as a network of its own, one after the
@@ -254,4 +276,30 @@ pub async fn run_plan(plan: &Plan, out: &Path, options: NetworkOptions<'_>) -> R
     // Same order as the scenario lists them (and as `cotrack sim` writes them).
     results.sort_by_key(|r| plan.runs.iter().position(|p| p.label == r.run.label));
     Ok((results, runs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::collector::tests::report;
+    use cotrack_net::messages::AgentReport;
+
+    #[test]
+    fn a_report_lost_on_the_way_is_a_gap_row_and_a_dead_agents_end_is_not() {
+        let mut c = Collected::default();
+        // Agent 0: ticks 1, 2, 5 reported, 3 lost on the way, 4 in a gap it announced (before
+        // it reported 5, as an agent does).
+        for t in [1, 2] {
+            c.on_report(report(0, t));
+        }
+        c.on_report(AgentReport::Gap { agent: 0, first: 4, last: 4, cause: GapCause::Rejoined });
+        c.on_report(report(0, 5));
+        // Agent 1: ticks 1 and 2, then dead.
+        for t in [1, 2] {
+            c.on_report(report(1, t));
+        }
+        let gaps: Vec<Gap> = c.gaps.values().copied().collect();
+        let lost = unreported(&c, &gaps, 2, 6);
+        assert_eq!(lost, vec![Gap { agent: AgentId(0), first: Tick(3), last: Tick(3), cause: GapCause::Unreported }]);
+    }
 }
