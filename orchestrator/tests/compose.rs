@@ -10,7 +10,7 @@ mod status;
 
 use deployed::{alg2_of, assert_default_equals_sim, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
 use serde_json::Value;
-use status::{assert_suspected_within_5_ticks, liar_suspected, since};
+use status::{assert_flagged_within_5_ticks, assert_suspected_within_5_ticks, attacked_and_flagged, liar_suspected};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -243,15 +243,8 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     // moment a `cotrack status` asks is a busy machine's).
     let before = deployed.status().expect("status");
     host(&["attack", "start", "--agents", "1,4", "--level", "high"]);
-    let flagged = deployed.wait_status("agents 1 and 4 flagged", long, |s| {
-        [1, 4].iter().all(|a| since(s, "flagged_since", *a).is_some() && since(s, "attacked_since", *a).is_some())
-    });
-    for agent in [1, 4] {
-        let (attacked, flagged_from) = (since(&flagged, "attacked_since", agent).expect("attacked"), since(&flagged, "flagged_since", agent).expect("flagged"));
-        eprintln!("agent {agent}: attacked from tick {attacked}, flagged from tick {flagged_from}");
-        assert!(attacked > tick(&before), "the attack began after it was sent: {flagged}");
-        assert!((attacked..=attacked + 5).contains(&flagged_from), "agent {agent} attacked from tick {attacked}, flagged from tick {flagged_from}: {flagged}");
-    }
+    let flagged = deployed.wait_status("agents 1 and 4 flagged", long, |s| attacked_and_flagged(s, &[1, 4]));
+    assert_flagged_within_5_ticks(&flagged, &[1, 4], tick(&before));
     // The dashboard of the deployment: its telemetry, from the collector's container, pushed
     // to `cotrack watch` on the host with the CLI's credential.
     let event = first_watch_event(&state);

@@ -9,7 +9,7 @@ mod status;
 
 use common::{alive, assert_all_gone, ids, serial, stderr, UpNetwork};
 use serde_json::Value;
-use status::since;
+use status::{assert_flagged_within_5_ticks, attacked_and_flagged};
 use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -177,14 +177,8 @@ fn a_running_network_heals_from_every_process_death() {
     let before = net.status();
     let out = net.cotrack(&["attack", "start", "--agents", "5,17", "--level", "high"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let s = net.wait_status("agents 5 and 17 flagged", Duration::from_secs(10), |s| {
-        [5, 17].iter().all(|a| since(s, "flagged_since", *a).is_some() && since(s, "attacked_since", *a).is_some())
-    });
-    for agent in [5, 17] {
-        let (attacked, flagged) = (since(&s, "attacked_since", agent).expect("attacked"), since(&s, "flagged_since", agent).expect("flagged"));
-        assert!(attacked > before["tick"].as_u64().expect("tick"), "{s}");
-        assert!((attacked..=attacked + 5).contains(&flagged), "agent {agent} attacked from tick {attacked}, flagged from {flagged}: {s}");
-    }
+    let s = net.wait_status("agents 5 and 17 flagged", Duration::from_secs(10), |s| attacked_and_flagged(s, &[5, 17]));
+    assert_flagged_within_5_ticks(&s, &[5, 17], before["tick"].as_u64().expect("tick"));
     // The attacker's death ends its attacks: the restarted one knows none.
     let killed = Instant::now();
     signal(net.pid_of("attacker"), "KILL");

@@ -5,7 +5,7 @@ mod common;
 mod status;
 
 use common::{all_pids, alive, assert_all_gone, cotrack, ids, pids_in, run_bounded, serial, stderr, KillOnDrop, UpNetwork};
-use status::{assert_suspected_within_5_ticks, liar_suspected, since};
+use status::{assert_flagged_within_5_ticks, assert_suspected_within_5_ticks, attacked_and_flagged, liar_suspected};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -361,15 +361,8 @@ fn live_attack_on_a_running_network() {
     // The delay in the run's ticks, from the attacker's log and the agents' own reports: the
     // moments `attack start` returned and `cotrack status` asked are a busy machine's (in CI
     // an attack seen at tick 22 of the fastest agent was flagged when it had reached 29).
-    let s = net.wait_status("agents 5 and 17 flagged", Duration::from_secs(10), |s| {
-        [5, 17].iter().all(|a| since(s, "flagged_since", *a).is_some() && since(s, "attacked_since", *a).is_some())
-    });
-    for agent in [5, 17] {
-        let (attacked, flagged) = (since(&s, "attacked_since", agent).expect("attacked"), since(&s, "flagged_since", agent).expect("flagged"));
-        eprintln!("agent {agent}: attacked from tick {attacked}, flagged from tick {flagged}");
-        assert!(attacked > before["tick"].as_u64().expect("tick"), "the attack began after it was sent: {s}");
-        assert!((attacked..=attacked + 5).contains(&flagged), "agent {agent} attacked from tick {attacked}, flagged from tick {flagged}: {s}");
-    }
+    let s = net.wait_status("agents 5 and 17 flagged", Duration::from_secs(10), |s| attacked_and_flagged(s, &[5, 17]));
+    assert_flagged_within_5_ticks(&s, &[5, 17], before["tick"].as_u64().expect("tick"));
     let out = net.cotrack(&["attack", "stop"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let deadline = Instant::now() + Duration::from_secs(10);

@@ -234,11 +234,14 @@ pub fn record_endpoints(dir: &Path, endpoints: &[String]) -> Result<()> {
 pub fn start(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Result<Network> {
     let mut launcher = Launcher::new(&dir.join("logs"), options.detached)?;
     let plan = plan(dir, deployment, options)?;
-    for spec in &plan.processes {
+    // The routers first: once they all listen, their endpoints are recorded for the clients.
+    let (routers, clients): (Vec<&ProcessSpec>, Vec<&ProcessSpec>) = plan.processes.iter().partition(|s| s.is_router());
+    for spec in routers {
         launch_one(&mut launcher, spec)?;
-        if spec.is_router() && !plan.processes.iter().skip_while(|s| s.name != spec.name).skip(1).any(ProcessSpec::is_router) {
-            record_endpoints(dir, &plan.endpoints)?;
-        }
+    }
+    record_endpoints(dir, &plan.endpoints)?;
+    for spec in clients {
+        launch_one(&mut launcher, spec)?;
     }
     record_pids(dir, &launcher.pids())?;
     Ok(Network { launcher, endpoints: plan.endpoints, deployment_path: plan.deployment_path, locked: plan.locked })

@@ -28,3 +28,19 @@ pub fn assert_suspected_within_5_ticks(before: &Value, s: &Value, liar: u64) -> 
     assert!((lying_from..=lying_from + 5).contains(&suspected_from), "agent {liar} lies from tick {lying_from}, suspected from tick {suspected_from}: {s}");
     (lying_from, suspected_from)
 }
+
+/// Whether each of `agents` is attacked and flagged in `s`, both runs' first ticks known.
+pub fn attacked_and_flagged(s: &Value, agents: &[u64]) -> bool {
+    agents.iter().all(|a| since(s, "flagged_since", *a).is_some() && since(s, "attacked_since", *a).is_some())
+}
+
+/// Asserts in `s` that each of `agents` was attacked only after tick `sent_at` (when the
+/// attack was sent) and flagged within 5 ticks of its attack's first tick.
+pub fn assert_flagged_within_5_ticks(s: &Value, agents: &[u64], sent_at: u64) {
+    for &agent in agents {
+        let (attacked, flagged) = (since(s, "attacked_since", agent).expect("attacked"), since(s, "flagged_since", agent).expect("flagged"));
+        eprintln!("agent {agent}: attacked from tick {attacked}, flagged from tick {flagged}");
+        assert!(attacked > sent_at, "the attack began after it was sent: {s}");
+        assert!((attacked..=attacked + 5).contains(&flagged), "agent {agent} attacked from tick {attacked}, flagged from tick {flagged}: {s}");
+    }
+}
