@@ -10,7 +10,7 @@
 //! let state = cotrack_runtime::running::Running::load()?;
 //! let target = cotrack_runtime::client::RunAddress {
 //!     run: state.run().to_string(),
-//!     endpoint: state.endpoint().to_string(),
+//!     endpoints: state.endpoints().to_vec(),
 //!     credentials: state.credentials().map(Into::into),
 //! };
 //! let status = cotrack_runtime::client::query_status(&target).await?;
