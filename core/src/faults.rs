@@ -175,6 +175,17 @@ impl FaultPlan {
         self.config.outages.iter().any(|o| o.covers(agent, tick))
     }
 
+    /// `done` (the last tick `agent` reported or went without) carried through the ticks after
+    /// it that an outage silences `agent` for, up to `tick`: an agent is done with those too,
+    /// as no report of them can come.
+    pub fn done_through_outages(&self, agent: AgentId, done: u32, tick: u32) -> u32 {
+        let mut t = done;
+        while t < tick && self.out(agent, t + 1) {
+            t += 1;
+        }
+        t
+    }
+
     /// Whether the plan has outages at all.
     pub fn has_outages(&self) -> bool {
         !self.config.outages.is_empty()
@@ -223,6 +234,16 @@ mod tests {
 
     fn consensus(sender: u32, tick: u32, round: u32) -> NeighborMessage {
         NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body: Body::Consensus { round: Round(round), estimate: [0.0; 6], hull: None } }
+    }
+
+    #[test]
+    fn an_agent_is_done_through_the_ticks_an_outage_silences_it_for_up_to_the_tick_asked() {
+        let config = FaultConfig { outages: vec![Outage { ticks: [3, 5], agents: vec![1] }], ..FaultConfig::default() };
+        let plan = config.plan(7).expect("a fault");
+        assert_eq!(plan.done_through_outages(AgentId(1), 2, 10), 5, "through the outage");
+        assert_eq!(plan.done_through_outages(AgentId(1), 2, 4), 4, "up to the tick asked");
+        assert_eq!(plan.done_through_outages(AgentId(1), 1, 10), 1, "tick 2 is not out");
+        assert_eq!(plan.done_through_outages(AgentId(0), 2, 10), 2, "agent 0 is not out");
     }
 
     #[test]

@@ -204,13 +204,8 @@ impl Collected {
     /// The latest tick `agent` is done with (0 before its first report), up to `tick`: the
     /// ticks after its last report that an outage of the run's silences it for count too.
     pub fn done_through(&self, agent: u32, tick: u32) -> u32 {
-        let mut done = self.done_through.get(&agent).copied().unwrap_or(0);
-        if let Some(plan) = &self.faults {
-            while done < tick && plan.out(AgentId(agent), done + 1) {
-                done += 1;
-            }
-        }
-        done
+        let done = self.done_through.get(&agent).copied().unwrap_or(0);
+        self.faults.as_ref().map_or(done, |plan| plan.done_through_outages(AgentId(agent), done, tick))
     }
 
     /// Every agent still present is done with `tick` (reported it, or said it went on without

@@ -103,22 +103,11 @@ impl Network {
     fn all_reported(&self, tick: u32) -> bool {
         self.agents.iter().all(|a| match self.reported.get(a) {
             Some(t) => {
-                let t = self.through_outages(*a, *t, tick);
+                let t = self.faults.as_ref().map_or(*t, |plan| plan.done_through_outages(AgentId(*a), *t, tick));
                 t >= tick || t + 1 < tick
             }
             None => tick > 0,
         })
-    }
-
-    /// `reported` carried through the ticks after it that an outage silences `agent` for, up
-    /// to `tick`.
-    fn through_outages(&self, agent: u32, reported: u32, tick: u32) -> u32 {
-        let Some(plan) = self.faults.as_ref() else { return reported };
-        let mut t = reported;
-        while t < tick && plan.out(AgentId(agent), t + 1) {
-            t += 1;
-        }
-        t
     }
 }
 
