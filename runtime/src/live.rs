@@ -201,10 +201,7 @@ pub fn down(target: &RunAddress, state: Option<&Running>) -> Result<Option<Stopp
     // What runs now, as the supervisor last wrote it.
     let pids = match Running::load() {
         Ok(Running::Processes { pids, .. }) => pids,
-        _ => match state {
-            Some(Running::Processes { pids, .. }) => pids.clone(),
-            _ => Vec::new(),
-        },
+        _ => at_start.clone(),
     };
     let pids = &pids;
     // Everything but the routers exits on the shutdown message; the routers get SIGTERM.
