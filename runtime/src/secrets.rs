@@ -16,8 +16,9 @@ pub const SECRETS: &str = "secrets";
 /// The router's dictionary, beside its credential (the credential names it relatively, so the
 /// pair works wherever both are mounted side by side).
 pub const DICTIONARY: &str = "router.dict";
-/// Names the router's certificate is valid for, besides `--tls-name`s: the compose service,
-/// and loopback for processes on the router's host.
+/// Names every router's certificate is valid for, besides its own name (`router-1`: its
+/// service in a compose, stack or Kubernetes deployment) and the `--tls-name`s: loopback for
+/// processes on the router's host, and `router` for a single router reached by that name.
 pub const ROUTER_NAMES: [&str; 4] = ["router", "localhost", "127.0.0.1", "::1"];
 /// How long the run's certificates are valid.
 const VALID_DAYS: i64 = 365;
@@ -177,9 +178,12 @@ impl Ca {
     }
 
     /// A process's certificate: client authentication only, so that it cannot pose as the
-    /// router; the router's is also a server certificate for its names.
+    /// router; a router's is also a server certificate for the routers' names and its own.
     fn identity(&self, name: &str, router: bool) -> Result<TlsIdentity> {
-        let names = if router { self.router_names.clone() } else { Vec::new() };
+        let mut names = if router { self.router_names.clone() } else { Vec::new() };
+        if router && !names.iter().any(|n| n == name) {
+            names.push(name.to_string());
+        }
         let mut params = CertificateParams::new(names).with_context(|| format!("a TLS name of the router is not a DNS name or an IP address: {:?}", self.router_names))?;
         params.distinguished_name.push(DnType::CommonName, name);
         params.use_authority_key_identifier_extension = true;
@@ -231,6 +235,16 @@ mod tests {
         let (t0, t1) = (r0.tls.expect("router 0's certificate"), r1.tls.expect("router 1's certificate"));
         assert_eq!(t0.ca, t1.ca);
         assert_ne!(t0.cert, t1.cert);
+        // Each is valid for its own name, its service's in a compose or Kubernetes deployment.
+        let names = |pem: &str| -> Vec<String> {
+            let (_, pem) = x509_parser::pem::parse_x509_pem(pem.as_bytes()).expect("PEM");
+            let cert = pem.parse_x509().expect("a certificate");
+            let sans = cert.subject_alternative_name().expect("extension").expect("names");
+            sans.value.general_names.iter().filter_map(|n| match n { x509_parser::extensions::GeneralName::DNSName(d) => Some(d.to_string()), _ => None }).collect()
+        };
+        let (n0, n1) = (names(&t0.cert), names(&t1.cert));
+        assert!(n1.contains(&"router-1".to_string()) && !n1.contains(&"router-0".to_string()), "{n1:?}");
+        assert!(n0.contains(&"router-0".to_string()) && n0.contains(&"localhost".to_string()), "{n0:?}");
         assert!(Credential::load(&s.credential(Identity::Agent(0))).expect("agent").tls.is_none(), "the clients stay on passwords");
     }
 
