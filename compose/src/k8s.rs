@@ -1,7 +1,7 @@
 //! The same deployment as Kubernetes manifests, written from the swarm stack (which already
 //! says, per process, which secret and which files it gets and where): a namespace of the
-//! run's, network policies (nothing reaches a pod but the router's port, and pods reach only
-//! the router and the cluster's DNS), the router as a Deployment behind a Service, every other
+//! run's, network policies (nothing reaches a pod but the routers' ports, and pods reach only
+//! the routers and the cluster's DNS), each router a Deployment behind a Service, every other
 //! process a Job (a lockstep run ends, and its processes with it), each credential a Secret
 //! that kustomize generates from its file when `kubectl apply -k` runs, so that no manifest
 //! holds one. A pod's credentials are copied by an init container into a memory volume, 0600
@@ -142,23 +142,30 @@ pub fn manifests(stack: &Value, results: bool) -> Result<Vec<Value>> {
             _ => json!({ "apiVersion": "batch/v1", "kind": "Job", "metadata": metadata, "spec": { "backoffLimit": 6, "template": template("OnFailure") } }),
         });
     }
-    let port = crate::spec::ROUTER_PORT;
-    let router = json!({ "cotrack.service": "router" });
+    let (port, mesh) = (crate::spec::ROUTER_PORT, crate::spec::MESH_PORT);
+    // A Service per router, so that every client lists each by name and fails over among them.
+    for name in services.keys().filter(|n| n.starts_with("router-")) {
+        docs.push(json!({
+            "apiVersion": "v1", "kind": "Service", "metadata": { "name": name, "labels": labels(run, "router", name) },
+            "spec": { "selector": { "cotrack.service": name }, "ports": [
+                { "name": "zenoh", "port": port, "targetPort": port, "protocol": "TCP" },
+                { "name": "mesh", "port": mesh, "targetPort": mesh, "protocol": "TCP" }
+            ] }
+        }));
+    }
+    let routers = json!({ "cotrack.role": "router" });
+    let router_ports = json!([{ "protocol": "TCP", "port": port }, { "protocol": "TCP", "port": mesh }]);
     docs.push(json!({
-        "apiVersion": "v1", "kind": "Service", "metadata": { "name": "router", "labels": labels(run, "router", "router") },
-        "spec": { "selector": router, "ports": [{ "name": "zenoh", "port": port, "targetPort": port, "protocol": "TCP" }] }
-    }));
-    docs.push(json!({
-        "apiVersion": "networking.k8s.io/v1", "kind": "NetworkPolicy", "metadata": { "name": "only-the-routers-port" },
-        "spec": { "podSelector": {}, "policyTypes": ["Ingress"], "ingress": [{ "from": [{ "podSelector": {} }], "ports": [{ "protocol": "TCP", "port": port }] }] }
+        "apiVersion": "networking.k8s.io/v1", "kind": "NetworkPolicy", "metadata": { "name": "only-the-routers-ports" },
+        "spec": { "podSelector": {}, "policyTypes": ["Ingress"], "ingress": [{ "from": [{ "podSelector": {} }], "ports": router_ports }] }
     }));
     let dns = json!({ "namespaceSelector": {}, "podSelector": { "matchLabels": { "k8s-app": "kube-dns" } } });
     docs.push(json!({
-        "apiVersion": "networking.k8s.io/v1", "kind": "NetworkPolicy", "metadata": { "name": "out-only-to-the-router-and-dns" },
+        "apiVersion": "networking.k8s.io/v1", "kind": "NetworkPolicy", "metadata": { "name": "out-only-to-the-routers-and-dns" },
         "spec": {
             "podSelector": {}, "policyTypes": ["Egress"],
             "egress": [
-                { "to": [{ "podSelector": { "matchLabels": router } }], "ports": [{ "protocol": "TCP", "port": port }] },
+                { "to": [{ "podSelector": { "matchLabels": routers } }], "ports": router_ports },
                 { "to": [dns], "ports": [{ "protocol": "UDP", "port": 53 }, { "protocol": "TCP", "port": 53 }] }
             ]
         }
@@ -260,6 +267,7 @@ mod tests {
             run: "t",
             image: "cotrack:local",
             agents: 3,
+            routers: 2,
             host_port: Some(7447),
             bind: "127.0.0.1",
             peer_routers: &[],
@@ -278,10 +286,20 @@ mod tests {
     }
 
     #[test]
-    fn the_router_is_a_deployment_behind_a_service_and_every_other_process_a_job() {
+    fn each_router_is_a_deployment_behind_its_own_service_and_every_other_process_a_job() {
         let docs = manifests(&stack(&[], &[]), true).expect("manifests");
-        assert_eq!(doc(&docs, "Deployment", "router")["spec"]["template"]["spec"]["restartPolicy"], "Always");
-        assert_eq!(doc(&docs, "Service", "router")["spec"]["selector"]["cotrack.service"], "router");
+        for router in ["router-0", "router-1"] {
+            assert_eq!(doc(&docs, "Deployment", router)["spec"]["template"]["spec"]["restartPolicy"], "Always");
+            let service = doc(&docs, "Service", router);
+            assert_eq!(service["spec"]["selector"]["cotrack.service"], router);
+            let ports: Vec<u64> = service["spec"]["ports"].as_array().expect("ports").iter().filter_map(|p| p["port"].as_u64()).collect();
+            assert_eq!(ports, [7447, 7448], "clients and the mesh");
+        }
+        let agent = strings(&doc(&docs, "Job", "agent-1")["spec"]["template"]["spec"]["containers"][0]["args"]);
+        assert!(agent.windows(2).any(|w| w == ["--connect", "tls/router-1:7447"]), "an agent fails over between the routers: {agent:?}");
+        let egress = &doc(&docs, "NetworkPolicy", "out-only-to-the-routers-and-dns")["spec"]["egress"][0];
+        assert_eq!(egress["to"][0]["podSelector"]["matchLabels"], json!({ "cotrack.role": "router" }));
+        assert_eq!(egress["ports"].as_array().map(Vec::len), Some(2), "the routers reach each other's mesh port");
         for name in ["target-sim", "attacker", "agent-0", "agent-2"] {
             assert_eq!(doc(&docs, "Job", name)["spec"]["template"]["spec"]["restartPolicy"], "OnFailure", "{name}");
         }
@@ -307,7 +325,7 @@ mod tests {
         assert_eq!(pod["securityContext"]["runAsUser"], UID);
         assert_eq!(pod["nodeSelector"], json!({ "cotrack-group-0": "true" }));
         assert_eq!(doc(&docs, "Job", "agent-host-1")["spec"]["template"]["spec"]["nodeSelector"], json!({ "cotrack-group-1": "true" }));
-        assert!(doc(&docs, "Deployment", "router")["spec"]["template"]["spec"].get("nodeSelector").is_none(), "no manager in Kubernetes");
+        assert!(doc(&docs, "Deployment", "router-0")["spec"]["template"]["spec"].get("nodeSelector").is_none(), "no manager in Kubernetes");
     }
 
     #[test]
@@ -316,7 +334,7 @@ mod tests {
         let k = kustomization(&stack);
         assert_eq!(k["namespace"], "cotrack-t");
         let secrets = k["secretGenerator"].as_array().expect("secrets");
-        assert_eq!(secrets.len(), 3 + 4 + 1);
+        assert_eq!(secrets.len(), 3 + 5 + 1, "agents, two routers, target-sim, attacker, collector, dictionary");
         assert!(secrets.contains(&json!({ "name": "agent-1-json", "type": "Opaque", "files": ["agent-1.json=secrets/agent-1.json"] })));
         assert!(secrets.contains(&json!({ "name": "router-dict", "type": "Opaque", "files": ["router.dict=secrets/router.dict"] })));
         let maps = k["configMapGenerator"].as_array().expect("config maps");

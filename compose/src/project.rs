@@ -36,7 +36,9 @@ pub struct ComposeOptions {
     /// The run id (default: <scenario>-<N>).
     pub run_id: Option<String>,
     pub image: String,
-    /// The router's port on the host.
+    /// How many routers, meshed: each client fails over among them.
+    pub routers: u32,
+    /// Router 0's port on the host (router k's the k-th after it).
     pub port: u16,
     /// The host address the router's port is published on.
     pub bind: String,
@@ -150,6 +152,12 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     cotrack_net::keys::Keys::new(&run_id).map_err(|e| anyhow::anyhow!("--run {run_id}: {e}"))?;
     let project = project_name(&run_id);
     let target = options.target;
+    if options.routers == 0 {
+        bail!("--routers 0: a deployment needs at least one router");
+    }
+    if u32::from(options.port) + options.routers - 1 > u32::from(u16::MAX) {
+        bail!("--port {}: the {} routers' ports ({} and after) must stay below 65536", options.port, options.routers, options.port);
+    }
     let dir = options.dir.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}{}", plan.name, target.suffix())));
     let file = dir.join(target.file());
     // One kind of deployment per directory, so that `deploy up DIR` knows which it is.
@@ -166,8 +174,10 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
     write_file("zenoh.json5", spec::zenoh_config(options.lease_ms)?)?;
 
-    // A second host's router connects to this one with the router's credential.
-    let identities = Identity::of_run(&deployment, &[Identity::Router(0)]);
+    // Each router has its own identity; a second host's router connects to these with router
+    // 0's credential.
+    let routers: Vec<Identity> = (0..options.routers).map(Identity::Router).collect();
+    let identities = Identity::of_run(&deployment, &routers);
     let locked = match security {
         Security::Open => {
             let _ = std::fs::remove_file(dir.join("router.json5"));
@@ -182,7 +192,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
             let secrets = if options.keep_credentials {
                 secrets::existing(&dir, &identities, tls)?
             } else {
-                secrets::generate(&dir, &run_id, &identities, 1, tls.then_some(names.as_slice()))?
+                secrets::generate(&dir, &run_id, &identities, options.routers, tls.then_some(names.as_slice()))?
             };
             write_file("router.json5", spec::router_config(options.lease_ms, security::router_settings(&deployment, &identities, tls)?)?)?;
             Some(secrets)
@@ -209,6 +219,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         run: &run_id,
         image: &options.image,
         agents: n,
+        routers: options.routers,
         host_port: (!options.no_port).then_some(options.port),
         bind: &options.bind,
         peer_routers: &options.peer_routers,
@@ -244,7 +255,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         Target::Swarm { .. } => "processes, stack",
         Target::Kubernetes { .. } => "pods, namespace",
     };
-    let summary = format!("{}: {} agents{hosted}{grouped}, {} {what} {project}, {mode_name} {}, {how}", file.display(), n, agent_containers + 4, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
+    let summary = format!("{}: {} agents{hosted}{grouped}, {} {what} {project}, {mode_name} {}, {how}", file.display(), n, agent_containers + 3 + options.routers as usize, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
     security.warn_if_open(&format!("the router's port {}:{}", options.bind, options.port));
     let written = match target {
         Target::Kubernetes { .. } => None,
@@ -307,8 +318,11 @@ pub struct Written {
     pub run: String,
     pub project: String,
     pub agents: u32,
+    /// How many routers (`router-0` ...), router k published at `port` + k.
+    pub routers: u32,
+    /// Router 0's port on the host, if published.
     pub port: Option<u16>,
-    /// The host address the router's port is published on.
+    /// The host address the routers' ports are published on.
     pub bind: String,
     pub image: String,
     /// Credentials and access control (false: written with --open).
@@ -344,9 +358,10 @@ impl Written {
             run: run.to_string(),
             project: project.to_string(),
             agents: agents as u32,
+            routers: meta["routers"].as_u64().map_or(1, |r| r as u32),
             port: meta["router_port"].as_u64().and_then(|p| u16::try_from(p).ok()),
             bind: meta["router_bind"].as_str().unwrap_or("127.0.0.1").to_string(),
-            image: value["services"]["router"]["image"].as_str().unwrap_or("cotrack:local").to_string(),
+            image: value["services"]["collector"]["image"].as_str().unwrap_or("cotrack:local").to_string(),
             locked: meta["locked"].as_bool().unwrap_or(false),
             tls: meta["tls"].as_bool().unwrap_or(false),
             swarm: meta["orchestrator"] == "swarm",
@@ -365,11 +380,12 @@ impl Written {
         }
     }
 
-    /// Where this host reaches the router.
-    pub fn endpoint(&self) -> Option<String> {
+    /// Where this host reaches each router (none if their ports are not published).
+    pub fn endpoints(&self) -> Vec<String> {
         let host = if self.bind == "0.0.0.0" { "127.0.0.1" } else { self.bind.as_str() };
         let scheme = if self.tls { "tls" } else { "tcp" };
-        self.port.map(|p| format!("{scheme}/{host}:{p}"))
+        let Some(port) = self.port else { return Vec::new() };
+        (0..self.routers.max(1)).filter_map(|k| u16::try_from(u32::from(port) + k).ok()).map(|p| format!("{scheme}/{host}:{p}")).collect()
     }
 
     /// The CLI's credential file of this deployment (none if it was written with --open).
@@ -448,8 +464,9 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
         args.extend(services.iter().cloned());
         w.compose(&args)?;
     }
-    if let Some(endpoint) = w.endpoint() {
-        Running::Compose { run: w.run.clone(), endpoints: vec![endpoint], dir: w.dir.clone(), agents: w.agents, file: w.file.clone(), credentials: w.credentials() }.save()?;
+    let endpoints = w.endpoints();
+    if !endpoints.is_empty() {
+        Running::Compose { run: w.run.clone(), endpoints, dir: w.dir.clone(), agents: w.agents, file: w.file.clone(), credentials: w.credentials() }.save()?;
     }
     let kind = if w.swarm { "stack" } else { "project" };
     println!("deployment {} is up: {} agents ({kind} {})", w.run, w.agents, w.project);

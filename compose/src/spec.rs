@@ -1,6 +1,9 @@
-//! The compose file of a deployment: one container per process (a router, the target-sim, the
-//! attacker, a collector and N agents) on a private network of the project's own, every one a
-//! zenoh client of the router by service name with multicast scouting off. Written as JSON,
+//! The compose file of a deployment: one container per process (the routers, the target-sim,
+//! the attacker, a collector and N agents) on a private network of the project's own, every one
+//! a zenoh client of every router by service name (`router-0`, `router-1`, ...), so that it
+//! fails over when its router dies, with multicast scouting off. The routers mesh with each
+//! other on [`MESH_PORT`], over mutual TLS when locked down (they know each other by
+//! certificate only), each with its own identity. Written as JSON,
 //! which is YAML: Compose Specification, no `version:` key. Locked down, each container mounts
 //! its own credential file read-only at [`CREDENTIAL`] and nothing of anyone else's; the
 //! environment names only paths. A `cli` service (profile `cli`, never started by `up`) holds
@@ -11,8 +14,11 @@ use crate::swarm::{self, Swarm};
 use cotrack_net::access::Identity;
 use serde_json::{json, Map, Value};
 
-/// The router's port inside the network (and, by default, on the host's loopback).
+/// The routers' port for clients inside the network (and router k's, plus k, on the host's
+/// loopback by default).
 pub const ROUTER_PORT: u16 = 7447;
+/// The port on which the routers of a deployment link to each other (inside the network only).
+pub const MESH_PORT: u16 = 7448;
 /// Where the deployment's files are inside every container.
 pub const ETC: &str = "/etc/cotrack";
 /// Where the collector writes its results inside its container.
@@ -32,12 +38,14 @@ pub struct ComposeSpec<'a> {
     pub run: &'a str,
     pub image: &'a str,
     pub agents: u32,
-    /// Publish the router on the host at this port, for `cotrack status|attack` and for
+    /// How many routers, meshed (services `router-0` ... `router-<n-1>`).
+    pub routers: u32,
+    /// Publish router 0 on the host at this port (router k at the k-th after it), for `cotrack status|attack` and for
     /// agents and routers elsewhere.
     pub host_port: Option<u16>,
     /// The host address the port is published on (127.0.0.1 keeps it to this host).
     pub bind: &'a str,
-    /// Other routers this one connects to (a deployment spread over several hosts).
+    /// Other routers these connect to (a deployment spread over several hosts).
     pub peer_routers: &'a [String],
     /// The collector writes results (a deployment with a fixed number of ticks).
     pub results: bool,
@@ -77,8 +85,19 @@ impl ComposeSpec<'_> {
         }
     }
 
-    fn router_endpoint(&self) -> String {
-        format!("{}/router:{ROUTER_PORT}", self.scheme())
+    /// The service of router `k`.
+    pub fn router_service(k: u32) -> String {
+        format!("router-{k}")
+    }
+
+    /// Every router's endpoint for clients, by service name: a client fails over among them.
+    fn router_endpoints(&self) -> Vec<String> {
+        (0..self.routers.max(1)).map(|k| format!("{}/{}:{ROUTER_PORT}", self.scheme(), Self::router_service(k))).collect()
+    }
+
+    /// `--connect` for every router.
+    fn connect_flags(&self) -> Vec<String> {
+        self.router_endpoints().into_iter().flat_map(|e| ["--connect".to_string(), e]).collect()
     }
 
     /// Gives `service` one secret file of the deployment's (`secrets/<file>`) at `target`,
@@ -145,16 +164,17 @@ impl ComposeSpec<'_> {
     fn process(&self, identity: &str, role: &str, program: &str, own: &[String], health: &[&str], restart: &str) -> Value {
         let deployment = format!("{ETC}/deployment.json");
         let zenoh = format!("{ETC}/zenoh.json5");
-        let endpoint = self.router_endpoint();
         let mut command: Vec<String> = own.to_vec();
-        command.extend(["--deployment".into(), deployment.clone(), "--config".into(), zenoh.clone(), "--connect".into(), endpoint.clone()]);
+        command.extend(["--deployment".into(), deployment.clone(), "--config".into(), zenoh.clone()]);
+        command.extend(self.connect_flags());
         command.extend(self.credential_flags());
         if self.swarm.is_some() {
             command.extend(["--cfg".into(), swarm::WAIT_FOR_THE_ROUTER.into()]);
         }
         let mut check: Vec<String> = ["CMD", "cotrack", "health", "--role"].iter().map(|s| s.to_string()).collect();
         check.extend(health.iter().map(|s| s.to_string()));
-        check.extend(["--deployment".into(), deployment, "--config".into(), zenoh, "--connect".into(), endpoint]);
+        check.extend(["--deployment".into(), deployment, "--config".into(), zenoh]);
+        check.extend(self.connect_flags());
         check.extend(self.credential_flags());
         let mut service = self.common(role, program, command, restart);
         self.mount_file(&mut service, "deployment.json", &format!("{ETC}/deployment.json"));
@@ -164,8 +184,9 @@ impl ComposeSpec<'_> {
         }
         // A swarm has no start order: there the zenoh settings wait for the router instead.
         if self.swarm.is_none() {
-            service["depends_on"] = json!({ "router": { "condition": "service_healthy" } });
-            // Cut off from the network, a lookup of `router` hangs for glibc's 5 s by default
+            let healthy: Map<String, Value> = (0..self.routers.max(1)).map(|k| (Self::router_service(k), json!({ "condition": "service_healthy" }))).collect();
+            service["depends_on"] = Value::Object(healthy);
+            // Cut off from the network, a lookup of a router hangs for glibc's 5 s by default
             // and holds up the reconnection after the partition heals (5.5 s measured; 1 s
             // with this). A stack has no such option.
             service["dns_opt"] = json!(["timeout:1", "attempts:2"]);
@@ -201,28 +222,37 @@ impl ComposeSpec<'_> {
     /// Lets `docker compose run --rm cli status` (and `attack`) find the run; names the
     /// credential's path, never its content.
     fn environment(&self) -> Value {
-        let mut env = json!({ "COTRACK_RUN": self.run, "COTRACK_CONNECT": self.router_endpoint(), "COTRACK_LOG": "info" });
+        let mut env = json!({ "COTRACK_RUN": self.run, "COTRACK_CONNECT": self.router_endpoints().join(","), "COTRACK_LOG": "info" });
         if self.locked {
             env["COTRACK_CREDENTIALS"] = json!(CREDENTIAL);
         }
         env
     }
 
-    pub fn to_value(&self) -> Value {
-        let mut services = Map::new();
+    /// Router `k`'s service: it listens for clients on [`ROUTER_PORT`] and for the other
+    /// routers on [`MESH_PORT`], and dials the mesh port of each router before it (one link per
+    /// pair, re-dialled by whichever comes back from a restart) and every peer router.
+    fn router(&self, k: u32) -> Value {
         // A locked-down router reads its own file: the shared settings plus access control.
         let config_name = if self.locked { "router.json5" } else { "zenoh.json5" };
         let config_file = format!("{ETC}/{config_name}");
         let listen = format!("{}/0.0.0.0:{ROUTER_PORT}", self.scheme());
         let local = format!("{}/127.0.0.1:{ROUTER_PORT}", self.scheme());
-        let mut router_command = vec!["router".to_string(), "--config".into(), config_file.clone(), "--listen".into(), listen];
-        for peer in self.peer_routers {
-            router_command.extend(["--connect".into(), peer.clone()]);
+        let mut command = vec!["router".to_string(), "--config".into(), config_file.clone(), "--listen".into(), listen];
+        if self.routers > 1 {
+            let mesh = if self.locked { "tls" } else { "tcp" };
+            command.extend(["--listen".into(), format!("{mesh}/0.0.0.0:{MESH_PORT}")]);
+            for earlier in 0..k {
+                command.extend(["--connect".into(), format!("{mesh}/{}:{MESH_PORT}", Self::router_service(earlier))]);
+            }
         }
-        router_command.extend(self.credential_flags());
-        let mut router = self.common("router", "cotrack", router_command, "unless-stopped");
+        for peer in self.peer_routers {
+            command.extend(["--connect".into(), peer.clone()]);
+        }
+        command.extend(self.credential_flags());
+        let mut router = self.common("router", "cotrack", command, "unless-stopped");
         self.mount_file(&mut router, config_name, &config_file);
-        self.mount_credential(&mut router, &Identity::Router(0).name());
+        self.mount_credential(&mut router, &Identity::Router(k).name());
         if self.locked {
             self.mount_secret(&mut router, "router.dict", DICTIONARY);
         }
@@ -230,12 +260,20 @@ impl ComposeSpec<'_> {
         check.extend(self.credential_flags());
         router["healthcheck"] = json!({ "test": check, "interval": "2s", "timeout": "5s", "retries": 5, "start_period": "10s" });
         if let Some(port) = self.host_port {
+            let port = port.saturating_add(k as u16);
             router["ports"] = match &self.swarm {
                 None => json!([format!("{}:{port}:{ROUTER_PORT}", self.bind)]),
                 Some(_) => swarm::published(port, ROUTER_PORT),
             };
         }
-        services.insert("router".into(), router);
+        router
+    }
+
+    pub fn to_value(&self) -> Value {
+        let mut services = Map::new();
+        for k in 0..self.routers.max(1) {
+            services.insert(Self::router_service(k), self.router(k));
+        }
         services.insert("target-sim".into(), self.process("target-sim", "target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"));
         services.insert("attacker".into(), self.process("attacker", "attacker", "cotrack-attacker", &[], &["attacker"], "on-failure"));
         let mut collect = vec!["collect".to_string()];
@@ -267,7 +305,7 @@ impl ComposeSpec<'_> {
             services.insert(name, service);
         }
         let network_labels = json!({ "project": "cotrack", "cotrack.run": self.run });
-        let meta = json!({ "run": self.run, "project": self.project, "agents": self.agents, "router_port": self.host_port, "router_bind": self.bind, "locked": self.locked, "tls": self.tls });
+        let meta = json!({ "run": self.run, "project": self.project, "agents": self.agents, "routers": self.routers.max(1), "router_port": self.host_port, "router_bind": self.bind, "locked": self.locked, "tls": self.tls });
         if let Some(placement) = &self.swarm {
             return swarm::stack(services, placement, meta, network_labels, &format!("{}-net", self.project));
         }
@@ -291,7 +329,7 @@ mod tests {
     use super::*;
 
     fn spec() -> ComposeSpec<'static> {
-        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, user: None, locked: true, tls: false, hosts: &[], swarm: None }
+        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, routers: 2, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, user: None, locked: true, tls: false, hosts: &[], swarm: None }
     }
 
     fn command(s: &Value) -> Vec<&str> {
@@ -303,31 +341,35 @@ mod tests {
     }
 
     #[test]
-    fn one_service_per_process_each_a_client_of_the_router_by_name() {
+    fn one_service_per_process_each_a_client_of_every_router_by_name() {
         let v = spec().to_value();
         assert!(v.get("version").is_none(), "Compose Specification: no version key");
         let services = v["services"].as_object().expect("services");
         let names: Vec<&str> = services.keys().map(String::as_str).collect();
-        for name in ["router", "target-sim", "attacker", "collector", "agent-0", "agent-1", "agent-2", "cli"] {
+        for name in ["router-0", "router-1", "target-sim", "attacker", "collector", "agent-0", "agent-1", "agent-2", "cli"] {
             assert!(names.contains(&name), "{name} missing from {names:?}");
         }
-        assert_eq!(services.len(), 8);
+        assert_eq!(services.len(), 9);
         for (name, s) in services.iter().filter(|(n, _)| *n != "cli") {
             assert_eq!(s["networks"], json!(["cotrack"]), "{name}");
             assert_eq!(s["labels"]["project"], "cotrack", "{name}");
             assert!(s["healthcheck"]["test"][0] == "CMD", "{name} has a healthcheck");
             assert!(s["restart"].is_string(), "{name} has a restart policy");
             let command = command(s);
-            if name != "router" {
+            if !name.starts_with("router-") {
                 assert_eq!(s["dns_opt"], json!(["timeout:1", "attempts:2"]), "{name} does not hang on a lookup when cut off");
                 assert!(command.windows(2).any(|w| w == ["--config", "/etc/cotrack/zenoh.json5"]), "{name} reads the zenoh settings");
-                assert!(command.windows(2).any(|w| w == ["--connect", "tcp/router:7447"]), "{name}: {command:?}");
-                assert_eq!(s["depends_on"]["router"]["condition"], "service_healthy");
+                for router in ["router-0", "router-1"] {
+                    assert!(command.windows(2).any(|w| w == ["--connect", &format!("tcp/{router}:7447")]), "{name} can fail over to {router}: {command:?}");
+                    assert_eq!(s["depends_on"][router]["condition"], "service_healthy");
+                }
             }
         }
         assert_eq!(services["agent-2"]["command"][1], "2");
         assert_eq!(v["networks"]["cotrack"]["name"], "cotrack-t-net");
-        assert_eq!(services["router"]["ports"], json!(["127.0.0.1:7447:7447"]));
+        assert_eq!(services["router-0"]["ports"], json!(["127.0.0.1:7447:7447"]));
+        assert_eq!(services["router-1"]["ports"], json!(["127.0.0.1:7448:7447"]), "router k on the k-th port after the first");
+        assert_eq!(services["cli"]["environment"]["COTRACK_CONNECT"], "tcp/router-0:7447,tcp/router-1:7447");
         assert_eq!(services["cli"]["profiles"], json!(["cli"]), "the CLI service starts only when run");
     }
 
@@ -336,19 +378,18 @@ mod tests {
         let v = spec().to_value();
         for (name, s) in v["services"].as_object().expect("services") {
             let secrets: Vec<&str> = volumes(s).into_iter().filter(|m| m.starts_with("./secrets/")).collect();
-            // The router service holds router 0's credential.
-            let file = if name == "router" { "router-0" } else { name.as_str() };
-            let own = format!("./secrets/{file}.json:{CREDENTIAL}:ro");
+            let own = format!("./secrets/{name}.json:{CREDENTIAL}:ro");
             assert!(secrets.contains(&own.as_str()), "{name} mounts {secrets:?}");
-            let expected = if name == "router" { 2 } else { 1 };
+            let expected = if name.starts_with("router-") { 2 } else { 1 };
             assert_eq!(secrets.len(), expected, "{name} mounts only its own: {secrets:?}");
             assert_eq!(s["environment"]["COTRACK_CREDENTIALS"], CREDENTIAL, "{name}: the environment names a path");
             if name != "cli" {
                 assert!(command(s).windows(2).any(|w| w == ["--credentials", CREDENTIAL]), "{name}");
             }
         }
-        let router = &v["services"]["router"];
-        assert!(command(router).windows(2).any(|w| w == ["--config", "/etc/cotrack/router.json5"]), "the router reads its access control");
+        for router in ["router-0", "router-1"] {
+            assert!(command(&v["services"][router]).windows(2).any(|w| w == ["--config", "/etc/cotrack/router.json5"]), "{router} reads its access control");
+        }
         let mut open = spec();
         open.locked = false;
         let v = open.to_value();
@@ -362,9 +403,9 @@ mod tests {
         let mut s = spec();
         s.tls = true;
         let v = s.to_value();
-        assert!(command(&v["services"]["router"]).windows(2).any(|w| w == ["--listen", "tls/0.0.0.0:7447"]));
-        assert!(command(&v["services"]["agent-0"]).windows(2).any(|w| w == ["--connect", "tls/router:7447"]));
-        assert_eq!(v["services"]["cli"]["environment"]["COTRACK_CONNECT"], "tls/router:7447");
+        assert!(command(&v["services"]["router-1"]).windows(2).any(|w| w == ["--listen", "tls/0.0.0.0:7447"]));
+        assert!(command(&v["services"]["agent-0"]).windows(2).any(|w| w == ["--connect", "tls/router-1:7447"]));
+        assert_eq!(v["services"]["cli"]["environment"]["COTRACK_CONNECT"], "tls/router-0:7447,tls/router-1:7447");
         assert_eq!(v["x-cotrack"]["tls"], true);
     }
 
@@ -375,8 +416,10 @@ mod tests {
         s.peer_routers = &peers;
         s.bind = "0.0.0.0";
         let v = s.to_value();
-        assert!(command(&v["services"]["router"]).windows(2).any(|w| w == ["--connect", "tls/10.0.0.1:7447"]));
-        assert_eq!(v["services"]["router"]["ports"], json!(["0.0.0.0:7447:7447"]));
+        for router in ["router-0", "router-1"] {
+            assert!(command(&v["services"][router]).windows(2).any(|w| w == ["--connect", "tls/10.0.0.1:7447"]), "{router}");
+        }
+        assert_eq!(v["services"]["router-0"]["ports"], json!(["0.0.0.0:7447:7447"]));
     }
 
     #[test]
@@ -405,7 +448,26 @@ mod tests {
         s.locked = false;
         let v = s.to_value();
         assert_eq!(volumes(&v["services"]["collector"]).len(), 2);
-        assert_eq!(v["services"]["collector"]["command"], json!(["collect", "--deployment", "/etc/cotrack/deployment.json", "--config", "/etc/cotrack/zenoh.json5", "--connect", "tcp/router:7447"]));
+        assert_eq!(v["services"]["collector"]["command"], json!(["collect", "--deployment", "/etc/cotrack/deployment.json", "--config", "/etc/cotrack/zenoh.json5", "--connect", "tcp/router-0:7447", "--connect", "tcp/router-1:7447"]));
+    }
+
+    #[test]
+    fn the_routers_mesh_over_tls_when_locked_each_dialling_those_before_it() {
+        let v = spec().to_value();
+        let (r0, r1) = (command(&v["services"]["router-0"]), command(&v["services"]["router-1"]));
+        assert!(r0.windows(2).any(|w| w == ["--listen", "tls/0.0.0.0:7448"]), "{r0:?}");
+        assert!(!r0.contains(&"--connect"), "router 0 dials nobody: {r0:?}");
+        assert!(r1.windows(2).any(|w| w == ["--connect", "tls/router-0:7448"]), "{r1:?}");
+        assert_eq!(v["x-cotrack"]["routers"], 2);
+        let mut open = spec();
+        open.locked = false;
+        let v = open.to_value();
+        assert!(command(&v["services"]["router-1"]).windows(2).any(|w| w == ["--connect", "tcp/router-0:7448"]), "open: a plain mesh");
+        let mut one = spec();
+        one.routers = 1;
+        let v = one.to_value();
+        assert!(v["services"].get("router-1").is_none());
+        assert!(!command(&v["services"]["router-0"]).iter().any(|a| a.contains("7448")), "one router listens for no mesh");
     }
     #[test]
     fn an_agent_host_container_runs_its_agents_with_their_credentials_and_no_others() {

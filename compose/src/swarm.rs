@@ -90,13 +90,14 @@ pub fn stack(mut services: Map<String, Value>, placement: &Swarm<'_>, mut meta: 
     let mut secrets = Map::new();
     let mut configs = Map::new();
     for (name, service) in services.iter_mut() {
-        if name == "router" || name == "collector" {
+        let router = name.starts_with("router-");
+        if router || name == "collector" {
             constrain(service, ON_A_MANAGER);
         }
         // Clients reach the router at its task's own address: a virtual IP needs the kernel's
         // IPVS, which not every node has (here, connections to it found no route), and the
         // router is one task, so there is nothing to balance.
-        if name == "router" {
+        if router {
             service["deploy"]["endpoint_mode"] = json!("dnsrr");
         }
         for (kind, declared, dir) in [("secrets", &mut secrets, "./secrets/"), ("configs", &mut configs, "./")] {
@@ -149,6 +150,7 @@ mod tests {
             run: "t",
             image: "cotrack:local",
             agents: 3,
+            routers: 2,
             host_port: Some(7447),
             bind: "0.0.0.0",
             peer_routers: &[],
@@ -181,16 +183,19 @@ mod tests {
             let volumes = strings(&s["volumes"]);
             let expected: Vec<&str> = if name == "collector" { vec!["./results:/var/lib/cotrack/results"] } else { vec![] };
             assert_eq!(volumes, expected, "{name}: files reach a node as configs and secrets");
-            if name != "router" {
+            if !name.starts_with("router-") {
                 assert!(strings(&s["command"]).windows(2).any(|w| w == ["--cfg", WAIT_FOR_THE_ROUTER]), "{name} waits for the router");
             }
         }
-        assert_eq!(services["router"]["deploy"]["restart_policy"]["condition"], "any");
+        for router in ["router-0", "router-1"] {
+            assert_eq!(services[router]["deploy"]["restart_policy"]["condition"], "any");
+            assert_eq!(services[router]["ports"][0]["mode"], "host");
+            assert_eq!(services[router]["deploy"]["endpoint_mode"], "dnsrr");
+        }
+        assert_eq!(services["router-1"]["ports"][0]["published"], 7448, "router k on the k-th port after the first");
         assert_eq!(services["collector"]["deploy"]["restart_policy"]["condition"], "none", "a restarted collector would lose ticks");
         assert_eq!(services["agent-0"]["deploy"]["restart_policy"]["condition"], "on-failure");
-        assert_eq!(services["router"]["ports"][0]["mode"], "host");
-        assert_eq!(services["router"]["deploy"]["endpoint_mode"], "dnsrr");
-        for name in ["router", "collector"] {
+        for name in ["router-0", "router-1", "collector"] {
             assert_eq!(strings(&services[name]["deploy"]["placement"]["constraints"]), [ON_A_MANAGER], "{name}");
         }
         assert_eq!(strings(&services["agent-0"]["deploy"]["placement"]["constraints"]), ["node.labels.cotrack-group-0 == true"]);
@@ -205,11 +210,9 @@ mod tests {
         for (name, s) in services {
             let secrets = s["secrets"].as_array().expect("secrets");
             let own = secrets.iter().find(|r| r["target"] == CREDENTIAL).unwrap_or_else(|| panic!("{name} has no credential"));
-            // The router service holds router 0's credential.
-            let file = if name == "router" { "router-0" } else { name.as_str() };
-            assert_eq!(own["source"], format!("{file}-json"), "{name}");
+            assert_eq!(own["source"], format!("{name}-json"), "{name}");
             assert_eq!((own["uid"].as_str(), own["gid"].as_str(), own["mode"].as_u64()), (Some("1000"), Some("1000"), Some(0o400)), "{name}");
-            assert_eq!(secrets.len(), if name == "router" { 2 } else { 1 }, "{name}: only its own");
+            assert_eq!(secrets.len(), if name.starts_with("router-") { 2 } else { 1 }, "{name}: only its own");
             assert!(s["configs"].as_array().expect("configs").iter().all(|c| c["mode"] == 0o444));
         }
         let declared = v["secrets"].as_object().expect("declared secrets");
@@ -217,7 +220,7 @@ mod tests {
         assert_eq!(declared["router-dict"]["file"], "./secrets/router.dict");
         assert_eq!(v["configs"]["deployment-json"]["file"], "./deployment.json");
         assert_eq!(v["configs"]["router-json5"]["file"], "./router.json5");
-        assert_eq!(declared.len(), 3 + 4 + 1, "agents, router/target-sim/attacker/collector, dictionary: no cli");
+        assert_eq!(declared.len(), 3 + 5 + 1, "agents, two routers, target-sim, attacker, collector, dictionary: no cli");
     }
 
     #[test]

@@ -156,13 +156,13 @@ fn deploy_compose_writes_a_self_contained_directory_of_one_service_per_process()
     let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "5", "--run", "t1", "--out", dir.to_str().expect("utf-8")]);
     assert!(out.status.success(), "{}", stderr(&out));
     let dir = file.parent().expect("dir");
-    for name in ["deployment.json", "zenoh.json5", "router.json5", "results.json", ".env", "secrets/cli.json", "secrets/router.dict"] {
+    for name in ["deployment.json", "zenoh.json5", "router.json5", "results.json", ".env", "secrets/cli.json", "secrets/router-0.json", "secrets/router-1.json", "secrets/router.dict"] {
         assert!(dir.join(name).is_file(), "{name} missing");
     }
     assert!(dir.join("results").is_dir());
     let compose: serde_json::Value = serde_json::from_slice(&std::fs::read(&file).expect("compose")).expect("compose.yaml is JSON");
     let services = compose["services"].as_object().expect("services");
-    assert_eq!(services.len(), 5 + 5, "5 agents, router, target-sim, attacker, collector, and the cli service");
+    assert_eq!(services.len(), 5 + 6, "5 agents, two routers, target-sim, attacker, collector, and the cli service");
     assert_eq!(compose["x-cotrack"]["run"], "t1");
     let deployment: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("deployment.json")).expect("deployment")).expect("json");
     assert_eq!(deployment["positions"].as_array().map(Vec::len), Some(5));

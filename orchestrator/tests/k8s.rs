@@ -99,7 +99,8 @@ fn kubernetes_manifests_render_with_kustomize_and_pass_strict_validation() {
     assert_eq!(result["errors"], Value::Array(vec![]), "strict validation against the 1.32 schemas");
     let objects = result["objects"].as_array().expect("objects");
     let count = |kind: &str| objects.iter().filter(|o| o["kind"] == kind).count();
-    assert_eq!((count("Namespace"), count("Deployment"), count("Service"), count("NetworkPolicy"), count("PersistentVolumeClaim"), count("ConfigMap")), (1, 1, 1, 2, 1, 4));
+    // Two routers, each a Deployment behind its own Service.
+    assert_eq!((count("Namespace"), count("Deployment"), count("Service"), count("NetworkPolicy"), count("PersistentVolumeClaim"), count("ConfigMap")), (1, 2, 2, 2, 1, 4));
     assert_eq!(count("Job"), 3 + 3, "three agent hosts of at most 3, target-sim, attacker, collector");
     let secrets = result["secrets"].as_object().expect("secrets");
     assert_eq!(secrets.len(), identities - 1 + 1, "a secret per credential but the CLI's (it stays with the user), and the dictionary");

@@ -59,7 +59,13 @@ pub struct ComposeArgs {
     /// The cotrack image (deploy/build-image.sh builds cotrack:local offline).
     #[arg(long, default_value = "cotrack:local")]
     pub image: String,
-    /// The router's port on the host (see --bind), for `cotrack status|attack` from the host.
+    /// How many routers, meshed with each other (services router-0, router-1, ...): every
+    /// container fails over to another when its router dies, and the restart policy brings
+    /// the dead one back.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=8))]
+    pub routers: u32,
+    /// Router 0's port on the host (see --bind), for `cotrack status|attack` from the host;
+    /// router k's is the k-th after it.
     #[arg(long, default_value_t = spec::ROUTER_PORT)]
     pub port: u16,
     /// The host address the router's port is published on: 0.0.0.0 lets agents and routers
@@ -69,7 +75,7 @@ pub struct ComposeArgs {
     /// Do not publish the router on the host (use `docker compose exec collector cotrack ...`).
     #[arg(long, conflicts_with = "bind")]
     pub no_port: bool,
-    /// A router on another host for this deployment's router to connect to (repeatable).
+    /// A router on another host for this deployment's routers to connect to (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     pub peer_router: Vec<String>,
     /// How long a consensus stage waits for a live neighbour that stays silent [default: 2000
@@ -176,15 +182,16 @@ pub fn run(args: DeployArgs) -> Result<()> {
         DeployArgs::Status(f) => {
             let w = Written::find(f.compose.as_deref())?;
             w.ps()?;
-            let status = match w.endpoint() {
-                Some(endpoint) => {
-                    let target = RunAddress { run: w.run.clone(), endpoints: vec![endpoint], credentials: w.credentials() };
-                    cotrack_net::runtime()?.block_on(client::query_status(&target)).map(|s| {
-                        println!("run {} ({}), tick {}; alive {:?}; flagged {:?}; attacked {:?}", s.run, s.mode, s.tick, s.alive, s.flagged, s.attacked);
-                    })
-                }
-                None if w.swarm => Err(anyhow::anyhow!("the stack publishes no port (written with --no-port): its status is in docker service logs {}_collector", w.project)),
-                None => w.compose(&["run".into(), "--rm".into(), "-T".into(), "cli".into(), "status".into()]),
+            let endpoints = w.endpoints();
+            let status = if !endpoints.is_empty() {
+                let target = RunAddress { run: w.run.clone(), endpoints, credentials: w.credentials() };
+                cotrack_net::runtime()?.block_on(client::query_status(&target)).map(|s| {
+                    println!("run {} ({}), tick {}; alive {:?}; flagged {:?}; attacked {:?}", s.run, s.mode, s.tick, s.alive, s.flagged, s.attacked);
+                })
+            } else if w.swarm {
+                Err(anyhow::anyhow!("the stack publishes no port (written with --no-port): its status is in docker service logs {}_collector", w.project))
+            } else {
+                w.compose(&["run".into(), "--rm".into(), "-T".into(), "cli".into(), "status".into()])
             };
             let summary = w.dir.join("results").join("summary.json");
             match status {
@@ -210,6 +217,7 @@ fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
         ticks: args.ticks,
         run_id: args.run_id.clone(),
         image: args.image.clone(),
+        routers: args.routers,
         port: args.port,
         bind: args.bind.clone(),
         no_port: args.no_port,
