@@ -6,6 +6,7 @@
 //! the README's test command (and CI) runs them with `--include-ignored`.
 
 mod deployed;
+mod heal;
 mod status;
 
 use deployed::{alg2_of, assert_default_equals_sim, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
@@ -25,7 +26,7 @@ fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
     let deployed = Deployed::written("lockstep", &[]);
     // Containers start in any order: here every agent is up and done with its start-up before
     // the target-sim exists (the other tests start everything at once).
-    let mut first: Vec<String> = ["router", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
+    let mut first: Vec<String> = ["router-0", "router-1", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
     first.extend((0..8).map(|i| format!("agent-{i}")));
     deployed.start(&first);
     deployed.wait_status("all 8 agents present before the target-sim", Duration::from_secs(60), |s| ids(&s["alive"]).len() == 8);
@@ -33,7 +34,7 @@ fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
     deployed.start(&["target-sim".to_string()]);
     let results = deployed.results(Duration::from_secs(300));
     eprintln!("compose lockstep run: {:.1} s from image build to results", started.elapsed().as_secs_f64());
-    // Every process but the router exited by itself, successfully.
+    // Every process but the routers exited by itself, successfully.
     let mut services = vec!["target-sim".to_string(), "attacker".into(), "collector".into()];
     services.extend((0..8).map(|i| format!("agent-{i}")));
     for service in &services {
@@ -146,15 +147,15 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
 }
 
 /// A deployment over several hosts, emulated on this one, with mutual TLS: the compose project
-/// runs the router, the world and agents 0..5; agent 6 runs on the host and connects to that
-/// router by address; agent 7 connects to a second router on the host, which connects to the
-/// first with the run's router credential. The results are still those of `cotrack sim`.
+/// runs the two routers, the world and agents 0..5; agent 6 runs on the host and connects to
+/// router 0 by address; agent 7 connects to a third router on the host, which connects to router
+/// 0 with the run's router credential. The results are still those of `cotrack sim`.
 #[test]
 #[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
 fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let deployed = Deployed::written("hosts", &["--tls"]);
-    let mut services: Vec<String> = ["router", "target-sim", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
+    let mut services: Vec<String> = ["router-0", "router-1", "target-sim", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
     services.extend((0..6).map(|i| format!("agent-{i}")));
     deployed.start(&services);
     let bin = |name: &str| Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(name);
@@ -191,6 +192,93 @@ fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
     }
 }
 
+/// The host PID of the router process in `container`.
+fn router_pid(container: &str) -> u32 {
+    let out = docker(&["top", container, "-eo", "pid,args"]);
+    let listing = String::from_utf8_lossy(&out.stdout);
+    let line = listing.lines().find(|l| l.contains("cotrack router")).unwrap_or_else(|| panic!("no router process in {container}: {}", text(&out)));
+    line.split_whitespace().next().and_then(|p| p.parse().ok()).expect("a PID")
+}
+
+/// How often the engine has restarted `container`, counted once it runs again.
+fn restarts_done(container: &str) -> u64 {
+    let out = docker(&["inspect", "--format", "{{.RestartCount}} {{.State.Running}}", container]);
+    let t = String::from_utf8_lossy(&out.stdout);
+    let mut words = t.split_whitespace();
+    let (count, running) = (words.next().and_then(|c| c.parse().ok()).unwrap_or(0), words.next() == Some("true"));
+    if running {
+        count
+    } else {
+        0
+    }
+}
+
+/// Paused containers, unpaused on drop (also when the test fails while they are paused).
+struct Paused<'a>(&'a [String]);
+
+impl Drop for Paused<'_> {
+    fn drop(&mut self) {
+        let mut args = vec!["unpause"];
+        args.extend(self.0.iter().map(String::as_str));
+        let out = docker(&args);
+        if !std::thread::panicking() {
+            assert!(out.status.success(), "docker unpause: {}", text(&out));
+        }
+    }
+}
+
+/// A realtime deployment's two meshed routers, healed as a crash and a freeze are: the process
+/// of the busy router's container killed from the host (`kill -9`, a crash that the restart
+/// policy answers; `docker kill` would be a manual stop, which it ignores), then the other's
+/// once it is back: the agents fail over, skip at most 2 s of ticks beyond a window without a
+/// fault, and nobody is flagged. Then both routers paused for 30 s: within 20 ticks of their
+/// return the honest recent MSEE is under 2x its value before, and nobody is flagged.
+#[test]
+#[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
+fn compose_routers_crashed_or_paused_heal() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    // The default scenario's 20 agents (in four agent hosts, to spare this machine's two cores),
+    // as in the simulator's outage claims and the test of `cotrack up`. A sparse network heals
+    // slower: 8 agents (2 to 3 neighbours each) are not back under 2x within 20 ticks of a
+    // 30 s outage, in the simulator either (see the README's outage section).
+    let deployed = Deployed::written_of("routers", "scenarios/default.toml", 20, &["--mode", "realtime", "--agents-per-process", "5"]);
+    deployed.start(&[]);
+    deployed.wait_status("all 20 agents past the warm-up", Duration::from_secs(90), |s| ids(&s["alive"]).len() == 20 && tick(s) > 30);
+    let status = || deployed.status();
+    let sessions = |service: &str| {
+        let out = deployed.compose(&["exec", "-T", service, "cat", "/proc/net/tcp"]);
+        heal::sessions_on(&String::from_utf8_lossy(&out.stdout), 7447)
+    };
+    // The containers keep their ids across the restarts.
+    let routers: Vec<String> = ["router-0", "router-1"].iter().map(|r| deployed.container(r)).collect();
+    let (quiet, _) = heal::window(&status, 20, || {});
+    for _ in 0..2 {
+        let counts: Vec<usize> = ["router-0", "router-1"].iter().map(|r| sessions(r)).collect();
+        let busy = if counts[0] >= counts[1] { 0 } else { 1 };
+        let name = format!("router-{busy}");
+        // A session per agent (each proves its own identity), the target-sim's, the attacker's
+        // and the collector's.
+        assert!(counts[0] + counts[1] >= 23, "every process has a router: sessions {counts:?}");
+        let (restarts, pid) = (restarts_done(&routers[busy]), router_pid(&routers[busy]));
+        let (skips, flagged) = heal::window(&status, 20, || heal::signal(pid, "KILL"));
+        heal::assert_went_on(&format!("{name}'s process killed ({} sessions)", counts[busy]), &skips, &quiet, &flagged);
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while restarts_done(&routers[busy]) <= restarts {
+            assert!(Instant::now() < deadline, "{name}'s restart policy did not bring it back");
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        let other = format!("router-{}", 1 - busy);
+        assert!(sessions(&other) >= 23, "{other} carries every process now");
+    }
+    heal::assert_heals_from_outage(&status, 20, "both routers paused for 30 s", || {
+        let out = docker(&["pause", &routers[0], &routers[1]]);
+        assert!(out.status.success(), "docker pause: {}", text(&out));
+        let paused = Paused(&routers);
+        std::thread::sleep(Duration::from_secs(30));
+        drop(paused);
+    });
+}
+
 /// A realtime compose deployment driven live: `cotrack status` and `cotrack attack` from the
 /// host (through the state file `deploy up` writes), and from inside the network with the
 /// `cli` service; outsiders refused at the published port; each container holding its own
@@ -223,13 +311,13 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     assert_eq!(try_session(&deployed.endpoint(), Some(&deployed.credential("cli"))), Ok(()));
 
     // Inside each container: its own credential only, 0600 and its user's.
-    for service in ["agent-3", "router", "collector"] {
+    for service in ["agent-3", "router-1", "collector"] {
         let out = deployed.compose(&["exec", "-T", service, "sh", "-c", "id -u; stat -c '%a %u' /run/secrets/cotrack.json; ls /run/secrets"]);
         assert!(out.status.success(), "exec {service}: {}", text(&out));
         let lines: Vec<String> = String::from_utf8_lossy(&out.stdout).lines().map(String::from).collect();
         assert_eq!(lines[1], format!("600 {}", lines[0]), "{service}: the credential is 0600 and its user's: {lines:?}");
         let files: Vec<&str> = lines[2..].iter().map(String::as_str).collect();
-        let expected: &[&str] = if service == "router" { &["cotrack.json", "router.dict"] } else { &["cotrack.json"] };
+        let expected: &[&str] = if service == "router-1" { &["cotrack.json", "router.dict"] } else { &["cotrack.json"] };
         assert_eq!(files, expected, "{service} holds only its own credential");
     }
     // An agent's credential cannot start an attack: the router drops its command.
@@ -294,7 +382,7 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
         .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
         .map(|e| cotrack_net::credentials::Credential::load(&e.path()).expect("credential").password)
         .collect();
-    assert_eq!(passwords.len(), 8 + 5, "agents, target-sim, attacker, collector, cli, router");
+    assert_eq!(passwords.len(), 8 + 6, "agents, target-sim, attacker, collector, cli, two routers");
     let mut texts: Vec<(String, String)> = ["compose.yaml", ".env", "deployment.json", "router.json5", "zenoh.json5", "results.json", "state.json"]
         .iter()
         .map(|f| (f.to_string(), std::fs::read_to_string(deployed.dir.join(f)).unwrap_or_default()))

@@ -5,33 +5,18 @@
 //! bounds every wait and stops what it started, also when it fails.
 
 mod common;
+mod heal;
 mod status;
 
 use common::{alive, assert_all_gone, ids, serial, stderr, UpNetwork};
+use heal::{assert_heals_from_outage, assert_went_on, sessions_on, signal, window};
 use serde_json::Value;
 use status::{assert_flagged_within_5_ticks, attacked_and_flagged};
-use std::collections::BTreeMap;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// How long a window of skipped ticks is watched, with and without a fault.
-const WINDOW: Duration = Duration::from_secs(6);
-/// Two seconds of ticks (dt = 0.1 s): what a router's death may cost an agent beyond what the
-/// same window costs it without one.
-const SKIPS_ALLOWED: u64 = 20;
-
-fn signal(pid: u32, name: &str) {
-    assert!(Command::new("kill").args([&format!("-{name}"), &pid.to_string()]).status().expect("kill").success(), "kill -{name} {pid}");
-}
-
-/// The client sessions a router has now: established sockets on its port (Linux).
+/// The client sessions a router of this host has now.
 fn clients_of(port: u16) -> usize {
-    let table = std::fs::read_to_string("/proc/net/tcp").unwrap_or_default();
-    let local = format!(":{port:04X}");
-    table.lines().skip(1).filter(|l| {
-        let cols: Vec<&str> = l.split_whitespace().collect();
-        cols.len() > 3 && cols[1].ends_with(&local) && cols[3] == "01"
-    }).count()
+    sessions_on(&std::fs::read_to_string("/proc/net/tcp").unwrap_or_default(), port)
 }
 
 fn router_ports(net: &UpNetwork) -> Vec<u16> {
@@ -42,64 +27,6 @@ fn router_ports(net: &UpNetwork) -> Vec<u16> {
 fn try_status(net: &UpNetwork) -> Option<Value> {
     let out = net.cotrack(&["status", "--json"]);
     out.status.success().then(|| serde_json::from_slice(&out.stdout).ok()).flatten()
-}
-
-fn skipped(s: &Value) -> BTreeMap<u64, u64> {
-    s["skipped"].as_array().map(|a| a.iter().filter_map(|p| Some((p[0].as_u64()?, p[1].as_u64()?))).collect()).unwrap_or_default()
-}
-
-/// Per agent, the ticks skipped over the next `WINDOW` (after `fault` at its start), and every
-/// agent flagged in a status meanwhile.
-fn window(net: &UpNetwork, fault: impl FnOnce()) -> (BTreeMap<u64, u64>, Vec<u64>) {
-    let before = skipped(&net.status());
-    fault();
-    let end = Instant::now() + WINDOW;
-    let mut flagged = Vec::new();
-    let mut last = None;
-    while Instant::now() < end {
-        if let Some(s) = try_status(net) {
-            flagged.extend(ids(&s["flagged"]));
-            last = Some(s);
-        }
-        std::thread::sleep(Duration::from_millis(200));
-    }
-    let after = skipped(&last.expect("the network answered during the window"));
-    let delta = (0..20).map(|a| (a, after.get(&a).copied().unwrap_or(0).saturating_sub(before.get(&a).copied().unwrap_or(0)))).collect();
-    (delta, flagged)
-}
-
-/// The honest recent MSEE (a window of 10 ticks) averaged over `n` statuses 0.4 s apart, and
-/// every agent flagged in them. One window is noisy: in a network without faults one in eleven
-/// was more than twice the average of the 4 s before it; five windows against ten were never
-/// (99 tries, measured).
-fn recent(net: &UpNetwork, n: usize) -> (f64, Vec<u64>) {
-    let mut flagged = Vec::new();
-    let samples: Vec<f64> = (0..n)
-        .filter_map(|_| {
-            std::thread::sleep(Duration::from_millis(400));
-            let s = net.status();
-            flagged.extend(ids(&s["flagged"]));
-            s["recent_msee_pos"].as_f64()
-        })
-        .collect();
-    assert!(samples.len() * 2 > n, "most statuses have a recent MSEE: {samples:?}");
-    (samples.iter().sum::<f64>() / samples.len() as f64, flagged)
-}
-
-/// After every router was away (from the network's tick `before`): the first status of a tick
-/// past the outage (a frozen router's first answers are of before it, the collector's backlog
-/// not yet read), then the one 20 ticks later.
-fn back_and_20_ticks_on(net: &UpNetwork, what: &str, before: u64) -> Value {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let back = loop {
-        if let Some(s) = try_status(net).filter(|s| s["network_tick"].as_u64() > Some(before + 5)) {
-            break s;
-        }
-        assert!(Instant::now() < deadline, "{what}: no status of a later tick 30 s after the routers' return");
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    let t0 = back["network_tick"].as_u64().expect("network_tick");
-    net.wait_status(&format!("{what}: 20 ticks after the return at tick {t0}"), Duration::from_secs(20), |s| s["network_tick"].as_u64() >= Some(t0 + 20))
 }
 
 fn restarts(net: &UpNetwork, name: &str) -> u64 {
@@ -127,19 +54,16 @@ fn a_running_network_heals_from_every_process_death() {
     assert_eq!(ports.len(), 2, "two routers by default");
 
     // One router at a time, the busy one: the agents fail over; nobody is flagged.
-    let (quiet, _) = window(&net, || {});
+    let status = || try_status(&net);
+    let (quiet, _) = window(&status, 20, || {});
     for _ in 0..2 {
         let busy = (0..2).max_by_key(|&k| clients_of(ports[k])).expect("a router");
         let name = format!("router-{busy}");
         let clients = clients_of(ports[busy]);
         assert!(clients >= 20, "{name} carries the network: {clients} sessions");
         let pid = net.pid_of(&name);
-        let (skips, flagged) = window(&net, || signal(pid, "KILL"));
-        eprintln!("{name} killed ({clients} sessions): ticks skipped per agent {skips:?}, without a fault {quiet:?}");
-        assert!(flagged.is_empty(), "{name}'s death flagged {flagged:?}");
-        for (agent, n) in &skips {
-            assert!(*n <= quiet[agent] + SKIPS_ALLOWED, "agent {agent} skipped {n} ticks after {name}'s death, {} without a fault", quiet[agent]);
-        }
+        let (skips, flagged) = window(&status, 20, || signal(pid, "KILL"));
+        assert_went_on(&format!("{name}'s death ({clients} sessions)"), &skips, &quiet, &flagged);
         // Each router dies once here: the busy one, then the other, busy since.
         wait_restarted(&net, &name, 1);
         assert!(clients_of(ports[1 - busy]) >= 20, "the other router carries the network now");
@@ -147,30 +71,22 @@ fn a_running_network_heals_from_every_process_death() {
 
     // Every router at once, killed with the restarts held back, then frozen.
     for (how, seconds) in [("kill", 1), ("kill", 10), ("kill", 60), ("freeze", 1), ("freeze", 10), ("freeze", 60)] {
-        let what = format!("every router {how} for {seconds} s");
-        let (before, _) = recent(&net, 10);
-        let tick = net.status()["network_tick"].as_u64().expect("network_tick");
         let pids: Vec<u32> = (0..2).map(|k| net.pid_of(&format!("router-{k}"))).collect();
         let hold = net.dir.join("hold-restarts");
-        if how == "kill" {
-            std::fs::write(&hold, "").expect("hold the restarts");
-            pids.iter().for_each(|p| signal(*p, "KILL"));
-        } else {
-            pids.iter().for_each(|p| signal(*p, "STOP"));
-        }
-        std::thread::sleep(Duration::from_secs(seconds));
-        if how == "kill" {
-            std::fs::remove_file(&hold).expect("release the restarts");
-        } else {
-            pids.iter().for_each(|p| signal(*p, "CONT"));
-        }
-        let after = back_and_20_ticks_on(&net, &what, tick);
-        assert!(ids(&after["flagged"]).is_empty(), "{what}: flagged 20 ticks after the return: {after}");
-        assert_eq!(ids(&after["alive"]).len(), 20, "{what}: {after}");
-        let (now, flagged) = recent(&net, 5);
-        eprintln!("{what}: recent MSEE {before:.4} m² before, {now:.4} m² from 20 ticks after the return on; flagged {flagged:?}");
-        assert!(now < 2.0 * before, "{what}: recent MSEE {now} m² from 20 ticks after the return on, {before} m² before");
-        assert!(flagged.is_empty(), "{what}: flagged after the return: {flagged:?}");
+        assert_heals_from_outage(&status, 20, &format!("every router {how} for {seconds} s"), || {
+            if how == "kill" {
+                std::fs::write(&hold, "").expect("hold the restarts");
+                pids.iter().for_each(|p| signal(*p, "KILL"));
+            } else {
+                pids.iter().for_each(|p| signal(*p, "STOP"));
+            }
+            std::thread::sleep(Duration::from_secs(seconds));
+            if how == "kill" {
+                std::fs::remove_file(&hold).expect("release the restarts");
+            } else {
+                pids.iter().for_each(|p| signal(*p, "CONT"));
+            }
+        });
     }
 
     // A live attack is flagged within 5 ticks, as on a network that never failed.

@@ -53,6 +53,16 @@ pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0").expect("a free port").local_addr().expect("addr").port()
 }
 
+/// A free port whose successor is free too: a deployment's two routers are published on both.
+pub fn free_port_pair() -> u16 {
+    loop {
+        let port = free_port();
+        if port < u16::MAX && std::net::TcpListener::bind(("127.0.0.1", port + 1)).is_ok() {
+            return port;
+        }
+    }
+}
+
 /// A compose deployment of the test's, with everything it made removed on drop.
 pub struct Deployed {
     pub run: String,
@@ -95,7 +105,7 @@ impl Deployed {
         let run = format!("test-{name}-{}", std::process::id());
         let project = format!("cotrack-{run}");
         let image = format!("cotrack:{run}");
-        let port = free_port();
+        let port = free_port_pair();
         let dir = tmp.path().join("deployment");
         // From here on, whatever happens, drop removes what was made.
         let swarm = kind == "swarm";
@@ -143,9 +153,14 @@ impl Deployed {
         format!("{}-net", self.project)
     }
 
-    /// The router's endpoint on the host's loopback.
+    /// Router 0's endpoint on the host's loopback.
     pub fn endpoint(&self) -> String {
-        format!("{}/127.0.0.1:{}", self.scheme, self.port)
+        self.endpoint_of(0)
+    }
+
+    /// Router `k`'s endpoint on the host's loopback.
+    pub fn endpoint_of(&self, k: u16) -> String {
+        format!("{}/127.0.0.1:{}", self.scheme, self.port + k)
     }
 
     /// The credential file of one of the deployment's identities (`cli`, `agent-3`, ...).
@@ -153,10 +168,11 @@ impl Deployed {
         self.dir.join("secrets").join(format!("{name}.json"))
     }
 
-    /// The collector's status, through the router's port on the host's loopback, as the CLI.
+    /// The collector's status, through the routers' ports on the host's loopback (whichever
+    /// answers), as the CLI.
     pub fn status(&self) -> Option<Value> {
-        let (endpoint, cli) = (self.endpoint(), self.credential("cli"));
-        let out = bounded(cotrack(&["status", "--json", "--run", &self.run, "--connect", &endpoint, "--credentials", cli.to_str().expect("utf-8")]), Duration::from_secs(20));
+        let (endpoints, cli) = (format!("{},{}", self.endpoint_of(0), self.endpoint_of(1)), self.credential("cli"));
+        let out = bounded(cotrack(&["status", "--json", "--run", &self.run, "--connect", &endpoints, "--credentials", cli.to_str().expect("utf-8")]), Duration::from_secs(20));
         out.status.success().then(|| serde_json::from_slice(&out.stdout).ok()).flatten()
     }
 
