@@ -29,6 +29,26 @@ async fn open(endpoint: &str, credentials: Option<&Path>) -> Result<zenoh::Sessi
     }
 }
 
+/// Opens a router session that dials `endpoint` (and listens on loopback only), failing unless
+/// the link is made within a few seconds.
+async fn join_as_router(endpoint: &str, credentials: &Path) -> Result<zenoh::Session, String> {
+    let mut args = cotrack_net::ZenohArgs { mode: Some(cotrack_net::args::Mode::Router), connect: vec![endpoint.to_string()], listen: vec!["tcp/127.0.0.1:0".into()], ..Default::default() }.with_credentials(Some(credentials));
+    args.cfg.push("connect/timeout_ms:{ router: 3000, peer: 3000, client: 3000 }".into());
+    args.cfg.push("connect/exit_on_failure:{ router: true, peer: true, client: true }".into());
+    match tokio::time::timeout(Duration::from_secs(10), cotrack_net::open(&args)).await {
+        Ok(Ok(session)) => Ok(session),
+        Ok(Err(e)) => Err(format!("{e:#}")),
+        Err(_) => Err("timed out".into()),
+    }
+}
+
+/// The endpoints a process of ours listens on, from its command line (Linux).
+fn listeners_of(pid: u32) -> Vec<String> {
+    let line = std::fs::read(format!("/proc/{pid}/cmdline")).expect("cmdline");
+    let args: Vec<String> = line.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+    args.windows(2).filter(|w| w[0] == "--listen").map(|w| w[1].clone()).collect()
+}
+
 fn port_of(endpoint: &str) -> u16 {
     endpoint.rsplit(':').next().and_then(|p| p.parse().ok()).unwrap_or_else(|| panic!("no port in {endpoint}"))
 }
@@ -188,6 +208,18 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
     assert_eq!(ids(&after["alive"]).len(), 20, "{after}");
     assert_eq!(after["rejoins"], serde_json::json!([]), "nobody was cut off: {after}");
     assert!(common::alive(router_0), "the router survived (the same process: not restarted)");
+
+    // The routers' mesh takes routers only: on router 0's mesh listener (mutual TLS, though the
+    // clients use passwords) router 1's credential makes a link, agent 3's (a password, no
+    // certificate) does not.
+    let mesh: Vec<String> = listeners_of(router_0).into_iter().filter(|l| *l != endpoint).collect();
+    assert!(mesh.len() == 1 && mesh[0].starts_with("tls/"), "router 0 listens for the mesh over TLS: {mesh:?}");
+    rt.block_on(async {
+        let router = join_as_router(&mesh[0], &secrets.join("router-1.json")).await.expect("router 1's credential joins the mesh");
+        let _ = router.close().await;
+        let agent = join_as_router(&mesh[0], &secrets.join("agent-3.json")).await;
+        assert!(agent.is_err(), "agent 3's credential joined the routers' mesh");
+    });
 
     let out = net.cotrack(&["down"]);
     assert!(out.status.success(), "{}", stderr(&out));
