@@ -9,7 +9,7 @@ mod heal;
 mod status;
 
 use common::{alive, assert_all_gone, ids, serial, stderr, UpNetwork};
-use heal::{assert_heals_from_outage, assert_went_on, sessions_on, signal, window};
+use heal::{assert_heals_from_outage, assert_went_on, mean_of, sessions_on, signal, window};
 use serde_json::Value;
 use status::{assert_flagged_within_5_ticks, attacked_and_flagged};
 use std::time::{Duration, Instant};
@@ -63,7 +63,7 @@ fn a_running_network_heals_from_every_process_death() {
         assert!(clients >= 20, "{name} carries the network: {clients} sessions");
         let pid = net.pid_of(&name);
         let (skips, flagged) = window(&status, 20, || signal(pid, "KILL"));
-        assert_went_on(&format!("{name}'s death ({clients} sessions)"), &skips, &quiet, &flagged);
+        assert_went_on(&format!("{name}'s death ({clients} sessions)"), &skips, &mean_of(&[&quiet]), heal::SKIPS_ALLOWED, &flagged);
         // Each router dies once here: the busy one, then the other, busy since.
         wait_restarted(&net, &name, 1);
         assert!(clients_of(ports[1 - busy]) >= 20, "the other router carries the network now");

@@ -64,14 +64,20 @@ pub fn window(status: &impl Fn() -> Option<Value>, agents: u64, fault: impl FnOn
     (delta, flagged)
 }
 
-/// Asserts that no agent skipped more than [`SKIPS_ALLOWED`] ticks beyond what it skipped
-/// without a fault, and that nobody was flagged.
-pub fn assert_went_on(what: &str, skips: &BTreeMap<u64, u64>, quiet: &BTreeMap<u64, u64>, flagged: &[u64]) {
+/// Per agent, the mean of the ticks skipped in several windows without a fault.
+pub fn mean_of(windows: &[&BTreeMap<u64, u64>]) -> BTreeMap<u64, f64> {
+    let agents: std::collections::BTreeSet<u64> = windows.iter().flat_map(|w| w.keys().copied()).collect();
+    agents.into_iter().map(|a| (a, windows.iter().map(|w| w.get(&a).copied().unwrap_or(0) as f64).sum::<f64>() / windows.len().max(1) as f64)).collect()
+}
+
+/// Asserts that no agent skipped more than `allowed` ticks beyond what it skipped without a
+/// fault (`quiet`, per agent), and that nobody was flagged.
+pub fn assert_went_on(what: &str, skips: &BTreeMap<u64, u64>, quiet: &BTreeMap<u64, f64>, allowed: u64, flagged: &[u64]) {
     eprintln!("{what}: ticks skipped per agent {skips:?}, without a fault {quiet:?}");
     assert!(flagged.is_empty(), "{what} flagged {flagged:?}");
     for (agent, n) in skips {
-        let without = quiet.get(agent).copied().unwrap_or(0);
-        assert!(*n <= without + SKIPS_ALLOWED, "agent {agent} skipped {n} ticks after {what}, {without} without a fault");
+        let without = quiet.get(agent).copied().unwrap_or(0.0);
+        assert!(*n as f64 <= without + allowed as f64, "agent {agent} skipped {n} ticks after {what}, {without} without a fault ({allowed} more allowed)");
     }
 }
 
