@@ -229,7 +229,7 @@ impl Drop for Paused<'_> {
 
 /// What a router container's crash may cost an agent in compose beyond a window without a
 /// fault: the 2 s that `cotrack up` keeps to plus the lease (3 s). In compose the 2 s is not
-/// kept every time: in 4 of 6 runs a crash cost at most 12 ticks per agent beyond the windows
+/// kept every time: in 5 of 7 runs a crash cost at most 12 ticks per agent beyond the windows
 /// without it, in the other 2 (the first crash, of the router every client was on) up to 34
 /// and 43 ticks, every agent at once, as if the clients had waited for the lease to see their
 /// router gone (not found out yet; see the README's outage section).
