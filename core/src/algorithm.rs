@@ -13,7 +13,7 @@ pub enum Algorithm {
     /// The centralised Kalman filter over every agent's range: the accuracy floor, no network.
     Ckf,
     /// A distributed Kalman filter: each agent's own range in information form, the L rounds
-    /// as consensus on information (after Kamal et al., DESIGN section 7). Beyond the paper.
+    /// as consensus on information (after Kamal et al.). Beyond the paper.
     Dkf,
 }
 

@@ -1,4 +1,4 @@
-//! False data injection (DESIGN section 4): additive on the victim's own `y_i`, computed by an
+//! False data injection (the paper's attack model): additive on the victim's own `y_i`, computed by an
 //! attack source that is not part of any agent. A plan is a list of episodes; the victim only
 //! ever receives the injected numbers.
 

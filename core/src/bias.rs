@@ -1,4 +1,4 @@
-//! The dkf's compensation of a flagged range (DESIGN section 7): while an agent's own range is
+//! The dkf's compensation of a flagged range: while an agent's own range is
 //! flagged, a two-state Kalman filter tracks its bias and the bias's rate, observed as the
 //! range's residual against the position its neighbours' ranges alone fix (the cross-check,
 //! which holds no own range and no prediction), each modelled as a random walk, so that a

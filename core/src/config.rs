@@ -1,4 +1,4 @@
-//! Scenario keys (DESIGN section 2): one flat set of named values with defaults, deserialised
+//! Scenario keys: one flat set of named values with defaults, deserialised
 //! with serde from any self-describing format (the experiment layer merges a scenario file's
 //! layers and `--set` into one tree; a distributed run's processes read the resolved keys as
 //! JSON), so every source goes through the same types and checks and errors name the key.
@@ -64,7 +64,7 @@ named_values!(
     Statistic { Rms = "rms", Norm = "norm" }
 );
 named_values!(
-    /// How an agent learns `f(k-1)` of eq. 10 (DESIGN section 2).
+    /// How an agent learns `f(k-1)` of eq. 10.
     FMode { Distributed = "distributed", Exact = "exact" }
 );
 named_values!(
@@ -72,7 +72,7 @@ named_values!(
     Profile { Stable = "stable", Literal = "literal" }
 );
 named_values!(
-    /// How an attack's magnitude evolves within an episode (DESIGN section 4).
+    /// How an attack's magnitude evolves within an episode.
     Shape { Bias = "bias", Ramp = "ramp", Random = "random", Stealthy = "stealthy" }
 );
 
@@ -153,7 +153,7 @@ macro_rules! keys {
 }
 
 keys!(
-    /// The scenario's attack (DESIGN section 4); no victims means no attack.
+    /// The scenario's attack; no victims means no attack.
     AttackConfig {
         /// How many victims to draw at random (ignored when `victim_ids` is given).
         "victims" => victims: u32 = 0,
@@ -201,7 +201,7 @@ keys!(
 );
 
 keys!(
-    /// Every numeric and switch key of a scenario (DESIGN section 2), with the stable defaults.
+    /// Every numeric and switch key of a scenario, with the stable defaults.
     Config {
         "agents" => agents: u32 = 20,
         "p" => p: f64 = 0.5,
@@ -269,7 +269,7 @@ keys!(
     }
 );
 
-/// The keys that `profile = "literal"` sets (DESIGN section 2, "Two profiles").
+/// The keys that `profile = "literal"` sets.
 pub const LITERAL_PRESETS: &[&str] = &["row_norm", "step", "beta", "rho_mode", "statistic"];
 
 impl Config {

@@ -1,5 +1,5 @@
 //! Consensus on estimates (eq. 7), the local and global mismatches (eq. 10, 12), and the
-//! componentwise hull that the distributed `f^` is computed from (DESIGN section 2).
+//! componentwise hull that the distributed `f^` is computed from (Algorithm 2).
 
 use crate::ncv::State;
 use serde::{Deserialize, Serialize};

@@ -1,5 +1,5 @@
-//! The saturated measurement update of Algorithm 1 (eq. 5-6 with the profile switches of
-//! DESIGN section 2): innovation, saturation gain, step.
+//! The saturated measurement update of Algorithm 1 (eq. 5-6, with the
+//! switches of the two profiles): innovation, saturation gain, step.
 
 use crate::config::Step;
 use crate::multilateration::Geometry;

@@ -1,4 +1,4 @@
-//! The information-form pieces of the distributed Kalman filter (`dkf`, DESIGN section 7):
+//! The information-form pieces of the distributed Kalman filter (`dkf`):
 //! an information pair `(v, V)` (vector and matrix), its packed wire form, the NCV prediction
 //! of a covariance, one range's information linearised at a prediction, and the consensus step
 //! on pairs. Pure functions; every sum runs in the order the caller gives (ascending neighbour

@@ -1,4 +1,4 @@
-//! Metrics of DESIGN section 2: MSEE (eq. 14) per agent and averaged (eq. 15), for position and
+//! The paper's metrics: MSEE (eq. 14) per agent and averaged (eq. 15), for position and
 //! full state; detection rates per (agent, tick); detection delay per attack episode.
 
 use crate::ncv::State;

@@ -1,4 +1,4 @@
-//! Linearised TOA multilateration (paper eq. 3-4, DESIGN section 2).
+//! Linearised TOA multilateration (paper eq. 3-4).
 //!
 //! For neighbour j of agent i, `r_i^2 - r_j^2 = ||p_i||^2 - ||p_j||^2 - 2 (p_i - p_j)^T p_T`, so
 //! row j is `y_ij = (r_i^2 - r_j^2 - ||p_i||^2 + ||p_j||^2) / 2` with `H_i` row `[(p_j - p_i)^T, 0]`.
@@ -84,7 +84,7 @@ impl Geometry {
     }
 
     /// How injected data given in row-normalised metres enters this agent's `y` row: as it is
-    /// with normalisation, multiplied by the row's length without (DESIGN section 4).
+    /// with normalisation, multiplied by the row's length without.
     pub fn injection_scale(&self, row: usize) -> f64 {
         if self.row_norm {
             1.0

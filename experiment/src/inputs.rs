@@ -1,5 +1,5 @@
 //! Recorded inputs: a JSON file that gives a run's every input explicitly, so that the run
-//! draws nothing at all and is fully determined by DESIGN.md. Schema (n agents, K ticks):
+//! draws nothing at all and is fully determined by the model's equations. Schema (n agents, K ticks):
 //!
 //! - `config`: scenario keys (as in a TOML scenario), optionally `runs`: ["alg1", "alg2", "ckf"]
 //! - `positions` [n][3], `adjacency` [n][n] of 0/1 (symmetric, connected)

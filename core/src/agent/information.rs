@@ -1,4 +1,4 @@
-//! The `dkf` in the agent (DESIGN section 7, after Kamal et al.'s information-weighted
+//! The `dkf` in the agent (after Kamal et al.'s information-weighted
 //! consensus): each tick it predicts its state and covariance, turns the prior into an
 //! information pair weighted 1/N and adds its own range's information, runs the L rounds as
 //! consensus on the pairs (which tends to the network's average, 1/N of the centralised

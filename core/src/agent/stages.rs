@@ -1,5 +1,5 @@
-//! Closing a stage: the start-up rounds, the measurement update of stage 0 (steps 1-4 of
-//! DESIGN section 2, or the `dkf`'s information), the consensus rounds, and the tick's report.
+//! Closing a stage: the start-up rounds, the measurement update of stage 0 (the
+//! multilateration update before consensus, or the `dkf`'s information), the consensus rounds, and the tick's report.
 
 use super::*;
 use crate::resilient;
@@ -116,7 +116,7 @@ impl Agent {
         self.events.push_back(Event::Started { f_hat: self.mismatch });
     }
 
-    /// Steps 1-4 of DESIGN section 2 for this tick.
+    /// The multilateration update before consensus, for this tick.
     fn measurement_update(&mut self, inbox: &Inbox) {
         self.adopt_neighbours_mean(inbox);
         let p = &self.params;
