@@ -411,13 +411,20 @@ impl Agent {
         if self.started && tick <= self.tick {
             return;
         }
+        // Left at a tick's last stage for the next tick, the messages already in for that
+        // tick's first stage are the new stage's.
+        let next_is_new = self.started && self.next_key() == (tick.0, 0);
         self.started = true;
         self.tick = tick;
         self.stage = 0;
         self.hull = None;
         self.inputs = TickInputs::default();
         self.outcome = TickOutcome::default();
-        self.inbox.clear();
+        if next_is_new {
+            std::mem::swap(&mut self.inbox, &mut self.next_inbox);
+        } else {
+            self.inbox.clear();
+        }
         self.next_inbox.clear();
         self.ahead.retain(|(t, _), _| *t >= tick.0);
         // A skip before a rejoin's adoption could take place leaves the state as stale.

@@ -261,6 +261,42 @@ fn behind_in_realtime_a_node_a_tick_behind_its_neighbours_catches_up_with_them()
     }
 }
 
+/// Left behind at its tick's last stage (its neighbour's last message of the tick lost, as in a
+/// router's death), a node goes on at the neighbour's next tick with the neighbour's first
+/// message of it, which came while it was still behind: kept, not dropped with the abandoned
+/// tick's, or the node waits a whole slot for what it had, and its neighbours for it, until
+/// the network falls into step again (measured in compose: every agent skipping about one tick
+/// in three for 2 to 3 s after a router's death, each stage-0 deadline missing one neighbour).
+#[test]
+fn catching_up_from_a_ticks_last_stage_keeps_the_next_ticks_first_messages() {
+    let mut nodes = realtime_pair();
+    for tick in 1..=2 {
+        nodes.iter_mut().for_each(|n| n.handle_measurement(Duration::ZERO, measurement(tick)));
+        if tick == 1 {
+            exchange(&mut nodes, Duration::ZERO);
+        }
+    }
+    let _ = nodes.iter_mut().map(reported).count();
+    // Tick 2 in step up to its last stage.
+    while nodes[1].agent().stage() < config().rounds {
+        let sent: Vec<Vec<NeighborMessage>> = nodes.iter_mut().map(|n| std::iter::from_fn(|| n.poll_transmit()).collect()).collect();
+        for (from, messages) in sent.iter().enumerate() {
+            messages.iter().for_each(|m| nodes[1 - from].handle_neighbour(Duration::ZERO, m));
+        }
+    }
+    let last_of_1: Vec<NeighborMessage> = std::iter::from_fn(|| nodes[1].poll_transmit()).collect();
+    last_of_1.iter().for_each(|m| nodes[0].handle_neighbour(Duration::ZERO, m));
+    assert_eq!(reported(&mut nodes[0]), [2]);
+    let lost: Vec<NeighborMessage> = std::iter::from_fn(|| nodes[0].poll_transmit()).collect();
+    assert!(lost.iter().all(|m| m.tick == Tick(2)), "agent 0's last message of tick 2, lost");
+    nodes[0].handle_measurement(Duration::ZERO, measurement(3));
+    nodes[1].handle_measurement(Duration::ZERO, measurement(3));
+    exchange(&mut nodes, Duration::ZERO);
+    assert_eq!(reported(&mut nodes[1]), [3], "agent 1 left tick 2 for tick 3 and did it with agent 0");
+    assert_eq!(nodes[1].stats().stages_timed_out, 0, "no deadline waited for");
+    assert_eq!(reported(&mut nodes[0]), [3]);
+}
+
 /// Five clean ticks of a realtime dkf pair; then ticks 6, 7 and 8 come while both are busy,
 /// tick 8 with agent 0's range 3 m long. Agent 0's reports from tick 6 on.
 fn dkf_pair_attacked_at_8_after(before_8: impl FnOnce(&mut Node)) -> Vec<crate::agent::TickReport> {
