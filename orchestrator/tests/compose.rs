@@ -227,14 +227,6 @@ impl Drop for Paused<'_> {
     }
 }
 
-/// What a router container's crash may cost an agent in compose beyond a window without a
-/// fault: the 2 s that `cotrack up` keeps to plus the lease (3 s). In compose the 2 s is not
-/// kept every time: in 5 of 7 runs a crash cost at most 12 ticks per agent beyond the windows
-/// without it, in the other 2 (the first crash, of the router every client was on) up to 34
-/// and 43 ticks, every agent at once, as if the clients had waited for the lease to see their
-/// router gone (not found out yet; see the README's outage section).
-const COMPOSE_SKIPS_ALLOWED: u64 = heal::SKIPS_ALLOWED + 30;
-
 /// A realtime deployment's two meshed routers, healed as a crash and a freeze are: the process
 /// of the busy router's container killed from the host (`kill -9`, a crash that the restart
 /// policy answers; `docker kill` would be a manual stop, which it ignores), then the other's
@@ -268,7 +260,7 @@ fn compose_routers_crashed_or_paused_heal() {
         assert!(counts[0] + counts[1] >= 23, "every process has a router: sessions {counts:?}");
         let (restarts, pid) = (restarts_done(&routers[busy]), router_pid(&routers[busy]));
         // What the network skips without a fault: windows right before and after the one with
-        // it, as this network's own skips drift with the machine's load (4 to 45 ticks in 6 s
+        // it, as this network's own skips drift with the machine's load (0 to 9 ticks in 6 s
         // per agent, measured).
         let (before, _) = heal::window(&status, 20, || {});
         let (skips, flagged) = heal::window(&status, 20, || heal::signal(pid, "KILL"));
@@ -278,7 +270,7 @@ fn compose_routers_crashed_or_paused_heal() {
             std::thread::sleep(Duration::from_millis(200));
         }
         let (after, _) = heal::window(&status, 20, || {});
-        heal::assert_went_on(&format!("{name}'s process killed ({} sessions)", counts[busy]), &skips, &heal::mean_of(&[&before, &after]), COMPOSE_SKIPS_ALLOWED, &flagged);
+        heal::assert_went_on(&format!("{name}'s process killed ({} sessions)", counts[busy]), &skips, &heal::mean_of(&[&before, &after]), heal::SKIPS_ALLOWED, &flagged);
         let other = format!("router-{}", 1 - busy);
         assert!(sessions(&other) >= 23, "{other} carries every process now");
     }
