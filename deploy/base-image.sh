@@ -2,20 +2,28 @@
 # Makes a local Debian bookworm base image without any registry: debootstrap --variant=minbase
 # from the Debian package mirror apt already uses, then docker import.
 #   deploy/base-image.sh [IMAGE]      (default cotrack-base:bookworm)
-# Needs root and debootstrap (apt-get install debootstrap); labels the image project=cotrack.
+# Needs debootstrap (installed if missing) and root for it (sudo when not root); labels the
+# image project=cotrack.
 set -euo pipefail
 image=${1:-cotrack-base:bookworm}
 if docker image inspect "$image" >/dev/null 2>&1; then
   echo "$image exists"
   exit 0
 fi
-command -v debootstrap >/dev/null || { apt-get update -qq && apt-get install -y -qq debootstrap; }
-# The Debian mirror (DEBIAN_MIRROR to use another one, e.g. a local mirror).
-mirror=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
+as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
+command -v debootstrap >/dev/null || { as_root apt-get update -qq && as_root apt-get install -y -qq debootstrap; }
+# The Debian mirror apt uses here (its first archive that is not the security one), or
+# DEBIAN_MIRROR.
+apt_mirror() {
+  cat /etc/apt/sources.list /etc/apt/sources.list.d/*.list /etc/apt/sources.list.d/*.sources 2>/dev/null \
+    | grep -v '^[[:space:]]*#' | grep -oE 'https?://[^ ]+' | grep -v -- '-security' | head -n 1
+}
+mirror=${DEBIAN_MIRROR:-$(apt_mirror)}
+[ -n "$mirror" ] || { echo "no Debian mirror in apt's sources: set DEBIAN_MIRROR" >&2; exit 2; }
 root=$(mktemp -d /tmp/cotrack-rootfs.XXXXXX)
-trap 'rm -rf "$root"' EXIT
-debootstrap --variant=minbase bookworm "$root" "$mirror"
+trap 'as_root rm -rf "$root"' EXIT
+as_root debootstrap --variant=minbase bookworm "$root" "$mirror"
 # Smaller and reproducible: no apt caches or logs in the image.
-rm -rf "$root"/var/cache/apt/archives/*.deb "$root"/var/lib/apt/lists/* "$root"/var/log/*
-tar -C "$root" -c . | docker import --change 'LABEL project=cotrack' --change 'CMD ["/bin/bash"]' - "$image"
+as_root sh -c "rm -rf '$root'/var/cache/apt/archives/*.deb '$root'/var/lib/apt/lists/* '$root'/var/log/*"
+as_root tar -C "$root" -c . | docker import --change 'LABEL project=cotrack' --change 'CMD ["/bin/bash"]' - "$image"
 echo "$image built from $mirror"

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Print the flagged agents of a running cotrack network, tick by tick.
 
-Reads the run's JSON telemetry (`cotrack/<run>/telemetry`, schema in the README) with the
+Reads the run's JSON telemetry (`cotrack/<run>/telemetry`, schema in docs/src/watching.md) with the
 eclipse-zenoh package, as the run's CLI identity: the state file that `cotrack up` or
 `cotrack deploy up` wrote names the run, its router and the CLI's credential file.
 

@@ -30,7 +30,7 @@ fn require_manager() -> Result<()> {
     match state.split_whitespace().collect::<Vec<_>>().as_slice() {
         ["active", "true"] => Ok(()),
         ["active", _] => bail!("this Docker engine is a swarm worker: deploy the stack from a manager (docker node ls there)"),
-        [other, ..] => bail!("this Docker engine is not in a swarm (state {other}): docker swarm init --advertise-addr ADDRESS on the first machine, docker swarm join on the others (README, Docker Swarm)"),
+        [other, ..] => bail!("this Docker engine is not in a swarm (state {other}): docker swarm init --advertise-addr ADDRESS on the first machine, docker swarm join on the others (docs/src/deployment.md, Docker Swarm)"),
         [] => bail!("docker info said nothing of a swarm"),
     }
 }

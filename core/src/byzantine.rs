@@ -1,4 +1,4 @@
-//! Compromised agents (README: Compromised agents): which agents lie, and what a lying agent sends. The
+//! Compromised agents (docs/src/byzantine.md): which agents lie, and what a lying agent sends. The
 //! lie is computed inside the compromised agent from its own honest state (it knows no ground
 //! truth), so the simulator and a compromised agent process send the same bits. Honest agents
 //! never see who lies: the set reaches only the liars themselves and the metrics.

@@ -77,7 +77,7 @@ named_values!(
 );
 
 named_values!(
-    /// What a compromised agent sends instead of its honest messages (README: Compromised agents).
+    /// What a compromised agent sends instead of its honest messages (docs/src/byzantine.md).
     Strategy { Offset = "offset", Noise = "noise", Pull = "pull", Hull = "hull", Equivocate = "equivocate" }
 );
 
@@ -181,7 +181,7 @@ keys!(
 );
 
 keys!(
-    /// Compromised agents (`[byzantine]`, README: Compromised agents): they hold valid credentials and
+    /// Compromised agents (`[byzantine]`, docs/src/byzantine.md): they hold valid credentials and
     /// send whatever their strategy says in their range, consensus and hull messages.
     ByzantineConfig {
         /// How many agents to draw at random (ignored when `ids` is given).
@@ -255,7 +255,7 @@ keys!(
         /// The dkf's plain rounds: `metropolis` (local weights from both ends' degrees) or
         /// `eps` (every link `eps`, as Algorithms 1 and 2). W-MSR's rounds always use `eps`.
         "dkf_weights" => dkf_weights: ConsensusWeights = ConsensusWeights::Metropolis,
-        /// W-MSR's F for every algorithm's rounds (README: Compromised agents): per component, the F
+        /// W-MSR's F for every algorithm's rounds (docs/src/byzantine.md): per component, the F
         /// largest neighbour values above one's own and the F smallest below it are left out;
         /// the hull takes the (F+1)-th largest / smallest. 0 = plain consensus.
         "resilient_f" => resilient_f: u32 = 0,

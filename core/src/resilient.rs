@@ -1,4 +1,4 @@
-//! Resilient consensus (README: Compromised agents): W-MSR after LeBlanc et al. (2013) for the
+//! Resilient consensus (docs/src/byzantine.md): W-MSR after LeBlanc et al. (2013) for the
 //! estimates of Algorithms 1 and 2, a trimmed max/min for their hull, and a trimmed consensus
 //! on the `dkf`'s information pairs. With at most F liars among the neighbours, whatever is
 //! kept lies within the honest neighbours' values (and one's own), so no liar can drag an
@@ -122,8 +122,8 @@ pub fn merge_hulls(own: &Hull, hulls: &[Hull], f: usize) -> Hull {
 
 /// How much further than the (F+1)-th furthest neighbour (squared, in one's own information
 /// metric) one of the F furthest may be and still be kept: a factor of `sqrt(1.5)`, about 1.22,
-/// in distance. Measured on `scenarios/byzantine.toml`, seeds 1..=20 (README: Compromised
-/// agents): F = 2 without liars costs the dkf 1.28 times its plain MSEE, against 1.51 when the
+/// in distance. Measured on `scenarios/byzantine.toml`, seeds 1..=20 (docs/src/byzantine.md):
+/// F = 2 without liars costs the dkf 1.28 times its plain MSEE, against 1.51 when the
 /// F furthest always go; the liars of every strategy do less harm, not more; at 3 (1.73 in
 /// distance) two equivocating liars break through on seed 7, whose graph is not 5-robust.
 pub const SPREAD_TOLERANCE: f64 = 1.5;

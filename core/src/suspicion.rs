@@ -1,4 +1,4 @@
-//! Suspecting neighbours (README: Compromised agents): each agent checks, once per tick, each
+//! Suspecting neighbours (docs/src/byzantine.md): each agent checks, once per tick, each
 //! neighbour's message against the others'. After the measurement update the honest estimates
 //! of a neighbourhood differ by what their own ranges told them; a lie that matters stands out
 //! from that spread. A neighbour is suspected when its distance to the componentwise median

@@ -1,7 +1,7 @@
 //! The run's telemetry: one JSON message per tick on `cotrack/<run>/telemetry`, published by
 //! the collector of a network that stays up, for any zenoh client (the dashboard of
 //! `cotrack watch`, a notebook). JSON, not the postcard of the runtime's own messages, so that
-//! a reader needs no cotrack code; the README gives the schema with an example.
+//! a reader needs no cotrack code; docs/src/watching.md gives the schema with an example.
 //!
 //! Ground truth (`truth`, `attacked`, `lying`) is marked as such: it comes from the target-sim,
 //! the attacker's log and the compromised agents' own reports, never from an honest agent.

@@ -303,15 +303,15 @@ fn byzantine_runs_report_robustness_and_suspicion() {
     assert!(md.contains("suspicion TPR / FPR") && wmsr.ends_with("| 1.000 / 0.0000 |"), "{md}");
 }
 
-/// `cotrack compare --readme FILE` rewrites the section between the markers, nothing else.
+/// `cotrack compare --update FILE` rewrites the section between the markers, nothing else.
 #[test]
-fn compare_rewrites_the_readme_section() {
+fn compare_rewrites_the_section_of_a_markdown_file() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let readme = tmp.path().join("README.md");
+    let readme = tmp.path().join("results.md");
     std::fs::write(&readme, "# Results\n<!-- cotrack compare: begin -->\nstale\n<!-- cotrack compare: end -->\nthe rest\n").expect("write");
     let out = cotrack(&[
         "compare", "scenarios/default.toml", "--seeds", "1..=2", "--set", "ticks=20", "--algorithm", "alg2,ckf", "--quiet",
-        "--out", tmp.path().to_str().expect("utf-8"), "--readme", readme.to_str().expect("utf-8"),
+        "--out", tmp.path().to_str().expect("utf-8"), "--update", readme.to_str().expect("utf-8"),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = std::fs::read_to_string(&readme).expect("read");
@@ -319,6 +319,6 @@ fn compare_rewrites_the_readme_section() {
     assert!(!text.contains("stale") && text.starts_with("# Results\n") && text.ends_with("<!-- cotrack compare: end -->\nthe rest\n"), "{text}");
     assert!(text.contains(md.trim_end()), "the section is compare.md: {text}");
     std::fs::write(&readme, "no markers here\n").expect("write");
-    let out = cotrack(&["compare", "scenarios/default.toml", "--seeds", "1..=1", "--set", "ticks=5", "--algorithm", "ckf", "--quiet", "--out", tmp.path().to_str().expect("utf-8"), "--readme", readme.to_str().expect("utf-8")]);
+    let out = cotrack(&["compare", "scenarios/default.toml", "--seeds", "1..=1", "--set", "ticks=5", "--algorithm", "ckf", "--quiet", "--out", tmp.path().to_str().expect("utf-8"), "--update", readme.to_str().expect("utf-8")]);
     assert!(!out.status.success() && stderr(&out).contains("cotrack compare: begin"), "{}", stderr(&out));
 }

@@ -3,7 +3,7 @@
 //! time and leaves it as a cache). Each test builds its own image of the workspace's binaries,
 //! names every image, container and network it makes after cotrack, and removes them all when
 //! it ends, also when it fails. Needs a Docker engine and a compose tool, hence `#[ignore]`:
-//! the README's test command (and CI) runs them with `--include-ignored`.
+//! the README's test command (`.ci/run`) runs them with `--include-ignored`.
 
 mod deployed;
 mod heal;
@@ -240,7 +240,7 @@ fn compose_routers_crashed_or_paused_heal() {
     // The default scenario's 20 agents (in four agent hosts, to spare this machine's two cores),
     // as in the simulator's outage claims and the test of `cotrack up`. A sparse network heals
     // slower: 8 agents (2 to 3 neighbours each) are not back under 2x within 20 ticks of a
-    // 30 s outage, in the simulator either (see the README's outage section).
+    // 30 s outage, in the simulator either (docs/src/failures.md).
     let deployed = Deployed::written_of("routers", "scenarios/default.toml", 20, &["--mode", "realtime", "--agents-per-process", "5"]);
     deployed.start(&[]);
     deployed.wait_status("all 20 agents past the warm-up", Duration::from_secs(90), |s| ids(&s["alive"]).len() == 20 && tick(s) > 30);

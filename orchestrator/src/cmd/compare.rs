@@ -30,10 +30,10 @@ pub struct CompareArgs {
     /// Where the table and figure go.
     #[arg(long, default_value = "results/compare")]
     pub out: PathBuf,
-    /// Also put the table into this markdown file (the README's results section), between the
-    /// lines `<!-- cotrack compare: begin -->` and `<!-- cotrack compare: end -->`.
-    #[arg(long, value_name = "FILE")]
-    pub readme: Option<PathBuf>,
+    /// Also put the table into this markdown file (the book's comparison, docs/src/dkf.md),
+    /// between the lines `<!-- cotrack compare: begin -->` and `<!-- cotrack compare: end -->`.
+    #[arg(long, alias = "readme", value_name = "FILE")]
+    pub update: Option<PathBuf>,
     /// No progress and no table on stdout.
     #[arg(long, short)]
     pub quiet: bool,
@@ -42,12 +42,12 @@ pub struct CompareArgs {
 pub fn run(args: CompareArgs) -> Result<()> {
     let rows = compare::compare(&args.scenarios, &args.seeds, args.profile, &args.set, &args.algorithm, args.quiet)?;
     let mut written = compare::write(&args.out, &rows, &args.seeds)?;
-    if let Some(readme) = &args.readme {
-        let text = std::fs::read_to_string(readme).with_context(|| format!("--readme {}: cannot read it", readme.display()))?;
+    if let Some(markdown) = &args.update {
+        let text = std::fs::read_to_string(markdown).with_context(|| format!("--update {}: cannot read it", markdown.display()))?;
         let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
-        let updated = compare::replace_section(&text, &compare::markdown(&rows, &args.seeds), &command).with_context(|| format!("--readme {}", readme.display()))?;
-        std::fs::write(readme, updated).with_context(|| format!("cannot write {}", readme.display()))?;
-        written.push(readme.clone());
+        let updated = compare::replace_section(&text, &compare::markdown(&rows, &args.seeds), &command).with_context(|| format!("--update {}", markdown.display()))?;
+        std::fs::write(markdown, updated).with_context(|| format!("cannot write {}", markdown.display()))?;
+        written.push(markdown.clone());
     }
     let mut text = if args.quiet { String::new() } else { compare::markdown(&rows, &args.seeds) };
     for path in written {

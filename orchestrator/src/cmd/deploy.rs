@@ -69,7 +69,7 @@ pub struct ComposeArgs {
     #[arg(long, default_value_t = spec::ROUTER_PORT)]
     pub port: u16,
     /// The host address the router's port is published on: 0.0.0.0 lets agents and routers
-    /// on other hosts connect (see the README, several hosts).
+    /// on other hosts connect (docs/src/deployment.md, several hosts).
     #[arg(long, default_value = "127.0.0.1")]
     pub bind: String,
     /// Do not publish the router on the host (use `docker compose exec collector cotrack ...`).

@@ -168,7 +168,7 @@ pub enum AttackArgs {
         /// What a compromised agent sends: offset | noise | pull | hull | equivocate.
         #[arg(long, default_value = "offset", value_parser = crate::args::named(Strategy::NAMES, Strategy::parse))]
         strategy: Strategy,
-        /// A compromised agent's lie, metres (see the README's "Compromised agents").
+        /// A compromised agent's lie, metres (docs/src/byzantine.md).
         #[arg(long, default_value_t = 20.0)]
         magnitude: f64,
         /// Ticks over which `pull` reaches its full offset.
