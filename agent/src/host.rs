@@ -112,7 +112,11 @@ impl Host {
         let now = self.now();
         for hosted in &mut self.agents {
             while hosted.node.poll_notice().is_some() {}
-            tracing::info!(agent = hosted.id, "all {} neighbours and the target-sim present", hosted.local.len() + hosted.remote.len());
+            tracing::info!(
+                agent = hosted.id,
+                "all {} neighbours and the target-sim present",
+                hosted.local.len() + hosted.remote.len()
+            );
             hosted.node.start(now);
         }
         let last_tick = self.deployment.ticks;
@@ -149,10 +153,16 @@ impl Host {
                 None | Some(Input::Shutdown) => return Ok(()),
                 Some(Input::Neighbour(slot, m)) => self.agents[slot].node.handle_neighbour(now, &m),
                 Some(Input::Measurement(slot, m)) => {
-                    let input = MeasurementInput { tick: Tick(m.tick), measurement: m.measurement, injections_expected: m.injections_expected };
+                    let input = MeasurementInput {
+                        tick: Tick(m.tick),
+                        measurement: m.measurement,
+                        injections_expected: m.injections_expected,
+                    };
                     self.agents[slot].node.handle_measurement(now, input);
                 }
-                Some(Input::Injection(slot, i)) => self.agents[slot].node.handle_injection(now, Tick(i.tick), &i.values),
+                Some(Input::Injection(slot, i)) => {
+                    self.agents[slot].node.handle_injection(now, Tick(i.tick), &i.values)
+                }
                 Some(Input::Byzantine(slot, command)) => self.compromise(slot, command),
                 Some(Input::Presence(p)) => self.presence(p),
             }
@@ -178,14 +188,26 @@ impl Host {
         let hosted = &mut self.agents[slot];
         let id = hosted.id;
         let liar = match command {
-            ByzantineCommand::Start { strategy, magnitude, pull_ticks } if magnitude.is_finite() && magnitude >= 0.0 => {
+            ByzantineCommand::Start { strategy, magnitude, pull_ticks }
+                if magnitude.is_finite() && magnitude >= 0.0 =>
+            {
                 let onset = hosted.node.tick().0 + 1;
-                tracing::warn!(agent = id, ?strategy, magnitude, onset, "compromised live: lying from the next tick on");
+                tracing::warn!(
+                    agent = id,
+                    ?strategy,
+                    magnitude,
+                    onset,
+                    "compromised live: lying from the next tick on"
+                );
                 let lie = ByzantineConfig { strategy, magnitude, pull_ticks, onset, ..ByzantineConfig::default() };
                 Some(Liar::live(&self.deployment.config, &lie, self.deployment.seed, id, hosted.position))
             }
             ByzantineCommand::Start { magnitude, .. } => {
-                tracing::warn!(agent = id, magnitude, "ignored a compromise command with a magnitude that is not a finite number >= 0");
+                tracing::warn!(
+                    agent = id,
+                    magnitude,
+                    "ignored a compromise command with a magnitude that is not a finite number >= 0"
+                );
                 return;
             }
             ByzantineCommand::Stop => {
@@ -225,7 +247,12 @@ impl Host {
             // Only agents read agent keys: with every neighbour hosted here, nobody would.
             if !hosted.remote.is_empty() {
                 let bytes = messages::encode(run, &message)?;
-                hosted.link.out.put(bytes).wait().map_err(|e| anyhow::anyhow!("agent {id} publishing tick {}: {e}", message.tick.0))?;
+                hosted
+                    .link
+                    .out
+                    .put(bytes)
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("agent {id} publishing tick {}: {e}", message.tick.0))?;
             }
         }
         while let Some((to, message)) = hosted.node.poll_directed() {
@@ -271,13 +298,23 @@ impl Host {
                     })
                 }
             };
-            hosted.link.reports.put(messages::encode(run, &report)?).wait().map_err(|e| anyhow::anyhow!("agent {id} reporting: {e}"))?;
+            hosted
+                .link
+                .reports
+                .put(messages::encode(run, &report)?)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("agent {id} reporting: {e}"))?;
         }
         while let Some(notice) = hosted.node.poll_notice() {
             log_notice(id, &notice);
             if let Notice::Gap(gap) = notice {
                 let report = AgentReport::Gap { agent: id, first: gap.first.0, last: gap.last.0, cause: gap.cause };
-                hosted.link.reports.put(messages::encode(run, &report)?).wait().map_err(|e| anyhow::anyhow!("agent {id} reporting a gap: {e}"))?;
+                hosted
+                    .link
+                    .reports
+                    .put(messages::encode(run, &report)?)
+                    .wait()
+                    .map_err(|e| anyhow::anyhow!("agent {id} reporting a gap: {e}"))?;
             }
         }
         Ok(())
@@ -321,15 +358,38 @@ fn max_rss_kib() -> u64 {
         let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
         line.split_whitespace().nth(1)?.parse().ok()
     });
-    high_water.unwrap_or_else(|| nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_SELF).map_or(0, |u| u.max_rss() as u64))
+    high_water.unwrap_or_else(|| {
+        nix::sys::resource::getrusage(nix::sys::resource::UsageWho::RUSAGE_SELF).map_or(0, |u| u.max_rss() as u64)
+    })
 }
 
 fn log_notice(id: u32, notice: &Notice) {
     match notice {
-        Notice::StageDeadline { tick, stage, without } => tracing::warn!(agent = id, tick = tick.0, stage, "stage deadline: closing without {without:?}"),
-        Notice::Rejoined { from, to } => tracing::warn!(agent = id, at = from.0, to = to.0, "the run is ahead: joining it at tick {} ({} skipped)", to.0, to.0.saturating_sub(from.0.max(1))),
-        Notice::NeighbourLeft { neighbour, tick } => tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour left"),
-        Notice::NeighbourPresent { neighbour, tick } => tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour present"),
-        Notice::Gap(gap) => tracing::warn!(agent = id, first = gap.first.0, last = gap.last.0, cause = gap.cause.name(), "went on without ticks {}..={}", gap.first.0, gap.last.0),
+        Notice::StageDeadline { tick, stage, without } => {
+            tracing::warn!(agent = id, tick = tick.0, stage, "stage deadline: closing without {without:?}")
+        }
+        Notice::Rejoined { from, to } => tracing::warn!(
+            agent = id,
+            at = from.0,
+            to = to.0,
+            "the run is ahead: joining it at tick {} ({} skipped)",
+            to.0,
+            to.0.saturating_sub(from.0.max(1))
+        ),
+        Notice::NeighbourLeft { neighbour, tick } => {
+            tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour left")
+        }
+        Notice::NeighbourPresent { neighbour, tick } => {
+            tracing::info!(agent = id, neighbour = neighbour.0, tick = tick.0, "neighbour present")
+        }
+        Notice::Gap(gap) => tracing::warn!(
+            agent = id,
+            first = gap.first.0,
+            last = gap.last.0,
+            cause = gap.cause.name(),
+            "went on without ticks {}..={}",
+            gap.first.0,
+            gap.last.0
+        ),
     }
 }

@@ -5,9 +5,9 @@
 
 use crate::Input;
 use anyhow::Result;
+use cotrack_core::wire::NeighborMessage;
 use cotrack_net::keys::{Keys, Role};
 use cotrack_net::messages::{self, ByzantineCommand, Drops, InjectionMsg, MeasurementMsg};
-use cotrack_core::wire::NeighborMessage;
 use cotrack_net::presence;
 use cotrack_net::ZenohArgs;
 use serde::de::DeserializeOwned;
@@ -25,7 +25,14 @@ pub struct Link {
 }
 
 /// Subscribes `key`, turning each decoded message into an `Input`.
-async fn forward<T, F>(session: &zenoh::Session, key: String, run: String, drops: Arc<Drops>, tx: Sender<Input>, wrap: F) -> Result<zenoh::pubsub::Subscriber<()>>
+async fn forward<T, F>(
+    session: &zenoh::Session,
+    key: String,
+    run: String,
+    drops: Arc<Drops>,
+    tx: Sender<Input>,
+    wrap: F,
+) -> Result<zenoh::pubsub::Subscriber<()>>
 where
     T: DeserializeOwned + Send + 'static,
     F: Fn(T) -> Result<Input, messages::DecodeError> + Send + Sync + 'static,
@@ -40,7 +47,14 @@ where
 impl Link {
     /// Opens agent `id`'s session (hosted as `slot`) and subscribes what it reads over zenoh:
     /// `remote` are its neighbours in other processes.
-    pub async fn open(zenoh: &ZenohArgs, keys: &Keys, id: u32, slot: usize, remote: &[u32], tx: &Sender<Input>) -> Result<Link> {
+    pub async fn open(
+        zenoh: &ZenohArgs,
+        keys: &Keys,
+        id: u32,
+        slot: usize,
+        remote: &[u32],
+        tx: &Sender<Input>,
+    ) -> Result<Link> {
         let session = cotrack_net::open(zenoh).await.map_err(|e| e.context(format!("agent {id}")))?;
         let drops = Arc::new(Drops::default());
         let run = keys.run().to_string();
@@ -58,20 +72,39 @@ impl Link {
             }
         }
         subscribers.push(
-            forward::<MeasurementMsg, _>(&session, keys.measurement(id), run.clone(), drops.clone(), tx.clone(), move |m| {
-                messages::check_sender(Some(id), m.agent)?;
-                Ok(Input::Measurement(slot, m))
-            })
+            forward::<MeasurementMsg, _>(
+                &session,
+                keys.measurement(id),
+                run.clone(),
+                drops.clone(),
+                tx.clone(),
+                move |m| {
+                    messages::check_sender(Some(id), m.agent)?;
+                    Ok(Input::Measurement(slot, m))
+                },
+            )
             .await?,
         );
         subscribers.push(
-            forward::<InjectionMsg, _>(&session, keys.injection(id), run.clone(), drops.clone(), tx.clone(), move |m| {
-                messages::check_sender(Some(id), m.agent)?;
-                Ok(Input::Injection(slot, m))
+            forward::<InjectionMsg, _>(
+                &session,
+                keys.injection(id),
+                run.clone(),
+                drops.clone(),
+                tx.clone(),
+                move |m| {
+                    messages::check_sender(Some(id), m.agent)?;
+                    Ok(Input::Injection(slot, m))
+                },
+            )
+            .await?,
+        );
+        subscribers.push(
+            forward::<ByzantineCommand, _>(&session, keys.byzantine(id), run, drops.clone(), tx.clone(), move |c| {
+                Ok(Input::Byzantine(slot, c))
             })
             .await?,
         );
-        subscribers.push(forward::<ByzantineCommand, _>(&session, keys.byzantine(id), run, drops.clone(), tx.clone(), move |c| Ok(Input::Byzantine(slot, c))).await?);
         // Each agent sees its own neighbours' tokens (and the target-sim's), no others: the
         // router's access control shows a session only those.
         let t = tx.clone();

@@ -22,7 +22,11 @@ use cotrack_net::ProcessArgs;
 use std::sync::mpsc::channel;
 
 #[derive(Parser)]
-#[command(name = "cotrack-agent", version, about = "cotrack agents over zenoh, each talking only with its neighbours: one per process (--id) or several in one host process (--ids).")]
+#[command(
+    name = "cotrack-agent",
+    version,
+    about = "cotrack agents over zenoh, each talking only with its neighbours: one per process (--id) or several in one host process (--ids)."
+)]
 struct Args {
     /// This agent's id (0-based).
     #[arg(long, required_unless_present = "ids", conflicts_with = "ids")]
@@ -62,7 +66,11 @@ async fn run(args: Args) -> Result<()> {
         (None, None) => bail!("name the agents: --id N or --ids 0..=9"),
     };
     if let Some(&missing) = ids.iter().find(|&&i| i >= deployment.agents()) {
-        return Err(cotrack_net::process::BadInput(format!("agent {missing} does not exist: the deployment has agents 0..{}", deployment.agents())).into());
+        return Err(cotrack_net::process::BadInput(format!(
+            "agent {missing} does not exist: the deployment has agents 0..{}",
+            deployment.agents()
+        ))
+        .into());
     }
     let (tx, rx) = channel();
     let stop = tx.clone();

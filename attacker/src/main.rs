@@ -19,7 +19,11 @@ use std::sync::Arc;
 use tokio::sync::mpsc::unbounded_channel;
 
 #[derive(Parser)]
-#[command(name = "cotrack-attacker", version, about = "The cotrack attacker: scripted and live false data injection on agents' measurement channels.")]
+#[command(
+    name = "cotrack-attacker",
+    version,
+    about = "The cotrack attacker: scripted and live false data injection on agents' measurement channels."
+)]
 struct Args {
     #[command(flatten)]
     process: ProcessArgs,
@@ -39,7 +43,8 @@ mod direction {
     pub fn random(seed: u64, agent: u32, tick: u32) -> [f64; 3] {
         let mut r = rng::cell(seed, Stream::AttackPlan, u64::from(agent), u64::from(tick));
         loop {
-            let v: [f64; 3] = [StandardNormal.sample(&mut r), StandardNormal.sample(&mut r), StandardNormal.sample(&mut r)];
+            let v: [f64; 3] =
+                [StandardNormal.sample(&mut r), StandardNormal.sample(&mut r), StandardNormal.sample(&mut r)];
             let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             if norm > 1e-9 {
                 return [v[0] / norm, v[1] / norm, v[2] / norm];
@@ -93,7 +98,8 @@ async fn serve(deployment: &Deployment, session: &zenoh::Session) -> Result<()> 
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
     let n = deployment.agents();
     let scripted = AttackPlan::draw(&config, deployment.seed);
-    let mut live = AttackPlan { seed: deployment.seed, episodes: Vec::new(), stealth: cotrack_core::attack::Stealth::of(&config) };
+    let mut live =
+        AttackPlan { seed: deployment.seed, episodes: Vec::new(), stealth: cotrack_core::attack::Stealth::of(&config) };
     let geometries = (0..n).map(|i| deployment.geometry(i)).collect::<Result<Vec<_>>>()?;
     let drops = Arc::new(Drops::default());
     let run_id = deployment.run.clone();
@@ -103,16 +109,23 @@ async fn serve(deployment: &Deployment, session: &zenoh::Session) -> Result<()> 
         let _ = stop.send(Input::Shutdown);
     })?;
     let t = tx.clone();
-    let _ticks = cotrack_net::subscribe(&session, keys.tick(), run_id.clone(), drops.clone(), move |m: TickStart, _| {
-        let _ = t.send(Input::Tick(m.tick));
-        Ok(())
-    })
-    .await?;
+    let _ticks =
+        cotrack_net::subscribe(&session, keys.tick(), run_id.clone(), drops.clone(), move |m: TickStart, _| {
+            let _ = t.send(Input::Tick(m.tick));
+            Ok(())
+        })
+        .await?;
     let t = tx.clone();
-    let _commands = cotrack_net::subscribe(&session, keys.attack_control(), run_id.clone(), drops.clone(), move |c: AttackCommand, _| {
-        let _ = t.send(Input::Command(c));
-        Ok(())
-    })
+    let _commands = cotrack_net::subscribe(
+        &session,
+        keys.attack_control(),
+        run_id.clone(),
+        drops.clone(),
+        move |c: AttackCommand, _| {
+            let _ = t.send(Input::Command(c));
+            Ok(())
+        },
+    )
     .await?;
     let t = tx.clone();
     let _control = cotrack_net::on_shutdown(&session, &keys, drops.clone(), move || {
@@ -165,8 +178,14 @@ async fn serve(deployment: &Deployment, session: &zenoh::Session) -> Result<()> 
                 .map_err(|e| anyhow::anyhow!("publishing tick {k}'s injection for agent {i}: {e}"))?;
             counts.push((i, 1));
         }
-        announce_out.put(messages::encode(&run_id, &Announce { tick: k, counts })?).await.map_err(|e| anyhow::anyhow!("announcing tick {k}: {e}"))?;
-        log_out.put(messages::encode(&run_id, &AttackLogMsg { tick: k, attacked })?).await.map_err(|e| anyhow::anyhow!("logging tick {k}'s attacks: {e}"))?;
+        announce_out
+            .put(messages::encode(&run_id, &Announce { tick: k, counts })?)
+            .await
+            .map_err(|e| anyhow::anyhow!("announcing tick {k}: {e}"))?;
+        log_out
+            .put(messages::encode(&run_id, &AttackLogMsg { tick: k, attacked })?)
+            .await
+            .map_err(|e| anyhow::anyhow!("logging tick {k}'s attacks: {e}"))?;
         live.episodes.retain(|e| e.last >= k);
     }
     Ok(())

@@ -62,7 +62,13 @@ fn pod(name: &str, service: &Value, restart: &str) -> Value {
         }));
         mounts.push(json!({ "name": "credentials", "mountPath": SECRETS, "readOnly": true }));
     }
-    let files: Vec<Value> = service["configs"].as_array().into_iter().flatten().filter_map(|c| c["source"].as_str()).map(|s| json!({ "configMap": { "name": s, "items": [{ "key": file_key(s), "path": file_key(s) }] } })).collect();
+    let files: Vec<Value> = service["configs"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|c| c["source"].as_str())
+        .map(|s| json!({ "configMap": { "name": s, "items": [{ "key": file_key(s), "path": file_key(s) }] } }))
+        .collect();
     if !files.is_empty() {
         volumes.push(json!({ "name": "files", "projected": { "sources": files, "defaultMode": 0o444 } }));
         mounts.push(json!({ "name": "files", "mountPath": ETC, "readOnly": true }));
@@ -71,7 +77,12 @@ fn pod(name: &str, service: &Value, restart: &str) -> Value {
         volumes.push(json!({ "name": "results", "persistentVolumeClaim": { "claimName": RESULTS_CLAIM } }));
         mounts.push(json!({ "name": "results", "mountPath": RESULTS }));
     }
-    let env: Vec<Value> = service["environment"].as_object().into_iter().flatten().map(|(k, v)| json!({ "name": k, "value": v })).collect();
+    let env: Vec<Value> = service["environment"]
+        .as_object()
+        .into_iter()
+        .flatten()
+        .map(|(k, v)| json!({ "name": k, "value": v }))
+        .collect();
     let mut container = json!({
         "name": name,
         "image": image,
@@ -83,7 +94,8 @@ fn pod(name: &str, service: &Value, restart: &str) -> Value {
     });
     let check = strings(&service["healthcheck"]["test"]);
     if check.first().is_some_and(|c| c == "CMD") {
-        container["readinessProbe"] = json!({ "exec": { "command": check[1..] }, "periodSeconds": 10, "timeoutSeconds": 5 });
+        container["readinessProbe"] =
+            json!({ "exec": { "command": check[1..] }, "periodSeconds": 10, "timeoutSeconds": 5 });
     }
     if let Some(port) = service["ports"][0]["target"].as_u64() {
         container["ports"] = json!([{ "name": "zenoh", "containerPort": port, "protocol": "TCP" }]);
@@ -101,7 +113,11 @@ fn pod(name: &str, service: &Value, restart: &str) -> Value {
     });
     let groups: Map<String, Value> = strings(&service["deploy"]["placement"]["constraints"])
         .iter()
-        .filter_map(|c| c.strip_prefix("node.labels.").and_then(|c| c.strip_suffix(" == true")).map(|label| (label.to_string(), json!("true"))))
+        .filter_map(|c| {
+            c.strip_prefix("node.labels.")
+                .and_then(|c| c.strip_suffix(" == true"))
+                .map(|label| (label.to_string(), json!("true")))
+        })
         .collect();
     if !groups.is_empty() {
         spec["nodeSelector"] = Value::Object(groups);
@@ -124,8 +140,12 @@ fn file_key(object: &str) -> String {
 /// The manifests of a stack's services, and the network policies, claim and namespace.
 pub fn manifests(stack: &Value, results: bool) -> Result<Vec<Value>> {
     let meta = &stack["x-cotrack"];
-    let (Some(namespace), Some(run)) = (meta["project"].as_str(), meta["run"].as_str()) else { bail!("the stack has no x-cotrack project and run") };
-    let mut docs = vec![json!({ "apiVersion": "v1", "kind": "Namespace", "metadata": { "name": namespace, "labels": { "app.kubernetes.io/part-of": "cotrack", "cotrack.run": run } } })];
+    let (Some(namespace), Some(run)) = (meta["project"].as_str(), meta["run"].as_str()) else {
+        bail!("the stack has no x-cotrack project and run")
+    };
+    let mut docs = vec![
+        json!({ "apiVersion": "v1", "kind": "Namespace", "metadata": { "name": namespace, "labels": { "app.kubernetes.io/part-of": "cotrack", "cotrack.run": run } } }),
+    ];
     let services = stack["services"].as_object().context("the stack has no services")?;
     for (name, service) in services {
         let role = service["labels"]["cotrack.role"].as_str().unwrap_or(name);
@@ -192,7 +212,12 @@ pub fn kustomization(stack: &Value) -> Value {
             json!({ "name": name, "type": "Opaque", "files": [format!("{}={file}", file_key(name))] })
         })
         .collect();
-    let files: Vec<Value> = stack["configs"].as_object().into_iter().flatten().map(|(name, _)| json!({ "name": name, "files": [file_key(name)] })).collect();
+    let files: Vec<Value> = stack["configs"]
+        .as_object()
+        .into_iter()
+        .flatten()
+        .map(|(name, _)| json!({ "name": name, "files": [file_key(name)] }))
+        .collect();
     json!({
         "apiVersion": "kustomize.config.k8s.io/v1beta1",
         "kind": "Kustomization",
@@ -227,7 +252,8 @@ fn results_reader(stack: &Value) -> Value {
 fn compact(path: &Path) -> Result<()> {
     let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
     let body: String = text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n");
-    let value: Value = serde_json::from_str(&body).with_context(|| format!("{} is not the JSON cotrack wrote", path.display()))?;
+    let value: Value =
+        serde_json::from_str(&body).with_context(|| format!("{} is not the JSON cotrack wrote", path.display()))?;
     let compact = format!("// zenoh settings of this deployment's router (access control; no secret), unindented to fit a ConfigMap.\n{}\n", serde_json::to_string(&value)?);
     std::fs::write(path, compact).with_context(|| format!("cannot write {}", path.display()))
 }
@@ -243,9 +269,20 @@ pub fn write(dir: &Path, stack: &Value, results: bool) -> Result<()> {
             bail!("{} is {size} bytes: more than a ConfigMap holds (1 MiB); fewer agents (or fewer edges), or compose or swarm", file.display());
         }
     }
-    let put = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
-    let docs: Vec<String> = manifests(stack, results)?.iter().map(serde_json::to_string_pretty).collect::<Result<_, _>>()?;
-    put(MANIFESTS, format!("# cotrack {}: kubectl apply -k {} (no secret here: kustomize reads them from secrets/)\n{}\n", stack["x-cotrack"]["run"].as_str().unwrap_or_default(), dir.display(), docs.join("\n---\n")))?;
+    let put = |name: &str, text: String| {
+        std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()))
+    };
+    let docs: Vec<String> =
+        manifests(stack, results)?.iter().map(serde_json::to_string_pretty).collect::<Result<_, _>>()?;
+    put(
+        MANIFESTS,
+        format!(
+            "# cotrack {}: kubectl apply -k {} (no secret here: kustomize reads them from secrets/)\n{}\n",
+            stack["x-cotrack"]["run"].as_str().unwrap_or_default(),
+            dir.display(),
+            docs.join("\n---\n")
+        ),
+    )?;
     put(KUSTOMIZATION, serde_json::to_string_pretty(&kustomization(stack))? + "\n")?;
     if results {
         put(RESULTS_READER, serde_json::to_string_pretty(&results_reader(stack))? + "\n")?;
@@ -282,7 +319,9 @@ mod tests {
     }
 
     fn doc<'a>(docs: &'a [Value], kind: &str, name: &str) -> &'a Value {
-        docs.iter().find(|d| d["kind"] == kind && d["metadata"]["name"] == name).unwrap_or_else(|| panic!("no {kind} {name}"))
+        docs.iter()
+            .find(|d| d["kind"] == kind && d["metadata"]["name"] == name)
+            .unwrap_or_else(|| panic!("no {kind} {name}"))
     }
 
     #[test]
@@ -292,11 +331,15 @@ mod tests {
             assert_eq!(doc(&docs, "Deployment", router)["spec"]["template"]["spec"]["restartPolicy"], "Always");
             let service = doc(&docs, "Service", router);
             assert_eq!(service["spec"]["selector"]["cotrack.service"], router);
-            let ports: Vec<u64> = service["spec"]["ports"].as_array().expect("ports").iter().filter_map(|p| p["port"].as_u64()).collect();
+            let ports: Vec<u64> =
+                service["spec"]["ports"].as_array().expect("ports").iter().filter_map(|p| p["port"].as_u64()).collect();
             assert_eq!(ports, [7447, 7448], "clients and the mesh");
         }
         let agent = strings(&doc(&docs, "Job", "agent-1")["spec"]["template"]["spec"]["containers"][0]["args"]);
-        assert!(agent.windows(2).any(|w| w == ["--connect", "tls/router-1:7447"]), "an agent fails over between the routers: {agent:?}");
+        assert!(
+            agent.windows(2).any(|w| w == ["--connect", "tls/router-1:7447"]),
+            "an agent fails over between the routers: {agent:?}"
+        );
         let egress = &doc(&docs, "NetworkPolicy", "out-only-to-the-routers-and-dns")["spec"]["egress"][0];
         assert_eq!(egress["to"][0]["podSelector"]["matchLabels"], json!({ "cotrack.role": "router" }));
         assert_eq!(egress["ports"].as_array().map(Vec::len), Some(2), "the routers reach each other's mesh port");
@@ -304,11 +347,21 @@ mod tests {
             assert_eq!(doc(&docs, "Job", name)["spec"]["template"]["spec"]["restartPolicy"], "OnFailure", "{name}");
         }
         let collector = doc(&docs, "Job", "collector");
-        assert_eq!((collector["spec"]["backoffLimit"].as_u64(), collector["spec"]["template"]["spec"]["restartPolicy"].as_str()), (Some(0), Some("Never")), "a collector is never started twice");
+        assert_eq!(
+            (
+                collector["spec"]["backoffLimit"].as_u64(),
+                collector["spec"]["template"]["spec"]["restartPolicy"].as_str()
+            ),
+            (Some(0), Some("Never")),
+            "a collector is never started twice"
+        );
         let volumes = collector["spec"]["template"]["spec"]["volumes"].as_array().expect("volumes");
         assert!(volumes.iter().any(|v| v["persistentVolumeClaim"]["claimName"] == RESULTS_CLAIM));
         doc(&docs, "PersistentVolumeClaim", RESULTS_CLAIM);
-        assert!(manifests(&stack(&[], &[]), false).expect("manifests").iter().all(|d| d["kind"] != "PersistentVolumeClaim"));
+        assert!(manifests(&stack(&[], &[]), false)
+            .expect("manifests")
+            .iter()
+            .all(|d| d["kind"] != "PersistentVolumeClaim"));
     }
 
     #[test]
@@ -324,8 +377,14 @@ mod tests {
         assert_eq!(copy[2], "install -D -m 0600 /run/credentials-in/agents/agent-0.json /run/secrets/agents/agent-0.json && install -D -m 0600 /run/credentials-in/agents/agent-2.json /run/secrets/agents/agent-2.json");
         assert_eq!(pod["securityContext"]["runAsUser"], UID);
         assert_eq!(pod["nodeSelector"], json!({ "cotrack-group-0": "true" }));
-        assert_eq!(doc(&docs, "Job", "agent-host-1")["spec"]["template"]["spec"]["nodeSelector"], json!({ "cotrack-group-1": "true" }));
-        assert!(doc(&docs, "Deployment", "router-0")["spec"]["template"]["spec"].get("nodeSelector").is_none(), "no manager in Kubernetes");
+        assert_eq!(
+            doc(&docs, "Job", "agent-host-1")["spec"]["template"]["spec"]["nodeSelector"],
+            json!({ "cotrack-group-1": "true" })
+        );
+        assert!(
+            doc(&docs, "Deployment", "router-0")["spec"]["template"]["spec"].get("nodeSelector").is_none(),
+            "no manager in Kubernetes"
+        );
     }
 
     #[test]
@@ -335,8 +394,12 @@ mod tests {
         assert_eq!(k["namespace"], "cotrack-t");
         let secrets = k["secretGenerator"].as_array().expect("secrets");
         assert_eq!(secrets.len(), 3 + 5 + 1, "agents, two routers, target-sim, attacker, collector, dictionary");
-        assert!(secrets.contains(&json!({ "name": "agent-1-json", "type": "Opaque", "files": ["agent-1.json=secrets/agent-1.json"] })));
-        assert!(secrets.contains(&json!({ "name": "router-dict", "type": "Opaque", "files": ["router.dict=secrets/router.dict"] })));
+        assert!(secrets.contains(
+            &json!({ "name": "agent-1-json", "type": "Opaque", "files": ["agent-1.json=secrets/agent-1.json"] })
+        ));
+        assert!(secrets.contains(
+            &json!({ "name": "router-dict", "type": "Opaque", "files": ["router.dict=secrets/router.dict"] })
+        ));
         let maps = k["configMapGenerator"].as_array().expect("config maps");
         for f in ["deployment.json", "zenoh.json5", "router.json5", "results.json"] {
             assert!(maps.contains(&json!({ "name": f.replace('.', "-"), "files": [f] })), "{f} in {maps:?}");

@@ -21,7 +21,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn project_name(run: &str) -> String {
-    let clean: String = run.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c.to_ascii_lowercase() } else { '-' }).collect();
+    let clean: String = run
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c.to_ascii_lowercase() } else { '-' })
+        .collect();
     format!("cotrack-{clean}")
 }
 
@@ -115,7 +118,9 @@ impl ComposeOptions {
             bail!("--insecure with --peer-router: a router knows a router it connects to only by its TLS certificate (zenoh's password proves only the side that connects); routers of a run connect over TLS: drop --insecure");
         }
         // A stack spans machines, and publishes its port on every address of its node.
-        let beyond_loopback = (!self.no_port && !matches!(self.bind.as_str(), "127.0.0.1" | "::1" | "localhost")) || !self.peer_routers.is_empty() || self.target.spans_machines();
+        let beyond_loopback = (!self.no_port && !matches!(self.bind.as_str(), "127.0.0.1" | "::1" | "localhost"))
+            || !self.peer_routers.is_empty()
+            || self.target.spans_machines();
         Ok(if self.open {
             Security::Open
         } else {
@@ -156,9 +161,17 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         bail!("--routers 0: a deployment needs at least one router");
     }
     if u32::from(options.port) + options.routers - 1 > u32::from(u16::MAX) {
-        bail!("--port {}: the {} routers' ports ({} and after) must stay below 65536", options.port, options.routers, options.port);
+        bail!(
+            "--port {}: the {} routers' ports ({} and after) must stay below 65536",
+            options.port,
+            options.routers,
+            options.port
+        );
     }
-    let dir = options.dir.clone().unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}{}", plan.name, target.suffix())));
+    let dir = options
+        .dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("deployments").join(format!("{}-{n}{}", plan.name, target.suffix())));
     let file = dir.join(target.file());
     // One kind of deployment per directory, so that `deploy up DIR` knows which it is.
     if let Some(other) = Target::ALL.iter().map(|t| dir.join(t.file())).find(|f| *f != file && f.is_file()) {
@@ -171,7 +184,9 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     });
     let deployment = Deployment::of_world(&run_id, run.algorithm, mode, ticks, round_timeout_ms, &run.config, world)?;
     deployment.save(&dir.join("deployment.json"))?;
-    let write_file = |name: &str, text: String| std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()));
+    let write_file = |name: &str, text: String| {
+        std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()))
+    };
     write_file("zenoh.json5", spec::zenoh_config(options.lease_ms)?)?;
 
     // Each router has its own identity; a second host's router connects to these with router
@@ -194,7 +209,10 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
             } else {
                 secrets::generate(&dir, &run_id, &identities, options.routers, tls.then_some(names.as_slice()))?
             };
-            write_file("router.json5", spec::router_config(options.lease_ms, security::router_settings(&deployment, &identities, tls)?)?)?;
+            write_file(
+                "router.json5",
+                spec::router_config(options.lease_ms, security::router_settings(&deployment, &identities, tls)?)?,
+            )?;
             Some(secrets)
         }
     };
@@ -204,11 +222,22 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     let results = ticks.is_some();
     let earlier = dir.join("results").join("summary.json");
     if earlier.is_file() {
-        eprintln!("warning: {} holds the results of an earlier run; this run overwrites them when it finishes", earlier.display());
+        eprintln!(
+            "warning: {} holds the results of an earlier run; this run overwrites them when it finishes",
+            earlier.display()
+        );
     }
     // Kubernetes runs every container as the image's user and copies the credentials to it.
-    let user = if matches!(target, Target::Kubernetes { .. }) { None } else { container_user(&dir, results, locked.as_ref())? };
-    let hosts = if options.agents_per_process > 1 { cotrack_core::placement::place(&deployment.graph()?, options.agents_per_process as usize, options.placement) } else { Vec::new() };
+    let user = if matches!(target, Target::Kubernetes { .. }) {
+        None
+    } else {
+        container_user(&dir, results, locked.as_ref())?
+    };
+    let hosts = if options.agents_per_process > 1 {
+        cotrack_core::placement::place(&deployment.graph()?, options.agents_per_process as usize, options.placement)
+    } else {
+        Vec::new()
+    };
     let agent_containers = if hosts.is_empty() { n as usize } else { hosts.len() };
     let groups = match target.node_groups() {
         0 => Vec::new(),
@@ -239,13 +268,21 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     }
     let how = match security {
         Security::Open => "OPEN (no credentials, no access control)".to_string(),
-        Security::Locked { tls } => format!("a credential per container in {}{}", dir.join(secrets::SECRETS).display(), if tls { ", mutual TLS" } else { "" }),
+        Security::Locked { tls } => format!(
+            "a credential per container in {}{}",
+            dir.join(secrets::SECRETS).display(),
+            if tls { ", mutual TLS" } else { "" }
+        ),
     };
     let mode_name = match mode {
         TickMode::Lockstep => "lockstep",
         TickMode::Realtime => "realtime",
     };
-    let hosted = if hosts.is_empty() { String::new() } else { format!(" in {} agent hosts ({} placement)", hosts.len(), options.placement.name()) };
+    let hosted = if hosts.is_empty() {
+        String::new()
+    } else {
+        format!(" in {} agent hosts ({} placement)", hosts.len(), options.placement.name())
+    };
     let grouped = match groups.iter().max() {
         Some(last) => format!(" over {} node groups (node labels cotrack-group-0..{last})", last + 1),
         None => String::new(),
@@ -255,7 +292,13 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         Target::Swarm { .. } => "processes, stack",
         Target::Kubernetes { .. } => "pods, namespace",
     };
-    let summary = format!("{}: {} agents{hosted}{grouped}, {} {what} {project}, {mode_name} {}, {how}", file.display(), n, agent_containers + 3 + options.routers as usize, ticks.map_or("until down".to_string(), |t| format!("{t} ticks")));
+    let summary = format!(
+        "{}: {} agents{hosted}{grouped}, {} {what} {project}, {mode_name} {}, {how}",
+        file.display(),
+        n,
+        agent_containers + 3 + options.routers as usize,
+        ticks.map_or("until down".to_string(), |t| format!("{t} ticks"))
+    );
     security.warn_if_open(&format!("the router's port {}:{}", options.bind, options.port));
     let written = match target {
         Target::Kubernetes { .. } => None,
@@ -270,7 +313,12 @@ pub const STACK_FILE: &str = "stack.yaml";
 
 /// The node group of each agent container: without agent hosts, the agents placed in groups
 /// (graph neighbours together); with them, consecutive hosts.
-fn node_groups_of(deployment: &Deployment, hosts: &[Vec<u32>], groups: u32, how: cotrack_core::placement::Placement) -> Result<Vec<u32>> {
+fn node_groups_of(
+    deployment: &Deployment,
+    hosts: &[Vec<u32>],
+    groups: u32,
+    how: cotrack_core::placement::Placement,
+) -> Result<Vec<u32>> {
     if !hosts.is_empty() {
         return Ok(crate::swarm::groups_of(hosts.len(), groups));
     }
@@ -306,7 +354,8 @@ fn container_user(dir: &Path, results: bool, secrets: Option<&RunSecrets>) -> Re
         owned.extend(s.files()?);
     }
     for path in owned {
-        std::os::unix::fs::chown(&path, Some(IMAGE_UID), Some(IMAGE_UID)).with_context(|| format!("cannot give {} to uid {IMAGE_UID}", path.display()))?;
+        std::os::unix::fs::chown(&path, Some(IMAGE_UID), Some(IMAGE_UID))
+            .with_context(|| format!("cannot give {} to uid {IMAGE_UID}", path.display()))?;
     }
     Ok(None)
 }
@@ -338,20 +387,37 @@ impl Written {
     pub fn load(path: &Path) -> Result<Written> {
         let file = if path.is_dir() {
             if path.join(crate::k8s::KUSTOMIZATION).is_file() {
-                bail!("{} holds Kubernetes manifests: kubectl apply -k {} (and kubectl delete -k to remove them)", path.display(), path.display());
+                bail!(
+                    "{} holds Kubernetes manifests: kubectl apply -k {} (and kubectl delete -k to remove them)",
+                    path.display(),
+                    path.display()
+                );
             }
             let stack = path.join(STACK_FILE);
-            if stack.is_file() { stack } else { path.join(COMPOSE_FILE) }
+            if stack.is_file() {
+                stack
+            } else {
+                path.join(COMPOSE_FILE)
+            }
         } else {
             path.to_path_buf()
         };
-        let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {} (write one with cotrack deploy compose or cotrack deploy swarm)", file.display()))?;
-        let value: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{} was not written by cotrack deploy compose", file.display()))?;
+        let text = std::fs::read_to_string(&file).with_context(|| {
+            format!("cannot read {} (write one with cotrack deploy compose or cotrack deploy swarm)", file.display())
+        })?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} was not written by cotrack deploy compose", file.display()))?;
         let meta = &value["x-cotrack"];
-        let (Some(run), Some(project), Some(agents)) = (meta["run"].as_str(), meta["project"].as_str(), meta["agents"].as_u64()) else {
-            bail!("{}: no x-cotrack section (run, project, agents); write it with cotrack deploy compose", file.display());
+        let (Some(run), Some(project), Some(agents)) =
+            (meta["run"].as_str(), meta["project"].as_str(), meta["agents"].as_u64())
+        else {
+            bail!(
+                "{}: no x-cotrack section (run, project, agents); write it with cotrack deploy compose",
+                file.display()
+            );
         };
-        let dir = file.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        let dir =
+            file.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| PathBuf::from("."), Path::to_path_buf);
         Ok(Written {
             file: file.clone(),
             dir,
@@ -373,9 +439,13 @@ impl Written {
     pub fn find(path: Option<&Path>) -> Result<Written> {
         match path {
             Some(p) => Written::load(p),
-            None => match Running::load().context("no deployment named, and none is up: pass its directory (cotrack deploy compose writes one)")? {
+            None => match Running::load().context(
+                "no deployment named, and none is up: pass its directory (cotrack deploy compose writes one)",
+            )? {
                 Running::Compose { file, .. } => Written::load(&file),
-                Running::Processes { .. } => bail!("the network that is up was started by cotrack up, not deploy up: use cotrack down"),
+                Running::Processes { .. } => {
+                    bail!("the network that is up was started by cotrack up, not deploy up: use cotrack down")
+                }
             },
         }
     }
@@ -385,7 +455,10 @@ impl Written {
         let host = if self.bind == "0.0.0.0" { "127.0.0.1" } else { self.bind.as_str() };
         let scheme = if self.tls { "tls" } else { "tcp" };
         let Some(port) = self.port else { return Vec::new() };
-        (0..self.routers.max(1)).filter_map(|k| u16::try_from(u32::from(port) + k).ok()).map(|p| format!("{scheme}/{host}:{p}")).collect()
+        (0..self.routers.max(1))
+            .filter_map(|k| u16::try_from(u32::from(port) + k).ok())
+            .map(|p| format!("{scheme}/{host}:{p}"))
+            .collect()
     }
 
     /// The CLI's credential file of this deployment (none if it was written with --open).
@@ -421,10 +494,21 @@ impl Written {
     /// Runs the compose tool on this deployment, its output going to ours.
     pub fn compose(&self, args: &[String]) -> Result<()> {
         let mut command = compose_tool()?;
-        command.arg("--project-name").arg(&self.project).arg("--project-directory").arg(&self.dir).arg("--file").arg(&self.file).args(args);
+        command
+            .arg("--project-name")
+            .arg(&self.project)
+            .arg("--project-directory")
+            .arg(&self.dir)
+            .arg("--file")
+            .arg(&self.file)
+            .args(args);
         let status = command.status().context("running the compose tool")?;
         if !status.success() {
-            return Err(cotrack_runtime::failure(format!("{:?} {} failed: {status}", command.get_program(), args.join(" "))));
+            return Err(cotrack_runtime::failure(format!(
+                "{:?} {} failed: {status}",
+                command.get_program(),
+                args.join(" ")
+            )));
         }
         Ok(())
     }
@@ -438,7 +522,13 @@ pub fn compose_tool() -> Result<Command> {
     };
     for words in &candidates {
         let Some((program, rest)) = words.split_first() else { continue };
-        let works = Command::new(program).args(rest).arg("version").stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status().is_ok_and(|s| s.success());
+        let works = Command::new(program)
+            .args(rest)
+            .arg("version")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
         if works {
             let mut command = Command::new(program);
             command.args(rest);
@@ -453,7 +543,10 @@ pub fn compose_tool() -> Result<Command> {
 pub fn up(w: &Written, services: &[String]) -> Result<()> {
     if let Ok(state) = Running::load() {
         if state.has_live_processes() {
-            bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run());
+            bail!(
+                "a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another",
+                state.run()
+            );
         }
     }
     if w.swarm {
@@ -466,11 +559,21 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
     }
     let endpoints = w.endpoints();
     if !endpoints.is_empty() {
-        Running::Compose { run: w.run.clone(), endpoints, dir: w.dir.clone(), agents: w.agents, file: w.file.clone(), credentials: w.credentials() }.save()?;
+        Running::Compose {
+            run: w.run.clone(),
+            endpoints,
+            dir: w.dir.clone(),
+            agents: w.agents,
+            file: w.file.clone(),
+            credentials: w.credentials(),
+        }
+        .save()?;
     }
     let kind = if w.swarm { "stack" } else { "project" };
     println!("deployment {} is up: {} agents ({kind} {})", w.run, w.agents, w.project);
-    println!("  cotrack status | cotrack attack start --agents 1,2 --level high | cotrack deploy logs | cotrack deploy down");
+    println!(
+        "  cotrack status | cotrack attack start --agents 1,2 --level high | cotrack deploy logs | cotrack deploy down"
+    );
     if !w.swarm {
         println!("  inside the network: docker compose run --rm cli status (the CLI's credential, nobody else's)");
     }
@@ -481,7 +584,11 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
 /// Refuses an image the engine does not have: offline, compose or swarm would try to pull it
 /// and fail with a registry error.
 pub fn require_image(image: &str) -> Result<()> {
-    let present = Command::new("docker").args(["image", "inspect", image]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status();
+    let present = Command::new("docker")
+        .args(["image", "inspect", image])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status();
     match present {
         Ok(s) if s.success() => Ok(()),
         Ok(_) => bail!("image {image} not found: build it with deploy/build-image.sh {image} (offline) or docker build -f deploy/Dockerfile -t {image} . (on every node of a swarm)"),

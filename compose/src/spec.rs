@@ -92,7 +92,9 @@ impl ComposeSpec<'_> {
 
     /// Every router's endpoint for clients, by service name: a client fails over among them.
     fn router_endpoints(&self) -> Vec<String> {
-        (0..self.routers.max(1)).map(|k| format!("{}/{}:{ROUTER_PORT}", self.scheme(), Self::router_service(k))).collect()
+        (0..self.routers.max(1))
+            .map(|k| format!("{}/{}:{ROUTER_PORT}", self.scheme(), Self::router_service(k)))
+            .collect()
     }
 
     /// `--connect` for every router.
@@ -147,7 +149,10 @@ impl ComposeSpec<'_> {
         });
         match &self.swarm {
             None => service["restart"] = json!(restart),
-            Some(_) => service["deploy"] = json!({ "restart_policy": swarm::restart_policy(restart), "labels": self.labels(role) }),
+            Some(_) => {
+                service["deploy"] =
+                    json!({ "restart_policy": swarm::restart_policy(restart), "labels": self.labels(role) })
+            }
         }
         if let Some(user) = &self.user {
             service["user"] = json!(user);
@@ -161,7 +166,15 @@ impl ComposeSpec<'_> {
 
     /// A service of one cotrack process: its identity (credential name), program, own flags
     /// and healthcheck flags.
-    fn process(&self, identity: &str, role: &str, program: &str, own: &[String], health: &[&str], restart: &str) -> Value {
+    fn process(
+        &self,
+        identity: &str,
+        role: &str,
+        program: &str,
+        own: &[String],
+        health: &[&str],
+        restart: &str,
+    ) -> Value {
         let deployment = format!("{ETC}/deployment.json");
         let zenoh = format!("{ETC}/zenoh.json5");
         let mut command: Vec<String> = own.to_vec();
@@ -184,14 +197,17 @@ impl ComposeSpec<'_> {
         }
         // A swarm has no start order: there the zenoh settings wait for the router instead.
         if self.swarm.is_none() {
-            let healthy: Map<String, Value> = (0..self.routers.max(1)).map(|k| (Self::router_service(k), json!({ "condition": "service_healthy" }))).collect();
+            let healthy: Map<String, Value> = (0..self.routers.max(1))
+                .map(|k| (Self::router_service(k), json!({ "condition": "service_healthy" })))
+                .collect();
             service["depends_on"] = Value::Object(healthy);
             // Cut off from the network, a lookup of a router hangs for glibc's 5 s by default
             // and holds up the reconnection after the partition heals (5.5 s measured; 1 s
             // with this). A stack has no such option.
             service["dns_opt"] = json!(["timeout:1", "attempts:2"]);
         }
-        service["healthcheck"] = json!({ "test": check, "interval": "10s", "timeout": "5s", "retries": 3, "start_period": "20s" });
+        service["healthcheck"] =
+            json!({ "test": check, "interval": "10s", "timeout": "5s", "retries": 3, "start_period": "20s" });
         service
     }
 
@@ -200,7 +216,14 @@ impl ComposeSpec<'_> {
     fn host(&self, ids: &[u32]) -> Value {
         let list = ids_text(ids);
         let first = ids.first().copied().unwrap_or_default().to_string();
-        let mut service = self.process("", "agent", "cotrack-agent", &["--ids".into(), list], &["agent", "--id", &first], "on-failure");
+        let mut service = self.process(
+            "",
+            "agent",
+            "cotrack-agent",
+            &["--ids".into(), list],
+            &["agent", "--id", &first],
+            "on-failure",
+        );
         if self.locked {
             let file = |id: &str| format!("{HOST_CREDENTIALS}/agent-{id}.json");
             let retarget = |list: &mut Value, to: String| {
@@ -256,9 +279,14 @@ impl ComposeSpec<'_> {
         if self.locked {
             self.mount_secret(&mut router, "router.dict", DICTIONARY);
         }
-        let mut check: Vec<String> = ["CMD", "cotrack", "health", "--role", "router", "--config", &config_file, "--connect", &local].iter().map(|s| s.to_string()).collect();
+        let mut check: Vec<String> =
+            ["CMD", "cotrack", "health", "--role", "router", "--config", &config_file, "--connect", &local]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
         check.extend(self.credential_flags());
-        router["healthcheck"] = json!({ "test": check, "interval": "2s", "timeout": "5s", "retries": 5, "start_period": "10s" });
+        router["healthcheck"] =
+            json!({ "test": check, "interval": "2s", "timeout": "5s", "retries": 5, "start_period": "10s" });
         if let Some(port) = self.host_port {
             let port = port.saturating_add(k as u16);
             router["ports"] = match &self.swarm {
@@ -274,14 +302,27 @@ impl ComposeSpec<'_> {
         for k in 0..self.routers.max(1) {
             services.insert(Self::router_service(k), self.router(k));
         }
-        services.insert("target-sim".into(), self.process("target-sim", "target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"));
-        services.insert("attacker".into(), self.process("attacker", "attacker", "cotrack-attacker", &[], &["attacker"], "on-failure"));
+        services.insert(
+            "target-sim".into(),
+            self.process("target-sim", "target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"),
+        );
+        services.insert(
+            "attacker".into(),
+            self.process("attacker", "attacker", "cotrack-attacker", &[], &["attacker"], "on-failure"),
+        );
         let mut collect = vec!["collect".to_string()];
         if self.results {
             collect.extend(["--results".into(), RESULTS.into(), "--spec".into(), format!("{ETC}/results.json")]);
         }
         // A collector restarted half-way would write results missing the ticks before it.
-        let mut collector = self.process("collector", "collector", "cotrack", &collect, &["collector"], if self.results { "no" } else { "on-failure" });
+        let mut collector = self.process(
+            "collector",
+            "collector",
+            "cotrack",
+            &collect,
+            &["collector"],
+            if self.results { "no" } else { "on-failure" },
+        );
         if self.results {
             self.mount_file(&mut collector, "results.json", &format!("{ETC}/results.json"));
             push(&mut collector, "volumes", json!(format!("./results:{RESULTS}")));
@@ -292,7 +333,17 @@ impl ComposeSpec<'_> {
             for i in 0..self.agents {
                 let id = i.to_string();
                 let name = format!("agent-{i}");
-                agent_containers.push((name.clone(), self.process(&name, "agent", "cotrack-agent", &["--id".into(), id.clone()], &["agent", "--id", &id], "on-failure")));
+                agent_containers.push((
+                    name.clone(),
+                    self.process(
+                        &name,
+                        "agent",
+                        "cotrack-agent",
+                        &["--id".into(), id.clone()],
+                        &["agent", "--id", &id],
+                        "on-failure",
+                    ),
+                ));
             }
         }
         for (h, ids) in self.hosts.iter().enumerate() {
@@ -329,7 +380,22 @@ mod tests {
     use super::*;
 
     fn spec() -> ComposeSpec<'static> {
-        ComposeSpec { project: "cotrack-t", run: "t", image: "cotrack:local", agents: 3, routers: 2, host_port: Some(7447), bind: "127.0.0.1", peer_routers: &[], results: true, user: None, locked: true, tls: false, hosts: &[], swarm: None }
+        ComposeSpec {
+            project: "cotrack-t",
+            run: "t",
+            image: "cotrack:local",
+            agents: 3,
+            routers: 2,
+            host_port: Some(7447),
+            bind: "127.0.0.1",
+            peer_routers: &[],
+            results: true,
+            user: None,
+            locked: true,
+            tls: false,
+            hosts: &[],
+            swarm: None,
+        }
     }
 
     fn command(s: &Value) -> Vec<&str> {
@@ -346,7 +412,9 @@ mod tests {
         assert!(v.get("version").is_none(), "Compose Specification: no version key");
         let services = v["services"].as_object().expect("services");
         let names: Vec<&str> = services.keys().map(String::as_str).collect();
-        for name in ["router-0", "router-1", "target-sim", "attacker", "collector", "agent-0", "agent-1", "agent-2", "cli"] {
+        for name in
+            ["router-0", "router-1", "target-sim", "attacker", "collector", "agent-0", "agent-1", "agent-2", "cli"]
+        {
             assert!(names.contains(&name), "{name} missing from {names:?}");
         }
         assert_eq!(services.len(), 9);
@@ -357,10 +425,20 @@ mod tests {
             assert!(s["restart"].is_string(), "{name} has a restart policy");
             let command = command(s);
             if !name.starts_with("router-") {
-                assert_eq!(s["dns_opt"], json!(["timeout:1", "attempts:2"]), "{name} does not hang on a lookup when cut off");
-                assert!(command.windows(2).any(|w| w == ["--config", "/etc/cotrack/zenoh.json5"]), "{name} reads the zenoh settings");
+                assert_eq!(
+                    s["dns_opt"],
+                    json!(["timeout:1", "attempts:2"]),
+                    "{name} does not hang on a lookup when cut off"
+                );
+                assert!(
+                    command.windows(2).any(|w| w == ["--config", "/etc/cotrack/zenoh.json5"]),
+                    "{name} reads the zenoh settings"
+                );
                 for router in ["router-0", "router-1"] {
-                    assert!(command.windows(2).any(|w| w == ["--connect", &format!("tcp/{router}:7447")]), "{name} can fail over to {router}: {command:?}");
+                    assert!(
+                        command.windows(2).any(|w| w == ["--connect", &format!("tcp/{router}:7447")]),
+                        "{name} can fail over to {router}: {command:?}"
+                    );
                     assert_eq!(s["depends_on"][router]["condition"], "service_healthy");
                 }
             }
@@ -368,7 +446,11 @@ mod tests {
         assert_eq!(services["agent-2"]["command"][1], "2");
         assert_eq!(v["networks"]["cotrack"]["name"], "cotrack-t-net");
         assert_eq!(services["router-0"]["ports"], json!(["127.0.0.1:7447:7447"]));
-        assert_eq!(services["router-1"]["ports"], json!(["127.0.0.1:7448:7447"]), "router k on the k-th port after the first");
+        assert_eq!(
+            services["router-1"]["ports"],
+            json!(["127.0.0.1:7448:7447"]),
+            "router k on the k-th port after the first"
+        );
         assert_eq!(services["cli"]["environment"]["COTRACK_CONNECT"], "tcp/router-0:7447,tcp/router-1:7447");
         assert_eq!(services["cli"]["profiles"], json!(["cli"]), "the CLI service starts only when run");
     }
@@ -388,13 +470,19 @@ mod tests {
             }
         }
         for router in ["router-0", "router-1"] {
-            assert!(command(&v["services"][router]).windows(2).any(|w| w == ["--config", "/etc/cotrack/router.json5"]), "{router} reads its access control");
+            assert!(
+                command(&v["services"][router]).windows(2).any(|w| w == ["--config", "/etc/cotrack/router.json5"]),
+                "{router} reads its access control"
+            );
         }
         let mut open = spec();
         open.locked = false;
         let v = open.to_value();
         for (name, s) in v["services"].as_object().expect("services") {
-            assert!(!volumes(s).iter().any(|m| m.contains("secrets")), "{name} of an open deployment mounts no credential");
+            assert!(
+                !volumes(s).iter().any(|m| m.contains("secrets")),
+                "{name} of an open deployment mounts no credential"
+            );
         }
     }
 
@@ -417,7 +505,10 @@ mod tests {
         s.bind = "0.0.0.0";
         let v = s.to_value();
         for router in ["router-0", "router-1"] {
-            assert!(command(&v["services"][router]).windows(2).any(|w| w == ["--connect", "tls/10.0.0.1:7447"]), "{router}");
+            assert!(
+                command(&v["services"][router]).windows(2).any(|w| w == ["--connect", "tls/10.0.0.1:7447"]),
+                "{router}"
+            );
         }
         assert_eq!(v["services"]["router-0"]["ports"], json!(["0.0.0.0:7447:7447"]));
     }
@@ -432,7 +523,8 @@ mod tests {
         assert_eq!(v["connect"]["retry"]["period_max_ms"], 1000);
         let mut config = zenoh::Config::from_json5(&text).expect("zenoh reads it");
         assert!(config.insert_json5("mode", "\"client\"").is_ok());
-        let router = router_config(3000, json!({ "transport": { "unicast": { "accept_timeout": 5000 } } })).expect("router");
+        let router =
+            router_config(3000, json!({ "transport": { "unicast": { "accept_timeout": 5000 } } })).expect("router");
         let config = zenoh::Config::from_json5(&router).expect("zenoh reads it");
         assert_eq!(config.get_json("transport/unicast/accept_timeout").expect("key"), "5000");
         assert_eq!(config.get_json("transport/link/tx/lease").expect("key"), "3000", "merged, not replaced");
@@ -448,7 +540,20 @@ mod tests {
         s.locked = false;
         let v = s.to_value();
         assert_eq!(volumes(&v["services"]["collector"]).len(), 2);
-        assert_eq!(v["services"]["collector"]["command"], json!(["collect", "--deployment", "/etc/cotrack/deployment.json", "--config", "/etc/cotrack/zenoh.json5", "--connect", "tcp/router-0:7447", "--connect", "tcp/router-1:7447"]));
+        assert_eq!(
+            v["services"]["collector"]["command"],
+            json!([
+                "collect",
+                "--deployment",
+                "/etc/cotrack/deployment.json",
+                "--config",
+                "/etc/cotrack/zenoh.json5",
+                "--connect",
+                "tcp/router-0:7447",
+                "--connect",
+                "tcp/router-1:7447"
+            ])
+        );
     }
 
     #[test]
@@ -462,12 +567,18 @@ mod tests {
         let mut open = spec();
         open.locked = false;
         let v = open.to_value();
-        assert!(command(&v["services"]["router-1"]).windows(2).any(|w| w == ["--connect", "tcp/router-0:7448"]), "open: a plain mesh");
+        assert!(
+            command(&v["services"]["router-1"]).windows(2).any(|w| w == ["--connect", "tcp/router-0:7448"]),
+            "open: a plain mesh"
+        );
         let mut one = spec();
         one.routers = 1;
         let v = one.to_value();
         assert!(v["services"].get("router-1").is_none());
-        assert!(!command(&v["services"]["router-0"]).iter().any(|a| a.contains("7448")), "one router listens for no mesh");
+        assert!(
+            !command(&v["services"]["router-0"]).iter().any(|a| a.contains("7448")),
+            "one router listens for no mesh"
+        );
     }
     #[test]
     fn an_agent_host_container_runs_its_agents_with_their_credentials_and_no_others() {
@@ -483,8 +594,15 @@ mod tests {
         assert!(cmd.windows(2).any(|w| w == ["--credentials", HOST_CREDENTIALS]), "{cmd:?}");
         let mounts = volumes(host);
         let secrets: Vec<&&str> = mounts.iter().filter(|m| m.starts_with("./secrets/")).collect();
-        assert_eq!(secrets, [&"./secrets/agent-0.json:/run/secrets/agents/agent-0.json:ro", &"./secrets/agent-2.json:/run/secrets/agents/agent-2.json:ro"]);
-        let check: Vec<&str> = host["healthcheck"]["test"].as_array().expect("test").iter().filter_map(Value::as_str).collect();
+        assert_eq!(
+            secrets,
+            [
+                &"./secrets/agent-0.json:/run/secrets/agents/agent-0.json:ro",
+                &"./secrets/agent-2.json:/run/secrets/agents/agent-2.json:ro"
+            ]
+        );
+        let check: Vec<&str> =
+            host["healthcheck"]["test"].as_array().expect("test").iter().filter_map(Value::as_str).collect();
         assert!(check.windows(2).any(|w| w == ["--credentials", "/run/secrets/agents/agent-0.json"]), "{check:?}");
         assert!(check.windows(2).any(|w| w == ["--id", "0"]), "{check:?}");
         assert!(command(&v["services"]["agent-host-1"]).windows(2).any(|w| w == ["--ids", "1"]));

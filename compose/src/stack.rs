@@ -8,7 +8,11 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn docker(args: &[&str]) -> Result<String> {
-    let out = Command::new("docker").args(args).stderr(Stdio::piped()).output().context("cannot run docker: is the Docker engine installed?")?;
+    let out = Command::new("docker")
+        .args(args)
+        .stderr(Stdio::piped())
+        .output()
+        .context("cannot run docker: is the Docker engine installed?")?;
     if !out.status.success() {
         bail!("docker {} failed: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim());
     }
@@ -17,7 +21,8 @@ fn docker(args: &[&str]) -> Result<String> {
 
 /// Runs docker with its output going to ours.
 fn docker_shown(args: &[&str]) -> Result<()> {
-    let status = Command::new("docker").args(args).status().context("cannot run docker: is the Docker engine installed?")?;
+    let status =
+        Command::new("docker").args(args).status().context("cannot run docker: is the Docker engine installed?")?;
     if !status.success() {
         return Err(cotrack_runtime::failure(format!("docker {} failed: {status}", args.join(" "))));
     }
@@ -62,11 +67,22 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
     let groups = w.groups;
     let missing = unplaced_groups(groups)?;
     if !missing.is_empty() {
-        let labels: Vec<String> = missing.iter().map(|g| format!("--label-add {}=true", crate::swarm::group_label(*g))).collect();
+        let labels: Vec<String> =
+            missing.iter().map(|g| format!("--label-add {}=true", crate::swarm::group_label(*g))).collect();
         bail!("no node of the swarm is labelled for agent group(s) {missing:?} of {groups}: their containers would wait forever; label nodes first, e.g. docker node update {} NODE (several groups may share a node)", labels.join(" "));
     }
     let file = w.file.to_str().context("the stack file's path is not UTF-8")?;
-    docker_shown(&["stack", "deploy", "--compose-file", file, "--resolve-image", "never", "--prune", "--detach=true", &w.project])
+    docker_shown(&[
+        "stack",
+        "deploy",
+        "--compose-file",
+        file,
+        "--resolve-image",
+        "never",
+        "--prune",
+        "--detach=true",
+        &w.project,
+    ])
 }
 
 /// Containers and networks of the stack that are still there.

@@ -86,7 +86,13 @@ pub fn constrain(service: &mut Value, constraint: &str) {
 /// The stack file: the services (already written for a swarm), their secrets and configs
 /// declared from the deployment's files, the router and collector on a manager, and an
 /// overlay network.
-pub fn stack(mut services: Map<String, Value>, placement: &Swarm<'_>, mut meta: Value, network_labels: Value, network: &str) -> Value {
+pub fn stack(
+    mut services: Map<String, Value>,
+    placement: &Swarm<'_>,
+    mut meta: Value,
+    network_labels: Value,
+    network: &str,
+) -> Value {
     let mut secrets = Map::new();
     let mut configs = Map::new();
     for (name, service) in services.iter_mut() {
@@ -103,7 +109,10 @@ pub fn stack(mut services: Map<String, Value>, placement: &Swarm<'_>, mut meta: 
         for (kind, declared, dir) in [("secrets", &mut secrets, "./secrets/"), ("configs", &mut configs, "./")] {
             for reference in service[kind].as_array().into_iter().flatten() {
                 if let Some(source) = reference["source"].as_str() {
-                    declared.insert(source.to_string(), json!({ "file": format!("{dir}{}", file_of(source)), "labels": network_labels }));
+                    declared.insert(
+                        source.to_string(),
+                        json!({ "file": format!("{dir}{}", file_of(source)), "labels": network_labels }),
+                    );
                 }
             }
         }
@@ -181,10 +190,14 @@ mod tests {
             }
             assert!(s["deploy"]["restart_policy"]["condition"].is_string(), "{name}");
             let volumes = strings(&s["volumes"]);
-            let expected: Vec<&str> = if name == "collector" { vec!["./results:/var/lib/cotrack/results"] } else { vec![] };
+            let expected: Vec<&str> =
+                if name == "collector" { vec!["./results:/var/lib/cotrack/results"] } else { vec![] };
             assert_eq!(volumes, expected, "{name}: files reach a node as configs and secrets");
             if !name.starts_with("router-") {
-                assert!(strings(&s["command"]).windows(2).any(|w| w == ["--cfg", WAIT_FOR_THE_ROUTER]), "{name} waits for the router");
+                assert!(
+                    strings(&s["command"]).windows(2).any(|w| w == ["--cfg", WAIT_FOR_THE_ROUTER]),
+                    "{name} waits for the router"
+                );
             }
         }
         for router in ["router-0", "router-1"] {
@@ -193,13 +206,22 @@ mod tests {
             assert_eq!(services[router]["deploy"]["endpoint_mode"], "dnsrr");
         }
         assert_eq!(services["router-1"]["ports"][0]["published"], 7448, "router k on the k-th port after the first");
-        assert_eq!(services["collector"]["deploy"]["restart_policy"]["condition"], "none", "a restarted collector would lose ticks");
+        assert_eq!(
+            services["collector"]["deploy"]["restart_policy"]["condition"], "none",
+            "a restarted collector would lose ticks"
+        );
         assert_eq!(services["agent-0"]["deploy"]["restart_policy"]["condition"], "on-failure");
         for name in ["router-0", "router-1", "collector"] {
             assert_eq!(strings(&services[name]["deploy"]["placement"]["constraints"]), [ON_A_MANAGER], "{name}");
         }
-        assert_eq!(strings(&services["agent-0"]["deploy"]["placement"]["constraints"]), ["node.labels.cotrack-group-0 == true"]);
-        assert_eq!(strings(&services["agent-2"]["deploy"]["placement"]["constraints"]), ["node.labels.cotrack-group-1 == true"]);
+        assert_eq!(
+            strings(&services["agent-0"]["deploy"]["placement"]["constraints"]),
+            ["node.labels.cotrack-group-0 == true"]
+        );
+        assert_eq!(
+            strings(&services["agent-2"]["deploy"]["placement"]["constraints"]),
+            ["node.labels.cotrack-group-1 == true"]
+        );
         assert_eq!(v["x-cotrack"]["groups"], 2);
     }
 
@@ -209,9 +231,16 @@ mod tests {
         let services = v["services"].as_object().expect("services");
         for (name, s) in services {
             let secrets = s["secrets"].as_array().expect("secrets");
-            let own = secrets.iter().find(|r| r["target"] == CREDENTIAL).unwrap_or_else(|| panic!("{name} has no credential"));
+            let own = secrets
+                .iter()
+                .find(|r| r["target"] == CREDENTIAL)
+                .unwrap_or_else(|| panic!("{name} has no credential"));
             assert_eq!(own["source"], format!("{name}-json"), "{name}");
-            assert_eq!((own["uid"].as_str(), own["gid"].as_str(), own["mode"].as_u64()), (Some("1000"), Some("1000"), Some(0o400)), "{name}");
+            assert_eq!(
+                (own["uid"].as_str(), own["gid"].as_str(), own["mode"].as_u64()),
+                (Some("1000"), Some("1000"), Some(0o400)),
+                "{name}"
+            );
             assert_eq!(secrets.len(), if name.starts_with("router-") { 2 } else { 1 }, "{name}: only its own");
             assert!(s["configs"].as_array().expect("configs").iter().all(|c| c["mode"] == 0o444));
         }
@@ -220,7 +249,11 @@ mod tests {
         assert_eq!(declared["router-dict"]["file"], "./secrets/router.dict");
         assert_eq!(v["configs"]["deployment-json"]["file"], "./deployment.json");
         assert_eq!(v["configs"]["router-json5"]["file"], "./router.json5");
-        assert_eq!(declared.len(), 3 + 5 + 1, "agents, two routers, target-sim, attacker, collector, dictionary: no cli");
+        assert_eq!(
+            declared.len(),
+            3 + 5 + 1,
+            "agents, two routers, target-sim, attacker, collector, dictionary: no cli"
+        );
     }
 
     #[test]
@@ -228,7 +261,8 @@ mod tests {
         let hosts = [vec![0, 2], vec![1]];
         let v = stack_of(&hosts, &[0, 0]);
         let host = &v["services"]["agent-host-0"];
-        let targets: Vec<&str> = host["secrets"].as_array().expect("secrets").iter().filter_map(|r| r["target"].as_str()).collect();
+        let targets: Vec<&str> =
+            host["secrets"].as_array().expect("secrets").iter().filter_map(|r| r["target"].as_str()).collect();
         assert_eq!(targets, [format!("{HOST_CREDENTIALS}/agent-0.json"), format!("{HOST_CREDENTIALS}/agent-2.json")]);
         assert_eq!(v["x-cotrack"]["groups"], 1);
     }

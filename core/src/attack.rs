@@ -86,11 +86,7 @@ fn unit(v: [f64; 3]) -> [f64; 3] {
 
 fn random_direction<R: Rng>(rng: &mut R) -> [f64; 3] {
     loop {
-        let v = Vector3::new(
-            StandardNormal.sample(rng),
-            StandardNormal.sample(rng),
-            StandardNormal.sample(rng),
-        );
+        let v = Vector3::new(StandardNormal.sample(rng), StandardNormal.sample(rng), StandardNormal.sample(rng));
         if v.norm() > 1e-9 {
             return unit(v.into());
         }
@@ -188,7 +184,11 @@ impl AttackPlan {
                 Shape::Random => {
                     let mut rng = rng::cell(self.seed, Stream::AttackNoise, u64::from(episode.agent), u64::from(tick));
                     let draw: f64 = StandardNormal.sample(&mut rng);
-                    if draw < 0.0 { -m } else { m }
+                    if draw < 0.0 {
+                        -m
+                    } else {
+                        m
+                    }
                 }
                 Shape::Bias | Shape::Ramp | Shape::Stealthy => m,
             };
@@ -277,7 +277,15 @@ mod tests {
 
     #[test]
     fn ramp_grows_to_its_level() {
-        let e = Episode { agent: 0, first: 10, last: 50, magnitude: 8.0, direction: [1.0, 0.0, 0.0], shape: Shape::Ramp, ramp_ticks: 4 };
+        let e = Episode {
+            agent: 0,
+            first: 10,
+            last: 50,
+            magnitude: 8.0,
+            direction: [1.0, 0.0, 0.0],
+            shape: Shape::Ramp,
+            ramp_ticks: 4,
+        };
         assert_relative_eq!(e.magnitude_at(10), 2.0);
         assert_relative_eq!(e.magnitude_at(13), 8.0);
         assert_relative_eq!(e.magnitude_at(30), 8.0);

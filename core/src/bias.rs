@@ -77,7 +77,12 @@ impl BiasTrack {
         let gain = covariance.column(0) / s;
         let state = state + gain * (check.residual - state[0]);
         let covariance = covariance - gain * covariance.row(0);
-        BiasTrack { state, covariance: (covariance + covariance.transpose()) * 0.5, updates: self.updates + 1, unflagged: 0 }
+        BiasTrack {
+            state,
+            covariance: (covariance + covariance.transpose()) * 0.5,
+            updates: self.updates + 1,
+            unflagged: 0,
+        }
     }
 }
 
@@ -151,7 +156,8 @@ mod tests {
     #[test]
     fn a_constant_bias_is_learnt_and_then_used() {
         let mut tracker = BiasTracker::default();
-        let corrections: Vec<Option<Correction>> = (0..20).map(|k| tracker.flagged(Some(&residual(3.0 + noise(k))), 15.1)).collect();
+        let corrections: Vec<Option<Correction>> =
+            (0..20).map(|k| tracker.flagged(Some(&residual(3.0 + noise(k))), 15.1)).collect();
         // Not before MIN_UPDATES residuals are in the track.
         assert!(corrections[..5].iter().all(Option::is_none), "{corrections:?}");
         let first = corrections[5].expect("learnt after five");

@@ -17,7 +17,10 @@ use rand::seq::index;
 pub fn members(config: &ByzantineConfig, seed: u64, agents: u32) -> Vec<u32> {
     let mut ids = if config.ids.is_empty() {
         let count = config.count.min(agents) as usize;
-        index::sample(&mut rng::stream(seed, Stream::Byzantine), agents as usize, count).into_iter().map(|i| i as u32).collect()
+        index::sample(&mut rng::stream(seed, Stream::Byzantine), agents as usize, count)
+            .into_iter()
+            .map(|i| i as u32)
+            .collect()
     } else {
         config.ids.clone()
     };
@@ -42,7 +45,9 @@ pub struct Liar {
 impl Liar {
     /// The liar agent `id` is in this draw, `None` if it is honest.
     pub fn of_agent(config: &Config, seed: u64, id: u32, position: Vector3<f64>) -> Option<Liar> {
-        members(&config.byzantine, seed, config.agents).contains(&id).then(|| Liar::live(config, &config.byzantine, seed, id, position))
+        members(&config.byzantine, seed, config.agents)
+            .contains(&id)
+            .then(|| Liar::live(config, &config.byzantine, seed, id, position))
     }
 
     /// Agent `id` lying as `lie` says (its strategy, magnitude, pull_ticks and onset; the

@@ -12,7 +12,12 @@ pub const PRIOR_VELOCITY_SIGMA: f64 = 2.0;
 
 /// The CKF's estimates `x(k)` for k = 1..=K. `ranges[k - 1][i]` is agent i's range at tick k
 /// (`None` where it was missing or not finite).
-pub fn run_ckf(config: &Config, positions: &[Vector3<f64>], initial_estimates: &[State], ranges: &[Vec<Option<f64>>]) -> Vec<State> {
+pub fn run_ckf(
+    config: &Config,
+    positions: &[Vector3<f64>],
+    initial_estimates: &[State],
+    ranges: &[Vec<Option<f64>>],
+) -> Vec<State> {
     let n = initial_estimates.len().max(1) as f64;
     let mut x = initial_estimates.iter().fold(State::zeros(), |acc, e| acc + e) / n;
     let mut p = Matrix6::zeros();

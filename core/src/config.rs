@@ -301,10 +301,18 @@ impl Config {
     /// Checks everything that can be checked without a graph.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let positive = |key: &str, v: f64| {
-            if v > 0.0 { Ok(()) } else { Err(ConfigError::new(key, format!("must be > 0, found {v}"))) }
+            if v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::new(key, format!("must be > 0, found {v}")))
+            }
         };
         let non_negative = |key: &str, v: f64| {
-            if v >= 0.0 { Ok(()) } else { Err(ConfigError::new(key, format!("must be >= 0, found {v}"))) }
+            if v >= 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::new(key, format!("must be >= 0, found {v}")))
+            }
         };
         if let Some(key) = self.non_finite() {
             return Err(ConfigError::new(key, "expected a finite number, found NaN or an infinity"));
@@ -335,25 +343,37 @@ impl Config {
         positive("box", self.box_size)?;
         positive("signal_speed", self.signal_speed)?;
         if !(0.0..=1.0).contains(&self.outlier_prob) {
-            return Err(ConfigError::new("outlier_prob", format!("a probability in [0, 1], found {}", self.outlier_prob)));
+            return Err(ConfigError::new(
+                "outlier_prob",
+                format!("a probability in [0, 1], found {}", self.outlier_prob),
+            ));
         }
         non_negative("outlier_sigma", self.outlier_sigma)?;
         positive("cusum_drift", self.cusum_drift)?;
         positive("cusum_threshold", self.cusum_threshold)?;
         if !(self.false_alarm > 0.0 && self.false_alarm < 1.0) {
-            return Err(ConfigError::new("false_alarm", format!("a probability in (0, 1), found {}", self.false_alarm)));
+            return Err(ConfigError::new(
+                "false_alarm",
+                format!("a probability in (0, 1), found {}", self.false_alarm),
+            ));
         }
         if self.diameter_bound > self.rounds && self.f_mode == FMode::Distributed {
             return Err(ConfigError::new(
                 "diameter_bound",
-                format!("D = {} exceeds rounds L = {}: the max/min consensus needs D of the L rounds", self.diameter_bound, self.rounds),
+                format!(
+                    "D = {} exceeds rounds L = {}: the max/min consensus needs D of the L rounds",
+                    self.diameter_bound, self.rounds
+                ),
             ));
         }
         self.faults.validate(self.agents).map_err(|(key, message)| ConfigError::new(key, message))?;
         if !self.faults.outages.is_empty() && self.f_mode == FMode::Exact {
             // The exact f(k-1) is handed to every agent each tick; one that an outage silences
             // would wait for one it never gets.
-            return Err(ConfigError::new("faults.outages", "outages need f_mode = \"distributed\" (the exact f is the simulator's comparison)"));
+            return Err(ConfigError::new(
+                "faults.outages",
+                "outages need f_mode = \"distributed\" (the exact f is the simulator's comparison)",
+            ));
         }
         self.validate_byzantine()?;
         self.validate_attack()
@@ -362,7 +382,10 @@ impl Config {
     fn validate_byzantine(&self) -> Result<(), ConfigError> {
         let b = &self.byzantine;
         if let Some(bad) = b.ids.iter().find(|id| **id >= self.agents) {
-            return Err(ConfigError::new("byzantine.ids", format!("agent {bad} does not exist (agents are 0..{})", self.agents)));
+            return Err(ConfigError::new(
+                "byzantine.ids",
+                format!("agent {bad} does not exist (agents are 0..{})", self.agents),
+            ));
         }
         let mut ids = b.ids.clone();
         ids.sort_unstable();
@@ -370,7 +393,10 @@ impl Config {
             return Err(ConfigError::new("byzantine.ids", "an agent is listed twice"));
         }
         if b.count >= self.agents {
-            return Err(ConfigError::new("byzantine.count", format!("{} of {} agents: at least one must be honest", b.count, self.agents)));
+            return Err(ConfigError::new(
+                "byzantine.count",
+                format!("{} of {} agents: at least one must be honest", b.count, self.agents),
+            ));
         }
         if !(b.magnitude >= 0.0) {
             return Err(ConfigError::new("byzantine.magnitude", format!("must be >= 0, found {}", b.magnitude)));
@@ -379,7 +405,10 @@ impl Config {
             return Err(ConfigError::new("byzantine.pull_ticks", "at least 1 tick"));
         }
         if b.onset > self.ticks {
-            return Err(ConfigError::new("byzantine.onset", format!("a tick in 0..={}, found {}", self.ticks, b.onset)));
+            return Err(ConfigError::new(
+                "byzantine.onset",
+                format!("a tick in 0..={}, found {}", self.ticks, b.onset),
+            ));
         }
         Ok(())
     }
@@ -387,11 +416,17 @@ impl Config {
     fn validate_attack(&self) -> Result<(), ConfigError> {
         let a = &self.attack;
         if let Some(bad) = a.victim_ids.iter().find(|id| **id >= self.agents) {
-            return Err(ConfigError::new("attack.victim_ids", format!("agent {bad} does not exist (agents are 0..{})", self.agents)));
+            return Err(ConfigError::new(
+                "attack.victim_ids",
+                format!("agent {bad} does not exist (agents are 0..{})", self.agents),
+            ));
         }
         let victims = self.victim_count();
         if victims > self.agents {
-            return Err(ConfigError::new("attack.victims", format!("{victims} victims but only {} agents", self.agents)));
+            return Err(ConfigError::new(
+                "attack.victims",
+                format!("{victims} victims but only {} agents", self.agents),
+            ));
         }
         if victims == 0 {
             return Ok(());
@@ -407,7 +442,10 @@ impl Config {
         }
         if a.bursts == 0 {
             if a.onset == 0 || a.onset > self.ticks {
-                return Err(ConfigError::new("attack.onset", format!("a tick in 1..={}, found {}", self.ticks, a.onset)));
+                return Err(ConfigError::new(
+                    "attack.onset",
+                    format!("a tick in 1..={}, found {}", self.ticks, a.onset),
+                ));
             }
             if a.until != 0 && a.until < a.onset {
                 return Err(ConfigError::new("attack.until", format!("{} is before onset {}", a.until, a.onset)));
@@ -420,7 +458,10 @@ impl Config {
             if first == 0 || end <= first || end + a.burst_length - 1 > self.ticks + 1 {
                 return Err(ConfigError::new(
                     "attack.burst_window",
-                    format!("[{first}, {end}) must be a non-empty range of start ticks >= 1 whose bursts end by tick {}", self.ticks),
+                    format!(
+                        "[{first}, {end}) must be a non-empty range of start ticks >= 1 whose bursts end by tick {}",
+                        self.ticks
+                    ),
                 ));
             }
             // Bursts are separated by at least one quiet tick, so n bursts need n * (len + 1) slots.
@@ -428,7 +469,10 @@ impl Config {
             if needed > end - first + a.burst_length {
                 return Err(ConfigError::new(
                     "attack.bursts",
-                    format!("{} bursts of {} ticks do not fit in the window [{first}, {end})", a.bursts, a.burst_length),
+                    format!(
+                        "{} bursts of {} ticks do not fit in the window [{first}, {end})",
+                        a.bursts, a.burst_length
+                    ),
                 ));
             }
         }

@@ -18,7 +18,11 @@ const MIN_RANGES: usize = 4;
 /// The fitted position of a target with ranges `ranges` (sensor position, range) of standard
 /// deviation `sigma_r`, from `start`, and its covariance. `None` with fewer than
 /// [`MIN_RANGES`] ranges or a geometry that does not fix the position.
-pub fn fit_position(start: &Vector3<f64>, ranges: &[(Vector3<f64>, f64)], sigma_r: f64) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+pub fn fit_position(
+    start: &Vector3<f64>,
+    ranges: &[(Vector3<f64>, f64)],
+    sigma_r: f64,
+) -> Option<(Vector3<f64>, Matrix3<f64>)> {
     if ranges.len() < MIN_RANGES {
         return None;
     }
@@ -63,7 +67,12 @@ impl CrossCheck {
 
 /// [`fit_position`] with a single range that disagrees with the rest of the fit by more than
 /// `outlier` (a squared normalised residual) left out, so that one bad range does not move it.
-pub fn fit_position_robust(start: &Vector3<f64>, ranges: &[(Vector3<f64>, f64)], sigma_r: f64, outlier: f64) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+pub fn fit_position_robust(
+    start: &Vector3<f64>,
+    ranges: &[(Vector3<f64>, f64)],
+    sigma_r: f64,
+    outlier: f64,
+) -> Option<(Vector3<f64>, Matrix3<f64>)> {
     let fit = fit_position(start, ranges, sigma_r)?;
     let worst = ranges
         .iter()
@@ -72,7 +81,8 @@ pub fn fit_position_robust(start: &Vector3<f64>, ranges: &[(Vector3<f64>, f64)],
         .max_by(|a, b| a.1.total_cmp(&b.1));
     match worst {
         Some((k, residual)) if residual > outlier => {
-            let rest: Vec<(Vector3<f64>, f64)> = ranges.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, o)| *o).collect();
+            let rest: Vec<(Vector3<f64>, f64)> =
+                ranges.iter().enumerate().filter(|(j, _)| *j != k).map(|(_, o)| *o).collect();
             Some(fit_position(&fit.0, &rest, sigma_r).unwrap_or(fit))
         }
         _ => Some(fit),
@@ -80,7 +90,12 @@ pub fn fit_position_robust(start: &Vector3<f64>, ranges: &[(Vector3<f64>, f64)],
 }
 
 /// The range `range` measured at `position` against a fitted position `fit` and its covariance.
-pub fn check_range(fit: &(Vector3<f64>, Matrix3<f64>), position: &Vector3<f64>, range: f64, sigma_r: f64) -> Option<CrossCheck> {
+pub fn check_range(
+    fit: &(Vector3<f64>, Matrix3<f64>),
+    position: &Vector3<f64>,
+    range: f64,
+    sigma_r: f64,
+) -> Option<CrossCheck> {
     let offset = fit.0 - position;
     let distance = offset.norm();
     if !(distance > 0.0) {
@@ -96,7 +111,14 @@ mod tests {
     use super::*;
 
     fn sensors() -> Vec<Vector3<f64>> {
-        vec![Vector3::new(0.0, 0.0, 0.0), Vector3::new(100.0, 0.0, 0.0), Vector3::new(0.0, 100.0, 0.0), Vector3::new(0.0, 0.0, 100.0), Vector3::new(100.0, 100.0, 100.0), Vector3::new(100.0, 0.0, 100.0)]
+        vec![
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(100.0, 0.0, 0.0),
+            Vector3::new(0.0, 100.0, 0.0),
+            Vector3::new(0.0, 0.0, 100.0),
+            Vector3::new(100.0, 100.0, 100.0),
+            Vector3::new(100.0, 0.0, 100.0),
+        ]
     }
 
     fn ranges_to(target: &Vector3<f64>, at: &[Vector3<f64>]) -> Vec<(Vector3<f64>, f64)> {
@@ -106,12 +128,21 @@ mod tests {
     #[test]
     fn exact_ranges_give_the_target_from_a_start_metres_off() {
         let target = Vector3::new(40.0, 55.0, 30.0);
-        let (x, covariance) = fit_position(&(target + Vector3::new(3.0, -2.0, 1.0)), &ranges_to(&target, &sensors()), 0.3).expect("a fit");
+        let (x, covariance) =
+            fit_position(&(target + Vector3::new(3.0, -2.0, 1.0)), &ranges_to(&target, &sensors()), 0.3)
+                .expect("a fit");
         // Two Gauss-Newton steps from 3.7 m off leave micrometres (measured 8e-6 m): far below
         // the range noise of 0.3 m.
         assert!((x - target).norm() < 1e-4, "{x} vs {target}");
-        assert!(covariance.trace() > 0.0 && covariance.trace() < 0.3, "a few ranges of 0.3 m fix it to tenths of a metre: {covariance}");
-        assert_eq!(fit_position(&target, &ranges_to(&target, &sensors()[..3]), 0.3), None, "three ranges do not fix a point in 3D");
+        assert!(
+            covariance.trace() > 0.0 && covariance.trace() < 0.3,
+            "a few ranges of 0.3 m fix it to tenths of a metre: {covariance}"
+        );
+        assert_eq!(
+            fit_position(&target, &ranges_to(&target, &sensors()[..3]), 0.3),
+            None,
+            "three ranges do not fix a point in 3D"
+        );
     }
 
     #[test]
@@ -132,7 +163,8 @@ mod tests {
     #[test]
     fn one_bad_neighbour_range_is_left_out() {
         let target = Vector3::new(40.0, 55.0, 30.0);
-        let all: Vec<Vector3<f64>> = sensors().into_iter().chain([Vector3::new(0.0, 100.0, 100.0), Vector3::new(50.0, 0.0, 0.0)]).collect();
+        let all: Vec<Vector3<f64>> =
+            sensors().into_iter().chain([Vector3::new(0.0, 100.0, 100.0), Vector3::new(50.0, 0.0, 0.0)]).collect();
         let (own, mut others) = (all[0], ranges_to(&target, &all[1..]));
         others[2].1 += 20.0;
         let fit = fit_position_robust(&target, &others, 0.3, 15.0).expect("a fit");

@@ -82,8 +82,19 @@ pub enum Fate {
 }
 
 impl FaultConfig {
-    pub const KEYS: &'static [&'static str] =
-        &["seed", "loss", "loss_startup", "loss_ranges", "loss_consensus", "delay", "delay_ms", "reorder", "silent", "partitions", "outages"];
+    pub const KEYS: &'static [&'static str] = &[
+        "seed",
+        "loss",
+        "loss_startup",
+        "loss_ranges",
+        "loss_consensus",
+        "delay",
+        "delay_ms",
+        "reorder",
+        "silent",
+        "partitions",
+        "outages",
+    ];
 
     /// Whether any fault is configured.
     pub fn any(&self) -> bool {
@@ -118,25 +129,40 @@ impl FaultConfig {
             .chain(self.outages.iter().map(|o| ("outages", o.ticks)));
         for (key, [first, last]) in ticks {
             if last < first {
-                return Err((format!("faults.{key}"), format!("ticks [{first}, {last}] is empty (the last tick is before the first)")));
+                return Err((
+                    format!("faults.{key}"),
+                    format!("ticks [{first}, {last}] is empty (the last tick is before the first)"),
+                ));
             }
         }
         for s in &self.silent {
             if s.agent >= agents {
-                return Err(("faults.silent".into(), format!("agent {} does not exist (agents are 0..{agents})", s.agent)));
+                return Err((
+                    "faults.silent".into(),
+                    format!("agent {} does not exist (agents are 0..{agents})", s.agent),
+                ));
             }
         }
         for p in &self.partitions {
             if let Some(bad) = p.agents.iter().find(|a| **a >= agents) {
-                return Err(("faults.partitions".into(), format!("agent {bad} does not exist (agents are 0..{agents})")));
+                return Err((
+                    "faults.partitions".into(),
+                    format!("agent {bad} does not exist (agents are 0..{agents})"),
+                ));
             }
             if p.agents.is_empty() || p.agents.len() >= agents as usize {
-                return Err(("faults.partitions".into(), format!("a partition cuts off some agents, not none or all: {:?}", p.agents)));
+                return Err((
+                    "faults.partitions".into(),
+                    format!("a partition cuts off some agents, not none or all: {:?}", p.agents),
+                ));
             }
         }
         for o in &self.outages {
             if o.ticks[0] == 0 {
-                return Err(("faults.outages".into(), "an outage starts at tick 1 or later (tick 0 is the start-up phase)".into()));
+                return Err((
+                    "faults.outages".into(),
+                    "an outage starts at tick 1 or later (tick 0 is the start-up phase)".into(),
+                ));
             }
             if let Some(bad) = o.agents.iter().find(|a| **a >= agents) {
                 return Err(("faults.outages".into(), format!("agent {bad} does not exist (agents are 0..{agents})")));
@@ -202,7 +228,8 @@ impl FaultPlan {
         if c.silent.iter().any(|s| s.agent == sender && within(s.ticks)) {
             return Fate::Lost;
         }
-        if c.partitions.iter().any(|p| within(p.ticks) && p.agents.contains(&sender) != p.agents.contains(&receiver.0)) {
+        if c.partitions.iter().any(|p| within(p.ticks) && p.agents.contains(&sender) != p.agents.contains(&receiver.0))
+        {
             return Fate::Lost;
         }
         let loss = match message.body {
@@ -233,7 +260,11 @@ mod tests {
     use crate::ids::{Round, Tick};
 
     fn consensus(sender: u32, tick: u32, round: u32) -> NeighborMessage {
-        NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body: Body::Consensus { round: Round(round), estimate: [0.0; 6], hull: None } }
+        NeighborMessage {
+            sender: AgentId(sender),
+            tick: Tick(tick),
+            body: Body::Consensus { round: Round(round), estimate: [0.0; 6], hull: None },
+        }
     }
 
     #[test]
@@ -257,7 +288,11 @@ mod tests {
                 for receiver in 1..5 {
                     total += 1;
                     let fate = plan.fate(&consensus(0, tick, round), AgentId(receiver));
-                    assert_eq!(fate, plan.fate(&consensus(0, tick, round), AgentId(receiver)), "the same message, the same fate");
+                    assert_eq!(
+                        fate,
+                        plan.fate(&consensus(0, tick, round), AgentId(receiver)),
+                        "the same message, the same fate"
+                    );
                     lost += u32::from(fate == Fate::Lost);
                 }
             }
@@ -286,7 +321,10 @@ mod tests {
 
     #[test]
     fn keys_are_checked_and_named() {
-        let read = |text: &str| crate::config::Config::from_keys(toml::from_str::<toml::Table>(text).expect("toml")).and_then(|c| c.validate().map(|()| c));
+        let read = |text: &str| {
+            crate::config::Config::from_keys(toml::from_str::<toml::Table>(text).expect("toml"))
+                .and_then(|c| c.validate().map(|()| c))
+        };
         assert_eq!(read("[faults]\nloss = 1.5").expect_err("p > 1").key, "faults.loss");
         assert_eq!(read("[faults]\nnope = 1").expect_err("unknown").key, "faults.nope");
         let empty = read("[faults]\nsilent = [{ agent = 3, ticks = [9, 2] }]").expect_err("empty window");
@@ -295,7 +333,10 @@ mod tests {
         assert_eq!(unknown.key, "faults.silent[0].tick");
         assert_eq!(read("[faults]\nloss_consensus = 0.1").expect("valid").faults.loss_consensus, Some(0.1));
         assert!(FaultConfig::default().plan(1).is_none(), "no faults, no plan");
-        let cut = FaultConfig { partitions: vec![Partition { agents: vec![0, 1, 2], ticks: [1, 2] }], ..FaultConfig::default() };
+        let cut = FaultConfig {
+            partitions: vec![Partition { agents: vec![0, 1, 2], ticks: [1, 2] }],
+            ..FaultConfig::default()
+        };
         assert!(cut.validate(3).is_err() && cut.validate(4).is_ok());
     }
 }

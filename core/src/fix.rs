@@ -42,10 +42,12 @@ pub fn from_ranges(ranges: &[(Vector3<f64>, f64)], trim: usize) -> Option<Fix> {
     if ranges.len() < MIN_RANGES + trim {
         return None;
     }
-    let mut residuals: Vec<(usize, f64)> = ranges.iter().enumerate().map(|(j, (at, r))| (j, (r - (first.position - at).norm()).abs())).collect();
+    let mut residuals: Vec<(usize, f64)> =
+        ranges.iter().enumerate().map(|(j, (at, r))| (j, (r - (first.position - at).norm()).abs())).collect();
     residuals.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
     let left_out: Vec<usize> = residuals.iter().take(trim).map(|(j, _)| *j).collect();
-    let kept: Vec<(Vector3<f64>, f64)> = ranges.iter().enumerate().filter(|(j, _)| !left_out.contains(j)).map(|(_, r)| *r).collect();
+    let kept: Vec<(Vector3<f64>, f64)> =
+        ranges.iter().enumerate().filter(|(j, _)| !left_out.contains(j)).map(|(_, r)| *r).collect();
     fit(&kept)
 }
 
@@ -54,13 +56,20 @@ fn fit(ranges: &[(Vector3<f64>, f64)]) -> Option<Fix> {
     // Unit range noise: the covariance is (J^T J)^-1, whose largest eigenvalue is 1 / sigma_min^2.
     let (position, unit_covariance) = cross_check::fit_position(&start, ranges, 1.0)?;
     let largest = unit_covariance.symmetric_eigenvalues().max();
-    (largest > 0.0 && largest.is_finite()).then(|| Fix { position, spread: largest.sqrt(), ranges: ranges.len(), unit_covariance })
+    (largest > 0.0 && largest.is_finite()).then(|| Fix {
+        position,
+        spread: largest.sqrt(),
+        ranges: ranges.len(),
+        unit_covariance,
+    })
 }
 
 /// `||x - p_j||^2 = r_j^2` less its mean over j: `2 (p_j - c)^T x = (|p_j|^2 - mean |p|^2) -
 /// (r_j^2 - mean r^2)` with `c` the sensors' centroid, linear in `x`.
 fn linear(ranges: &[(Vector3<f64>, f64)]) -> Option<Vector3<f64>> {
-    if ranges.len() < MIN_RANGES || ranges.iter().any(|(at, r)| !(r.is_finite() && *r >= 0.0 && at.iter().all(|v| v.is_finite()))) {
+    if ranges.len() < MIN_RANGES
+        || ranges.iter().any(|(at, r)| !(r.is_finite() && *r >= 0.0 && at.iter().all(|v| v.is_finite())))
+    {
         return None;
     }
     let m = ranges.len() as f64;

@@ -160,10 +160,7 @@ impl Graph {
 
     /// The longest shortest path (BFS from every node); the graph must be connected.
     pub fn diameter(&self) -> usize {
-        (0..self.len())
-            .map(|s| self.distances_from(s).into_iter().flatten().max().unwrap_or(0))
-            .max()
-            .unwrap_or(0)
+        (0..self.len()).map(|s| self.distances_from(s).into_iter().flatten().max().unwrap_or(0)).max().unwrap_or(0)
     }
 }
 
@@ -196,10 +193,7 @@ mod tests {
     fn bad_adjacency_names_the_index() {
         let mut a = path(4);
         a[0][2] = 1;
-        assert_eq!(
-            Graph::from_adjacency(&a),
-            Err(GraphError::Asymmetric { i: 0, j: 2, value: 1, mirror: 0 })
-        );
+        assert_eq!(Graph::from_adjacency(&a), Err(GraphError::Asymmetric { i: 0, j: 2, value: 1, mirror: 0 }));
         let mut b = path(4);
         b[1][2] = 0;
         b[2][1] = 0;
@@ -222,9 +216,6 @@ mod tests {
     #[test]
     fn hopeless_density_is_an_error_not_a_hang() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        assert!(matches!(
-            Graph::erdos_renyi_connected(50, 0.0, &mut rng),
-            Err(GraphError::NeverConnected { .. })
-        ));
+        assert!(matches!(Graph::erdos_renyi_connected(50, 0.0, &mut rng), Err(GraphError::NeverConnected { .. })));
     }
 }

@@ -93,7 +93,8 @@ impl Inbox {
     /// Every neighbour marked alive has sent.
     pub(crate) fn has_all_alive(&self, alive: &[bool]) -> bool {
         // Every neighbour sent (the usual case), or some are gone and the rest sent.
-        self.is_complete() || (alive.contains(&false) && self.estimates.iter().zip(alive).all(|(e, a)| e.is_some() || !a))
+        self.is_complete()
+            || (alive.contains(&false) && self.estimates.iter().zip(alive).all(|(e, a)| e.is_some() || !a))
     }
 
     pub(crate) fn missing(&self) -> usize {

@@ -130,7 +130,12 @@ pub fn range_information(predicted: &State, position: &Vector3<f64>, range: f64,
 }
 
 /// [`range_information`] for a range of variance `variance` (m^2).
-pub fn range_information_with_variance(predicted: &State, position: &Vector3<f64>, range: f64, variance: f64) -> Option<Information> {
+pub fn range_information_with_variance(
+    predicted: &State,
+    position: &Vector3<f64>,
+    range: f64,
+    variance: f64,
+) -> Option<Information> {
     let (distance, h) = range_row(predicted, position)?;
     let r_inv = 1.0 / variance;
     let linearised = range - distance + h.dot(predicted);
@@ -140,7 +145,13 @@ pub fn range_information_with_variance(predicted: &State, position: &Vector3<f64
 /// The normalised innovation squared of a range against a prediction with covariance
 /// `covariance`: `(r - h(x))^2 / (H P H^T + sigma_r^2)`, chi-square with one degree of freedom
 /// when the range is clean. `None` when the prediction sits on the sensor.
-pub fn range_nis(predicted: &State, covariance: &Matrix6<f64>, position: &Vector3<f64>, range: f64, sigma_r: f64) -> Option<f64> {
+pub fn range_nis(
+    predicted: &State,
+    covariance: &Matrix6<f64>,
+    position: &Vector3<f64>,
+    range: f64,
+    sigma_r: f64,
+) -> Option<f64> {
     let (distance, h) = range_row(predicted, position)?;
     let s = (h.transpose() * covariance * h)[(0, 0)] + sigma_r * sigma_r;
     let innovation = range - distance;

@@ -91,7 +91,12 @@ pub struct Suspicion {
 
 /// `suspects[k - 1][i]`: whom honest agent i suspected at tick k (`None` for a liar or a
 /// missing report); `lying(j, k)` is the ground truth.
-pub fn suspicion(suspects: &[Vec<Option<Vec<u32>>>], neighbours: &[Vec<u32>], lying: &dyn Fn(u32, u32) -> bool, warmup: u32) -> Suspicion {
+pub fn suspicion(
+    suspects: &[Vec<Option<Vec<u32>>>],
+    neighbours: &[Vec<u32>],
+    lying: &dyn Fn(u32, u32) -> bool,
+    warmup: u32,
+) -> Suspicion {
     let (mut hit, mut lies, mut false_alarms, mut honest) = (0u64, 0u64, 0u64, 0u64);
     let mut counts: std::collections::BTreeMap<(u32, u32), (u32, u32)> = Default::default();
     for (k, tick) in suspects.iter().enumerate().skip(warmup as usize) {
@@ -127,7 +132,12 @@ pub fn suspicion(suspects: &[Vec<Option<Vec<u32>>>], neighbours: &[Vec<u32>], ly
 }
 
 /// `flagged`, `attacked` and `faulty` as `[K][n]` (`None` where an agent did not report).
-pub fn fault_detection(flagged: &[Vec<Option<bool>>], attacked: &[Vec<bool>], faulty: &[Vec<bool>], warmup: u32) -> FaultDetection {
+pub fn fault_detection(
+    flagged: &[Vec<Option<bool>>],
+    attacked: &[Vec<bool>],
+    faulty: &[Vec<bool>],
+    warmup: u32,
+) -> FaultDetection {
     let (mut flags, mut hits, mut faults, mut clean, mut clean_flags) = (0, 0, 0, 0, 0);
     for (k, row) in flagged.iter().enumerate().skip(warmup as usize) {
         for (i, f) in row.iter().enumerate() {
@@ -212,7 +222,8 @@ pub fn detection_of_reports(flagged: &[Vec<Option<bool>>], attacked: &[Vec<bool>
         tpr: ratio(tp, pos),
         fpr: ratio(fp, neg),
         fpr_after_warmup: ratio(fp_late, neg_late),
-        delay_mean: (!delays.is_empty()).then(|| delays.iter().map(|d| f64::from(*d)).sum::<f64>() / delays.len() as f64),
+        delay_mean: (!delays.is_empty())
+            .then(|| delays.iter().map(|d| f64::from(*d)).sum::<f64>() / delays.len() as f64),
         delay_max: delays.iter().copied().max(),
         episodes,
         episodes_missed: episodes - delays.len(),
@@ -251,11 +262,8 @@ impl Summary {
         let n = values.len();
         let mean = values.iter().sum::<f64>() / n as f64;
         // The sample standard deviation; 0 for a single value.
-        let std = if n > 1 {
-            (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
-        } else {
-            0.0
-        };
+        let std =
+            if n > 1 { (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt() } else { 0.0 };
         let mut sorted = values.to_vec();
         sorted.sort_by(f64::total_cmp);
         let median = if n % 2 == 1 { sorted[n / 2] } else { (sorted[n / 2 - 1] + sorted[n / 2]) / 2.0 };

@@ -73,9 +73,8 @@ impl Geometry {
     /// `y_ij` from the agent's own range and neighbour row `row`'s range.
     pub fn y(&self, row: usize, own_range: f64, neighbour_range: f64) -> f64 {
         let r = &self.rows[row];
-        let raw = (own_range * own_range - neighbour_range * neighbour_range - self.own_norm_sq
-            + r.neighbour_norm_sq)
-            / 2.0;
+        let raw =
+            (own_range * own_range - neighbour_range * neighbour_range - self.own_norm_sq + r.neighbour_norm_sq) / 2.0;
         if self.row_norm {
             raw / r.length
         } else {

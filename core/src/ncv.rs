@@ -27,14 +27,7 @@ pub fn input(dt: f64) -> Matrix6x3<f64> {
 /// `A x`, written out so that it costs six multiply-adds instead of a 6x6 product
 /// (and gives the same bits as `transition(dt) * x`: each row has exactly two terms).
 pub fn predict(x: &State, dt: f64) -> State {
-    State::new(
-        x[0] + dt * x[3],
-        x[1] + dt * x[4],
-        x[2] + dt * x[5],
-        x[3],
-        x[4],
-        x[5],
-    )
+    State::new(x[0] + dt * x[3], x[1] + dt * x[4], x[2] + dt * x[5], x[3], x[4], x[5])
 }
 
 /// Spectral norm `||A||_2`. `A` is a Kronecker product of `[[1, dt], [0, 1]]` with `I3`, whose

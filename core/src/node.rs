@@ -39,11 +39,24 @@ pub struct MeasurementInput {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Notice {
     /// A stage's slot ended with these neighbours' messages missing.
-    StageDeadline { tick: Tick, stage: u32, without: Vec<AgentId> },
+    StageDeadline {
+        tick: Tick,
+        stage: u32,
+        without: Vec<AgentId>,
+    },
     /// A measurement ahead of the agent: the run went on without it, and it joins at `to`.
-    Rejoined { from: Tick, to: Tick },
-    NeighbourLeft { neighbour: AgentId, tick: Tick },
-    NeighbourPresent { neighbour: AgentId, tick: Tick },
+    Rejoined {
+        from: Tick,
+        to: Tick,
+    },
+    NeighbourLeft {
+        neighbour: AgentId,
+        tick: Tick,
+    },
+    NeighbourPresent {
+        neighbour: AgentId,
+        tick: Tick,
+    },
     /// Ticks the agent will never report, and why.
     Gap(Gap),
 }
@@ -76,7 +89,8 @@ pub enum GapCause {
 }
 
 impl GapCause {
-    pub const ALL: [GapCause; 5] = [GapCause::Outage, GapCause::NoMeasurement, GapCause::Behind, GapCause::Rejoined, GapCause::Unreported];
+    pub const ALL: [GapCause; 5] =
+        [GapCause::Outage, GapCause::NoMeasurement, GapCause::Behind, GapCause::Rejoined, GapCause::Unreported];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -223,7 +237,8 @@ impl Node {
             return false;
         }
         let at = self.agent.tick().0;
-        at == tick.0 || (at < tick.0 && self.faults.as_ref().is_some_and(|f| (at..tick.0).all(|t| f.out(self.agent.id(), t))))
+        at == tick.0
+            || (at < tick.0 && self.faults.as_ref().is_some_and(|f| (at..tick.0).all(|t| f.out(self.agent.id(), t))))
     }
 
     /// Whether an outage keeps this agent's inputs of `tick` from it.
@@ -288,7 +303,11 @@ impl Node {
         }
         if self.deadline().is_some_and(|d| d <= now) {
             let waiting = self.agent.waiting();
-            self.notices.push_back(Notice::StageDeadline { tick: waiting.tick, stage: waiting.stage, without: waiting.neighbours });
+            self.notices.push_back(Notice::StageDeadline {
+                tick: waiting.tick,
+                stage: waiting.stage,
+                without: waiting.neighbours,
+            });
             self.agent.on_deadline();
         }
         self.settle(now);
@@ -394,7 +413,12 @@ impl Node {
             } else {
                 GapCause::Behind
             };
-            self.notices.push_back(Notice::Gap(Gap { agent: self.agent.id(), first: Tick(first), last: Tick(last), cause }));
+            self.notices.push_back(Notice::Gap(Gap {
+                agent: self.agent.id(),
+                first: Tick(first),
+                last: Tick(last),
+                cause,
+            }));
         }
         if from.0 >= 1 && (self.when_behind == WhenBehind::FinishThenNewest || waiting) {
             self.agent.skip_to(to);
@@ -452,7 +476,9 @@ impl Node {
                 return;
             }
             let newest = self.measurements.last_key_value().map(|(t, _)| *t);
-            if let Some(newest) = newest.filter(|t| self.when_behind == WhenBehind::FinishThenNewest && *t > self.agent.tick().0) {
+            if let Some(newest) =
+                newest.filter(|t| self.when_behind == WhenBehind::FinishThenNewest && *t > self.agent.tick().0)
+            {
                 // Its tick finished; later ticks came meanwhile: on at the newest.
                 self.rejoin_at(Tick(newest));
             }

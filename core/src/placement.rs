@@ -45,7 +45,8 @@ fn grow(graph: &Graph, k: usize) -> Vec<Vec<u32>> {
     let n = graph.len();
     let mut placed = vec![false; n];
     let mut groups = Vec::new();
-    let unplaced_degree = |placed: &[bool], i: usize| graph.neighbours(i).iter().filter(|&&j| !placed[j as usize]).count();
+    let unplaced_degree =
+        |placed: &[bool], i: usize| graph.neighbours(i).iter().filter(|&&j| !placed[j as usize]).count();
     let mut left = n;
     while left > 0 {
         let seed = (0..n).filter(|&i| !placed[i]).min_by_key(|&i| (unplaced_degree(&placed, i), i)).unwrap_or(0);
@@ -60,7 +61,8 @@ fn grow(graph: &Graph, k: usize) -> Vec<Vec<u32>> {
             let best = (0..n)
                 .filter(|&i| !placed[i])
                 .max_by(|&a, &b| {
-                    let key = |i: usize| (into[i], std::cmp::Reverse(unplaced_degree(&placed, i)), std::cmp::Reverse(i));
+                    let key =
+                        |i: usize| (into[i], std::cmp::Reverse(unplaced_degree(&placed, i)), std::cmp::Reverse(i));
                     key(a).cmp(&key(b))
                 })
                 .unwrap_or(0);
@@ -85,7 +87,11 @@ pub fn cut_edges(graph: &Graph, groups: &[Vec<u32>]) -> usize {
             group_of[i as usize] = g;
         }
     }
-    (0..graph.len()).map(|i| graph.neighbours(i).iter().filter(|&&j| (j as usize) > i && group_of[j as usize] != group_of[i]).count()).sum()
+    (0..graph.len())
+        .map(|i| {
+            graph.neighbours(i).iter().filter(|&&j| (j as usize) > i && group_of[j as usize] != group_of[i]).count()
+        })
+        .sum()
 }
 
 #[cfg(test)]

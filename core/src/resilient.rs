@@ -165,7 +165,8 @@ pub fn information_step(own: &Information, neighbours: &[Information], eps: f64,
     // Confidence is capped, not trimmed: a pair whose trace is above the (F+1)-th largest of
     // the kept ones (or one's own, if larger) is scaled down to it, its implied estimate
     // unchanged. With at most F liars that cap is some honest agent's confidence.
-    let mut traces: Vec<f64> = (0..neighbours.len()).filter(|&j| keep[j]).map(|j| neighbours[j].matrix.trace()).collect();
+    let mut traces: Vec<f64> =
+        (0..neighbours.len()).filter(|&j| keep[j]).map(|j| neighbours[j].matrix.trace()).collect();
     let cap = nth_largest(&mut traces, f).map_or(own_trace, |t| t.max(own_trace));
     let capped = neighbours.iter().zip(&keep).filter(|(_, k)| **k).map(|(p, _)| {
         let trace = p.matrix.trace();

@@ -4,13 +4,13 @@
 //! the exact `f(k)` of `f_mode = exact`, which exists for comparison and says so. Each agent
 //! is a [`Node`], as in the agent process, on a virtual clock.
 
+use crate::agent::{Agent, AgentParams, AgentSetup, AgentStats, Event, Neighbour, SetupError, TickReport, Waiting};
 use crate::byzantine::Liar;
-use crate::agent::{Agent, AgentParams, AgentSetup, AgentStats, Neighbour, Event, SetupError, TickReport, Waiting};
-use crate::node::{FaultStats, Gap, GapCause, MeasurementInput, Node, Notice, DEFAULT_SLOT};
 use crate::config::{Config, FMode};
 use crate::consensus;
 use crate::ids::{AgentId, Tick};
 use crate::multilateration::Geometry;
+use crate::node::{FaultStats, Gap, GapCause, MeasurementInput, Node, Notice, DEFAULT_SLOT};
 use crate::rng;
 use crate::wire::NeighborMessage;
 use crate::world::{World, WorldError};
@@ -210,8 +210,13 @@ impl Network<'_> {
         loop {
             self.drain(nodes);
             let Some(behind) = nodes.iter().find(|n| !n.ready_for(expected)) else { return Ok(()) };
-            let Some(next) = nodes.iter().filter(|n| !n.ready_for(expected)).filter_map(Node::poll_timeout).min() else {
-                return Err(SimError::Stalled { tick: behind.tick().0, agent: behind.agent().id(), waiting: behind.waiting() });
+            let Some(next) = nodes.iter().filter(|n| !n.ready_for(expected)).filter_map(Node::poll_timeout).min()
+            else {
+                return Err(SimError::Stalled {
+                    tick: behind.tick().0,
+                    agent: behind.agent().id(),
+                    waiting: behind.waiting(),
+                });
             };
             self.now = self.now.max(next);
             for node in nodes.iter_mut() {
@@ -224,7 +229,12 @@ impl Network<'_> {
 }
 
 /// Runs Algorithm 1 or 2 over `world` with the config's estimator keys (and its `[faults]`).
-pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, delivery: Delivery) -> Result<RunOutput, SimError> {
+pub fn run_consensus(
+    world: &World,
+    config: &Config,
+    algorithm: Algorithm,
+    delivery: Delivery,
+) -> Result<RunOutput, SimError> {
     let (agents, hull_rounds) = build_agents(world, config, algorithm)?;
     let faults = config.faults.plan(world.seed);
     let delivery = match (&faults, delivery) {
@@ -279,7 +289,11 @@ pub fn run_consensus(world: &World, config: &Config, algorithm: Algorithm, deliv
             if let Some(values) = injection {
                 node.handle_injection(network.now, Tick(k), &values);
             }
-            let input = MeasurementInput { tick: Tick(k), measurement: world.measurements[k as usize - 1][i], injections_expected: expected };
+            let input = MeasurementInput {
+                tick: Tick(k),
+                measurement: world.measurements[k as usize - 1][i],
+                injections_expected: expected,
+            };
             node.handle_measurement(network.now, input);
         }
         network.settle(&mut nodes, Tick(k + 1))?;

@@ -96,7 +96,11 @@ mod tests {
         let m = NeighborMessage {
             sender: AgentId(3),
             tick: Tick(7),
-            body: Body::Information { round: Round(2), vector: [1.0; 6], matrix: Box::new([2.0; crate::information::PACKED]) },
+            body: Body::Information {
+                round: Round(2),
+                vector: [1.0; 6],
+                matrix: Box::new([2.0; crate::information::PACKED]),
+            },
         };
         let bytes = encode(&m).expect("encodes");
         assert_eq!(bytes.len(), 4 + 27 * 8);

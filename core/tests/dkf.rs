@@ -71,6 +71,9 @@ fn the_range_tests_false_alarm_rate_is_at_most_its_nominal_probability() {
     let expected = pairs as f64 * config.false_alarm;
     let sd = (expected * (1.0 - config.false_alarm)).sqrt();
     eprintln!("{flags} false alarms in {pairs} pairs, {expected:.0} +- {sd:.1} expected");
-    assert!(flags as f64 <= expected + 4.0 * sd, "{flags} false alarms in {pairs} pairs: at most {expected:.0} + 4 x {sd:.1} expected");
+    assert!(
+        flags as f64 <= expected + 4.0 * sd,
+        "{flags} false alarms in {pairs} pairs: at most {expected:.0} + 4 x {sd:.1} expected"
+    );
     assert!(flags >= 40, "{flags} false alarms in {pairs} pairs: 61 measured, the test has stopped looking");
 }

@@ -11,7 +11,8 @@ use cotrack_core::world::World;
 
 /// Position MSEE of a run, over agents and ticks.
 fn msee(run: &RunOutput, world: &World) -> f64 {
-    let estimates: Vec<Vec<State>> = run.reports.iter().map(|tick| tick.iter().flatten().map(|r| r.estimate).collect()).collect();
+    let estimates: Vec<Vec<State>> =
+        run.reports.iter().map(|tick| tick.iter().flatten().map(|r| r.estimate).collect()).collect();
     metrics::average_msee(&estimates, &world.truth).0
 }
 
@@ -46,7 +47,10 @@ fn ten_percent_loss_of_round_messages_costs_no_accuracy_and_is_counted() {
         let round_deliveries = deliveries_lossless * 20 / 21;
         // 10% of about 20/21 of the deliveries are round messages; +-5 standard deviations.
         let expected = round_deliveries as f64 * 0.1;
-        assert!((lost as f64 - expected).abs() < 5.0 * (expected * 0.9).sqrt() + 0.02 * expected, "seed {seed}: lost {lost}, about {expected} expected");
+        assert!(
+            (lost as f64 - expected).abs() < 5.0 * (expected * 0.9).sqrt() + 0.02 * expected,
+            "seed {seed}: lost {lost}, about {expected} expected"
+        );
         // Only round messages are lost, each one missed by exactly one stage.
         assert_eq!(sum(&run, |i| run.stats[i].messages_missed), lost, "seed {seed}");
         let closed = sum(&run, |i| run.stats[i].stages_timed_out);
@@ -84,7 +88,10 @@ fn a_delay_within_the_slot_changes_no_bit_and_one_beyond_it_is_a_loss() {
     beyond.faults.delay_ms = 5000;
     let run = sim::run_consensus(&world, &beyond, Algorithm::Alg2, Delivery::Fifo).expect("delayed beyond");
     assert_ne!(bits(&run), bits(&base));
-    assert!(sum(&run, |i| run.stats[i].messages_missed) > 0 && sum(&run, |i| run.stats[i].dropped_total()) > 0, "missed, then dropped as late");
+    assert!(
+        sum(&run, |i| run.stats[i].messages_missed) > 0 && sum(&run, |i| run.stats[i].dropped_total()) > 0,
+        "missed, then dropped as late"
+    );
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Deterministic simulation: the same inputs give the same bits, whatever order the network
 //! delivers messages in; the exact-f mode runs; bad inputs are counted, not fatal.
 
-use cotrack_core::agent::{Agent, AgentParams, AgentSetup, Dropped, Neighbour, Event};
+use cotrack_core::agent::{Agent, AgentParams, AgentSetup, Dropped, Event, Neighbour};
 use cotrack_core::config::{Config, FMode};
 use cotrack_core::ids::{AgentId, Round, Tick};
 use cotrack_core::ncv::State;
@@ -38,7 +38,8 @@ fn delivery_order_does_not_change_a_single_bit() {
         let world = World::draw(&config, seed).expect("world");
         let fifo = sim::run_consensus(&world, &config, Algorithm::Alg2, Delivery::Fifo).expect("fifo");
         for order in [7, 8] {
-            let shuffled = sim::run_consensus(&world, &config, Algorithm::Alg2, Delivery::Shuffled(order)).expect("shuffled");
+            let shuffled =
+                sim::run_consensus(&world, &config, Algorithm::Alg2, Delivery::Shuffled(order)).expect("shuffled");
             assert_eq!(bits(&fifo), bits(&shuffled), "seed {seed}, order {order}");
             assert!(shuffled.stats.iter().all(|s| s.dropped_total() == 0 && s.stages_timed_out == 0));
         }
@@ -92,7 +93,14 @@ fn line() -> Vec<Agent> {
             Agent::new(AgentSetup {
                 id: AgentId(i as u32),
                 position: positions[i],
-                neighbours: links[i].iter().map(|&j| Neighbour { id: AgentId(j as u32), position: positions[j], degree: links[j].len() as u32 }).collect(),
+                neighbours: links[i]
+                    .iter()
+                    .map(|&j| Neighbour {
+                        id: AgentId(j as u32),
+                        position: positions[j],
+                        degree: links[j].len() as u32,
+                    })
+                    .collect(),
                 initial_estimate: State::new(5.0, 5.0, 5.0, 0.0, 0.0, 0.0),
                 params: params.clone(),
                 liar: None,
@@ -173,7 +181,11 @@ fn bad_inputs_are_dropped_and_counted() {
     // Far ahead, only the latest tick is kept (for rejoining): tick 9 is evicted by tick 12,
     // and tick 7, older than the kept one, is dropped.
     for tick in [9, 12, 7] {
-        a.on_neighbor_message(&msg(0, tick, Body::Ranges { range: Some(1.0), previous: [0.0; 6], as_of: Tick(tick - 1) }));
+        a.on_neighbor_message(&msg(
+            0,
+            tick,
+            Body::Ranges { range: Some(1.0), previous: [0.0; 6], as_of: Tick(tick - 1) },
+        ));
     }
     a.on_neighbor_message(&msg(0, 1, Body::Ranges { range: Some(1.0), previous: [f64::NAN; 6], as_of: Tick(0) }));
     a.on_injection(Tick(1), &[1.0]);
@@ -206,7 +218,11 @@ fn a_rejoining_agent_skips_start_up_and_adopts_its_neighbours_estimates() {
     assert!(fresh.needs_measurement());
     fresh.on_measurement(Tick(5), Measurement::Range { metres: 8.0 }, 0);
     for sender in [0u32, 2] {
-        fresh.on_neighbor_message(&NeighborMessage { sender: AgentId(sender), tick: Tick(5), body: Body::Ranges { range: Some(8.0), previous: far.into(), as_of: Tick(4) } });
+        fresh.on_neighbor_message(&NeighborMessage {
+            sender: AgentId(sender),
+            tick: Tick(5),
+            body: Body::Ranges { range: Some(8.0), previous: far.into(), as_of: Tick(4) },
+        });
     }
     assert_eq!(fresh.stage(), 1, "the range exchange closed");
     // It started from its neighbours' estimate (predicted and updated), not its stale x0 of 5 m.
@@ -215,12 +231,24 @@ fn a_rejoining_agent_skips_start_up_and_adopts_its_neighbours_estimates() {
     fresh.skip_to(Tick(7));
     assert_eq!((fresh.stats().rejoins, fresh.stats().skips), (1, 1), "a skip is no rejoin");
     // A late start-up message from before the rejoin is just dropped.
-    fresh.on_neighbor_message(&NeighborMessage { sender: AgentId(0), tick: Tick(0), body: Body::Startup { round: Round(1), estimate: [0.0; 6], hull: Box::new(cotrack_core::consensus::Hull::point(&State::zeros())) } });
+    fresh.on_neighbor_message(&NeighborMessage {
+        sender: AgentId(0),
+        tick: Tick(0),
+        body: Body::Startup {
+            round: Round(1),
+            estimate: [0.0; 6],
+            hull: Box::new(cotrack_core::consensus::Hull::point(&State::zeros())),
+        },
+    });
     assert_eq!(fresh.stats().dropped.get(&Dropped::Late), Some(&1));
 }
 
 fn ranges(sender: u32, tick: u32, previous: State) -> NeighborMessage {
-    NeighborMessage { sender: AgentId(sender), tick: Tick(tick), body: Body::Ranges { range: Some(8.0), previous: previous.into(), as_of: Tick(tick - 1) } }
+    NeighborMessage {
+        sender: AgentId(sender),
+        tick: Tick(tick),
+        body: Body::Ranges { range: Some(8.0), previous: previous.into(), as_of: Tick(tick - 1) },
+    }
 }
 
 #[test]
@@ -270,7 +298,12 @@ fn a_rejoining_agent_that_hears_no_neighbour_adopts_their_estimate_at_the_next_t
 fn a_rejoining_agent_with_resilient_consensus_is_not_set_by_a_lying_neighbour() {
     let honest = State::new(40.0, 41.0, 42.0, 1.0, 1.0, 1.0);
     let lie = State::new(1040.0, 1041.0, 42.0, 1.0, 1.0, 1.0);
-    let positions = [Vector3::new(10.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.0), Vector3::new(20.0, 5.0, 0.0), Vector3::new(10.0, 12.0, 0.0)];
+    let positions = [
+        Vector3::new(10.0, 0.0, 0.0),
+        Vector3::new(0.0, 0.0, 0.0),
+        Vector3::new(20.0, 5.0, 0.0),
+        Vector3::new(10.0, 12.0, 0.0),
+    ];
     for (f, near_honest) in [(1, true), (0, false)] {
         let mut config = Config::default();
         config.rounds = 2;
@@ -279,7 +312,9 @@ fn a_rejoining_agent_with_resilient_consensus_is_not_set_by_a_lying_neighbour() 
             id: AgentId(0),
             position: positions[0],
             // Only agent 0 is built; its neighbours' other links do not matter to Algorithm 2.
-            neighbours: (1..4).map(|j| Neighbour { id: AgentId(j), position: positions[j as usize], degree: 1 }).collect(),
+            neighbours: (1..4)
+                .map(|j| Neighbour { id: AgentId(j), position: positions[j as usize], degree: 1 })
+                .collect(),
             initial_estimate: State::new(5.0, 5.0, 5.0, 0.0, 0.0, 0.0),
             params: AgentParams::new(&config, Algorithm::Alg2, 2),
             liar: None,
@@ -345,7 +380,8 @@ fn phased_parallel_delivery_equals_one_message_at_a_time() {
         assert_eq!(bits(&phased), bits(&serial), "{algorithm:?}");
         assert_eq!(phased.deliveries, serial.deliveries, "{algorithm:?}");
         assert_eq!(phased.faults, serial.faults, "{algorithm:?}: the same messages lost and delayed");
-        let (lost, delayed): (u64, u64) = (phased.faults.iter().map(|f| f.lost).sum(), phased.faults.iter().map(|f| f.delayed).sum());
+        let (lost, delayed): (u64, u64) =
+            (phased.faults.iter().map(|f| f.lost).sum(), phased.faults.iter().map(|f| f.delayed).sum());
         assert!(lost > 0 && delayed > 0, "{algorithm:?}: the faults did nothing ({lost} lost, {delayed} delayed)");
         assert!(phased.all_reports().any(|r| r.flagged), "{algorithm:?}: the attack is flagged");
     }
@@ -363,7 +399,8 @@ fn past_the_scenarios_ticks_the_target_stays_near_the_agents() {
     let positions = [Vector3::zeros()];
     for seed in 1..=5 {
         let (mut kept, mut free) = (Target::new(&scenario, seed), Target::new(&longer, seed));
-        let outside = |t: &Target| (0..3).map(|a| (-t.state()[a]).max(t.state()[a] - scenario.box_size)).fold(0.0, f64::max);
+        let outside =
+            |t: &Target| (0..3).map(|a| (-t.state()[a]).max(t.state()[a] - scenario.box_size)).fold(0.0, f64::max);
         let (mut furthest, mut free_furthest): (f64, f64) = (0.0, 0.0);
         for tick in 1..=6000u32 {
             kept.step(&positions);

@@ -68,7 +68,8 @@ fn state(value: &Value, path: &str) -> Result<State> {
 
 impl RecordedInputs {
     pub fn load(path: &Path) -> Result<RecordedInputs> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read recorded inputs {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read recorded inputs {}", path.display()))?;
         RecordedInputs::parse(&text).with_context(|| format!("in recorded inputs {}", path.display()))
     }
 
@@ -113,7 +114,10 @@ impl RecordedInputs {
             .iter()
             .enumerate()
             .map(|(k, row)| {
-                Ok(numbers(row, &format!("ranges[{k}]"), n)?.into_iter().map(|metres| Measurement::Range { metres }).collect())
+                Ok(numbers(row, &format!("ranges[{k}]"), n)?
+                    .into_iter()
+                    .map(|metres| Measurement::Range { metres })
+                    .collect())
             })
             .collect::<Result<Vec<Vec<_>>>>()?;
         let truth = array(field(&root, "x_true")?, "x_true", Some(ticks + 1))
@@ -157,7 +161,8 @@ fn config_keys(config: Option<&Value>, n: usize, ticks: usize) -> Result<(crate:
     let mut keys = Vec::new();
     let mut runs = None;
     if let Some(config) = config {
-        let object = config.as_object().with_context(|| format!("`config` must be an object, found {}", kind(config)))?;
+        let object =
+            config.as_object().with_context(|| format!("`config` must be an object, found {}", kind(config)))?;
         for (key, value) in object {
             if key == "runs" {
                 let names = array(value, "config.runs", None)?
@@ -229,7 +234,8 @@ mod tests {
         bad["x_true"] = serde_json::json!([[2, 2, 2, 0, 0, 0]]);
         let err = format!("{:#}", RecordedInputs::parse(&bad.to_string()).expect_err("K+1"));
         assert!(err.contains("x_true") && err.contains("2 entries"), "{err}");
-        let err = format!("{:#}", RecordedInputs::parse("{\"positions\": [[0,0,0]], \"adjacency\": NaN}").expect_err("nan"));
+        let err =
+            format!("{:#}", RecordedInputs::parse("{\"positions\": [[0,0,0]], \"adjacency\": NaN}").expect_err("nan"));
         assert!(err.contains("JSON"), "{err}");
     }
 }
@@ -251,7 +257,10 @@ pub fn record(world: &World, config: &cotrack_core::config::Config) -> Result<Va
         let row = tick
             .iter()
             .enumerate()
-            .map(|(i, m)| m.range(config.signal_speed).with_context(|| format!("tick {}: agent {i}'s measurement is not finite", k + 1)))
+            .map(|(i, m)| {
+                m.range(config.signal_speed)
+                    .with_context(|| format!("tick {}: agent {i}'s measurement is not finite", k + 1))
+            })
             .collect::<Result<Vec<f64>>>()?;
         ranges.push(row);
     }

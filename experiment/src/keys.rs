@@ -20,9 +20,9 @@ pub fn from_toml(key: &str, value: &toml::Value) -> Result<Value> {
         toml::Value::String(s) => Value::String(s.clone()),
         toml::Value::Boolean(b) => Value::Bool(*b),
         toml::Value::Datetime(d) => bail!("key `{key}`: a date ({d}) is not a value any key takes"),
-        toml::Value::Array(items) => {
-            Value::Array(items.iter().enumerate().map(|(i, v)| from_toml(&format!("{key}[{i}]"), v)).collect::<Result<_>>()?)
-        }
+        toml::Value::Array(items) => Value::Array(
+            items.iter().enumerate().map(|(i, v)| from_toml(&format!("{key}[{i}]"), v)).collect::<Result<_>>()?,
+        ),
         toml::Value::Table(table) => Value::Object(
             table.iter().map(|(k, v)| Ok((k.clone(), from_toml(&format!("{key}.{k}"), v)?))).collect::<Result<_>>()?,
         ),
@@ -110,12 +110,16 @@ mod tests {
 
     #[test]
     fn layers_merge_tables_key_by_key_and_name_the_layer_of_a_bad_key() {
-        let file: Keys = vec![("attack".into(), serde_json::json!({"victims": 2, "onset": 30})), ("p".into(), serde_json::json!(0.4))];
+        let file: Keys = vec![
+            ("attack".into(), serde_json::json!({"victims": 2, "onset": 30})),
+            ("p".into(), serde_json::json!(0.4)),
+        ];
         let set: Keys = vec![("attack.onset".into(), serde_json::json!(50))];
         let config = resolve(&Config::default(), &[("scenario", &file), ("--set", &set)]).expect("valid");
         assert_eq!((config.attack.victims, config.attack.onset, config.p), (2, 50, 0.4));
         let bad: Keys = vec![("attack.onsett".into(), serde_json::json!(50))];
-        let err = format!("{:#}", resolve(&Config::default(), &[("scenario", &file), ("--set", &bad)]).expect_err("unknown"));
+        let err =
+            format!("{:#}", resolve(&Config::default(), &[("scenario", &file), ("--set", &bad)]).expect_err("unknown"));
         assert!(err.starts_with("--set: key `attack.onsett`"), "{err}");
     }
 }

@@ -3,8 +3,8 @@
 //! draw). Floats are written so that they read back to the same bits.
 
 use crate::runs::{NetworkView, RunResults, TickRow};
-use cotrack_core::node::GapCause;
 use anyhow::{bail, Context, Result};
+use cotrack_core::node::GapCause;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -54,7 +54,8 @@ pub fn write_ticks_csv(path: &Path, results: &[RunResults]) -> Result<()> {
                         line.push_str(&float(v));
                     }
                 }
-                let _ = write!(line, ",{},{},{},", u8::from(row.flagged), u8::from(row.attacked), u8::from(row.byzantine));
+                let _ =
+                    write!(line, ",{},{},{},", u8::from(row.flagged), u8::from(row.attacked), u8::from(row.byzantine));
                 // Space-separated ids: one CSV field.
                 for (n, id) in row.suspects.iter().enumerate() {
                     let _ = write!(line, "{}{id}", if n > 0 { " " } else { "" });
@@ -89,18 +90,37 @@ pub fn read_ticks_csv(path: &Path) -> Result<(Vec<String>, TickTable)> {
             bail!("{}:{number}: expected {COLUMNS} columns, found {}", path.display(), cols.len());
         }
         let parse = |i: usize| -> Result<f64> {
-            cols[i].parse::<f64>().with_context(|| format!("{}:{number}: column {} is not a number: {:?}", path.display(), i + 1, cols[i]))
+            cols[i].parse::<f64>().with_context(|| {
+                format!("{}:{number}: column {} is not a number: {:?}", path.display(), i + 1, cols[i])
+            })
         };
-        let optional = |i: usize| -> Result<Option<f64>> { if cols[i].is_empty() { Ok(None) } else { parse(i).map(Some) } };
+        let optional = |i: usize| -> Result<Option<f64>> {
+            if cols[i].is_empty() {
+                Ok(None)
+            } else {
+                parse(i).map(Some)
+            }
+        };
         let int = |i: usize| -> Result<u64> {
-            cols[i].parse::<u64>().with_context(|| format!("{}:{number}: column {} is not a whole number: {:?}", path.display(), i + 1, cols[i]))
+            cols[i].parse::<u64>().with_context(|| {
+                format!("{}:{number}: column {} is not a whole number: {:?}", path.display(), i + 1, cols[i])
+            })
         };
-        let gap = match cols[19] {
-            "" => None,
-            name => Some(GapCause::parse(name).with_context(|| format!("{}:{number}: column 20 is not a gap's cause: {name:?}", path.display()))?),
-        };
+        let gap =
+            match cols[19] {
+                "" => None,
+                name => Some(GapCause::parse(name).with_context(|| {
+                    format!("{}:{number}: column 20 is not a gap's cause: {name:?}", path.display())
+                })?),
+            };
         // A gap's numbers are empty: it has no estimate.
-        let number_or_gap = |i: usize| -> Result<f64> { if gap.is_some() && cols[i].is_empty() { Ok(f64::NAN) } else { parse(i) } };
+        let number_or_gap = |i: usize| -> Result<f64> {
+            if gap.is_some() && cols[i].is_empty() {
+                Ok(f64::NAN)
+            } else {
+                parse(i)
+            }
+        };
         let mut estimate = [0.0; 6];
         for (c, slot) in estimate.iter_mut().enumerate() {
             *slot = number_or_gap(4 + c)?;
@@ -118,7 +138,11 @@ pub fn read_ticks_csv(path: &Path) -> Result<(Vec<String>, TickTable)> {
             byzantine: int(16)? == 1,
             suspects: cols[17]
                 .split_whitespace()
-                .map(|id| id.parse::<u32>().with_context(|| format!("{}:{number}: column 18 is not a list of agent ids: {:?}", path.display(), cols[17])))
+                .map(|id| {
+                    id.parse::<u32>().with_context(|| {
+                        format!("{}:{number}: column 18 is not a list of agent ids: {:?}", path.display(), cols[17])
+                    })
+                })
                 .collect::<Result<_>>()?,
             reacquired: int(18)? == 1,
             gap,

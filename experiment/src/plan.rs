@@ -3,11 +3,11 @@
 //! and figures, and the table `cotrack sim` prints.
 
 use crate::inputs::RecordedInputs;
+use crate::keys::parse_assignment;
 use crate::output;
 use crate::runs::RunResults;
 use crate::scenario::{Algorithm, ResolvedRun, Scenario};
 use anyhow::{bail, Context, Result};
-use crate::keys::parse_assignment;
 use cotrack_core::config::Profile;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -35,13 +35,26 @@ pub struct Plan {
     pub recorded: Option<RecordedInputs>,
 }
 
-pub fn plan(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Option<Profile>, set: &[String]) -> Result<Plan> {
+pub fn plan(
+    path: &Path,
+    seed: Option<u64>,
+    seeds: Option<&str>,
+    profile: Option<Profile>,
+    set: &[String],
+) -> Result<Plan> {
     plan_of(path, seed, seeds, profile, set, &[])
 }
 
 /// [`plan`] with only the runs of `algorithms` (all when empty); an algorithm the scenario
 /// has no run of gets one, named after it, with the scenario's keys.
-pub fn plan_of(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Option<Profile>, set: &[String], algorithms: &[Algorithm]) -> Result<Plan> {
+pub fn plan_of(
+    path: &Path,
+    seed: Option<u64>,
+    seeds: Option<&str>,
+    profile: Option<Profile>,
+    set: &[String],
+    algorithms: &[Algorithm],
+) -> Result<Plan> {
     let overrides = set
         .iter()
         .map(|s| parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e:#}")))
@@ -57,7 +70,9 @@ pub fn plan_of(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Opt
             scenario.runs = names
                 .iter()
                 .map(|n| {
-                    let algorithm = Algorithm::parse(n).with_context(|| format!("{}: config.runs: {n:?} is not {}", path.display(), Algorithm::NAMES.join(" | ")))?;
+                    let algorithm = Algorithm::parse(n).with_context(|| {
+                        format!("{}: config.runs: {n:?} is not {}", path.display(), Algorithm::NAMES.join(" | "))
+                    })?;
                     Ok(crate::scenario::RunSpec { name: n.clone(), algorithm, keys: Vec::new() })
                 })
                 .collect::<Result<_>>()?;
@@ -81,24 +96,38 @@ pub fn plan_of(path: &Path, seed: Option<u64>, seeds: Option<&str>, profile: Opt
         scenario.runs.retain(|r| algorithms.contains(&r.algorithm));
         for algorithm in algorithms {
             if !scenario.runs.iter().any(|r| r.algorithm == *algorithm) {
-                scenario.runs.push(crate::scenario::RunSpec { name: algorithm.name().into(), algorithm: *algorithm, keys: Vec::new() });
+                scenario.runs.push(crate::scenario::RunSpec {
+                    name: algorithm.name().into(),
+                    algorithm: *algorithm,
+                    keys: Vec::new(),
+                });
             }
         }
     }
     let runs = scenario.resolve(profile, &overrides).with_context(|| format!("in {}", path.display()))?;
     if let Some(recorded) = &recorded {
         for run in &runs {
-            if run.config.agents as usize != recorded.world.agents() || run.config.ticks as usize != recorded.world.ticks() {
+            if run.config.agents as usize != recorded.world.agents()
+                || run.config.ticks as usize != recorded.world.ticks()
+            {
                 bail!(
                     "{}: keys `agents` = {} and `ticks` = {} do not match the recorded inputs ({} agents, {} ticks)",
-                    run.label, run.config.agents, run.config.ticks, recorded.world.agents(), recorded.world.ticks()
+                    run.label,
+                    run.config.agents,
+                    run.config.ticks,
+                    recorded.world.agents(),
+                    recorded.world.ticks()
                 );
             }
         }
     }
     let seeds = match (seed, seeds, &recorded) {
         (_, _, Some(r)) if seed.is_some() || seeds.is_some() => {
-            bail!("{}: recorded inputs draw nothing, so --seed/--seeds do not apply (the file fixes seed {})", path.display(), r.world.seed)
+            bail!(
+                "{}: recorded inputs draw nothing, so --seed/--seeds do not apply (the file fixes seed {})",
+                path.display(),
+                r.world.seed
+            )
         }
         (_, _, Some(r)) => vec![r.world.seed],
         (Some(s), _, None) => vec![s],
@@ -113,7 +142,8 @@ pub fn record_inputs(file: &Path, plan: &Plan) -> Result<()> {
     let run = plan.runs.first().context("the scenario has no runs")?;
     let world = match &plan.recorded {
         Some(r) => r.world.clone(),
-        None => cotrack_core::world::World::draw(&run.config, plan.seeds[0]).with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?,
+        None => cotrack_core::world::World::draw(&run.config, plan.seeds[0])
+            .with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?,
     };
     let value = crate::inputs::record(&world, &run.config)?;
     let text = serde_json::to_string(&value)?;
@@ -147,8 +177,14 @@ pub fn table(plan: &Plan, results: &[RunResults]) -> String {
         "run", "MSEE pos (m²)", "MSEE full", "TPR", "FPR", "FPR k>wu", "delay"
     );
     for r in results {
-        let d = |f: fn(&cotrack_core::metrics::Detection) -> Option<f64>| mean_of(r.seeds.iter().map(|s| s.detection.as_ref().and_then(f)));
-        let flagged = r.seeds.first().and_then(|s| s.detection.as_ref()).map_or("-".to_string(), |d| format!("{:?}", d.flagged_agents));
+        let d = |f: fn(&cotrack_core::metrics::Detection) -> Option<f64>| {
+            mean_of(r.seeds.iter().map(|s| s.detection.as_ref().and_then(f)))
+        };
+        let flagged = r
+            .seeds
+            .first()
+            .and_then(|s| s.detection.as_ref())
+            .map_or("-".to_string(), |d| format!("{:?}", d.flagged_agents));
         let _ = writeln!(
             out,
             "{:<24} {:>14} {:>14} {:>8} {:>10} {:>10} {:>8}  {}",
@@ -166,7 +202,8 @@ pub fn table(plan: &Plan, results: &[RunResults]) -> String {
     for r in results {
         let verdicts: Vec<_> = r.seeds.iter().filter_map(|s| s.robustness.as_ref()).collect();
         let Some(first) = verdicts.first() else { continue };
-        let count = |holds: fn(&cotrack_core::robustness::Robustness) -> bool| verdicts.iter().filter(|v| holds(v)).count();
+        let count =
+            |holds: fn(&cotrack_core::robustness::Robustness) -> bool| verdicts.iter().filter(|v| holds(v)).count();
         let f = first.f;
         let _ = writeln!(
             out,
@@ -188,7 +225,12 @@ pub fn table(plan: &Plan, results: &[RunResults]) -> String {
         } else if d.episodes_missed == 0 && d.delay_max == Some(0) {
             "every attack episode flagged at its first tick".to_string()
         } else {
-            format!("{} of {} attack episodes flagged, worst delay {:?} ticks", d.episodes - d.episodes_missed, d.episodes, d.delay_max)
+            format!(
+                "{} of {} attack episodes flagged, worst delay {:?} ticks",
+                d.episodes - d.episodes_missed,
+                d.episodes,
+                d.delay_max
+            )
         };
         let _ = writeln!(
             out,

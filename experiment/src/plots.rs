@@ -63,7 +63,8 @@ fn average_curve(rows: &[TickRow]) -> Vec<(f64, f64)> {
 }
 
 fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
-    let (lo, hi) = values.filter(|v| v.is_finite() && *v > 0.0).fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let (lo, hi) =
+        values.filter(|v| v.is_finite() && *v > 0.0).fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
     if lo > hi {
         return 1e-3..1.0;
     }
@@ -84,7 +85,10 @@ fn agent_color(index: usize) -> RGBColor {
     RGBColor(c.0, c.1, c.2)
 }
 
-fn title_area<'a>(root: &DrawingArea<BitMapBackend<'a>, Shift>, title: &str) -> Result<DrawingArea<BitMapBackend<'a>, Shift>> {
+fn title_area<'a>(
+    root: &DrawingArea<BitMapBackend<'a>, Shift>,
+    title: &str,
+) -> Result<DrawingArea<BitMapBackend<'a>, Shift>> {
     root.fill(&WHITE).map_err(err)?;
     root.titled(title, (SANS, 30)).map_err(err)
 }
@@ -123,7 +127,11 @@ fn draw_legend<'a, 'b: 'a>(chart: &mut TimeChart<'a, 'b>, font: u32) -> Result<(
 }
 
 /// The series labels of any chart, in a white box at `position`.
-fn draw_legend_at<'a, 'b: 'a, CT: CoordTranslate>(chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>, position: SeriesLabelPosition, font: u32) -> Result<()> {
+fn draw_legend_at<'a, 'b: 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, CT>,
+    position: SeriesLabelPosition,
+    font: u32,
+) -> Result<()> {
     chart
         .configure_series_labels()
         .position(position)
@@ -167,27 +175,42 @@ pub fn network(path: &Path, title: &str, view: &NetworkView) -> Result<()> {
             if view.adjacency[i][j] == 1 {
                 let (a, b) = (view.positions[i], view.positions[j]);
                 chart
-                    .draw_series(std::iter::once(PathElement::new(vec![(a[0], a[1]), (b[0], b[1])], RGBColor(170, 170, 170).stroke_width(1))))
+                    .draw_series(std::iter::once(PathElement::new(
+                        vec![(a[0], a[1]), (b[0], b[1])],
+                        RGBColor(170, 170, 170).stroke_width(1),
+                    )))
                     .map_err(err)?;
             }
         }
     }
     let attacked = |i: usize| view.attacked_agents.contains(&(i as u32));
     chart
-        .draw_series((0..n).filter(|&i| !attacked(i)).map(|i| Circle::new((view.positions[i][0], view.positions[i][1]), 9, BLUE.filled())))
+        .draw_series(
+            (0..n)
+                .filter(|&i| !attacked(i))
+                .map(|i| Circle::new((view.positions[i][0], view.positions[i][1]), 9, BLUE.filled())),
+        )
         .map_err(err)?
         .label(if view.attacked_agents.is_empty() { "agent" } else { "benign agent" })
         .legend(|(x, y)| Circle::new((x + 10, y), 6, BLUE.filled()));
     if !view.attacked_agents.is_empty() {
         chart
-            .draw_series((0..n).filter(|&i| attacked(i)).map(|i| Circle::new((view.positions[i][0], view.positions[i][1]), 11, RED.filled())))
+            .draw_series(
+                (0..n)
+                    .filter(|&i| attacked(i))
+                    .map(|i| Circle::new((view.positions[i][0], view.positions[i][1]), 11, RED.filled())),
+            )
             .map_err(err)?
             .label("attacked agent")
             .legend(|(x, y)| Circle::new((x + 10, y), 7, RED.filled()));
     }
     chart
         .draw_series((0..n).map(|i| {
-            Text::new(format!("{i}"), (view.positions[i][0] + pad * 0.25, view.positions[i][1] + pad * 0.3), (SANS, 18).into_font())
+            Text::new(
+                format!("{i}"),
+                (view.positions[i][0] + pad * 0.25, view.positions[i][1] + pad * 0.3),
+                (SANS, 18).into_font(),
+            )
         }))
         .map_err(err)?;
     draw_legend_at(&mut chart, SeriesLabelPosition::UpperLeft, 18)?;
@@ -213,9 +236,17 @@ pub fn msee(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
         per_agent.iter().flat_map(|m| m.values().flatten().map(|p| p.1)).chain(averages.iter().flatten().map(|p| p.1)),
     );
     for (panel, (run, curves)) in panels.iter().zip(consensus.iter().zip(&per_agent)) {
-        let mut chart = time_chart(panel, &format!("{}: MSEE of each agent", run.label), x_range.clone(), y_range.clone(), "running position MSEE (m²)")?;
+        let mut chart = time_chart(
+            panel,
+            &format!("{}: MSEE of each agent", run.label),
+            x_range.clone(),
+            y_range.clone(),
+            "running position MSEE (m²)",
+        )?;
         for (index, (_, points)) in curves.iter().enumerate() {
-            chart.draw_series(LineSeries::new(points.iter().copied(), agent_color(index).stroke_width(1))).map_err(err)?;
+            chart
+                .draw_series(LineSeries::new(points.iter().copied(), agent_color(index).stroke_width(1)))
+                .map_err(err)?;
         }
     }
     let last = &panels[panels_wanted - 1];
@@ -266,16 +297,21 @@ pub fn innovation(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
             if attacked_agents.contains(agent) {
                 continue;
             }
-            let points: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.statistic.map(|s| (f64::from(r.tick), s.max(1e-9)))).collect();
-            let series = chart.draw_series(LineSeries::new(points, RGBColor(175, 175, 175).stroke_width(1))).map_err(err)?;
+            let points: Vec<(f64, f64)> =
+                rows.iter().filter_map(|r| r.statistic.map(|s| (f64::from(r.tick), s.max(1e-9)))).collect();
+            let series =
+                chart.draw_series(LineSeries::new(points, RGBColor(175, 175, 175).stroke_width(1))).map_err(err)?;
             if !benign_labelled {
-                series.label("benign agents").legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], RGBColor(150, 150, 150).stroke_width(2)));
+                series.label("benign agents").legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], RGBColor(150, 150, 150).stroke_width(2))
+                });
                 benign_labelled = true;
             }
         }
         for (index, agent) in attacked_agents.iter().enumerate() {
             let rows = &agents[agent];
-            let points: Vec<(f64, f64)> = rows.iter().filter_map(|r| r.statistic.map(|s| (f64::from(r.tick), s.max(1e-9)))).collect();
+            let points: Vec<(f64, f64)> =
+                rows.iter().filter_map(|r| r.statistic.map(|s| (f64::from(r.tick), s.max(1e-9)))).collect();
             let color = ATTACKED_COLORS[index % ATTACKED_COLORS.len()];
             chart
                 .draw_series(LineSeries::new(points, color.stroke_width(2)))
@@ -341,7 +377,10 @@ pub fn detection(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
         let ticks = run.rows.iter().map(|r| r.tick).max().unwrap_or(1);
         let mut chart = ChartBuilder::on(panel)
             .caption(
-                format!("{}: red caught, purple missed, orange false alarm, green benign, black compromised, dot suspected", run.label),
+                format!(
+                    "{}: red caught, purple missed, orange false alarm, green benign, black compromised, dot suspected",
+                    run.label
+                ),
                 (SANS, 17),
             )
             .margin(12)
@@ -353,7 +392,7 @@ pub fn detection(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
             .configure_mesh()
             .disable_mesh()
             .x_desc("tick k")
-        .x_label_formatter(&|v| format!("{v:.0}"))
+            .x_label_formatter(&|v| format!("{v:.0}"))
             .x_label_formatter(&|v| format!("{v:.0}"))
             .y_desc("agent")
             .y_label_formatter(&|v| format!("{v:.0}"))
@@ -377,8 +416,12 @@ pub fn detection(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
             }))
             .map_err(err)?;
         // A white dot where some neighbour suspected the agent that tick.
-        let suspected: std::collections::BTreeSet<(u32, u32)> =
-            run.rows.iter().filter(|r| !r.byzantine).flat_map(|r| r.suspects.iter().map(move |j| (r.tick, *j))).collect();
+        let suspected: std::collections::BTreeSet<(u32, u32)> = run
+            .rows
+            .iter()
+            .filter(|r| !r.byzantine)
+            .flat_map(|r| r.suspects.iter().map(move |j| (r.tick, *j)))
+            .collect();
         chart
             .draw_series(suspected.iter().map(|&(k, j)| Circle::new((f64::from(k), f64::from(j)), 2, WHITE.filled())))
             .map_err(err)?;
@@ -388,9 +431,20 @@ pub fn detection(path: &Path, title: &str, runs: &[PlotRun]) -> Result<()> {
 }
 
 /// Every figure for one variant's runs on one seed; returns the files written.
-pub fn draw_all(dir: &Path, scenario: &str, variant: &str, seed: u64, runs: &[PlotRun], view: Option<&NetworkView>) -> Result<Vec<PathBuf>> {
+pub fn draw_all(
+    dir: &Path,
+    scenario: &str,
+    variant: &str,
+    seed: u64,
+    runs: &[PlotRun],
+    view: Option<&NetworkView>,
+) -> Result<Vec<PathBuf>> {
     let suffix = if variant.is_empty() { String::new() } else { format!("_{}", variant.replace(['/', ' '], "_")) };
-    let what = if variant.is_empty() { format!("{scenario}, seed {seed}") } else { format!("{scenario} ({variant}), seed {seed}") };
+    let what = if variant.is_empty() {
+        format!("{scenario}, seed {seed}")
+    } else {
+        format!("{scenario} ({variant}), seed {seed}")
+    };
     let mut written = Vec::new();
     if let Some(view) = view {
         let path = dir.join(format!("network{suffix}.png"));

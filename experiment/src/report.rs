@@ -40,7 +40,9 @@ pub fn draw(dir: &Path, seed: u64) -> Result<Vec<PathBuf>> {
             if run_variant != variant {
                 continue;
             }
-            let algorithm = info.map(|r| r.algorithm).with_context(|| format!("{}/summary.json has no run {label}", dir.display()))?;
+            let algorithm = info
+                .map(|r| r.algorithm)
+                .with_context(|| format!("{}/summary.json has no run {label}", dir.display()))?;
             let Some(rows) = table.get(label).and_then(|seeds| seeds.get(&seed)) else {
                 bail!("{}/ticks.csv has no rows for run {label}, seed {seed}", dir.display());
             };

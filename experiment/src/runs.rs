@@ -7,10 +7,10 @@ use crate::scenario::{Algorithm, ResolvedRun};
 use anyhow::{Context, Result};
 use cotrack_core::byzantine;
 use cotrack_core::ckf;
-use cotrack_core::robustness::Robustness;
 use cotrack_core::metrics::{self, Detection};
 use cotrack_core::ncv::State;
 use cotrack_core::node::{Gap, GapCause};
+use cotrack_core::robustness::Robustness;
 use cotrack_core::sim::{self, Delivery};
 use cotrack_core::world::World;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -132,7 +132,10 @@ fn network_view(world: &World) -> NetworkView {
         seed: world.seed,
         positions: world.positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
         adjacency: world.graph.adjacency(),
-        attacked_agents: (0..world.agents()).filter(|&i| (1..=ticks).any(|k| world.attacked(i, k))).map(|i| i as u32).collect(),
+        attacked_agents: (0..world.agents())
+            .filter(|&i| (1..=ticks).any(|k| world.attacked(i, k)))
+            .map(|i| i as u32)
+            .collect(),
         byzantine_agents: Vec::new(),
     }
 }
@@ -270,17 +273,26 @@ pub fn ckf_result(run: &ResolvedRun, world: &World) -> SeedResult {
 /// which get a row of their own). MSEE is the mean over the reported (agent, tick) pairs: with
 /// every report in, eq. 15 of eq. 14. A compromised agent's reports while it lies are written
 /// (marked) but left out of the MSEE and the detection rates: they measure the honest agents.
-pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<AgentTick>>], gaps: &[Gap], attacked: &[Vec<bool>]) -> SeedResult {
+pub fn consensus_result(
+    run: &ResolvedRun,
+    world: &World,
+    reports: &[Vec<Option<AgentTick>>],
+    gaps: &[Gap],
+    attacked: &[Vec<bool>],
+) -> SeedResult {
     let liars = byzantine::members(&run.config.byzantine, world.seed, world.agents() as u32);
     let lying = |i: usize, tick: usize| tick as u32 >= run.config.byzantine.onset && liars.contains(&(i as u32));
     let mut rows = Vec::new();
     let mut flagged: Vec<Vec<Option<bool>>> = Vec::with_capacity(reports.len());
     let (mut sum_pos, mut sum_full, mut count) = (0.0, 0.0, 0usize);
     for (k, tick) in reports.iter().enumerate() {
-        flagged.push(tick.iter().enumerate().map(|(i, r)| r.as_ref().filter(|_| !lying(i, k + 1)).map(|r| r.flagged)).collect());
+        flagged.push(
+            tick.iter().enumerate().map(|(i, r)| r.as_ref().filter(|_| !lying(i, k + 1)).map(|r| r.flagged)).collect(),
+        );
         for (i, report) in tick.iter().enumerate() {
             let Some(r) = report else {
-                let gap = gaps.iter().find(|g| g.agent.index() == i && (g.first.0..=g.last.0).contains(&(k as u32 + 1)));
+                let gap =
+                    gaps.iter().find(|g| g.agent.index() == i && (g.first.0..=g.last.0).contains(&(k as u32 + 1)));
                 if let Some(gap) = gap {
                     rows.push(TickRow::gap(k as u32 + 1, i as u32, gap.cause, attacked[k][i], lying(i, k + 1)));
                 }
@@ -311,19 +323,27 @@ pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<
             });
         }
     }
-    let detection = run.algorithm.detects().then(|| metrics::detection_of_reports(&flagged, attacked, run.config.warmup));
+    let detection =
+        run.algorithm.detects().then(|| metrics::detection_of_reports(&flagged, attacked, run.config.warmup));
     let outliers = (run.algorithm.detects() && world.outliers.iter().flatten().any(|o| *o))
         .then(|| metrics::fault_detection(&flagged, attacked, &world.outliers, run.config.warmup));
     let mut network = network_view(world);
-    network.attacked_agents = (0..world.agents() as u32).filter(|&i| attacked.iter().any(|row| row[i as usize])).collect();
+    network.attacked_agents =
+        (0..world.agents() as u32).filter(|&i| attacked.iter().any(|row| row[i as usize])).collect();
     let robustness = robustness_of(run, world, liars.len());
     let suspects: Vec<Vec<Option<Vec<u32>>>> = reports
         .iter()
         .enumerate()
-        .map(|(k, tick)| tick.iter().enumerate().map(|(i, r)| r.as_ref().filter(|_| !lying(i, k + 1)).map(|r| r.suspects.clone())).collect())
+        .map(|(k, tick)| {
+            tick.iter()
+                .enumerate()
+                .map(|(i, r)| r.as_ref().filter(|_| !lying(i, k + 1)).map(|r| r.suspects.clone()))
+                .collect()
+        })
         .collect();
     let neighbours: Vec<Vec<u32>> = (0..world.agents()).map(|i| world.graph.neighbours(i).to_vec()).collect();
-    let suspicion = Some(metrics::suspicion(&suspects, &neighbours, &|i, k| lying(i as usize, k as usize), run.config.warmup));
+    let suspicion =
+        Some(metrics::suspicion(&suspects, &neighbours, &|i, k| lying(i as usize, k as usize), run.config.warmup));
     network.byzantine_agents = liars;
     let mean = |sum: f64| if count > 0 { sum / count as f64 } else { f64::NAN };
     SeedResult {
@@ -343,7 +363,12 @@ pub fn consensus_result(run: &ResolvedRun, world: &World, reports: &[Vec<Option<
 }
 
 /// Every run on every seed, seeds in parallel.
-pub fn run_all(runs: &[ResolvedRun], seeds: &[u64], recorded: Option<&RecordedInputs>, quiet: bool) -> Result<Vec<RunResults>> {
+pub fn run_all(
+    runs: &[ResolvedRun],
+    seeds: &[u64],
+    recorded: Option<&RecordedInputs>,
+    quiet: bool,
+) -> Result<Vec<RunResults>> {
     let total = (runs.len() * seeds.len()) as u64;
     let progress = if quiet { ProgressBar::hidden() } else { ProgressBar::new(total) };
     progress.set_style(
@@ -363,7 +388,8 @@ pub fn run_all(runs: &[ResolvedRun], seeds: &[u64], recorded: Option<&RecordedIn
         })
         .collect();
     progress.finish_and_clear();
-    let mut results: Vec<RunResults> = runs.iter().map(|run| RunResults { run: run.clone(), seeds: Vec::new() }).collect();
+    let mut results: Vec<RunResults> =
+        runs.iter().map(|run| RunResults { run: run.clone(), seeds: Vec::new() }).collect();
     for seed_results in per_seed {
         for (slot, result) in results.iter_mut().zip(seed_results?) {
             slot.seeds.push(result);

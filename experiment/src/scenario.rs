@@ -61,7 +61,10 @@ fn string_field(table: &Table, key: &str, context: &str) -> Result<Option<String
 fn set_table(table: &Table, context: &str) -> Result<Keys> {
     for key in table.keys() {
         if !["name", "algorithm", "set"].contains(&key.as_str()) {
-            bail!("{context}: unknown key `{key}`; a {context} has name, {}set", if context.starts_with("run") { "algorithm, " } else { "" });
+            bail!(
+                "{context}: unknown key `{key}`; a {context} has name, {}set",
+                if context.starts_with("run") { "algorithm, " } else { "" }
+            );
         }
     }
     match table.get("set") {
@@ -89,7 +92,9 @@ impl Scenario {
             .map(|p| origin.parent().unwrap_or(Path::new(".")).join(p));
         let mut variants = Vec::new();
         if let Some(value) = table.get("variant") {
-            let Value::Array(items) = value else { bail!("{where_}: `variant` must be an array of tables ([[variant]])") };
+            let Value::Array(items) = value else {
+                bail!("{where_}: `variant` must be an array of tables ([[variant]])")
+            };
             for (i, item) in items.iter().enumerate() {
                 let context = format!("{where_}: variant {}", i + 1);
                 let Value::Table(t) = item else { bail!("{context}: must be a table") };
@@ -103,9 +108,11 @@ impl Scenario {
             for (i, item) in items.iter().enumerate() {
                 let context = format!("{where_}: run {}", i + 1);
                 let Value::Table(t) = item else { bail!("{context}: must be a table") };
-                let algorithm_name = string_field(t, "algorithm", &context)?.with_context(|| format!("{context}: needs an `algorithm` ({})", Algorithm::NAMES.join(" | ")))?;
-                let algorithm = Algorithm::parse(&algorithm_name)
-                    .with_context(|| format!("{context}: algorithm \"{algorithm_name}\" is not {}", Algorithm::NAMES.join(" | ")))?;
+                let algorithm_name = string_field(t, "algorithm", &context)?
+                    .with_context(|| format!("{context}: needs an `algorithm` ({})", Algorithm::NAMES.join(" | ")))?;
+                let algorithm = Algorithm::parse(&algorithm_name).with_context(|| {
+                    format!("{context}: algorithm \"{algorithm_name}\" is not {}", Algorithm::NAMES.join(" | "))
+                })?;
                 let name = string_field(t, "name", &context)?.unwrap_or_else(|| algorithm_name.clone());
                 runs.push(RunSpec { keys: set_table(t, "run").with_context(|| context.clone())?, name, algorithm });
             }
@@ -123,7 +130,11 @@ impl Scenario {
     }
 
     /// Resolves every (variant, run) with the command line's profile and `--set` keys.
-    pub fn resolve(&self, profile: Option<Profile>, overrides: &[(String, serde_json::Value)]) -> Result<Vec<ResolvedRun>> {
+    pub fn resolve(
+        &self,
+        profile: Option<Profile>,
+        overrides: &[(String, serde_json::Value)],
+    ) -> Result<Vec<ResolvedRun>> {
         let variants: Vec<Option<&Variant>> =
             if self.variants.is_empty() { vec![None] } else { self.variants.iter().map(Some).collect() };
         let mut resolved = Vec::new();

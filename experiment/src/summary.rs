@@ -4,11 +4,11 @@
 
 use crate::runs::{LinkCounts, RunResults, SeedResult};
 use anyhow::{Context, Result};
+use cotrack_core::algorithm::Algorithm;
 use cotrack_core::config::{Config, Profile};
 use cotrack_core::metrics::{Detection, Summary};
-use cotrack_core::robustness::Robustness;
-use cotrack_core::algorithm::Algorithm;
 use cotrack_core::node::GapCause;
+use cotrack_core::robustness::Robustness;
 use serde::{Deserialize, Deserializer, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -127,7 +127,8 @@ impl RunSummary {
             Summary::of(&result.seeds.iter().filter_map(f).collect::<Vec<_>>())
         };
         let detecting = result.seeds.iter().any(|s| s.detection.is_some());
-        let detection = |f: fn(&Detection) -> Option<f64>| detecting.then(|| over(&|s| s.detection.as_ref().and_then(f)));
+        let detection =
+            |f: fn(&Detection) -> Option<f64>| detecting.then(|| over(&|s| s.detection.as_ref().and_then(f)));
         let links = |f: fn(&LinkCounts) -> u64| over(&|s| s.links.as_ref().map(|l| f(l) as f64));
         RunSummary {
             algorithm: result.run.algorithm,
@@ -143,7 +144,11 @@ impl RunSummary {
             episodes: detection(|d| Some(d.episodes as f64)),
             episodes_missed: detection(|d| Some(d.episodes_missed as f64)),
             flagged_agents: detecting.then(|| {
-                result.seeds.iter().map(|s| s.detection.as_ref().map(|d| d.flagged_agents.clone()).unwrap_or_default()).collect()
+                result
+                    .seeds
+                    .iter()
+                    .map(|s| s.detection.as_ref().map(|d| d.flagged_agents.clone()).unwrap_or_default())
+                    .collect()
             }),
             dead_agents: result.seeds.iter().any(|s| !s.dead_agents.is_empty()).then(|| {
                 result
@@ -156,7 +161,12 @@ impl RunSummary {
                 result
                     .seeds
                     .iter()
-                    .map(|s| s.gaps.iter().map(|g| GapRecord { agent: g.agent.0, first: g.first.0, last: g.last.0, cause: g.cause }).collect())
+                    .map(|s| {
+                        s.gaps
+                            .iter()
+                            .map(|g| GapRecord { agent: g.agent.0, first: g.first.0, last: g.last.0, cause: g.cause })
+                            .collect()
+                    })
                     .collect()
             }),
             faults: result.seeds.iter().any(|s| s.links.is_some()).then(|| FaultSummary {
@@ -180,7 +190,11 @@ impl RunSummary {
             suspicion: result.seeds.iter().any(|s| !s.network.byzantine_agents.is_empty()).then(|| SuspicionSummary {
                 tpr: over(&|s| s.suspicion.as_ref().and_then(|x| x.tpr)),
                 fpr: over(&|s| s.suspicion.as_ref().and_then(|x| x.fpr)),
-                suspected_by: result.seeds.iter().map(|s| s.suspicion.as_ref().map(|x| x.suspected_by.clone()).unwrap_or_default()).collect(),
+                suspected_by: result
+                    .seeds
+                    .iter()
+                    .map(|s| s.suspicion.as_ref().map(|x| x.suspected_by.clone()).unwrap_or_default())
+                    .collect(),
             }),
             config: result.run.config.clone(),
         }
@@ -201,7 +215,11 @@ impl SummaryFile {
     /// The run labelled `label`, or an error that lists the labels there are.
     pub fn run(&self, label: &str) -> Result<&RunSummary> {
         self.runs.get(label).with_context(|| {
-            format!("summary of {} has no run `{label}`; it has {}", self.scenario, self.runs.keys().cloned().collect::<Vec<_>>().join(", "))
+            format!(
+                "summary of {} has no run `{label}`; it has {}",
+                self.scenario,
+                self.runs.keys().cloned().collect::<Vec<_>>().join(", ")
+            )
         })
     }
 

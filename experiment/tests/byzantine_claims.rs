@@ -19,7 +19,8 @@ fn scenario(name: &str) -> std::path::PathBuf {
 /// the runs `wanted` keeps.
 fn run_with(name: &str, sets: &[&str], wanted: fn(&str) -> bool) -> Vec<RunResults> {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    let mut plan = plan_of(&scenario(name), None, Some(common::SEEDS), None, &sets, DISTRIBUTED).expect("scenario resolves");
+    let mut plan =
+        plan_of(&scenario(name), None, Some(common::SEEDS), None, &sets, DISTRIBUTED).expect("scenario resolves");
     plan.runs.retain(|r| wanted(&r.label));
     run_all(&plan.runs, &plan.seeds, None, true).expect("runs")
 }
@@ -51,8 +52,10 @@ fn resilient_cost(attacked: &[RunResults], clean: &[RunResults], algorithm: &str
 /// standard errors, FPR at most 0.1% (measured 0 with W-MSR on every strategy).
 fn suspicion_holds(results: &[RunResults], label: &str, measured_tpr: f64) {
     let run = by_label(results, label);
-    let tpr: Vec<f64> = run.seeds.iter().map(|s| s.suspicion.as_ref().and_then(|x| x.tpr).expect("liars to suspect")).collect();
-    let fpr: Vec<f64> = run.seeds.iter().map(|s| s.suspicion.as_ref().and_then(|x| x.fpr).expect("honest neighbours")).collect();
+    let tpr: Vec<f64> =
+        run.seeds.iter().map(|s| s.suspicion.as_ref().and_then(|x| x.tpr).expect("liars to suspect")).collect();
+    let fpr: Vec<f64> =
+        run.seeds.iter().map(|s| s.suspicion.as_ref().and_then(|x| x.fpr).expect("honest neighbours")).collect();
     holds_at_least(&format!("{label}: suspicion TPR"), &tpr, measured_tpr);
     holds_at_most(&format!("{label}: suspicion FPR"), &fpr, 0.001);
     for seed in &run.seeds {
@@ -66,11 +69,23 @@ fn suspicion_holds(results: &[RunResults], label: &str, measured_tpr: f64) {
 fn one_liar_drags_plain_consensus_away_and_wmsr_holds() {
     let attacked = run_with("byzantine", &[], every);
     let clean = clean();
-    for (algorithm, cost) in [("alg1", MEASURED_ONE_LIAR_ALG1), ("alg2", MEASURED_ONE_LIAR_ALG2), ("dkf", MEASURED_ONE_LIAR_DKF)] {
-        holds_at_most(&format!("one liar: {algorithm}-wmsr / plain {algorithm} without liars"), &resilient_cost(&attacked, &clean, algorithm), cost);
+    for (algorithm, cost) in
+        [("alg1", MEASURED_ONE_LIAR_ALG1), ("alg2", MEASURED_ONE_LIAR_ALG2), ("dkf", MEASURED_ONE_LIAR_DKF)]
+    {
+        holds_at_most(
+            &format!("one liar: {algorithm}-wmsr / plain {algorithm} without liars"),
+            &resilient_cost(&attacked, &clean, algorithm),
+            cost,
+        );
         // Plain consensus follows the liar: at least a hundred times the error, every seed.
         for (p, c) in by_label(&attacked, algorithm).seeds.iter().zip(&by_label(&clean, algorithm).seeds) {
-            assert!(p.msee_pos > 100.0 * c.msee_pos, "{algorithm} seed {}: the liar did not get through plain consensus ({} vs {})", p.seed, p.msee_pos, c.msee_pos);
+            assert!(
+                p.msee_pos > 100.0 * c.msee_pos,
+                "{algorithm} seed {}: the liar did not get through plain consensus ({} vs {})",
+                p.seed,
+                p.msee_pos,
+                c.msee_pos
+            );
         }
     }
     for label in ["alg1-wmsr", "alg2-wmsr", "dkf-wmsr"] {
@@ -88,8 +103,14 @@ fn two_liars_with_f_2() {
     let sets = ["byzantine.count=2", "resilient_f=2"];
     let attacked = run_with("byzantine", &sets, resilient);
     let clean = clean();
-    for (algorithm, cost) in [("alg1", MEASURED_TWO_LIARS_ALG1), ("alg2", MEASURED_TWO_LIARS_ALG2), ("dkf", MEASURED_TWO_LIARS_DKF)] {
-        holds_at_most(&format!("two liars, F = 2: {algorithm}-wmsr / plain {algorithm} without liars"), &resilient_cost(&attacked, &clean, algorithm), cost);
+    for (algorithm, cost) in
+        [("alg1", MEASURED_TWO_LIARS_ALG1), ("alg2", MEASURED_TWO_LIARS_ALG2), ("dkf", MEASURED_TWO_LIARS_DKF)]
+    {
+        holds_at_most(
+            &format!("two liars, F = 2: {algorithm}-wmsr / plain {algorithm} without liars"),
+            &resilient_cost(&attacked, &clean, algorithm),
+            cost,
+        );
     }
 }
 
@@ -99,7 +120,11 @@ fn every_strategy_is_held_by_wmsr() {
     for (strategy, measured) in STRATEGIES {
         let attacked = run_with("byzantine", &[&format!("byzantine.strategy={strategy}")], resilient);
         for (algorithm, cost) in ["alg1", "alg2", "dkf"].iter().zip(measured) {
-            holds_at_most(&format!("{strategy}: {algorithm}-wmsr / plain without liars"), &resilient_cost(&attacked, &clean, algorithm), cost);
+            holds_at_most(
+                &format!("{strategy}: {algorithm}-wmsr / plain without liars"),
+                &resilient_cost(&attacked, &clean, algorithm),
+                cost,
+            );
             // The dkf has no hull: a lie on the hull alone is no lie to it, nothing to suspect.
             if !(strategy == "hull" && *algorithm == "dkf") {
                 let measured_tpr = if (strategy, *algorithm) == ("noise", "dkf") { 0.996 } else { 1.0 };
@@ -117,10 +142,19 @@ fn every_strategy_is_held_by_wmsr() {
 fn two_liars_of_every_strategy_with_f_2() {
     let clean = clean();
     for (strategy, measured) in STRATEGIES_F2 {
-        let attacked = run_with("byzantine", &["byzantine.count=2", "resilient_f=2", &format!("byzantine.strategy={strategy}")], resilient);
+        let attacked = run_with(
+            "byzantine",
+            &["byzantine.count=2", "resilient_f=2", &format!("byzantine.strategy={strategy}")],
+            resilient,
+        );
         for (algorithm, cost) in ["alg1", "alg2", "dkf"].iter().zip(measured) {
             let wmsr = by_label(&attacked, &format!("{algorithm}-wmsr"));
-            let ratios: Vec<f64> = wmsr.seeds.iter().zip(&by_label(clean, algorithm).seeds).map(|(w, p)| w.msee_pos / p.msee_pos).collect();
+            let ratios: Vec<f64> = wmsr
+                .seeds
+                .iter()
+                .zip(&by_label(clean, algorithm).seeds)
+                .map(|(w, p)| w.msee_pos / p.msee_pos)
+                .collect();
             holds_at_most(&format!("{strategy}, F = 2: {algorithm}-wmsr / plain without liars"), &ratios, cost);
         }
     }
@@ -133,13 +167,29 @@ fn two_liars_of_every_strategy_with_f_2() {
 fn leaving_suspects_out_holds_a_slow_pull_that_trimming_alone_does_not() {
     let sets = ["byzantine.count=2", "resilient_f=2", "byzantine.strategy=pull"];
     let with = run_with("byzantine", &sets, |label| label == "alg2-wmsr");
-    let without = run_with("byzantine", &[&sets[..], &["exclude_suspects=false"]].concat(), |label| label == "alg2-wmsr");
-    let gain = on_robust_seeds(by_label(&with, "alg2-wmsr"), by_label(&without, "alg2-wmsr"), |w, n| n.msee_pos / w.msee_pos);
-    holds_at_least("pull, F = 2, robust seeds: alg2-wmsr MSEE without / with the suspects left out", &gain, MEASURED_EXCLUSION_GAIN_PULL);
+    let without =
+        run_with("byzantine", &[&sets[..], &["exclude_suspects=false"]].concat(), |label| label == "alg2-wmsr");
+    let gain =
+        on_robust_seeds(by_label(&with, "alg2-wmsr"), by_label(&without, "alg2-wmsr"), |w, n| n.msee_pos / w.msee_pos);
+    holds_at_least(
+        "pull, F = 2, robust seeds: alg2-wmsr MSEE without / with the suspects left out",
+        &gain,
+        MEASURED_EXCLUSION_GAIN_PULL,
+    );
     // Seed 12's graph is neither (3, 3)- nor 5-robust: the trimming alone lets the pull through.
-    let seed_12 = |r: &[RunResults]| by_label(r, "alg2-wmsr").seeds.iter().find(|s| s.seed == 12).expect("seed 12").msee_pos;
-    eprintln!("pull, F = 2, seed 12: alg2-wmsr {} m² with the suspects out, {} without", seed_12(&with), seed_12(&without));
-    assert!(seed_12(&with) < 0.12 && seed_12(&without) > 12.0, "seed 12: {} with, {} without", seed_12(&with), seed_12(&without));
+    let seed_12 =
+        |r: &[RunResults]| by_label(r, "alg2-wmsr").seeds.iter().find(|s| s.seed == 12).expect("seed 12").msee_pos;
+    eprintln!(
+        "pull, F = 2, seed 12: alg2-wmsr {} m² with the suspects out, {} without",
+        seed_12(&with),
+        seed_12(&without)
+    );
+    assert!(
+        seed_12(&with) < 0.12 && seed_12(&without) > 12.0,
+        "seed 12: {} with, {} without",
+        seed_12(&with),
+        seed_12(&without)
+    );
 }
 
 /// `effect(a_s, b_s)` on the seeds s whose graph meets a W-MSR condition for the run's F.
@@ -147,7 +197,9 @@ fn on_robust_seeds(a: &RunResults, b: &RunResults, effect: impl Fn(&SeedResult, 
     a.seeds
         .iter()
         .zip(&b.seeds)
-        .filter(|(x, _)| x.robustness.as_ref().is_some_and(|r| r.f_local.holds() == Some(true) || r.f_total.holds() == Some(true)))
+        .filter(|(x, _)| {
+            x.robustness.as_ref().is_some_and(|r| r.f_local.holds() == Some(true) || r.f_total.holds() == Some(true))
+        })
         .map(|(x, y)| effect(x, y))
         .collect()
 }
@@ -156,13 +208,21 @@ fn on_robust_seeds(a: &RunResults, b: &RunResults, effect: impl Fn(&SeedResult, 
 #[test]
 fn wmsr_costs_little_without_liars() {
     let clean = clean();
-    for (algorithm, price) in [("alg1", MEASURED_PRICE_ALG1), ("alg2", MEASURED_PRICE_ALG2), ("dkf", MEASURED_PRICE_DKF)] {
+    for (algorithm, price) in
+        [("alg1", MEASURED_PRICE_ALG1), ("alg2", MEASURED_PRICE_ALG2), ("dkf", MEASURED_PRICE_DKF)]
+    {
         let ratio = paired(&clean, algorithm, &format!("{algorithm}-wmsr"), |p, w| w.msee_pos / p.msee_pos);
         holds_at_most(&format!("no liars: {algorithm}-wmsr / {algorithm}"), &ratio, price);
     }
     let f2 = run_with("byzantine", &["byzantine.count=0", "resilient_f=2"], resilient);
-    for (algorithm, price) in [("alg1", MEASURED_PRICE_F2_ALG1), ("alg2", MEASURED_PRICE_F2_ALG2), ("dkf", MEASURED_PRICE_F2_DKF)] {
-        holds_at_most(&format!("no liars, F = 2: {algorithm}-wmsr / {algorithm}"), &resilient_cost(&f2, clean, algorithm), price);
+    for (algorithm, price) in
+        [("alg1", MEASURED_PRICE_F2_ALG1), ("alg2", MEASURED_PRICE_F2_ALG2), ("dkf", MEASURED_PRICE_F2_DKF)]
+    {
+        holds_at_most(
+            &format!("no liars, F = 2: {algorithm}-wmsr / {algorithm}"),
+            &resilient_cost(&f2, clean, algorithm),
+            price,
+        );
     }
 }
 
@@ -194,6 +254,7 @@ const STRATEGIES: [(&str, [f64; 3]); 4] = [
     ("equivocate", [1.031, 1.032, 1.053]),
 ];
 /// Per strategy, two liars with F = 2: alg1, alg2, dkf.
-const STRATEGIES_F2: [(&str, [f64; 3]); 3] = [("noise", [1.2271, 1.2281, 1.1745]), ("pull", [1.2271, 1.2284, 1.1791]), ("equivocate", [1.2488, 1.2498, 1.1776])];
+const STRATEGIES_F2: [(&str, [f64; 3]); 3] =
+    [("noise", [1.2271, 1.2281, 1.1745]), ("pull", [1.2271, 1.2284, 1.1791]), ("equivocate", [1.2488, 1.2498, 1.1776])];
 /// [0.0228]
 const MEASURED_EXCLUSION_GAIN_PULL: f64 = 1.1147;

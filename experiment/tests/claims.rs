@@ -15,23 +15,43 @@ use cotrack_core::config::Profile;
 #[test]
 fn case1_denser_graph_has_lower_msee() {
     let results = run("case1", None);
-    holds_at_least("case 1: MSEE reduction p = 0.3 -> 0.7 (alg1)", &reduction(&results, "p0.3/alg1", "p0.7/alg1"), MEASURED_CASE1);
+    holds_at_least(
+        "case 1: MSEE reduction p = 0.3 -> 0.7 (alg1)",
+        &reduction(&results, "p0.3/alg1", "p0.7/alg1"),
+        MEASURED_CASE1,
+    );
 }
 
 #[test]
 fn case2_more_consensus_rounds_lower_msee() {
     let results = run("case2", None);
-    holds_at_least("case 2: MSEE reduction L = 10 -> 100 (alg1)", &reduction(&results, "L10/alg1", "L100/alg1"), MEASURED_CASE2);
+    holds_at_least(
+        "case 2: MSEE reduction L = 10 -> 100 (alg1)",
+        &reduction(&results, "L10/alg1", "L100/alg1"),
+        MEASURED_CASE2,
+    );
 }
 
 #[test]
 fn case3_harsher_saturation_and_detection_both_help_against_outliers() {
     let results = run("case3", None);
-    holds_at_least("case 3: MSEE reduction xi = 4 -> 2 (alg1)", &reduction(&results, "xi4/alg1", "xi2/alg1"), MEASURED_CASE3_XI);
-    holds_at_least("case 3: MSEE reduction alg1 -> alg2 (xi = 4)", &reduction(&results, "xi4/alg1", "xi4/alg2"), MEASURED_CASE3_DETECTION);
+    holds_at_least(
+        "case 3: MSEE reduction xi = 4 -> 2 (alg1)",
+        &reduction(&results, "xi4/alg1", "xi2/alg1"),
+        MEASURED_CASE3_XI,
+    );
+    holds_at_least(
+        "case 3: MSEE reduction alg1 -> alg2 (xi = 4)",
+        &reduction(&results, "xi4/alg1", "xi4/alg2"),
+        MEASURED_CASE3_DETECTION,
+    );
     // Not a claim of the paper but what the detector does here: it isolates the outlier-hit
     // ranges like faults. A change in either direction is a change of the detector.
-    let fpr: Vec<f64> = by_label(&results, "xi4/alg2").seeds.iter().map(|s| s.detection.as_ref().and_then(|d| d.fpr_after_warmup).expect("benign ticks")).collect();
+    let fpr: Vec<f64> = by_label(&results, "xi4/alg2")
+        .seeds
+        .iter()
+        .map(|s| s.detection.as_ref().and_then(|d| d.fpr_after_warmup).expect("benign ticks"))
+        .collect();
     holds_near("case 3: alg2 flags outlier-hit pairs (FPR after warm-up, xi = 4)", &fpr, MEASURED_CASE3_FPR);
 }
 
@@ -43,7 +63,12 @@ fn case4_flags_both_victims_from_onset_with_few_false_alarms() {
         let d = s2.detection.as_ref().expect("alg2 detects");
         assert_eq!(d.attacked_agents.len(), 2, "seed {}", s2.seed);
         assert_eq!(d.episodes, 2, "seed {}", s2.seed);
-        assert_eq!((d.episodes_missed, d.delay_max), (0, Some(0)), "seed {}: each victim flagged at its first attacked tick", s2.seed);
+        assert_eq!(
+            (d.episodes_missed, d.delay_max),
+            (0, Some(0)),
+            "seed {}: each victim flagged at its first attacked tick",
+            s2.seed
+        );
         assert_eq!(d.tpr, Some(1.0), "seed {}: flagged at every attacked tick", s2.seed);
         let fpr = d.fpr_after_warmup.expect("benign ticks");
         assert!(fpr < 0.01, "seed {}: false-positive rate after warm-up {fpr}", s2.seed);
@@ -56,7 +81,11 @@ fn case4_flags_both_victims_from_onset_with_few_false_alarms() {
 fn case5_detection_cuts_average_msee() {
     let results = run("case5", None);
     holds_at_least("case 5: MSEE reduction alg1 -> alg2", &reduction(&results, "alg1", "alg2"), MEASURED_CASE5);
-    let tpr: Vec<f64> = by_label(&results, "alg2").seeds.iter().map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs")).collect();
+    let tpr: Vec<f64> = by_label(&results, "alg2")
+        .seeds
+        .iter()
+        .map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs"))
+        .collect();
     holds_at_least("case 5: TPR", &tpr, MEASURED_CASE5_TPR);
 }
 
@@ -77,8 +106,17 @@ fn literal_profile_is_orders_of_magnitude_worse() {
     let stable = run("case4", Some(Profile::Stable));
     let literal = run("case4", Some(Profile::Literal));
     for label in ["alg1", "alg2"] {
-        let orders: Vec<f64> = by_label(&stable, label).seeds.iter().zip(&by_label(&literal, label).seeds).map(|(s, l)| (l.msee_pos / s.msee_pos).log10()).collect();
-        holds_at_least(&format!("literal / stable MSEE, orders of magnitude ({label})"), &orders, if label == "alg1" { MEASURED_LITERAL_ALG1 } else { MEASURED_LITERAL_ALG2 });
+        let orders: Vec<f64> = by_label(&stable, label)
+            .seeds
+            .iter()
+            .zip(&by_label(&literal, label).seeds)
+            .map(|(s, l)| (l.msee_pos / s.msee_pos).log10())
+            .collect();
+        holds_at_least(
+            &format!("literal / stable MSEE, orders of magnitude ({label})"),
+            &orders,
+            if label == "alg1" { MEASURED_LITERAL_ALG1 } else { MEASURED_LITERAL_ALG2 },
+        );
     }
 }
 

@@ -44,7 +44,13 @@ fn with_metropolis_weights_twenty_rounds_are_the_centralised_filter() {
 /// from the average (1.10 times the CKF), the Metropolis weights do not.
 #[test]
 fn metropolis_weights_agree_in_fewer_rounds_than_eps() {
-    let of = |weights: &str| run_with("default", &["rounds=5".to_string(), format!("dkf_weights={weights}")], &[Algorithm::Ckf, Algorithm::Dkf]);
+    let of = |weights: &str| {
+        run_with(
+            "default",
+            &["rounds=5".to_string(), format!("dkf_weights={weights}")],
+            &[Algorithm::Ckf, Algorithm::Dkf],
+        )
+    };
     let metropolis = paired(&of("metropolis"), "ckf", "dkf", |c, d| d.msee_pos / c.msee_pos);
     let eps = paired(&of("eps"), "ckf", "dkf", |c, d| d.msee_pos / c.msee_pos);
     holds_at_most("default, L = 5: dkf / ckf with Metropolis weights", &metropolis, MEASURED_L5_METROPOLIS);
@@ -57,11 +63,15 @@ fn case5_the_nis_test_catches_every_victim_and_isolates_it() {
     let clean = run_of("default", None, &[Algorithm::Dkf]);
     let dkf = by_label(&attacked, "dkf");
     let detection = |f: fn(&cotrack_core::metrics::Detection) -> Option<f64>| -> Vec<f64> {
-        dkf.seeds.iter().map(|s| s.detection.as_ref().and_then(f).expect("a detecting run with attacked and benign pairs")).collect()
+        dkf.seeds
+            .iter()
+            .map(|s| s.detection.as_ref().and_then(f).expect("a detecting run with attacked and benign pairs"))
+            .collect()
     };
     holds_at_least("case 5: dkf TPR", &detection(|d| d.tpr), MEASURED_CASE5_TPR);
     holds_at_most("case 5: dkf FPR after warm-up", &detection(|d| d.fpr_after_warmup), MEASURED_CASE5_FPR);
-    let cost: Vec<f64> = dkf.seeds.iter().zip(&by_label(&clean, "dkf").seeds).map(|(a, c)| a.msee_pos / c.msee_pos).collect();
+    let cost: Vec<f64> =
+        dkf.seeds.iter().zip(&by_label(&clean, "dkf").seeds).map(|(a, c)| a.msee_pos / c.msee_pos).collect();
     holds_at_most("case 5: dkf MSEE under attack / without", &cost, MEASURED_CASE5_COST);
     let against_alg2 = paired(&attacked, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos);
     holds_at_most("case 5: dkf / alg2 position MSEE", &against_alg2, MEASURED_CASE5_VS_ALG2);
@@ -74,15 +84,28 @@ fn case5_without_the_compensation_half_the_ranges_are_lost() {
     let plan = |set: &[String]| run_with("case5", set, &[Algorithm::Dkf]);
     let without = plan(&["compensate=false".to_string()]);
     let with = plan(&[]);
-    let cost: Vec<f64> = by_label(&without, "dkf").seeds.iter().zip(&by_label(&with, "dkf").seeds).map(|(n, c)| n.msee_pos / c.msee_pos).collect();
-    holds_at_least("case 5: dkf MSEE without / with the compensation", &cost, MEASURED_CASE5_UNCOMPENSATED_VS_COMPENSATED);
+    let cost: Vec<f64> = by_label(&without, "dkf")
+        .seeds
+        .iter()
+        .zip(&by_label(&with, "dkf").seeds)
+        .map(|(n, c)| n.msee_pos / c.msee_pos)
+        .collect();
+    holds_at_least(
+        "case 5: dkf MSEE without / with the compensation",
+        &cost,
+        MEASURED_CASE5_UNCOMPENSATED_VS_COMPENSATED,
+    );
 }
 
 #[test]
 fn cases_4_and_6_the_dkf_is_at_least_as_good_as_algorithm_2() {
     for (case, measured) in [("case4", MEASURED_CASE4_VS_ALG2), ("case6", MEASURED_CASE6_VS_ALG2)] {
         let results = run_of(case, None, ALL);
-        holds_at_most(&format!("{case}: dkf / alg2 position MSEE"), &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), measured);
+        holds_at_most(
+            &format!("{case}: dkf / alg2 position MSEE"),
+            &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos),
+            measured,
+        );
         for seed in &by_label(&results, "dkf").seeds {
             let d = seed.detection.as_ref().expect("detecting");
             assert_eq!(d.tpr, Some(1.0), "{case} seed {}: every attacked pair flagged", seed.seed);
@@ -98,7 +121,11 @@ fn cases_4_and_6_the_dkf_is_at_least_as_good_as_algorithm_2() {
 fn case3_outlier_ranges_are_isolated_and_clean_ones_mostly_kept() {
     let results = run_of("case3", None, &[Algorithm::Dkf]);
     let outliers = |f: fn(&cotrack_core::metrics::FaultDetection) -> Option<f64>| -> Vec<f64> {
-        by_label(&results, "xi4/dkf").seeds.iter().map(|s| s.outliers.as_ref().and_then(f).expect("outlier-hit and clean pairs")).collect()
+        by_label(&results, "xi4/dkf")
+            .seeds
+            .iter()
+            .map(|s| s.outliers.as_ref().and_then(f).expect("outlier-hit and clean pairs"))
+            .collect()
     };
     holds_at_least("case 3: dkf recall on outlier-hit ranges", &outliers(|o| o.recall), MEASURED_CASE3_RECALL);
     holds_at_least("case 3: dkf precision on outlier-hit ranges", &outliers(|o| o.precision), MEASURED_CASE3_PRECISION);
@@ -110,11 +137,25 @@ fn case3_outlier_ranges_are_isolated_and_clean_ones_mostly_kept() {
 #[test]
 fn a_stealthy_bias_passes_the_per_tick_tests_and_not_the_cusum() {
     let results = run_of("stealthy", None, &[]);
-    let tpr = |label: &str| -> Vec<f64> { by_label(&results, label).seeds.iter().map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs")).collect() };
+    let tpr = |label: &str| -> Vec<f64> {
+        by_label(&results, label)
+            .seeds
+            .iter()
+            .map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs"))
+            .collect()
+    };
     holds_at_most("stealthy: alg2 TPR (under phi)", &tpr("alg2"), MEASURED_STEALTHY_ALG2_TPR);
-    holds_at_most("stealthy: dkf TPR without the CUSUM (under the chi-square bound)", &tpr("dkf-no-cusum"), MEASURED_STEALTHY_NIS_TPR);
+    holds_at_most(
+        "stealthy: dkf TPR without the CUSUM (under the chi-square bound)",
+        &tpr("dkf-no-cusum"),
+        MEASURED_STEALTHY_NIS_TPR,
+    );
     holds_at_least("stealthy: dkf TPR with the CUSUM", &tpr("dkf"), MEASURED_STEALTHY_CUSUM_TPR);
-    holds_at_most("stealthy: dkf / alg2 position MSEE", &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), MEASURED_STEALTHY_VS_ALG2);
+    holds_at_most(
+        "stealthy: dkf / alg2 position MSEE",
+        &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos),
+        MEASURED_STEALTHY_VS_ALG2,
+    );
 }
 
 /// A bias growing from 0 to 3 m over 100 ticks moves the prediction with it (each tick looks
@@ -122,9 +163,17 @@ fn a_stealthy_bias_passes_the_per_tick_tests_and_not_the_cusum() {
 #[test]
 fn a_slow_ramp_is_caught_against_the_neighbours_ranges() {
     let results = run_of("slow-ramp", None, &[Algorithm::Alg2, Algorithm::Dkf]);
-    let tpr: Vec<f64> = by_label(&results, "dkf").seeds.iter().map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs")).collect();
+    let tpr: Vec<f64> = by_label(&results, "dkf")
+        .seeds
+        .iter()
+        .map(|s| s.detection.as_ref().and_then(|d| d.tpr).expect("attacked pairs"))
+        .collect();
     holds_at_least("slow ramp: dkf TPR", &tpr, MEASURED_SLOW_RAMP_TPR);
-    holds_at_most("slow ramp: dkf / alg2 position MSEE", &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos), MEASURED_SLOW_RAMP_VS_ALG2);
+    holds_at_most(
+        "slow ramp: dkf / alg2 position MSEE",
+        &paired(&results, "alg2", "dkf", |a, d| d.msee_pos / a.msee_pos),
+        MEASURED_SLOW_RAMP_VS_ALG2,
+    );
 }
 
 // Measured on 2026-12-18 (on 2026-12-19 with Metropolis weights, `dkf_weights`' default, for
@@ -141,8 +190,8 @@ fn a_slow_ramp_is_caught_against_the_neighbours_ranges() {
 const MEASURED_DEFAULT_RATIO: f64 = 1.0001; // [0.0001] (1.0004 [0.0001] with eps weights)
 const MEASURED_DEFAULT_LATE_RATIO: f64 = 1.0001; // [0.0001] (1.0004 [0.0002] with eps weights)
 const MEASURED_DEFAULT_VS_ALG2: f64 = 0.1993; // [0.0164]
-// Measured on 2026-12-19: the largest |dkf / ckf - 1| of a seed with the detector out of reach
-// (seed 11 over 1..200, seed 12 over 101..200), and L = 5 (per-seed means).
+                                              // Measured on 2026-12-19: the largest |dkf / ckf - 1| of a seed with the detector out of reach
+                                              // (seed 11 over 1..200, seed 12 over 101..200), and L = 5 (per-seed means).
 const MEASURED_EXACT_ALL: f64 = 3.3e-6;
 const MEASURED_EXACT_LATE: f64 = 8e-7;
 const MEASURED_L5_METROPOLIS: f64 = 1.0034; // [0.0007]
@@ -176,7 +225,8 @@ fn the_books_compare_table_is_up_to_date() {
     let line = readme.lines().find(|l| l.starts_with(marker)).expect("the compare table's marker line");
     let command = line.trim_start_matches(marker).trim_end_matches(" -->");
     let words: Vec<&str> = command.split_whitespace().collect();
-    let scenarios: Vec<std::path::PathBuf> = words.iter().filter(|w| w.ends_with(".toml")).map(|w| root.join(w)).collect();
+    let scenarios: Vec<std::path::PathBuf> =
+        words.iter().filter(|w| w.ends_with(".toml")).map(|w| root.join(w)).collect();
     let seeds = words.iter().position(|w| *w == "--seeds").map_or(common::SEEDS, |k| words[k + 1]);
     assert!(!words.iter().any(|w| ["--set", "--algorithm", "--profile"].contains(w)), "a plain command: {command}");
     let rows = compare::compare(&scenarios, seeds, None, &[], &[], true).expect("the recorded comparison runs");

@@ -62,7 +62,9 @@ fn anchors(text: &str) -> BTreeSet<String> {
 fn links(text: &str) -> Vec<String> {
     Parser::new_ext(text, Options::all())
         .filter_map(|event| match event {
-            Event::Start(Tag::Link { dest_url, .. }) | Event::Start(Tag::Image { dest_url, .. }) => Some(dest_url.to_string()),
+            Event::Start(Tag::Link { dest_url, .. }) | Event::Start(Tag::Image { dest_url, .. }) => {
+                Some(dest_url.to_string())
+            }
             _ => None,
         })
         .collect()
@@ -88,7 +90,11 @@ fn every_relative_link_and_anchor_resolves() {
             if let Some(anchor) = anchor {
                 let headings = anchors(&std::fs::read_to_string(&target).expect("read the target"));
                 if !headings.contains(anchor) {
-                    broken.push(format!("{}: {link}: no heading with that anchor in {}", file.display(), target.display()));
+                    broken.push(format!(
+                        "{}: {link}: no heading with that anchor in {}",
+                        file.display(),
+                        target.display()
+                    ));
                 }
             }
         }
@@ -112,7 +118,10 @@ fn every_chapter_is_in_the_summary() {
     let listed: BTreeSet<String> = links(&summary).into_iter().collect();
     for file in documents().iter().filter(|f| f.starts_with(root.join("docs/src"))) {
         let name = file.file_name().expect("a name").to_string_lossy().to_string();
-        assert!(name == "SUMMARY.md" || listed.contains(&name), "docs/src/{name} is not in SUMMARY.md, so the book leaves it out");
+        assert!(
+            name == "SUMMARY.md" || listed.contains(&name),
+            "docs/src/{name} is not in SUMMARY.md, so the book leaves it out"
+        );
     }
 }
 
@@ -175,12 +184,17 @@ fn the_key_reference_lists_exactly_the_declared_keys() {
     use cotrack_core::config::{AttackConfig, ByzantineConfig, Config};
     use cotrack_core::faults::FaultConfig;
     let tables = ["attack", "faults", "byzantine"];
-    let mut declared: BTreeSet<String> = Config::KEYS.iter().filter(|k| !tables.contains(k)).map(|k| k.to_string()).collect();
+    let mut declared: BTreeSet<String> =
+        Config::KEYS.iter().filter(|k| !tables.contains(k)).map(|k| k.to_string()).collect();
     declared.extend(AttackConfig::KEYS.iter().map(|k| format!("attack.{k}")));
     declared.extend(ByzantineConfig::KEYS.iter().map(|k| format!("byzantine.{k}")));
     declared.extend(FaultConfig::KEYS.iter().map(|k| format!("faults.{k}")));
-    let documented: BTreeSet<String> = documents().iter().flat_map(|f| documented_keys(&std::fs::read_to_string(f).expect("read"))).collect();
+    let documented: BTreeSet<String> =
+        documents().iter().flat_map(|f| documented_keys(&std::fs::read_to_string(f).expect("read"))).collect();
     let missing: Vec<&String> = declared.difference(&documented).collect();
     let unknown: Vec<&String> = documented.difference(&declared).collect();
-    assert!(missing.is_empty() && unknown.is_empty(), "the book's key tables: keys not documented {missing:?}; documented keys that do not exist {unknown:?}");
+    assert!(
+        missing.is_empty() && unknown.is_empty(),
+        "the book's key tables: keys not documented {missing:?}; documented keys that do not exist {unknown:?}"
+    );
 }

@@ -82,16 +82,36 @@ fn grant(flow: Flow, messages: &'static [&'static str], keys: Vec<String>) -> Gr
 }
 
 /// What `identity` may send (In: to the router) and receive (Out: from it).
-fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: &[Vec<u32>], shutdown_by_collector: bool) -> Vec<Grant> {
+fn grants(
+    identity: Identity,
+    deployment: &Deployment,
+    keys: &Keys,
+    neighbours: &[Vec<u32>],
+    shutdown_by_collector: bool,
+) -> Vec<Grant> {
     use Flow::{In, Out};
     let n = deployment.agents();
     let every = |f: &dyn Fn(u32) -> String| (0..n).map(f).collect::<Vec<_>>();
     // Its own token, for `cotrack health` of the process (a liveliness query and its answer).
     let own_token = |role: Role, id: Option<u32>| {
-        vec![grant(In, &[TOKEN, LIVELINESS_QUERY], vec![keys.alive(role, id)]), grant(Out, &[TOKEN], vec![keys.alive(role, id)])]
+        vec![
+            grant(In, &[TOKEN, LIVELINESS_QUERY], vec![keys.alive(role, id)]),
+            grant(Out, &[TOKEN], vec![keys.alive(role, id)]),
+        ]
     };
     match identity {
-        Identity::Router(_) => vec![grant(In, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], vec![keys.everything()]), grant(Out, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], vec![keys.everything()])],
+        Identity::Router(_) => vec![
+            grant(
+                In,
+                &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY],
+                vec![keys.everything()],
+            ),
+            grant(
+                Out,
+                &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY],
+                vec![keys.everything()],
+            ),
+        ],
         Identity::Agent(i) => {
             let around = &neighbours[i as usize];
             let mut from_neighbours: Vec<String> = around.iter().map(|&j| keys.neighbour(j)).collect();
@@ -127,7 +147,15 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
                 grant(In, &[QUERY], vec![keys.status()]),
                 grant(Out, &[QUERYABLE, REPLY], vec![keys.status()]),
                 grant(In, &[WATCH], vec![keys.alive_all()]),
-                grant(Out, &[TOKEN], vec![keys.alive_every(Role::Agent), keys.alive(Role::Attacker, None), keys.alive(Role::Collector, None)]),
+                grant(
+                    Out,
+                    &[TOKEN],
+                    vec![
+                        keys.alive_every(Role::Agent),
+                        keys.alive(Role::Attacker, None),
+                        keys.alive(Role::Collector, None),
+                    ],
+                ),
             ];
             g.extend(own_token(Role::TargetSim, None));
             g
@@ -136,7 +164,12 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
             let mut out = every(&|i| keys.injection(i));
             out.extend([keys.announce(), keys.attack_log()]);
             let inbound = vec![keys.tick(), keys.attack_control(), keys.control()];
-            let mut g = vec![grant(In, &[PUT], out.clone()), grant(Out, &[SUB], out), grant(In, &[SUB], inbound.clone()), grant(Out, &[PUT], inbound)];
+            let mut g = vec![
+                grant(In, &[PUT], out.clone()),
+                grant(Out, &[SUB], out),
+                grant(In, &[SUB], inbound.clone()),
+                grant(Out, &[PUT], inbound),
+            ];
             g.extend(own_token(Role::Attacker, None));
             g
         }
@@ -172,7 +205,9 @@ fn grants(identity: Identity, deployment: &Deployment, keys: &Keys, neighbours: 
                 grant(Out, &[PUT], vec![keys.telemetry()]),
             ]
         }
-        Identity::Probe => vec![grant(In, &[PUT, SUB], vec![keys.probe_all()]), grant(Out, &[PUT, SUB], vec![keys.probe_all()])],
+        Identity::Probe => {
+            vec![grant(In, &[PUT, SUB], vec![keys.probe_all()]), grant(Out, &[PUT, SUB], vec![keys.probe_all()])]
+        }
     }
 }
 
@@ -211,7 +246,9 @@ pub fn access_control(deployment: &Deployment, identities: &[Identity], tls: boo
         subjects.push(subject);
         policies.push(json!({ "id": name, "rules": ids, "subjects": [name] }));
     }
-    Ok(json!({ "enabled": true, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies }))
+    Ok(
+        json!({ "enabled": true, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies }),
+    )
 }
 
 #[cfg(test)]
@@ -229,18 +266,35 @@ mod tests {
         let mut config = cotrack_core::config::Config::default();
         config.agents = 4;
         let world = cotrack_core::world::World::draw(&config, 1).expect("world");
-        let d = Deployment::of_world("t", cotrack_core::algorithm::Algorithm::Alg2, crate::deployment::TickMode::Lockstep, Some(5), 100, &config, &world).expect("deployment");
+        let d = Deployment::of_world(
+            "t",
+            cotrack_core::algorithm::Algorithm::Alg2,
+            crate::deployment::TickMode::Lockstep,
+            Some(5),
+            100,
+            &config,
+            &world,
+        )
+        .expect("deployment");
         let acl = access_control(&d, &Identity::of_run(&d, &[Identity::Router(0)]), true).expect("acl");
-        let subject = |id: &str| acl["subjects"].as_array().expect("subjects").iter().find(|s| s["id"] == id).cloned().expect("subject");
+        let subject = |id: &str| {
+            acl["subjects"].as_array().expect("subjects").iter().find(|s| s["id"] == id).cloned().expect("subject")
+        };
         assert_eq!(subject("agent-2")["usernames"], json!(["agent-2"]));
         assert_eq!(subject("agent-2")["cert_common_names"], json!(["agent-2"]));
         assert!(subject("router-0").get("usernames").is_none());
         assert_eq!(subject("router-0")["cert_common_names"], json!(["router-0"]));
-        let plain = access_control(&d, &Identity::of_run(&d, &[Identity::Router(0), Identity::Router(1)]), false).expect("acl");
-        let plain_subject = |id: &str| plain["subjects"].as_array().expect("subjects").iter().find(|s| s["id"] == id).cloned().expect("subject");
+        let plain =
+            access_control(&d, &Identity::of_run(&d, &[Identity::Router(0), Identity::Router(1)]), false).expect("acl");
+        let plain_subject = |id: &str| {
+            plain["subjects"].as_array().expect("subjects").iter().find(|s| s["id"] == id).cloned().expect("subject")
+        };
         assert!(plain_subject("agent-2").get("cert_common_names").is_none());
         // Without TLS for the clients, routers still know each other by certificate only.
-        assert_eq!(plain_subject("router-1"), json!({ "id": "router-1", "cert_common_names": ["router-1"], "link_protocols": ["tls"] }));
+        assert_eq!(
+            plain_subject("router-1"),
+            json!({ "id": "router-1", "cert_common_names": ["router-1"], "link_protocols": ["tls"] })
+        );
         assert_eq!(plain["default_permission"], "deny");
     }
 }

@@ -119,7 +119,9 @@ impl ZenohArgs {
 
     pub fn to_config(&self) -> Result<Config, ArgsError> {
         let mut config = match &self.config {
-            Some(file) => Config::from_file(file).map_err(|e| ArgsError::File { file: file.clone(), message: e.to_string() })?,
+            Some(file) => {
+                Config::from_file(file).map_err(|e| ArgsError::File { file: file.clone(), message: e.to_string() })?
+            }
             None => Config::default(),
         };
         let mode = self.mode.unwrap_or(Mode::Client);
@@ -190,7 +192,10 @@ mod tests {
 
     #[test]
     fn bad_flags_are_errors() {
-        assert!(matches!(ZenohArgs { cfg: vec!["novalue".into()], ..ZenohArgs::default() }.to_config(), Err(ArgsError::Cfg(_))));
+        assert!(matches!(
+            ZenohArgs { cfg: vec!["novalue".into()], ..ZenohArgs::default() }.to_config(),
+            Err(ArgsError::Cfg(_))
+        ));
         let round_trip = ZenohArgs::client_of("tcp/127.0.0.1:1").to_args();
         assert_eq!(round_trip, ["--mode", "client", "--connect", "tcp/127.0.0.1:1"]);
     }

@@ -82,19 +82,27 @@ impl Credential {
         }
         let text = std::fs::read_to_string(path).map_err(read)?;
         // serde_json's message names a line and column, never the value it choked on.
-        let credential: Credential = serde_json::from_str(&text).map_err(|e| CredentialError::Parse(path.to_path_buf(), e.to_string()))?;
+        let credential: Credential =
+            serde_json::from_str(&text).map_err(|e| CredentialError::Parse(path.to_path_buf(), e.to_string()))?;
         if !plain(&credential.user) {
-            return Err(CredentialError::Invalid(path.to_path_buf(), "the user name is empty or holds ':' or a line break"));
+            return Err(CredentialError::Invalid(
+                path.to_path_buf(),
+                "the user name is empty or holds ':' or a line break",
+            ));
         }
         if !plain(&credential.password) {
-            return Err(CredentialError::Invalid(path.to_path_buf(), "the password is empty or holds ':' or a line break"));
+            return Err(CredentialError::Invalid(
+                path.to_path_buf(),
+                "the password is empty or holds ':' or a line break",
+            ));
         }
         Ok(credential)
     }
 
     /// Writes the file with mode 0600 from its creation on (never briefly readable by others).
     pub fn save(&self, path: &Path) -> Result<(), CredentialError> {
-        let text = serde_json::to_string_pretty(self).map_err(|e| CredentialError::Write(path.to_path_buf(), std::io::Error::other(e)))?;
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| CredentialError::Write(path.to_path_buf(), std::io::Error::other(e)))?;
         write_private(path, text.as_bytes()).map_err(|e| CredentialError::Write(path.to_path_buf(), e))
     }
 
@@ -106,7 +114,11 @@ impl Credential {
         let set = |config: &mut Config, key: &'static str, value: &str| {
             let json = serde_json::Value::String(value.to_string()).to_string();
             // zenoh's message could quote the value: say only which key failed.
-            config.insert_json5(key, &json).map_err(|_| CredentialError::Config { user: self.user.clone(), key, message: "invalid value".into() })
+            config.insert_json5(key, &json).map_err(|_| CredentialError::Config {
+                user: self.user.clone(),
+                key,
+                message: "invalid value".into(),
+            })
         };
         set(config, "transport/auth/usrpwd/user", &self.user)?;
         set(config, "transport/auth/usrpwd/password", &self.password)?;
@@ -122,9 +134,11 @@ impl Credential {
                 set(config, "transport/link/tls/listen_certificate_base64", &b64(&tls.cert))?;
                 set(config, "transport/link/tls/listen_private_key_base64", &b64(&tls.key))?;
             }
-            config
-                .insert_json5("transport/link/tls/enable_mtls", "true")
-                .map_err(|e| CredentialError::Config { user: self.user.clone(), key: "transport/link/tls/enable_mtls", message: e.to_string() })?;
+            config.insert_json5("transport/link/tls/enable_mtls", "true").map_err(|e| CredentialError::Config {
+                user: self.user.clone(),
+                key: "transport/link/tls/enable_mtls",
+                message: e.to_string(),
+            })?;
         }
         Ok(())
     }

@@ -11,9 +11,9 @@ use cotrack_core::byzantine::Liar;
 use cotrack_core::config::{Config, FMode};
 use cotrack_core::graph::Graph;
 use cotrack_core::ids::AgentId;
+use cotrack_core::multilateration::Geometry;
 use cotrack_core::ncv::State;
 use cotrack_core::world::World;
-use cotrack_core::multilateration::Geometry;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -68,7 +68,15 @@ fn refuse_exact(config: &Config) -> Result<()> {
 
 impl Deployment {
     /// The deployment of `world` (drawn from `config` and `seed`).
-    pub fn of_world(run: &str, algorithm: Algorithm, mode: TickMode, ticks: Option<u32>, round_timeout_ms: u64, config: &Config, world: &World) -> Result<Deployment> {
+    pub fn of_world(
+        run: &str,
+        algorithm: Algorithm,
+        mode: TickMode,
+        ticks: Option<u32>,
+        round_timeout_ms: u64,
+        config: &Config,
+        world: &World,
+    ) -> Result<Deployment> {
         refuse_exact(config)?;
         Ok(Deployment {
             run: run.to_string(),
@@ -91,8 +99,10 @@ impl Deployment {
     }
 
     fn read(path: &Path) -> Result<Deployment> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read deployment {}", path.display()))?;
-        let deployment: Deployment = serde_json::from_str(&text).with_context(|| format!("deployment {} is not valid", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read deployment {}", path.display()))?;
+        let deployment: Deployment =
+            serde_json::from_str(&text).with_context(|| format!("deployment {} is not valid", path.display()))?;
         deployment.check().with_context(|| format!("deployment {}", path.display()))?;
         Ok(deployment)
     }
@@ -106,7 +116,11 @@ impl Deployment {
         refuse_exact(&self.config)?;
         let n = self.positions.len();
         if self.adjacency.len() != n || self.x0.len() != n {
-            bail!("positions ({n}), adjacency ({}) and x0 ({}) must list the same agents", self.adjacency.len(), self.x0.len());
+            bail!(
+                "positions ({n}), adjacency ({}) and x0 ({}) must list the same agents",
+                self.adjacency.len(),
+                self.x0.len()
+            );
         }
         if !self.algorithm.is_distributed() {
             bail!("algorithm {}: the centralised filter is no network; alg1 | alg2 | dkf", self.algorithm.name());

@@ -39,7 +39,11 @@ pub async fn open(args: &ZenohArgs) -> anyhow::Result<zenoh::Session> {
 /// The tokio runtime every cotrack process uses: zenoh needs the multi-thread flavour; one
 /// worker is enough for a shell that only moves bytes.
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().context("starting the tokio runtime")
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")
 }
 
 /// zenoh's own pools, shrunk for a machine that runs dozens of cotrack processes (set before

@@ -18,7 +18,8 @@ pub fn init(default: &str) {
 /// 6% of a lockstep run's CPU went to spans nobody logs.
 fn subscriber(wanted: EnvFilter) -> impl tracing::Subscriber + Send + Sync {
     let filter = wanted.and(filter_fn(|meta| !dumps_config(meta.target(), *meta.level())));
-    tracing_subscriber::registry().with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(filter))
+    tracing_subscriber::registry()
+        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_filter(filter))
 }
 
 /// zenoh's "Config: {...}" event of `Session::new` (debug level, module `zenoh::api::session`).

@@ -39,10 +39,18 @@ pub struct InjectionMsg {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum AgentReport {
     /// Start-up done: `f^(0)` known, ready for tick 1.
-    Started { agent: u32, f_hat: f64 },
+    Started {
+        agent: u32,
+        f_hat: f64,
+    },
     Tick(TickReportMsg),
     /// Ticks `first..=last` the agent went on without (it reports none of them), and why.
-    Gap { agent: u32, first: u32, last: u32, cause: GapCause },
+    Gap {
+        agent: u32,
+        first: u32,
+        last: u32,
+        cause: GapCause,
+    },
 }
 
 impl AgentReport {
@@ -332,7 +340,8 @@ mod tests {
     #[test]
     fn the_borrowed_envelope_writes_the_same_bytes_as_the_owned_one() {
         let body = TickStart { tick: 42 };
-        let owned = cotrack_core::wire::encode(&Envelope::V1 { run: "r-1".to_string(), body: body.clone() }).expect("encodes");
+        let owned =
+            cotrack_core::wire::encode(&Envelope::V1 { run: "r-1".to_string(), body: body.clone() }).expect("encodes");
         assert_eq!(encode("r-1", &body).expect("encodes"), owned);
     }
 }

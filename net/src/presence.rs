@@ -11,7 +11,12 @@ pub enum Presence {
 }
 
 /// Declares this process's token; keep the returned token alive for as long as the process is.
-pub async fn announce(session: &zenoh::Session, keys: &Keys, role: Role, id: Option<u32>) -> anyhow::Result<zenoh::liveliness::LivelinessToken> {
+pub async fn announce(
+    session: &zenoh::Session,
+    keys: &Keys,
+    role: Role,
+    id: Option<u32>,
+) -> anyhow::Result<zenoh::liveliness::LivelinessToken> {
     session
         .liveliness()
         .declare_token(keys.alive(role, id))

@@ -11,13 +11,23 @@ pub struct BadInput(pub String);
 
 /// 2 for bad input (a deployment file, a credential, zenoh flags), 1 for a failure of the run.
 pub fn exit_code(error: &anyhow::Error) -> u8 {
-    let bad_input = error.chain().any(|e| e.is::<BadInput>() || e.is::<crate::args::ArgsError>() || e.is::<crate::credentials::CredentialError>());
-    if bad_input { 2 } else { 1 }
+    let bad_input = error.chain().any(|e| {
+        e.is::<BadInput>() || e.is::<crate::args::ArgsError>() || e.is::<crate::credentials::CredentialError>()
+    });
+    if bad_input {
+        2
+    } else {
+        1
+    }
 }
 
 /// The body of every process binary: optionally die with the parent, run `body` on the
 /// runtime, print an error with its causes, exit 2 on bad input and 1 on a failed run.
-pub fn run_main<F: Future<Output = anyhow::Result<()>>>(name: &str, die_with_parent_requested: bool, body: impl FnOnce() -> F) -> ExitCode {
+pub fn run_main<F: Future<Output = anyhow::Result<()>>>(
+    name: &str,
+    die_with_parent_requested: bool,
+    body: impl FnOnce() -> F,
+) -> ExitCode {
     if die_with_parent_requested {
         die_with_parent();
     }

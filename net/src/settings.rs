@@ -58,7 +58,11 @@ mod tests {
 
     #[test]
     fn the_router_config_keeps_the_shared_settings_and_adds_its_own() {
-        let text = router_config(1500, json!({ "access_control": { "enabled": true }, "transport": { "unicast": { "accept_pending": 9 } } })).expect("config");
+        let text = router_config(
+            1500,
+            json!({ "access_control": { "enabled": true }, "transport": { "unicast": { "accept_pending": 9 } } }),
+        )
+        .expect("config");
         let body: String = text.lines().filter(|l| !l.starts_with("//")).collect();
         let v: Value = serde_json::from_str(&body).expect("json");
         assert_eq!(v["transport"]["link"]["tx"]["lease"], 1500);

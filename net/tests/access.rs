@@ -30,7 +30,16 @@ fn deployment(run: &str) -> Deployment {
     let mut config = Scenario::default();
     config.ticks = 10;
     let world = World::draw(&config, 1).expect("world");
-    Deployment::of_world(run, cotrack_core::algorithm::Algorithm::Alg2, TickMode::Lockstep, Some(10), 100, &config, &world).expect("deployment")
+    Deployment::of_world(
+        run,
+        cotrack_core::algorithm::Algorithm::Alg2,
+        TickMode::Lockstep,
+        Some(10),
+        100,
+        &config,
+        &world,
+    )
+    .expect("deployment")
 }
 
 fn password(identity: Identity) -> String {
@@ -51,10 +60,16 @@ impl Run {
             let c = Credential { user: identity.name(), password: password(*identity), tls: None, dictionary: None };
             c.save(&dir.join(format!("{}.json", identity.name()))).expect("credential");
         }
-        let router_cred = Credential { user: "router".into(), password: "router-pw-0123".into(), tls: None, dictionary: Some("router.dict".into()) };
+        let router_cred = Credential {
+            user: "router".into(),
+            password: "router-pw-0123".into(),
+            tls: None,
+            dictionary: Some("router.dict".into()),
+        };
         router_cred.save(&dir.join("router.json")).expect("router credential");
         let acl = access::access_control(&deployment, &identities, false).expect("acl");
-        std::fs::write(dir.join("router.json5"), serde_json::json!({ "access_control": acl }).to_string()).expect("router config");
+        std::fs::write(dir.join("router.json5"), serde_json::json!({ "access_control": acl }).to_string())
+            .expect("router config");
         let port = std::net::TcpListener::bind("127.0.0.1:0").expect("port").local_addr().expect("addr").port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let args = ZenohArgs {
@@ -64,7 +79,10 @@ impl Run {
             credentials: Some(dir.join("router.json")),
             ..ZenohArgs::default()
         };
-        let router = tokio::time::timeout(Duration::from_secs(10), cotrack_net::open(&args)).await.expect("in time").expect("router opens");
+        let router = tokio::time::timeout(Duration::from_secs(10), cotrack_net::open(&args))
+            .await
+            .expect("in time")
+            .expect("router opens");
         Run { deployment, keys, dir, endpoint, _router: router }
     }
 
@@ -73,7 +91,9 @@ impl Run {
     }
 
     async fn session(&self, identity: Identity) -> zenoh::Session {
-        self.open(Some(&self.credential(identity))).await.unwrap_or_else(|e| panic!("{identity:?} opens a session: {e:#}"))
+        self.open(Some(&self.credential(identity)))
+            .await
+            .unwrap_or_else(|e| panic!("{identity:?} opens a session: {e:#}"))
     }
 
     async fn open(&self, credentials: Option<&Path>) -> anyhow::Result<zenoh::Session> {
@@ -147,10 +167,14 @@ async fn the_router_refuses_sessions_without_valid_credentials() {
     let none = run.open(None).await;
     assert!(none.is_err(), "a client without credentials opened a session: is zenoh's auth_usrpwd feature on?");
     let wrong = run.dir.join("wrong.json");
-    Credential { user: "agent-3".into(), password: "not-the-password".into(), tls: None, dictionary: None }.save(&wrong).expect("save");
+    Credential { user: "agent-3".into(), password: "not-the-password".into(), tls: None, dictionary: None }
+        .save(&wrong)
+        .expect("save");
     assert!(run.open(Some(&wrong)).await.is_err(), "a wrong password opened a session");
     let unknown = run.dir.join("unknown.json");
-    Credential { user: "mallory".into(), password: password(Identity::Agent(3)), tls: None, dictionary: None }.save(&unknown).expect("save");
+    Credential { user: "mallory".into(), password: password(Identity::Agent(3)), tls: None, dictionary: None }
+        .save(&unknown)
+        .expect("save");
     assert!(run.open(Some(&unknown)).await.is_err(), "an unknown user opened a session");
     let ok = run.open(Some(&run.credential(Identity::Agent(3)))).await;
     assert!(ok.is_ok(), "agent 3's own credential: {:?}", ok.err());
@@ -165,9 +189,17 @@ async fn an_agent_may_write_only_its_own_keys() {
     // Agent 3 forging its neighbour's consensus messages: the victim's neighbours see nothing.
     let watcher = run.session(Identity::Agent(watcher_of_victim)).await;
     let on_victim = listen(&watcher, &run.keys.neighbour(victim)).await;
-    assert_eq!(put_seen(&me_session, &run.keys.neighbour(victim), 20, &on_victim).await, 0, "agent {me} forged agent/{victim}");
+    assert_eq!(
+        put_seen(&me_session, &run.keys.neighbour(victim), 20, &on_victim).await,
+        0,
+        "agent {me} forged agent/{victim}"
+    );
     let victim_session = run.session(Identity::Agent(victim)).await;
-    assert_eq!(put_seen(&victim_session, &run.keys.neighbour(victim), 20, &on_victim).await, 20, "agent {victim}'s own messages arrive");
+    assert_eq!(
+        put_seen(&victim_session, &run.keys.neighbour(victim), 20, &on_victim).await,
+        20,
+        "agent {victim}'s own messages arrive"
+    );
     // Nor the victim's messages to one neighbour alone (the link keys of equivocation).
     let link = run.keys.neighbour_to(victim, watcher_of_victim);
     let on_link = listen(&watcher, &link).await;
@@ -176,7 +208,11 @@ async fn an_agent_may_write_only_its_own_keys() {
     // Its own key reaches its neighbours.
     let neighbour = run.session(Identity::Agent(victim)).await;
     let on_me = listen(&neighbour, &run.keys.neighbour(me)).await;
-    assert_eq!(put_seen(&me_session, &run.keys.neighbour(me), 20, &on_me).await, 20, "agent {me}'s own messages arrive");
+    assert_eq!(
+        put_seen(&me_session, &run.keys.neighbour(me), 20, &on_me).await,
+        20,
+        "agent {me}'s own messages arrive"
+    );
     // Measurements, injections, control, compromise and attack commands are not an agent's to send.
     let own = run.session(Identity::Agent(me)).await;
     for (key, rightful) in [
@@ -195,7 +231,11 @@ async fn an_agent_may_write_only_its_own_keys() {
     }
     let attacker = run.session(Identity::Attacker).await;
     let commands = listen(&attacker, &run.keys.attack_control()).await;
-    assert_eq!(put_seen(&me_session, &run.keys.attack_control(), 20, &commands).await, 0, "agent {me} started an attack");
+    assert_eq!(
+        put_seen(&me_session, &run.keys.attack_control(), 20, &commands).await,
+        0,
+        "agent {me} started an attack"
+    );
     let cli = run.session(Identity::Cli).await;
     assert_eq!(put_seen(&cli, &run.keys.attack_control(), 20, &commands).await, 20, "the CLI's attack command arrives");
 }
@@ -264,11 +304,23 @@ async fn the_attacker_may_inject_but_not_forge_agents_or_measurements() {
     let victim_session = run.session(Identity::Agent(victim)).await;
     let watcher_session = run.session(Identity::Agent(watcher)).await;
     let injected = listen(&victim_session, &run.keys.injection(victim)).await;
-    assert_eq!(put_seen(&attacker, &run.keys.injection(victim), 10, &injected).await, 10, "the modelled attack gets through");
+    assert_eq!(
+        put_seen(&attacker, &run.keys.injection(victim), 10, &injected).await,
+        10,
+        "the modelled attack gets through"
+    );
     let measured = listen(&victim_session, &run.keys.measurement(victim)).await;
-    assert_eq!(put_seen(&attacker, &run.keys.measurement(victim), 10, &measured).await, 0, "the attacker forged a measurement");
+    assert_eq!(
+        put_seen(&attacker, &run.keys.measurement(victim), 10, &measured).await,
+        0,
+        "the attacker forged a measurement"
+    );
     let on_victim = listen(&watcher_session, &run.keys.neighbour(victim)).await;
-    assert_eq!(put_seen(&attacker, &run.keys.neighbour(victim), 10, &on_victim).await, 0, "the attacker forged agent/{victim}");
+    assert_eq!(
+        put_seen(&attacker, &run.keys.neighbour(victim), 10, &on_victim).await,
+        0,
+        "the attacker forged agent/{victim}"
+    );
     assert_eq!(put_seen(&victim_session, &run.keys.neighbour(victim), 10, &on_victim).await, 10);
     let sim = run.session(Identity::TargetSim).await;
     assert_eq!(put_seen(&sim, &run.keys.measurement(victim), 10, &measured).await, 10);

@@ -19,7 +19,10 @@ use std::path::PathBuf;
 
 /// A flag whose value is one of the core's names (a profile, an algorithm, an attack shape):
 /// typed, with the names in `--help` and in the error for any other value.
-pub fn named<T: Clone + Send + Sync + 'static>(names: &'static [&'static str], parse: fn(&str) -> Option<T>) -> impl TypedValueParser<Value = T> {
+pub fn named<T: Clone + Send + Sync + 'static>(
+    names: &'static [&'static str],
+    parse: fn(&str) -> Option<T>,
+) -> impl TypedValueParser<Value = T> {
     PossibleValuesParser::new(names).try_map(move |s| parse(&s).ok_or_else(|| format!("unknown name {s}")))
 }
 
@@ -55,7 +58,10 @@ impl ScenarioArgs {
         let mut set = self.set.clone();
         set.extend_from_slice(extra);
         if let Some(text) = self.seeds.as_deref().filter(|t| t.contains("..") && !t.contains("..=")) {
-            eprintln!("note: --seeds {text} includes both ends, as it always has here; {} says so", text.replacen("..", "..=", 1));
+            eprintln!(
+                "note: --seeds {text} includes both ends, as it always has here; {} says so",
+                text.replacen("..", "..=", 1)
+            );
         }
         plan::plan_of(&self.scenario, self.seed, self.seeds.as_deref(), self.profile, &set, &self.algorithm)
     }
@@ -71,13 +77,20 @@ impl ScenarioArgs {
         };
         let plan = self.plan(extra)?;
         if plan.recorded.is_some() {
-            bail!("{}: a network draws its world from the seed; replay recorded inputs with cotrack sim", self.scenario.display());
+            bail!(
+                "{}: a network draws its world from the seed; replay recorded inputs with cotrack sim",
+                self.scenario.display()
+            );
         }
         if plan.seeds.len() > 1 {
             bail!("--seeds: a network runs one seed (--seed N); cotrack sim runs many");
         }
-        let run = plan.runs.iter().find(|r| r.algorithm == algorithm).cloned().with_context(|| format!("{}: the scenario has no {} run", self.scenario.display(), algorithm.name()))?;
-        let world = World::draw(&run.config, plan.seeds[0]).with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?;
+        let run =
+            plan.runs.iter().find(|r| r.algorithm == algorithm).cloned().with_context(|| {
+                format!("{}: the scenario has no {} run", self.scenario.display(), algorithm.name())
+            })?;
+        let world = World::draw(&run.config, plan.seeds[0])
+            .with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?;
         Ok((plan, run, world))
     }
 }
@@ -152,12 +165,18 @@ pub struct Target {
 impl Target {
     pub fn resolve(&self) -> Result<RunAddress> {
         match (&self.run, self.connect.is_empty()) {
-            (Some(run), false) => Ok(RunAddress { run: run.clone(), endpoints: self.connect.clone(), credentials: self.credentials.clone() }),
+            (Some(run), false) => Ok(RunAddress {
+                run: run.clone(),
+                endpoints: self.connect.clone(),
+                credentials: self.credentials.clone(),
+            }),
             _ => {
                 let state = Running::load()?;
                 // The state's credential belongs to the state's run and routers only.
-                let same = self.run.as_ref().is_none_or(|r| r == state.run()) && self.connect.iter().all(|c| state.endpoints().contains(c));
-                let credentials = self.credentials.clone().or(if same { state.credentials().map(Into::into) } else { None });
+                let same = self.run.as_ref().is_none_or(|r| r == state.run())
+                    && self.connect.iter().all(|c| state.endpoints().contains(c));
+                let credentials =
+                    self.credentials.clone().or(if same { state.credentials().map(Into::into) } else { None });
                 Ok(RunAddress {
                     run: self.run.clone().unwrap_or_else(|| state.run().to_string()),
                     endpoints: if self.connect.is_empty() { state.endpoints().to_vec() } else { self.connect.clone() },

@@ -20,17 +20,24 @@ fn command() -> clap::Command {
     for (heading, names) in GROUPS {
         listing.push_str(&format!("{heading}:\n"));
         for name in names {
-            let about = root.find_subcommand(name).and_then(|c| c.get_about()).map(ToString::to_string).unwrap_or_default();
+            let about =
+                root.find_subcommand(name).and_then(|c| c.get_about()).map(ToString::to_string).unwrap_or_default();
             listing.push_str(&format!("  {name:<width$}  {about}\n"));
         }
         listing.push('\n');
     }
-    root.help_template(format!("{{about-with-newline}}\n{{usage-heading}} {{usage}}\n\n{listing}Options:\n{{options}}{{after-help}}"))
-        .after_help("`cotrack <COMMAND> --help` gives a command's flags. First run: cotrack run scenarios/case4.toml")
+    root.help_template(format!(
+        "{{about-with-newline}}\n{{usage-heading}} {{usage}}\n\n{listing}Options:\n{{options}}{{after-help}}"
+    ))
+    .after_help("`cotrack <COMMAND> --help` gives a command's flags. First run: cotrack run scenarios/case4.toml")
 }
 
 #[derive(Parser)]
-#[command(name = "cotrack", version, about = "Resilient consensus-based target tracking under false data injection: simulate, run as processes or containers, attack live, report, benchmark.")]
+#[command(
+    name = "cotrack",
+    version,
+    about = "Resilient consensus-based target tracking under false data injection: simulate, run as processes or containers, attack live, report, benchmark."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -82,8 +89,15 @@ pub fn main() -> ExitCode {
     };
     // Commands that talk to a run say themselves why a session failed; zenoh's own retries
     // would only repeat it (COTRACK_LOG shows them).
-    let quiet_zenoh = matches!(cli.command, Command::Status(_) | Command::Attack(_) | Command::Down(_) | Command::Health(_) | Command::Watch(_));
-    cotrack_net::logging::init(if quiet_zenoh { "warn,zenoh=off,zenoh_transport=off,zenoh_link_tcp=off,zenoh_link_tls=off" } else { "warn" });
+    let quiet_zenoh = matches!(
+        cli.command,
+        Command::Status(_) | Command::Attack(_) | Command::Down(_) | Command::Health(_) | Command::Watch(_)
+    );
+    cotrack_net::logging::init(if quiet_zenoh {
+        "warn,zenoh=off,zenoh_transport=off,zenoh_link_tcp=off,zenoh_link_tls=off"
+    } else {
+        "warn"
+    });
     // The router carries every message of the run: it keeps zenoh's default pools.
     if !matches!(cli.command, Command::Router(_)) {
         cotrack_net::small_zenoh_runtime();
@@ -111,7 +125,10 @@ pub fn main() -> ExitCode {
             eprintln!("error: {error:#}");
             // A run that failed, or a router that refused or could not be reached: 1. A wrong
             // flag, scenario or file: 2.
-            if error.chain().any(|e| e.is::<cotrack_runtime::client::Unreachable>() || e.is::<cotrack_runtime::Failure>()) {
+            if error
+                .chain()
+                .any(|e| e.is::<cotrack_runtime::client::Unreachable>() || e.is::<cotrack_runtime::Failure>())
+            {
                 ExitCode::from(1)
             } else {
                 ExitCode::from(2)
@@ -136,7 +153,9 @@ mod tests {
             assert!(visible.contains(name), "help lists {name}, which is no visible command");
         }
         let help = command().render_help().to_string();
-        let deploy_line = help.lines().any(|l| l.starts_with("  deploy ") && l.trim_start_matches("  deploy").trim_start().starts_with("Deploy a scenario"));
+        let deploy_line = help.lines().any(|l| {
+            l.starts_with("  deploy ") && l.trim_start_matches("  deploy").trim_start().starts_with("Deploy a scenario")
+        });
         assert!(help.contains("Containers and other machines:") && deploy_line, "{help}");
     }
 }

@@ -42,10 +42,20 @@ fn same_scenario_and_seed_give_byte_identical_outputs() {
     let summary = cotrack_experiment::summary::read(&a).expect("summary");
     assert_eq!(summary.seeds, [1, 2, 3]);
     let alg2 = summary.run("alg2").expect("alg2");
-    let present = [&alg2.msee_pos, &alg2.msee_full, &alg2.tpr.clone().flatten(), &alg2.fpr.clone().flatten(), &alg2.fpr_after_warmup.clone().flatten(), &alg2.delay_mean.clone().flatten()];
+    let present = [
+        &alg2.msee_pos,
+        &alg2.msee_full,
+        &alg2.tpr.clone().flatten(),
+        &alg2.fpr.clone().flatten(),
+        &alg2.fpr_after_warmup.clone().flatten(),
+        &alg2.delay_mean.clone().flatten(),
+    ];
     for (i, stat) in present.into_iter().enumerate() {
         let stat = stat.as_ref().unwrap_or_else(|| panic!("statistic {i} of alg2 missing"));
-        assert!(stat.n == 3 && [stat.mean, stat.std, stat.min, stat.median, stat.max].iter().all(|v| v.is_finite()), "{stat:?}");
+        assert!(
+            stat.n == 3 && [stat.mean, stat.std, stat.min, stat.median, stat.max].iter().all(|v| v.is_finite()),
+            "{stat:?}"
+        );
     }
     assert_eq!(alg2.flagged_agents.as_ref().map(Vec::len), Some(3));
     assert_eq!(Some(&alg2.attacked_agents), alg2.flagged_agents.as_ref());
@@ -63,7 +73,14 @@ fn ticks_csv_floats_read_back_to_the_same_bits() {
     let rows = &table["alg2"][&1];
     assert_eq!(rows.len(), 60 * 20);
     // The plotted seed's rows are what the simulator computed, to the bit.
-    let plan = cotrack_experiment::plan::plan(&workspace().join("scenarios/case4.toml"), Some(1), None, None, &["ticks=60".into()]).expect("plan");
+    let plan = cotrack_experiment::plan::plan(
+        &workspace().join("scenarios/case4.toml"),
+        Some(1),
+        None,
+        None,
+        &["ticks=60".into()],
+    )
+    .expect("plan");
     let direct = cotrack_experiment::runs::run_seed(&plan.runs[1], 1, None).expect("runs");
     assert_eq!(&direct.rows, rows);
 }
@@ -76,7 +93,14 @@ fn recorded_inputs_reproduce_the_drawn_run_bit_for_bit() {
     let out = sim_to(&drawn, &["--no-plots", "--record-inputs", recorded.to_str().expect("utf-8")]);
     assert!(out.status.success(), "{}", stderr(&out));
     let replay = tmp.path().join("replay");
-    let out = cotrack(&["sim", recorded.to_str().expect("utf-8"), "--out", replay.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    let out = cotrack(&[
+        "sim",
+        recorded.to_str().expect("utf-8"),
+        "--out",
+        replay.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let a = std::fs::read(drawn.join("ticks.csv")).expect("drawn");
     let b = std::fs::read(replay.join("ticks.csv")).expect("replay");
@@ -90,7 +114,16 @@ fn recorded_inputs_reproduce_the_drawn_run_bit_for_bit() {
 #[test]
 fn report_redraws_every_figure_from_the_files() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let out = cotrack(&["sim", "scenarios/case1.toml", "--out", tmp.path().to_str().expect("utf-8"), "--quiet", "--no-plots", "--set", "ticks=40"]);
+    let out = cotrack(&[
+        "sim",
+        "scenarios/case1.toml",
+        "--out",
+        tmp.path().to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+        "--set",
+        "ticks=40",
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let out = cotrack(&["report", tmp.path().to_str().expect("utf-8")]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -98,7 +131,11 @@ fn report_redraws_every_figure_from_the_files() {
         for figure in ["network", "msee", "innovation", "detection"] {
             let path = tmp.path().join(format!("{figure}_{variant}.png"));
             let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000, "{} is not a drawn PNG", path.display());
+            assert!(
+                bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000,
+                "{} is not a drawn PNG",
+                path.display()
+            );
         }
     }
 }
@@ -124,7 +161,10 @@ fn bad_input_is_a_clear_error_naming_the_key() {
     fails_with(&["sim", "scenarios/case4.toml", "--set", "pp=1"], &["`pp`", "unknown key"]);
     fails_with(&["sim", "scenarios/case4.toml", "--set", "p=dense"], &["`p`", "expected a number"]);
     fails_with(&["sim", "scenarios/case4.toml", "--set", "eps=0.5"], &["`eps`", "1/max_degree"]);
-    fails_with(&["sim", "scenarios/case4.toml", "--set", "attack.victim_ids=[3, 40]"], &["attack.victim_ids", "agent 40"]);
+    fails_with(
+        &["sim", "scenarios/case4.toml", "--set", "attack.victim_ids=[3, 40]"],
+        &["attack.victim_ids", "agent 40"],
+    );
     fails_with(&["sim", "scenarios/case4.toml", "--set", "p=0.02", "--set", "agents=60"], &["not connected"]);
     fails_with(&["sim", &write("syntax.toml", "p = 0.3\nrounds = = 2\n")], &["line 2", "column"]);
     fails_with(&["sim", &write("unknown.toml", "rounds = 10\nbogus = 1\n")], &["`bogus`"]);
@@ -133,9 +173,28 @@ fn bad_input_is_a_clear_error_naming_the_key() {
     // Only the simulator knows the whole network's f(k-1): a distributed run refuses it at once.
     let exact = tmp.path().join("exact");
     for args in [
-        vec!["run", "scenarios/case4.toml", "--set", "f_mode=exact", "--set", "ticks=8", "--set", "attack.onset=3", "--out", exact.to_str().expect("utf-8")],
+        vec![
+            "run",
+            "scenarios/case4.toml",
+            "--set",
+            "f_mode=exact",
+            "--set",
+            "ticks=8",
+            "--set",
+            "attack.onset=3",
+            "--out",
+            exact.to_str().expect("utf-8"),
+        ],
         vec!["up", "scenarios/case4.toml", "--set", "f_mode=exact", "--out", exact.to_str().expect("utf-8")],
-        vec!["deploy", "compose", "scenarios/case4.toml", "--set", "f_mode=exact", "--out", exact.to_str().expect("utf-8")],
+        vec![
+            "deploy",
+            "compose",
+            "scenarios/case4.toml",
+            "--set",
+            "f_mode=exact",
+            "--out",
+            exact.to_str().expect("utf-8"),
+        ],
     ] {
         fails_with(&args, &["f_mode = exact", "cotrack sim"]);
     }
@@ -153,21 +212,47 @@ fn deploy_compose_writes_a_self_contained_directory_of_one_service_per_process()
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("d");
     let file = dir.join("compose.yaml");
-    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "5", "--run", "t1", "--out", dir.to_str().expect("utf-8")]);
+    let out = cotrack(&[
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--agents",
+        "5",
+        "--run",
+        "t1",
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let dir = file.parent().expect("dir");
-    for name in ["deployment.json", "zenoh.json5", "router.json5", "results.json", ".env", "secrets/cli.json", "secrets/router-0.json", "secrets/router-1.json", "secrets/router.dict"] {
+    for name in [
+        "deployment.json",
+        "zenoh.json5",
+        "router.json5",
+        "results.json",
+        ".env",
+        "secrets/cli.json",
+        "secrets/router-0.json",
+        "secrets/router-1.json",
+        "secrets/router.dict",
+    ] {
         assert!(dir.join(name).is_file(), "{name} missing");
     }
     assert!(dir.join("results").is_dir());
-    let compose: serde_json::Value = serde_json::from_slice(&std::fs::read(&file).expect("compose")).expect("compose.yaml is JSON");
+    let compose: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&file).expect("compose")).expect("compose.yaml is JSON");
     let services = compose["services"].as_object().expect("services");
     assert_eq!(services.len(), 5 + 6, "5 agents, two routers, target-sim, attacker, collector, and the cli service");
     assert_eq!(compose["x-cotrack"]["run"], "t1");
-    let deployment: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("deployment.json")).expect("deployment")).expect("json");
+    let deployment: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("deployment.json")).expect("deployment")).expect("json");
     assert_eq!(deployment["positions"].as_array().map(Vec::len), Some(5));
-    assert_eq!((deployment["mode"].as_str(), deployment["ticks"].as_u64(), deployment["algorithm"].as_str()), (Some("lockstep"), Some(200), Some("alg2")));
-    let spec: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("results.json")).expect("spec")).expect("json");
+    assert_eq!(
+        (deployment["mode"].as_str(), deployment["ticks"].as_u64(), deployment["algorithm"].as_str()),
+        (Some("lockstep"), Some(200), Some("alg2"))
+    );
+    let spec: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("results.json")).expect("spec")).expect("json");
     assert_eq!((spec["scenario"].as_str(), spec["label"].as_str()), (Some("case4"), Some("alg2")));
     assert_eq!(std::fs::read_to_string(dir.join(".env")).expect(".env"), "COMPOSE_PROJECT_NAME=cotrack-t1\n");
 }
@@ -181,7 +266,17 @@ fn deploy_compose_locks_down_by_default_and_uses_tls_beyond_loopback() {
     let write = |name: &str, extra: &[&str]| {
         let dir = tmp.path().join(name);
         let file = dir.join("compose.yaml");
-        let mut args = vec!["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", name, "--out", dir.to_str().expect("utf-8")];
+        let mut args = vec![
+            "deploy",
+            "compose",
+            "scenarios/case4.toml",
+            "--agents",
+            "3",
+            "--run",
+            name,
+            "--out",
+            dir.to_str().expect("utf-8"),
+        ];
         args.extend_from_slice(extra);
         let out = cotrack(&args);
         assert!(out.status.success(), "{args:?}: {}", stderr(&out));
@@ -197,16 +292,51 @@ fn deploy_compose_locks_down_by_default_and_uses_tls_beyond_loopback() {
     assert_eq!(locked, Some(false));
     assert!(warned.contains("--open"), "an open deployment says so: {warned}");
     assert!(!tmp.path().join("open").join("secrets").exists(), "an open deployment has no credentials");
-    let cli = |name: &str| std::fs::read_to_string(tmp.path().join(name).join("secrets").join("cli.json")).expect("cli credential");
+    let cli = |name: &str| {
+        std::fs::read_to_string(tmp.path().join(name).join("secrets").join("cli.json")).expect("cli credential")
+    };
     let first = cli("wide");
     write("wide", &["--bind", "0.0.0.0", "--keep-credentials"]);
     assert_eq!(cli("wide"), first, "--keep-credentials keeps them");
     write("wide", &["--bind", "0.0.0.0"]);
     assert_ne!(cli("wide"), first, "written again, the deployment gets fresh credentials");
-    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", "wide", "--insecure", "--keep-credentials", "--out", tmp.path().join("wide").to_str().expect("utf-8")]);
-    assert!(!out.status.success() && stderr(&out).contains("TLS"), "kept credentials must match the TLS choice: {}", stderr(&out));
-    let out = cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", "peers", "--peer-router", "tcp/10.0.0.1:7447", "--insecure", "--out", tmp.path().join("peers").to_str().expect("utf-8")]);
-    assert!(!out.status.success() && stderr(&out).contains("drop --insecure"), "routers connect over TLS: {}", stderr(&out));
+    let out = cotrack(&[
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--agents",
+        "3",
+        "--run",
+        "wide",
+        "--insecure",
+        "--keep-credentials",
+        "--out",
+        tmp.path().join("wide").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        !out.status.success() && stderr(&out).contains("TLS"),
+        "kept credentials must match the TLS choice: {}",
+        stderr(&out)
+    );
+    let out = cotrack(&[
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--agents",
+        "3",
+        "--run",
+        "peers",
+        "--peer-router",
+        "tcp/10.0.0.1:7447",
+        "--insecure",
+        "--out",
+        tmp.path().join("peers").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        !out.status.success() && stderr(&out).contains("drop --insecure"),
+        "routers connect over TLS: {}",
+        stderr(&out)
+    );
 }
 
 #[test]
@@ -216,7 +346,10 @@ fn deploy_errors_say_what_is_wrong() {
     let f = dir.to_str().expect("utf-8");
     let file = dir.join("compose.yaml");
     let cases: [(&[&str], &str); 6] = [
-        (&["deploy", "compose", "scenarios/case4.toml", "--out", file.to_str().expect("utf-8")], "--out is the deployment's directory"),
+        (
+            &["deploy", "compose", "scenarios/case4.toml", "--out", file.to_str().expect("utf-8")],
+            "--out is the deployment's directory",
+        ),
         (&["deploy", "compose", "scenarios/case4.toml", "--ticks", "5", "--out", f], "--ticks is for --mode realtime"),
         (&["deploy", "compose", "scenarios/case4.toml", "--algorithm", "ckf", "--out", f], "alg1 | alg2"),
         (&["deploy", "compose", "scenarios/case4.toml", "--run", "a/b", "--out", f], "--run a/b"),
@@ -254,7 +387,16 @@ fn a_process_with_a_broken_deployment_exits_2_naming_the_file() {
 fn compare_tabulates_every_scenario_and_algorithm() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let out = cotrack(&[
-        "compare", "scenarios/default.toml", "scenarios/case4.toml", "--seeds", "1..=2", "--set", "ticks=60", "--quiet", "--out", tmp.path().to_str().expect("utf-8"),
+        "compare",
+        "scenarios/default.toml",
+        "scenarios/case4.toml",
+        "--seeds",
+        "1..=2",
+        "--set",
+        "ticks=60",
+        "--quiet",
+        "--out",
+        tmp.path().to_str().expect("utf-8"),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let csv = std::fs::read_to_string(tmp.path().join("compare.csv")).expect("csv");
@@ -289,14 +431,59 @@ fn compare_tabulates_every_scenario_and_algorithm() {
 fn byzantine_runs_report_robustness_and_suspicion() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().to_str().expect("utf-8");
-    let out = cotrack(&["sim", "scenarios/byzantine.toml", "--seeds", "1..=2", "--set", "ticks=40", "--algorithm", "alg2", "--no-plots", "--out", dir]);
+    let out = cotrack(&[
+        "sim",
+        "scenarios/byzantine.toml",
+        "--seeds",
+        "1..=2",
+        "--set",
+        "ticks=40",
+        "--algorithm",
+        "alg2",
+        "--no-plots",
+        "--out",
+        dir,
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("robustness (alg2-wmsr, F = 1): (2, 2)-robust on 2 of 2 seeds, 3-robust on 2"), "{text}");
-    let out = cotrack(&["sim", "scenarios/byzantine.toml", "--seeds", "1..=2", "--set", "ticks=20", "--set", "p=0.2", "--set", "resilient_f=3", "--algorithm", "alg2", "--no-plots", "--quiet", "--out", dir]);
+    let out = cotrack(&[
+        "sim",
+        "scenarios/byzantine.toml",
+        "--seeds",
+        "1..=2",
+        "--set",
+        "ticks=20",
+        "--set",
+        "p=0.2",
+        "--set",
+        "resilient_f=3",
+        "--algorithm",
+        "alg2",
+        "--no-plots",
+        "--quiet",
+        "--out",
+        dir,
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stderr(&out).contains("warning: seed 1: the graph is neither (4, 4)-robust nor 7-robust"), "{}", stderr(&out));
-    let out = cotrack(&["compare", "scenarios/byzantine.toml", "--seeds", "1..=2", "--set", "ticks=40", "--algorithm", "alg2", "--quiet", "--out", dir]);
+    assert!(
+        stderr(&out).contains("warning: seed 1: the graph is neither (4, 4)-robust nor 7-robust"),
+        "{}",
+        stderr(&out)
+    );
+    let out = cotrack(&[
+        "compare",
+        "scenarios/byzantine.toml",
+        "--seeds",
+        "1..=2",
+        "--set",
+        "ticks=40",
+        "--algorithm",
+        "alg2",
+        "--quiet",
+        "--out",
+        dir,
+    ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let md = std::fs::read_to_string(tmp.path().join("compare.md")).expect("md");
     let wmsr = md.lines().find(|l| l.starts_with("| byzantine | alg2-wmsr |")).expect("the W-MSR row");
@@ -308,17 +495,51 @@ fn byzantine_runs_report_robustness_and_suspicion() {
 fn compare_rewrites_the_section_of_a_markdown_file() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let readme = tmp.path().join("results.md");
-    std::fs::write(&readme, "# Results\n<!-- cotrack compare: begin -->\nstale\n<!-- cotrack compare: end -->\nthe rest\n").expect("write");
+    std::fs::write(
+        &readme,
+        "# Results\n<!-- cotrack compare: begin -->\nstale\n<!-- cotrack compare: end -->\nthe rest\n",
+    )
+    .expect("write");
     let out = cotrack(&[
-        "compare", "scenarios/default.toml", "--seeds", "1..=2", "--set", "ticks=20", "--algorithm", "alg2,ckf", "--quiet",
-        "--out", tmp.path().to_str().expect("utf-8"), "--update", readme.to_str().expect("utf-8"),
+        "compare",
+        "scenarios/default.toml",
+        "--seeds",
+        "1..=2",
+        "--set",
+        "ticks=20",
+        "--algorithm",
+        "alg2,ckf",
+        "--quiet",
+        "--out",
+        tmp.path().to_str().expect("utf-8"),
+        "--update",
+        readme.to_str().expect("utf-8"),
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let text = std::fs::read_to_string(&readme).expect("read");
     let md = std::fs::read_to_string(tmp.path().join("compare.md")).expect("md");
-    assert!(!text.contains("stale") && text.starts_with("# Results\n") && text.ends_with("<!-- cotrack compare: end -->\nthe rest\n"), "{text}");
+    assert!(
+        !text.contains("stale")
+            && text.starts_with("# Results\n")
+            && text.ends_with("<!-- cotrack compare: end -->\nthe rest\n"),
+        "{text}"
+    );
     assert!(text.contains(md.trim_end()), "the section is compare.md: {text}");
     std::fs::write(&readme, "no markers here\n").expect("write");
-    let out = cotrack(&["compare", "scenarios/default.toml", "--seeds", "1..=1", "--set", "ticks=5", "--algorithm", "ckf", "--quiet", "--out", tmp.path().to_str().expect("utf-8"), "--update", readme.to_str().expect("utf-8")]);
+    let out = cotrack(&[
+        "compare",
+        "scenarios/default.toml",
+        "--seeds",
+        "1..=1",
+        "--set",
+        "ticks=5",
+        "--algorithm",
+        "ckf",
+        "--quiet",
+        "--out",
+        tmp.path().to_str().expect("utf-8"),
+        "--update",
+        readme.to_str().expect("utf-8"),
+    ]);
     assert!(!out.status.success() && stderr(&out).contains("cotrack compare: begin"), "{}", stderr(&out));
 }

@@ -9,7 +9,10 @@ mod deployed;
 mod heal;
 mod status;
 
-use deployed::{alg2_of, assert_default_equals_sim, bounded, cotrack, docker, docker_within, free_port, ids, read_json, simulated, assert_same_rows, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME};
+use deployed::{
+    alg2_of, assert_default_equals_sim, assert_same_rows, bounded, cotrack, docker, docker_within, free_port, ids,
+    read_json, simulated, text, tick, try_session, Deployed, KillOnDrop, ONE_AT_A_TIME,
+};
 use serde_json::Value;
 use status::{assert_flagged_within_5_ticks, assert_suspected_within_5_ticks, attacked_and_flagged, liar_suspected};
 use std::path::{Path, PathBuf};
@@ -26,10 +29,13 @@ fn compose_lockstep_run_equals_the_simulator_and_flags_both_victims() {
     let deployed = Deployed::written("lockstep", &[]);
     // Containers start in any order: here every agent is up and done with its start-up before
     // the target-sim exists (the other tests start everything at once).
-    let mut first: Vec<String> = ["router-0", "router-1", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
+    let mut first: Vec<String> =
+        ["router-0", "router-1", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
     first.extend((0..8).map(|i| format!("agent-{i}")));
     deployed.start(&first);
-    deployed.wait_status("all 8 agents present before the target-sim", Duration::from_secs(60), |s| ids(&s["alive"]).len() == 8);
+    deployed.wait_status("all 8 agents present before the target-sim", Duration::from_secs(60), |s| {
+        ids(&s["alive"]).len() == 8
+    });
     std::thread::sleep(Duration::from_secs(2));
     deployed.start(&["target-sim".to_string()]);
     let results = deployed.results(Duration::from_secs(300));
@@ -73,7 +79,9 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     assert!(!ids(&on["alive"]).contains(&3), "agent 3 came back by itself: {on}");
     let out = deployed.compose(&["start", "agent-3"]);
     assert!(out.status.success(), "{}", text(&out));
-    let back = deployed.wait_status("agent 3 reports again", long, |s| s["rejoins"].as_array().is_some_and(|r| r.iter().any(|j| j["agent"] == 3 && j["reported_at"].is_u64())));
+    let back = deployed.wait_status("agent 3 reports again", long, |s| {
+        s["rejoins"].as_array().is_some_and(|r| r.iter().any(|j| j["agent"] == 3 && j["reported_at"].is_u64()))
+    });
     eprintln!("agent 3 killed: rejoins {}", back["rejoins"]);
 
     // docker network disconnect: cut off until the run has gone 20 ticks without it.
@@ -87,15 +95,21 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     eprintln!("agent 6 cut off at tick {cut_at}, seen gone at {gone_at}, reconnected at {}", tick(&on));
     let out = docker(&["network", "connect", &deployed.network(), &container]);
     assert!(out.status.success(), "{}", text(&out));
-    let back = deployed.wait_status("agent 6 reports again", long, |s| s["rejoins"].as_array().is_some_and(|r| r.iter().any(|j| j["agent"] == 6 && j["reported_at"].is_u64())));
+    let back = deployed.wait_status("agent 6 reports again", long, |s| {
+        s["rejoins"].as_array().is_some_and(|r| r.iter().any(|j| j["agent"] == 6 && j["reported_at"].is_u64()))
+    });
     eprintln!("agent 6 cut off: rejoins {}", back["rejoins"]);
 
     let results = deployed.results(Duration::from_secs(300));
     let runtime = read_json(&results.join("runtime.json"));
     let rejoins = runtime["alg2"]["rejoins"].as_array().cloned().unwrap_or_default();
     for agent in [3, 6] {
-        let r = rejoins.iter().find(|r| r["agent"] == agent).unwrap_or_else(|| panic!("no rejoin of agent {agent}: {rejoins:?}"));
-        let (back_at, reported_at) = (r["back_at"].as_u64().expect("back_at"), r["reported_at"].as_u64().expect("reported_at"));
+        let r = rejoins
+            .iter()
+            .find(|r| r["agent"] == agent)
+            .unwrap_or_else(|| panic!("no rejoin of agent {agent}: {rejoins:?}"));
+        let (back_at, reported_at) =
+            (r["back_at"].as_u64().expect("back_at"), r["reported_at"].as_u64().expect("reported_at"));
         assert!(reported_at <= back_at + 5, "agent {agent} back at tick {back_at}, reported at {reported_at}");
     }
     assert_eq!(runtime["alg2"]["dead_agents"], serde_json::json!([]), "both came back");
@@ -104,7 +118,21 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     // and each returning agent against the others over the 50 ticks after its return.
     let msee = alg2_of(&results).msee_pos.expect("msee").mean;
     let sim_dir = deployed.tmp.path().join("sim");
-    let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--set", "ticks=1400", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
+    let out = bounded(
+        cotrack(&[
+            "sim",
+            "scenarios/case4.toml",
+            "--set",
+            "agents=8",
+            "--set",
+            "ticks=1400",
+            "--out",
+            sim_dir.to_str().expect("utf-8"),
+            "--quiet",
+            "--no-plots",
+        ]),
+        Duration::from_secs(60),
+    );
     assert!(out.status.success(), "{}", text(&out));
     let clean = alg2_of(&sim_dir).msee_pos.expect("msee").mean;
     eprintln!("position MSEE with the faults {msee:.4} m², without (cotrack sim) {clean:.4} m²");
@@ -124,7 +152,8 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     // says why; the two that were away have gap rows.
     for agent in 0..8u64 {
         let cols = |l: &&str| l.split(',').map(String::from).collect::<Vec<String>>();
-        let of_agent: Vec<Vec<String>> = csv.lines().skip(1).map(|l| cols(&l)).filter(|c| c[3] == agent.to_string()).collect();
+        let of_agent: Vec<Vec<String>> =
+            csv.lines().skip(1).map(|l| cols(&l)).filter(|c| c[3] == agent.to_string()).collect();
         let ticks: Vec<u64> = of_agent.iter().map(|c| c[2].parse().expect("tick")).collect();
         assert_eq!(ticks, (1..=1400).collect::<Vec<u64>>(), "agent {agent}: one row per tick");
         let gaps = of_agent.iter().filter(|c| !c[19].is_empty()).count();
@@ -136,7 +165,8 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
     for r in &rejoins {
         let (agent, from) = (r["agent"].as_u64().expect("agent"), r["reported_at"].as_u64().expect("tick") + 5);
         let window = |mine: bool| {
-            let v: Vec<f64> = rows.iter().filter(|x| x.0 >= from && x.0 < from + 50 && (x.1 == agent) == mine).map(|x| x.2).collect();
+            let v: Vec<f64> =
+                rows.iter().filter(|x| x.0 >= from && x.0 < from + 50 && (x.1 == agent) == mine).map(|x| x.2).collect();
             v.iter().sum::<f64>() / v.len().max(1) as f64
         };
         let (own, others) = (window(true), window(false));
@@ -155,7 +185,8 @@ fn compose_agents_killed_or_cut_off_rejoin_within_five_ticks() {
 fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let deployed = Deployed::written("hosts", &["--tls"]);
-    let mut services: Vec<String> = ["router-0", "router-1", "target-sim", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
+    let mut services: Vec<String> =
+        ["router-0", "router-1", "target-sim", "attacker", "collector"].iter().map(|s| s.to_string()).collect();
     services.extend((0..6).map(|i| format!("agent-{i}")));
     deployed.start(&services);
     let bin = |name: &str| Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(name);
@@ -171,11 +202,32 @@ fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
     // The second router authenticates to the first as the run's router, and enforces the same
     // access control on its own clients.
     let router_credential = deployed.credential("router-0").to_str().expect("utf-8").to_string();
-    let router_args = vec!["router".into(), "--config".into(), file("router.json5"), "--listen".into(), second.clone(), "--connect".into(), first.clone(), "--credentials".into(), router_credential];
+    let router_args = vec![
+        "router".into(),
+        "--config".into(),
+        file("router.json5"),
+        "--listen".into(),
+        second.clone(),
+        "--connect".into(),
+        first.clone(),
+        "--credentials".into(),
+        router_credential,
+    ];
     host.0.push(spawn(bin("cotrack"), router_args, "router-2.log"));
     for (id, endpoint) in [(6, &first), (7, &second)] {
         let credential = deployed.credential(&format!("agent-{id}")).to_str().expect("utf-8").to_string();
-        let args = vec!["--deployment".into(), file("deployment.json"), "--id".into(), id.to_string(), "--config".into(), file("zenoh.json5"), "--connect".into(), endpoint.clone(), "--credentials".into(), credential];
+        let args = vec![
+            "--deployment".into(),
+            file("deployment.json"),
+            "--id".into(),
+            id.to_string(),
+            "--config".into(),
+            file("zenoh.json5"),
+            "--connect".into(),
+            endpoint.clone(),
+            "--credentials".into(),
+            credential,
+        ];
         host.0.push(spawn(bin("cotrack-agent"), args, &format!("agent-{id}.log")));
     }
     let results = deployed.results(Duration::from_secs(300));
@@ -196,7 +248,10 @@ fn agents_outside_compose_and_behind_a_second_router_join_the_same_run() {
 fn router_pid(container: &str) -> u32 {
     let out = docker(&["top", container, "-eo", "pid,args"]);
     let listing = String::from_utf8_lossy(&out.stdout);
-    let line = listing.lines().find(|l| l.contains("cotrack router")).unwrap_or_else(|| panic!("no router process in {container}: {}", text(&out)));
+    let line = listing
+        .lines()
+        .find(|l| l.contains("cotrack router"))
+        .unwrap_or_else(|| panic!("no router process in {container}: {}", text(&out)));
     line.split_whitespace().next().and_then(|p| p.parse().ok()).expect("a PID")
 }
 
@@ -241,9 +296,16 @@ fn compose_routers_crashed_or_paused_heal() {
     // as in the simulator's outage claims and the test of `cotrack up`. A sparse network heals
     // slower: 8 agents (2 to 3 neighbours each) are not back under 2x within 20 ticks of a
     // 30 s outage, in the simulator either (docs/src/failures.md).
-    let deployed = Deployed::written_of("routers", "scenarios/default.toml", 20, &["--mode", "realtime", "--agents-per-process", "5"]);
+    let deployed = Deployed::written_of(
+        "routers",
+        "scenarios/default.toml",
+        20,
+        &["--mode", "realtime", "--agents-per-process", "5"],
+    );
     deployed.start(&[]);
-    deployed.wait_status("all 20 agents past the warm-up", Duration::from_secs(90), |s| ids(&s["alive"]).len() == 20 && tick(s) > 30);
+    deployed.wait_status("all 20 agents past the warm-up", Duration::from_secs(90), |s| {
+        ids(&s["alive"]).len() == 20 && tick(s) > 30
+    });
     let status = || deployed.status();
     let sessions = |service: &str| {
         let out = deployed.compose(&["exec", "-T", service, "cat", "/proc/net/tcp"]);
@@ -270,7 +332,13 @@ fn compose_routers_crashed_or_paused_heal() {
             std::thread::sleep(Duration::from_millis(200));
         }
         let (after, _) = heal::window(&status, 20, || {});
-        heal::assert_went_on(&format!("{name}'s process killed ({} sessions)", counts[busy]), &skips, &heal::mean_of(&[&before, &after]), heal::SKIPS_ALLOWED, &flagged);
+        heal::assert_went_on(
+            &format!("{name}'s process killed ({} sessions)", counts[busy]),
+            &skips,
+            &heal::mean_of(&[&before, &after]),
+            heal::SKIPS_ALLOWED,
+            &flagged,
+        );
         let other = format!("router-{}", 1 - busy);
         assert!(sessions(&other) >= 23, "{other} carries every process now");
     }
@@ -292,7 +360,8 @@ fn compose_routers_crashed_or_paused_heal() {
 #[ignore = "needs a Docker engine and the base image (deploy/base-image.sh): cargo test -- --include-ignored"]
 fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let deployed = Deployed::written("live", &["--mode", "realtime", "--set", "attack.victims=0", "--set", "resilient_f=1"]);
+    let deployed =
+        Deployed::written("live", &["--mode", "realtime", "--set", "attack.victims=0", "--set", "resilient_f=1"]);
     deployed.start(&[]);
     let state = deployed.dir.join("state.json");
     let host = |args: &[&str]| {
@@ -303,25 +372,46 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
         out
     };
     let long = Duration::from_secs(60);
-    let s = deployed.wait_status("every agent present and ticking", long, |s| ids(&s["alive"]).len() == 8 && tick(s) >= 20);
+    let s =
+        deployed.wait_status("every agent present and ticking", long, |s| ids(&s["alive"]).len() == 8 && tick(s) >= 20);
     assert_eq!(s["mode"], "realtime");
     assert!(ids(&s["flagged"]).is_empty(), "no attack, no flag: {s}");
 
     // Outsiders at the published port: no session without the right password.
     let wrong = deployed.tmp.path().join("wrong.json");
-    cotrack_net::credentials::Credential { user: "cli".into(), password: "0".repeat(64), tls: None, dictionary: None }.save(&wrong).expect("save");
-    assert!(try_session(&deployed.endpoint(), None).is_err(), "a client without credentials opened a session with the compose router");
-    assert!(try_session(&deployed.endpoint(), Some(&wrong)).is_err(), "a wrong password opened a session with the compose router");
+    cotrack_net::credentials::Credential { user: "cli".into(), password: "0".repeat(64), tls: None, dictionary: None }
+        .save(&wrong)
+        .expect("save");
+    assert!(
+        try_session(&deployed.endpoint(), None).is_err(),
+        "a client without credentials opened a session with the compose router"
+    );
+    assert!(
+        try_session(&deployed.endpoint(), Some(&wrong)).is_err(),
+        "a wrong password opened a session with the compose router"
+    );
     assert_eq!(try_session(&deployed.endpoint(), Some(&deployed.credential("cli"))), Ok(()));
 
     // Inside each container: its own credential only, 0600 and its user's.
     for service in ["agent-3", "router-1", "collector"] {
-        let out = deployed.compose(&["exec", "-T", service, "sh", "-c", "id -u; stat -c '%a %u' /run/secrets/cotrack.json; ls /run/secrets"]);
+        let out = deployed.compose(&[
+            "exec",
+            "-T",
+            service,
+            "sh",
+            "-c",
+            "id -u; stat -c '%a %u' /run/secrets/cotrack.json; ls /run/secrets",
+        ]);
         assert!(out.status.success(), "exec {service}: {}", text(&out));
         let lines: Vec<String> = String::from_utf8_lossy(&out.stdout).lines().map(String::from).collect();
-        assert_eq!(lines[1], format!("600 {}", lines[0]), "{service}: the credential is 0600 and its user's: {lines:?}");
+        assert_eq!(
+            lines[1],
+            format!("600 {}", lines[0]),
+            "{service}: the credential is 0600 and its user's: {lines:?}"
+        );
         let files: Vec<&str> = lines[2..].iter().map(String::as_str).collect();
-        let expected: &[&str] = if service == "router-1" { &["cotrack.json", "router.dict"] } else { &["cotrack.json"] };
+        let expected: &[&str] =
+            if service == "router-1" { &["cotrack.json", "router.dict"] } else { &["cotrack.json"] };
         assert_eq!(files, expected, "{service} holds only its own credential");
     }
     // An agent's credential cannot start an attack: the router drops its command.
@@ -329,7 +419,10 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     assert!(out.status.success(), "{}", text(&out));
     std::thread::sleep(Duration::from_secs(2));
     let s = deployed.status().expect("status");
-    assert!(ids(&s["attacked"]).is_empty() && ids(&s["flagged"]).is_empty(), "agent 3's attack command got through: {s}");
+    assert!(
+        ids(&s["attacked"]).is_empty() && ids(&s["flagged"]).is_empty(),
+        "agent 3's attack command got through: {s}"
+    );
 
     // Delays in the run's ticks, from the attacker's log and the agents' own reports (the
     // moment a `cotrack status` asks is a busy machine's).
@@ -370,13 +463,19 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     // 2026-12-18: 0.33 and 0.50 m² with the liar, 0.07 to 0.23 m² without it (before it and
     // 20 and 40 ticks after): with 8 agents W-MSR keeps few neighbours' values.
     let recent = later["recent_msee_pos"].as_f64().expect("a recent MSEE");
-    assert!(recent < 1.0, "the liar got through W-MSR: the honest agents' position MSEE over the last ticks {recent} m²: {later}");
+    assert!(
+        recent < 1.0,
+        "the liar got through W-MSR: the honest agents' position MSEE over the last ticks {recent} m²: {later}"
+    );
     host(&["attack", "stop", "--byzantine", "3"]);
-    deployed.wait_status("the compromise ends", long, |s| ids(&s["byzantine"]).is_empty() && ids(&s["suspected"]).is_empty());
+    deployed.wait_status("the compromise ends", long, |s| {
+        ids(&s["byzantine"]).is_empty() && ids(&s["suspected"]).is_empty()
+    });
     let out = deployed.compose(&["run", "--rm", "-T", "cli", "status", "--json"]);
     assert!(out.status.success(), "run cli status: {}", text(&out));
     let inside = String::from_utf8_lossy(&out.stdout);
-    let inside: Value = serde_json::from_str(inside.lines().last().unwrap_or_default()).expect("status JSON from inside");
+    let inside: Value =
+        serde_json::from_str(inside.lines().last().unwrap_or_default()).expect("status JSON from inside");
     assert_eq!(ids(&inside["alive"]).len(), 8, "{inside}");
 
     // No password in any file of the deployment but its secrets, nor in the logs.
@@ -387,10 +486,11 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
         .map(|e| cotrack_net::credentials::Credential::load(&e.path()).expect("credential").password)
         .collect();
     assert_eq!(passwords.len(), 8 + 6, "agents, target-sim, attacker, collector, cli, two routers");
-    let mut texts: Vec<(String, String)> = ["compose.yaml", ".env", "deployment.json", "router.json5", "zenoh.json5", "results.json", "state.json"]
-        .iter()
-        .map(|f| (f.to_string(), std::fs::read_to_string(deployed.dir.join(f)).unwrap_or_default()))
-        .collect();
+    let mut texts: Vec<(String, String)> =
+        ["compose.yaml", ".env", "deployment.json", "router.json5", "zenoh.json5", "results.json", "state.json"]
+            .iter()
+            .map(|f| (f.to_string(), std::fs::read_to_string(deployed.dir.join(f)).unwrap_or_default()))
+            .collect();
     texts.push(("the containers' logs".into(), text(&deployed.compose(&["logs", "--no-color"]))));
     for (name, text) in &texts {
         assert!(!text.is_empty() || name == "results.json", "{name} is empty");
@@ -401,7 +501,10 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
 
     host(&["deploy", "down"]);
     let label = format!("label=cotrack.run={}", deployed.run);
-    assert!(docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(), "deploy down leaves no container");
+    assert!(
+        docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(),
+        "deploy down leaves no container"
+    );
     assert!(!state.exists(), "deploy down removes the state file");
 }
 
@@ -416,12 +519,17 @@ fn first_watch_event(state: &Path) -> Value {
     let _stop = KillOnDrop(vec![child]);
     let mut line = String::new();
     BufReader::new(stdout).read_line(&mut line).expect("watch's address");
-    let url = line.split_whitespace().find(|w| w.starts_with("http://")).unwrap_or_else(|| panic!("no address in {line:?}"));
+    let url =
+        line.split_whitespace().find(|w| w.starts_with("http://")).unwrap_or_else(|| panic!("no address in {line:?}"));
     let (base, token) = url.trim_start_matches("http://").split_once("/?token=").expect("the token");
     let mut stream = std::net::TcpStream::connect(base).expect("connects");
     stream.set_read_timeout(Some(Duration::from_secs(20))).expect("timeout");
     write!(stream, "GET /events?token={token} HTTP/1.1\r\nHost: {base}\r\n\r\n").expect("request");
-    let event = BufReader::new(stream).lines().map_while(Result::ok).find_map(|l| l.strip_prefix("data:").map(|d| d.trim().to_string())).expect("an event");
+    let event = BufReader::new(stream)
+        .lines()
+        .map_while(Result::ok)
+        .find_map(|l| l.strip_prefix("data:").map(|d| d.trim().to_string()))
+        .expect("an event");
     serde_json::from_str(&event).expect("telemetry JSON")
 }
 
@@ -434,7 +542,22 @@ fn deploy_up_without_the_image_says_how_to_build_it() {
     let image = format!("cotrack:missing-{}", std::process::id());
     let run = format!("test-missing-{}", std::process::id());
     let file = tmp.path().join("compose.yaml");
-    let out = bounded(cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "3", "--run", &run, "--image", &image, "--out", tmp.path().to_str().expect("utf-8")]), Duration::from_secs(30));
+    let out = bounded(
+        cotrack(&[
+            "deploy",
+            "compose",
+            "scenarios/case4.toml",
+            "--agents",
+            "3",
+            "--run",
+            &run,
+            "--image",
+            &image,
+            "--out",
+            tmp.path().to_str().expect("utf-8"),
+        ]),
+        Duration::from_secs(30),
+    );
     assert!(out.status.success(), "{}", text(&out));
     let mut up = cotrack(&["deploy", "up", file.to_str().expect("utf-8")]);
     up.env("COTRACK_STATE", tmp.path().join("state.json"));
@@ -456,8 +579,11 @@ fn compose_hundred_agents_in_four_host_containers_equal_the_simulator() {
     let mut extra = sets.to_vec();
     extra.extend(["--agents-per-process", "25"]);
     let deployed = Deployed::written_of("hosts", "scenarios/default.toml", 100, &extra);
-    let compose: Value = serde_json::from_slice(&std::fs::read(deployed.dir.join("compose.yaml")).expect("compose.yaml")).expect("compose JSON");
-    let hosts: Vec<&String> = compose["services"].as_object().expect("services").keys().filter(|k| k.starts_with("agent")).collect();
+    let compose: Value =
+        serde_json::from_slice(&std::fs::read(deployed.dir.join("compose.yaml")).expect("compose.yaml"))
+            .expect("compose JSON");
+    let hosts: Vec<&String> =
+        compose["services"].as_object().expect("services").keys().filter(|k| k.starts_with("agent")).collect();
     assert_eq!(hosts, ["agent-host-0", "agent-host-1", "agent-host-2", "agent-host-3"]);
     deployed.start(&[]);
     let results = deployed.results(Duration::from_secs(300));

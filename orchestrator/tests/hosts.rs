@@ -19,7 +19,9 @@ fn hosted_run_equals_the_simulation(scenario: &str, sets: &[&str], hosting: &[&s
     let tmp = tempfile::tempdir().expect("tempdir");
     let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
     let mut run = cotrack();
-    run.args(["run", scenario, "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(sets).args(hosting);
+    run.args(["run", scenario, "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
+        .args(sets)
+        .args(hosting);
     let out = run_bounded(run, Duration::from_secs(240));
     assert!(out.status.success(), "cotrack run {hosting:?} failed: {}", stderr(&out));
     assert_all_gone(&all_pids(&run_dir));
@@ -28,8 +30,14 @@ fn hosted_run_equals_the_simulation(scenario: &str, sets: &[&str], hosting: &[&s
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
     equal_files(&run_dir, &sim_dir, &format!("{scenario} {hosting:?}"));
-    let first = std::fs::read_dir(run_dir.join("processes")).expect("processes").next().expect("a network").expect("entry").path();
-    serde_json::from_slice(&std::fs::read(first.join("placement.json")).expect("placement.json")).expect("placement JSON")
+    let first = std::fs::read_dir(run_dir.join("processes"))
+        .expect("processes")
+        .next()
+        .expect("a network")
+        .expect("entry")
+        .path();
+    serde_json::from_slice(&std::fs::read(first.join("placement.json")).expect("placement.json"))
+        .expect("placement JSON")
 }
 
 /// Hosts of 6 (20 agents: 6, 6, 6 and 2), locked down: the attacked case 5 with the detecting
@@ -38,11 +46,20 @@ fn hosted_run_equals_the_simulation(scenario: &str, sets: &[&str], hosting: &[&s
 #[test]
 fn agents_hosted_six_per_process_equal_the_simulation() {
     let _one = serial();
-    let placement = hosted_run_equals_the_simulation("scenarios/case5.toml", &["--set", "ticks=60", "--algorithm", "alg2,dkf"], &["--agents-per-process", "6"]);
-    let hosts: Vec<usize> = placement["hosts"].as_array().expect("hosts").iter().map(|h| h.as_array().expect("ids").len()).collect();
+    let placement = hosted_run_equals_the_simulation(
+        "scenarios/case5.toml",
+        &["--set", "ticks=60", "--algorithm", "alg2,dkf"],
+        &["--agents-per-process", "6"],
+    );
+    let hosts: Vec<usize> =
+        placement["hosts"].as_array().expect("hosts").iter().map(|h| h.as_array().expect("ids").len()).collect();
     assert_eq!(hosts, [6, 6, 6, 2], "{placement}");
     let sets = ["--set", "ticks=40", "--set", "byzantine.strategy=equivocate", "--algorithm", "alg2"];
-    hosted_run_equals_the_simulation("scenarios/byzantine.toml", &sets, &["--agents-per-process", "6", "--placement", "contiguous"]);
+    hosted_run_equals_the_simulation(
+        "scenarios/byzantine.toml",
+        &sets,
+        &["--agents-per-process", "6", "--placement", "contiguous"],
+    );
 }
 
 /// Case 2's L = 100 network of 20 agents cannot keep up with dt = 0.1 s as 20 processes here
@@ -53,10 +70,16 @@ fn agents_hosted_six_per_process_equal_the_simulation() {
 fn case2_with_100_rounds_keeps_up_in_realtime_in_one_host() {
     let _one = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
-    let (net, out) = UpNetwork::start(tmp.path(), "scenarios/case2.toml", &["--set", "rounds=100", "--agents-per-process", "20"]);
+    let (net, out) =
+        UpNetwork::start(tmp.path(), "scenarios/case2.toml", &["--set", "rounds=100", "--agents-per-process", "20"]);
     assert!(out.status.success(), "cotrack up: {}", stderr(&out));
-    assert!(String::from_utf8_lossy(&out.stdout).contains("20 agents in 1 host processes"), "{}", String::from_utf8_lossy(&out.stdout));
-    let status = net.wait_status("300 ticks", Duration::from_secs(60), |s| s["network_tick"].as_u64().unwrap_or(0) >= 300);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("20 agents in 1 host processes"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let status =
+        net.wait_status("300 ticks", Duration::from_secs(60), |s| s["network_tick"].as_u64().unwrap_or(0) >= 300);
     eprintln!("{status}");
     assert!(status["tick"].as_u64().unwrap_or(0) >= 299, "the agents fell behind the target-sim: {status}");
     assert_eq!(status["skipped"], serde_json::json!([]), "ticks skipped: {status}");
@@ -74,7 +97,8 @@ fn case2_with_100_rounds_keeps_up_in_realtime_in_one_host() {
 #[test]
 fn two_hundred_agents_in_four_hosts_equal_the_simulation() {
     let _one = serial();
-    let sets = ["--set", "agents=200", "--set", "p=0.05", "--set", "rounds=20", "--set", "ticks=20", "--algorithm", "alg2"];
+    let sets =
+        ["--set", "agents=200", "--set", "p=0.05", "--set", "rounds=20", "--set", "ticks=20", "--algorithm", "alg2"];
     let placement = hosted_run_equals_the_simulation("scenarios/default.toml", &sets, &["--agents-per-process", "50"]);
     assert_eq!(placement["hosts"].as_array().map(Vec::len), Some(4), "{placement}");
     let cut = placement["edges_across_processes"].as_u64().expect("cut");

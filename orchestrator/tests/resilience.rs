@@ -21,7 +21,12 @@ fn clients_of(port: u16) -> usize {
 
 fn router_ports(net: &UpNetwork) -> Vec<u16> {
     let state = net.state();
-    state["endpoints"].as_array().expect("endpoints").iter().map(|e| e.as_str().and_then(|e| e.rsplit(':').next()).and_then(|p| p.parse().ok()).expect("a port")).collect()
+    state["endpoints"]
+        .as_array()
+        .expect("endpoints")
+        .iter()
+        .map(|e| e.as_str().and_then(|e| e.rsplit(':').next()).and_then(|p| p.parse().ok()).expect("a port"))
+        .collect()
 }
 
 fn try_status(net: &UpNetwork) -> Option<Value> {
@@ -63,7 +68,13 @@ fn a_running_network_heals_from_every_process_death() {
         assert!(clients >= 20, "{name} carries the network: {clients} sessions");
         let pid = net.pid_of(&name);
         let (skips, flagged) = window(&status, 20, || signal(pid, "KILL"));
-        assert_went_on(&format!("{name}'s death ({clients} sessions)"), &skips, &mean_of(&[&quiet]), heal::SKIPS_ALLOWED, &flagged);
+        assert_went_on(
+            &format!("{name}'s death ({clients} sessions)"),
+            &skips,
+            &mean_of(&[&quiet]),
+            heal::SKIPS_ALLOWED,
+            &flagged,
+        );
         // Each router dies once here: the busy one, then the other, busy since.
         wait_restarted(&net, &name, 1);
         assert!(clients_of(ports[1 - busy]) >= 20, "the other router carries the network now");
@@ -100,7 +111,9 @@ fn a_running_network_heals_from_every_process_death() {
     signal(net.pid_of("attacker"), "KILL");
     wait_restarted(&net, "attacker", 1);
     eprintln!("attacker restarted {:.2} s after its death", killed.elapsed().as_secs_f64());
-    net.wait_status("the attacks over with the attacker's death", Duration::from_secs(15), |s| ids(&s["attacked"]).is_empty() && ids(&s["flagged"]).is_empty());
+    net.wait_status("the attacks over with the attacker's death", Duration::from_secs(15), |s| {
+        ids(&s["attacked"]).is_empty() && ids(&s["flagged"]).is_empty()
+    });
 
     // The target-sim's death: measurements stop, and go on where the run was once it is back.
     let before = net.status();
@@ -108,9 +121,17 @@ fn a_running_network_heals_from_every_process_death() {
     signal(net.pid_of("target-sim"), "KILL");
     wait_restarted(&net, "target-sim", 1);
     let t0 = before["network_tick"].as_u64().expect("tick");
-    let ticking = net.wait_status("ticks again after the target-sim's restart", Duration::from_secs(20), |s| s["network_tick"].as_u64() > Some(t0 + 1));
-    eprintln!("target-sim killed at tick {t0}: the network at tick {} {:.2} s later", ticking["network_tick"], killed.elapsed().as_secs_f64());
-    let after = net.wait_status("20 ticks after the target-sim's restart", Duration::from_secs(20), |s| s["tick"].as_u64() > Some(t0 + 20));
+    let ticking = net.wait_status("ticks again after the target-sim's restart", Duration::from_secs(20), |s| {
+        s["network_tick"].as_u64() > Some(t0 + 1)
+    });
+    eprintln!(
+        "target-sim killed at tick {t0}: the network at tick {} {:.2} s later",
+        ticking["network_tick"],
+        killed.elapsed().as_secs_f64()
+    );
+    let after = net.wait_status("20 ticks after the target-sim's restart", Duration::from_secs(20), |s| {
+        s["tick"].as_u64() > Some(t0 + 20)
+    });
     assert!(ids(&after["flagged"]).is_empty() && ids(&after["alive"]).len() == 20, "{after}");
     let log = std::fs::read_to_string(net.dir.join("logs").join("target-sim.log")).expect("target-sim.log");
     assert!(log.contains("the network was under way"), "the restarted target-sim went on at the run's tick: {log}");
@@ -119,7 +140,9 @@ fn a_running_network_heals_from_every_process_death() {
     let killed = Instant::now();
     signal(net.pid_of("collector"), "KILL");
     wait_restarted(&net, "collector", 1);
-    let s = net.wait_status("status from the restarted collector", Duration::from_secs(20), |s| ids(&s["alive"]).len() == 20 && s["tick"].as_u64() > Some(t0 + 30));
+    let s = net.wait_status("status from the restarted collector", Duration::from_secs(20), |s| {
+        ids(&s["alive"]).len() == 20 && s["tick"].as_u64() > Some(t0 + 30)
+    });
     eprintln!("collector killed: a full status again {:.2} s later", killed.elapsed().as_secs_f64());
     assert!(ids(&s["flagged"]).is_empty(), "{s}");
 

@@ -4,7 +4,9 @@
 mod common;
 mod status;
 
-use common::{all_pids, alive, assert_all_gone, cotrack, ids, pids_in, run_bounded, serial, stderr, KillOnDrop, UpNetwork};
+use common::{
+    alive, all_pids, assert_all_gone, cotrack, ids, pids_in, run_bounded, serial, stderr, KillOnDrop, UpNetwork,
+};
 use status::{assert_flagged_within_5_ticks, assert_suspected_within_5_ticks, attacked_and_flagged, liar_suspected};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -20,27 +22,58 @@ const DETECTING: &str = "alg2,dkf";
 fn distributed_run_equals_in_process_simulation_case4_and_case5() {
     let _one = serial();
     // Rows: a header, 200 ticks of 20 agents per network, 200 of the CKF.
-    for (case, algorithms, rows_expected) in [("case4", ALL, 1 + 3 * 200 * 20 + 200), ("case5", DETECTING, 1 + 2 * 200 * 20)] {
+    for (case, algorithms, rows_expected) in
+        [("case4", ALL, 1 + 3 * 200 * 20 + 200), ("case5", DETECTING, 1 + 2 * 200 * 20)]
+    {
         let tmp = tempfile::tempdir().expect("tempdir");
         let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
         let scenario = format!("scenarios/{case}.toml");
         let mut run = cotrack();
-        run.args(["run", &scenario, "--algorithm", algorithms, "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+        run.args([
+            "run",
+            &scenario,
+            "--algorithm",
+            algorithms,
+            "--out",
+            run_dir.to_str().expect("utf-8"),
+            "--quiet",
+            "--no-plots",
+        ]);
         let out = run_bounded(run, Duration::from_secs(240));
         assert!(out.status.success(), "{case}: cotrack run failed: {}", stderr(&out));
         assert_all_gone(&all_pids(&run_dir));
         // Told to stop once the others had left, not killed after waiting out their grace.
-        let router_log = std::fs::read_to_string(run_dir.join("processes").join("alg2").join("logs").join("router-0.log")).expect("router-0.log");
-        assert!(router_log.contains("cotrack router: SIGTERM: shutting down"), "{case}: the router was not stopped by SIGTERM: {router_log}");
+        let router_log =
+            std::fs::read_to_string(run_dir.join("processes").join("alg2").join("logs").join("router-0.log"))
+                .expect("router-0.log");
+        assert!(
+            router_log.contains("cotrack router: SIGTERM: shutting down"),
+            "{case}: the router was not stopped by SIGTERM: {router_log}"
+        );
         let mut sim = cotrack();
-        sim.args(["sim", &scenario, "--algorithm", algorithms, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+        sim.args([
+            "sim",
+            &scenario,
+            "--algorithm",
+            algorithms,
+            "--out",
+            sim_dir.to_str().expect("utf-8"),
+            "--quiet",
+            "--no-plots",
+        ]);
         let out = run_bounded(sim, Duration::from_secs(60));
         assert!(out.status.success(), "{}", stderr(&out));
-        let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
+        let (a, b) = (
+            std::fs::read(run_dir.join("ticks.csv")).expect("run"),
+            std::fs::read(sim_dir.join("ticks.csv")).expect("sim"),
+        );
         let rows = a.iter().filter(|c| **c == b'\n').count();
         assert_eq!(rows, rows_expected, "{case}: every agent of {algorithms} reported every tick");
         assert!(a == b, "{case}: the distributed run's ticks.csv differs from the simulator's");
-        let (a, b) = (std::fs::read(run_dir.join("summary.json")).expect("run"), std::fs::read(sim_dir.join("summary.json")).expect("sim"));
+        let (a, b) = (
+            std::fs::read(run_dir.join("summary.json")).expect("run"),
+            std::fs::read(sim_dir.join("summary.json")).expect("sim"),
+        );
         assert!(a == b, "{case}: summary.json differs");
     }
 }
@@ -63,15 +96,20 @@ fn byzantine_run_equals_the_simulation(strategy: &str) {
     let strategy = format!("byzantine.strategy={strategy}");
     let sets = ["--set", "ticks=40", "--set", &strategy, "--algorithm", "alg2,dkf"];
     let mut run = cotrack();
-    run.args(["run", "scenarios/byzantine.toml", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(sets);
+    run.args(["run", "scenarios/byzantine.toml", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
+        .args(sets);
     let out = run_bounded(run, Duration::from_secs(240));
     assert!(out.status.success(), "cotrack run failed: {}", stderr(&out));
     assert_all_gone(&all_pids(&run_dir));
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/byzantine.toml", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(sets);
+    sim.args(["sim", "scenarios/byzantine.toml", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
+        .args(sets);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
-    let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
+    let (a, b) = (
+        std::fs::read(run_dir.join("ticks.csv")).expect("run"),
+        std::fs::read(sim_dir.join("ticks.csv")).expect("sim"),
+    );
     let text = String::from_utf8_lossy(&a);
     let lying = text.lines().skip(1).filter(|l| l.split(',').nth(16) == Some("1")).count();
     let suspecting = text.lines().skip(1).filter(|l| l.split(',').nth(17).is_some_and(|s| !s.is_empty())).count();
@@ -79,7 +117,10 @@ fn byzantine_run_equals_the_simulation(strategy: &str) {
     // One liar of 20 in each of the four networks (alg2, alg2-wmsr, dkf, dkf-wmsr), every tick.
     assert_eq!(lying, 4 * 40, "the byzantine column marks the liar's rows");
     assert!(a == b, "the byzantine distributed run's ticks.csv differs from the simulator's");
-    let (a, b) = (std::fs::read(run_dir.join("summary.json")).expect("run"), std::fs::read(sim_dir.join("summary.json")).expect("sim"));
+    let (a, b) = (
+        std::fs::read(run_dir.join("summary.json")).expect("run"),
+        std::fs::read(sim_dir.join("summary.json")).expect("sim"),
+    );
     assert!(a == b, "summary.json differs");
 }
 
@@ -92,15 +133,34 @@ fn a_lossy_distributed_run_equals_the_lossy_simulation() {
     let _one = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
     let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
-    let keys = ["agents=8", "rounds=5", "ticks=8", "attack.onset=4", "faults.loss=0.1", "faults.delay=0.1", "faults.delay_ms=40"];
+    let keys = [
+        "agents=8",
+        "rounds=5",
+        "ticks=8",
+        "attack.onset=4",
+        "faults.loss=0.1",
+        "faults.delay=0.1",
+        "faults.delay_ms=40",
+    ];
     let sets: Vec<&str> = keys.iter().flat_map(|k| ["--set", *k]).collect();
     let mut run = cotrack();
-    run.args(["run", "scenarios/case4.toml", "--round-timeout-ms", "250", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
+    run.args([
+        "run",
+        "scenarios/case4.toml",
+        "--round-timeout-ms",
+        "250",
+        "--out",
+        run_dir.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ])
+    .args(&sets);
     let out = run_bounded(run, Duration::from_secs(180));
     assert!(out.status.success(), "cotrack run failed: {}", stderr(&out));
     assert_all_gone(&all_pids(&run_dir));
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/case4.toml", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
+    sim.args(["sim", "scenarios/case4.toml", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
+        .args(&sets);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
     let summary = cotrack_experiment::summary::read(&sim_dir).expect("summary");
@@ -108,9 +168,15 @@ fn a_lossy_distributed_run_equals_the_lossy_simulation() {
     for count in [&faults.lost, &faults.delayed, &faults.stages_closed_by_deadline] {
         assert!(count.as_ref().is_some_and(|c| c.mean > 0.0), "the faults did nothing: {faults:?}");
     }
-    let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
+    let (a, b) = (
+        std::fs::read(run_dir.join("ticks.csv")).expect("run"),
+        std::fs::read(sim_dir.join("ticks.csv")).expect("sim"),
+    );
     assert!(a == b, "the lossy distributed run's ticks.csv differs from the simulator's");
-    let (a, b) = (std::fs::read(run_dir.join("summary.json")).expect("run"), std::fs::read(sim_dir.join("summary.json")).expect("sim"));
+    let (a, b) = (
+        std::fs::read(run_dir.join("summary.json")).expect("run"),
+        std::fs::read(sim_dir.join("summary.json")).expect("sim"),
+    );
     assert!(a == b, "summary.json (with the fault counts) differs");
 }
 
@@ -127,25 +193,55 @@ fn a_distributed_run_with_outages_equals_the_simulation() {
     let keys = ["agents=8", "rounds=5", "ticks=30", "attack.onset=4", outages];
     let sets: Vec<&str> = keys.iter().flat_map(|k| ["--set", *k]).collect();
     let mut run = cotrack();
-    run.args(["run", "scenarios/case4.toml", "--algorithm", "alg2,dkf", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
+    run.args([
+        "run",
+        "scenarios/case4.toml",
+        "--algorithm",
+        "alg2,dkf",
+        "--out",
+        run_dir.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ])
+    .args(&sets);
     let out = run_bounded(run, Duration::from_secs(180));
     assert!(out.status.success(), "cotrack run failed: {}", stderr(&out));
     assert_all_gone(&all_pids(&run_dir));
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/case4.toml", "--algorithm", "alg2,dkf", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).args(&sets);
+    sim.args([
+        "sim",
+        "scenarios/case4.toml",
+        "--algorithm",
+        "alg2,dkf",
+        "--out",
+        sim_dir.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ])
+    .args(&sets);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
-    let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
+    let (a, b) = (
+        std::fs::read(run_dir.join("ticks.csv")).expect("run"),
+        std::fs::read(sim_dir.join("ticks.csv")).expect("sim"),
+    );
     let text = String::from_utf8_lossy(&a);
     // Per network: ticks 10-14 of 8 agents, 20-24 of two, 28-30 of one.
     let gap_rows = text.lines().filter(|l| l.ends_with(",outage")).count();
     assert_eq!(gap_rows, 2 * (5 * 8 + 5 * 2 + 3), "every silent tick is a row of its own");
     assert!(a == b, "the distributed run's ticks.csv with outages differs from the simulator's");
-    let (a, b) = (std::fs::read(run_dir.join("summary.json")).expect("run"), std::fs::read(sim_dir.join("summary.json")).expect("sim"));
+    let (a, b) = (
+        std::fs::read(run_dir.join("summary.json")).expect("run"),
+        std::fs::read(sim_dir.join("summary.json")).expect("sim"),
+    );
     assert!(a == b, "summary.json with outages differs");
     let summary = cotrack_experiment::summary::read(&run_dir).expect("summary");
     let alg2 = summary.run("alg2").expect("alg2");
-    assert_eq!(alg2.faults.as_ref().and_then(|f| f.stages_closed_by_deadline.as_ref()).map(|s| s.max), Some(0.0), "a stage waited for its deadline");
+    assert_eq!(
+        alg2.faults.as_ref().and_then(|f| f.stages_closed_by_deadline.as_ref()).map(|s| s.max),
+        Some(0.0),
+        "a stage waited for its deadline"
+    );
     assert!(alg2.dead_agents.is_none(), "agent 1, silent to the end, is not dead: {:?}", alg2.dead_agents);
     let gaps = &alg2.gaps.as_ref().expect("gaps")[0];
     assert_eq!(gaps.len(), 8 + 2 + 1, "{gaps:?}");
@@ -165,7 +261,16 @@ fn a_killed_agent_does_not_stop_the_run() {
     let out_dir = tmp.path().join("out");
     let mut command = cotrack();
     command
-        .args(["run", "scenarios/case4.toml", "--set", "ticks=200", "--out", out_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
+        .args([
+            "run",
+            "scenarios/case4.toml",
+            "--set",
+            "ticks=200",
+            "--out",
+            out_dir.to_str().expect("utf-8"),
+            "--quiet",
+            "--no-plots",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     let child: Child = command.spawn().expect("spawns");
@@ -195,7 +300,10 @@ fn a_killed_agent_does_not_stop_the_run() {
     assert_all_gone(&guard.0.clone());
     let summary = cotrack_experiment::summary::read(&out_dir).expect("summary");
     let dead = summary.run("alg1").expect("alg1").dead_agents.clone().unwrap_or_default();
-    let entry = dead.first().and_then(|d| d.iter().find(|e| e.agent == 7)).unwrap_or_else(|| panic!("agent 7 not recorded dead: {dead:?}"));
+    let entry = dead
+        .first()
+        .and_then(|d| d.iter().find(|e| e.agent == 7))
+        .unwrap_or_else(|| panic!("agent 7 not recorded dead: {dead:?}"));
     let last = u64::from(entry.last_tick);
     assert!(last > 0 && last < 200, "agent 7 died mid-run, not at tick {last}");
     // The others reported every tick.
@@ -208,12 +316,32 @@ fn a_killed_agent_does_not_stop_the_run() {
     let sim_dir = tmp.path().join("sim");
     let silent = format!("faults.silent=[{{agent = 7, ticks = [{}, 200]}}]", last + 1);
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/case4.toml", "--algorithm", "alg1", "--set", "ticks=200", "--set", &silent, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    sim.args([
+        "sim",
+        "scenarios/case4.toml",
+        "--algorithm",
+        "alg1",
+        "--set",
+        "ticks=200",
+        "--set",
+        &silent,
+        "--out",
+        sim_dir.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ]);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
     let sim_csv = std::fs::read_to_string(sim_dir.join("ticks.csv")).expect("sim csv");
     let others = |text: &str, upto: u64| -> Vec<String> {
-        text.lines().filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7") && l.split(',').nth(2).and_then(|t| t.parse::<u64>().ok()).is_some_and(|t| t <= upto)).map(String::from).collect()
+        text.lines()
+            .filter(|l| {
+                l.starts_with("alg1,")
+                    && l.split(',').nth(3) != Some("7")
+                    && l.split(',').nth(2).and_then(|t| t.parse::<u64>().ok()).is_some_and(|t| t <= upto)
+            })
+            .map(String::from)
+            .collect()
     };
     assert_eq!(others(&csv, last), others(&sim_csv, last), "the others' rows up to tick {last}, bit for bit");
     let msee_others = |text: &str| {
@@ -221,8 +349,14 @@ fn a_killed_agent_does_not_stop_the_run() {
         errors.iter().sum::<f64>() / errors.len() as f64
     };
     let (run_msee, sim_msee) = (msee_others(&csv), msee_others(&sim_csv));
-    eprintln!("the others' position MSEE: run {run_msee:.6} m², simulator with 7 silent {sim_msee:.6} m², ratio {:.4}", run_msee / sim_msee);
-    assert!((run_msee / sim_msee - 1.0).abs() < RATIO_TOLERANCE, "the others' MSEE {run_msee} m², the simulator's {sim_msee} m²");
+    eprintln!(
+        "the others' position MSEE: run {run_msee:.6} m², simulator with 7 silent {sim_msee:.6} m², ratio {:.4}",
+        run_msee / sim_msee
+    );
+    assert!(
+        (run_msee / sim_msee - 1.0).abs() < RATIO_TOLERANCE,
+        "the others' MSEE {run_msee} m², the simulator's {sim_msee} m²"
+    );
 }
 
 /// `cotrack up` with W-MSR, agent 3 compromised live (`attack start --byzantine 3`): a
@@ -236,7 +370,8 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
     assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
     // Suspicion's false alarms count after the warm-up (20 ticks), as in summary.json: on a
     // busy machine an agent that skipped ticks in the start-up was once suspected at tick 13.
-    let before = net.wait_status("past the warm-up", Duration::from_secs(20), |s| s["tick"].as_u64().is_some_and(|t| t > 20));
+    let before =
+        net.wait_status("past the warm-up", Duration::from_secs(20), |s| s["tick"].as_u64().is_some_and(|t| t > 20));
     assert!(ids(&before["suspected"]).is_empty(), "nobody lies yet: {before}");
     let out = net.cotrack(&["attack", "start", "--byzantine", "3", "--strategy", "offset", "--magnitude", "20"]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -254,11 +389,16 @@ fn a_live_compromised_agent_is_tolerated_and_suspected() {
     // after it stopped lying.
     let s = net.wait_status("twenty ticks of lies", Duration::from_secs(20), |s| tick(s) >= suspected_at + 20);
     let recent = s["recent_msee_pos"].as_f64().expect("a recent MSEE");
-    assert!(recent < 0.1, "the liar got through W-MSR: the honest agents' position MSEE over the last ticks {recent} m²: {s}");
+    assert!(
+        recent < 0.1,
+        "the liar got through W-MSR: the honest agents' position MSEE over the last ticks {recent} m²: {s}"
+    );
     assert!(ids(&s["suspected"]).iter().all(|a| *a == 3), "only the liar is suspected: {s}");
     let out = net.cotrack(&["attack", "stop", "--byzantine", "3"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    net.wait_status("the compromise ends", Duration::from_secs(10), |s| ids(&s["suspected"]).is_empty() && ids(&s["byzantine"]).is_empty());
+    net.wait_status("the compromise ends", Duration::from_secs(10), |s| {
+        ids(&s["suspected"]).is_empty() && ids(&s["byzantine"]).is_empty()
+    });
     let out = net.cotrack(&["down"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert_all_gone(&net.pids);
@@ -283,13 +423,28 @@ fn an_overloaded_realtime_network_says_so_at_once() {
     let error = stderr(&out);
     eprintln!("after {:.1} s: {error}", started.elapsed().as_secs_f64());
     assert_eq!(out.status.code(), Some(1), "a run that cannot keep up is a failure of the run: {error}");
-    for words in ["cannot keep up with dt", "no agent has finished one", "6001 exchanges", "--set rounds=N", "--set dt=S", "--agents-per-process K"] {
+    for words in [
+        "cannot keep up with dt",
+        "no agent has finished one",
+        "6001 exchanges",
+        "--set rounds=N",
+        "--set dt=S",
+        "--agents-per-process K",
+    ] {
         assert!(error.contains(words), "the error does not say {words:?}: {error}");
     }
     // The rule is 3 s of ticks (30); `up` asks every 200 ms plus a status query: 32 and 30 measured.
-    let ticks: u32 = error.split("has started ").nth(1).and_then(|r| r.split(' ').next()).and_then(|n| n.parse().ok()).expect("the error names the ticks started");
+    let ticks: u32 = error
+        .split("has started ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .expect("the error names the ticks started");
     let rule = cotrack_runtime::live::overloaded_after_ticks(0.1);
-    assert!((rule..=rule + 10).contains(&ticks), "said so after {ticks} ticks of the run (the rule is {rule}): {error}");
+    assert!(
+        (rule..=rule + 10).contains(&ticks),
+        "said so after {ticks} ticks of the run (the rule is {rule}): {error}"
+    );
     assert!(!net.state.exists(), "no state file of a network that is not up");
     assert_all_gone(&net.pids);
     let logs = std::fs::read_dir(net.dir.join("logs")).expect("logs").count();
@@ -312,7 +467,9 @@ fn a_realtime_network_slower_than_dt_warns_and_reports_what_it_finishes() {
     let (net, out) = UpNetwork::start(tmp.path(), "scenarios/default.toml", &["--set", "rounds=100"]);
     let warning = stderr(&out);
     assert!(out.status.success(), "cotrack up failed: {warning}");
-    for words in ["slower than dt", "against dt = 100 ms", "skipping those between", "--set rounds=N", "--agents-per-process K"] {
+    for words in
+        ["slower than dt", "against dt = 100 ms", "skipping those between", "--set rounds=N", "--agents-per-process K"]
+    {
         assert!(warning.contains(words), "the warning does not say {words:?}: {warning}");
     }
     let pairs = |s: &serde_json::Value, key: &str| -> std::collections::BTreeMap<u64, u64> {
@@ -334,7 +491,9 @@ fn a_realtime_network_slower_than_dt_warns_and_reports_what_it_finishes() {
         let skipped = skipped1.get(agent).copied().unwrap_or(0) - skipped0.get(agent).copied().unwrap_or(0);
         let finished = advanced - skipped;
         assert!(skipped > 0, "agent {agent} is behind, so it skips: {last}");
-        eprintln!("agent {agent}: finished {finished} of {started} ticks, room for {room:.1} at {per_tick_ms:.0} ms a tick");
+        eprintln!(
+            "agent {agent}: finished {finished} of {started} ticks, room for {room:.1} at {per_tick_ms:.0} ms a tick"
+        );
         assert!(finished as f64 >= 0.4 * room, "agent {agent} finished {finished} of {started} ticks, room for {room:.1} at {per_tick_ms:.0} ms a tick: {last}");
     }
     let out = net.cotrack(&["down"]);
@@ -353,7 +512,8 @@ fn live_attack_on_a_running_network() {
     assert_eq!(net.pids.len(), 1 + 25, "the supervisor; two routers, attacker, target-sim, 20 agents, collector");
     // After the warm-up (20 ticks): in the first ticks Algorithm 2's threshold still carries
     // the start-up's error bound; on a busy machine an attack sent at tick 12 was flagged at 21.
-    let before = net.wait_status("past the warm-up", Duration::from_secs(20), |s| s["tick"].as_u64().is_some_and(|t| t > 20));
+    let before =
+        net.wait_status("past the warm-up", Duration::from_secs(20), |s| s["tick"].as_u64().is_some_and(|t| t > 20));
     assert_eq!(ids(&before["alive"]).len(), 20);
     assert!(ids(&before["flagged"]).is_empty());
     let out = net.cotrack(&["attack", "start", "--agents", "5,17", "--level", "high"]);
@@ -411,7 +571,16 @@ fn a_restarted_agent_rejoins_the_run() {
     let out_dir = tmp.path().join("out");
     let mut command = cotrack();
     command
-        .args(["run", "scenarios/case4.toml", "--set", "ticks=300", "--out", out_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
+        .args([
+            "run",
+            "scenarios/case4.toml",
+            "--set",
+            "ticks=300",
+            "--out",
+            out_dir.to_str().expect("utf-8"),
+            "--quiet",
+            "--no-plots",
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     let mut child: Child = command.spawn().expect("spawns");
@@ -431,7 +600,14 @@ fn a_restarted_agent_rejoins_the_run() {
     let agent_bin = Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name("cotrack-agent");
     let log = std::fs::File::create(tmp.path().join("agent-7-again.log")).expect("log");
     let again = Command::new(agent_bin)
-        .args(["--id", "7", "--deployment", net_dir.join("deployment.json").to_str().expect("utf-8"), "--connect", &endpoint])
+        .args([
+            "--id",
+            "7",
+            "--deployment",
+            net_dir.join("deployment.json").to_str().expect("utf-8"),
+            "--connect",
+            &endpoint,
+        ])
         // Its own credential: the run is locked down.
         .args(["--credentials", net_dir.join("secrets").join("agent-7.json").to_str().expect("utf-8")])
         .stdout(log.try_clone().expect("log"))
@@ -459,14 +635,21 @@ fn a_restarted_agent_rejoins_the_run() {
         })
         .collect();
     let ticks_of_7: Vec<u64> = rows_of_7.iter().filter(|(_, gap)| gap.is_empty()).map(|(t, _)| *t).collect();
-    let gap = ticks_of_7.windows(2).find(|w| w[1] > w[0] + 1).map(|w| (w[0], w[1])).expect("agent 7 missed some ticks while it was down");
+    let gap = ticks_of_7
+        .windows(2)
+        .find(|w| w[1] > w[0] + 1)
+        .map(|w| (w[0], w[1]))
+        .expect("agent 7 missed some ticks while it was down");
     eprintln!("agent 7: last report before the kill at tick {}, first after the restart at tick {}", gap.0, gap.1);
     // Nothing silently missing: each tick it went without is a row saying why.
     let missing: Vec<u64> = rows_of_7.iter().filter(|(_, cause)| cause == "rejoined").map(|(t, _)| *t).collect();
     assert_eq!(missing, (gap.0 + 1..gap.1).collect::<Vec<_>>(), "agent 7's gap rows");
     assert_eq!(ticks_of_7.last(), Some(&300), "agent 7 reported to the end after rejoining");
     assert!(gap.1 - gap.0 < 100, "agent 7 was out from tick {} to {}", gap.0, gap.1);
-    let others = csv.lines().filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7") && !l.ends_with(",rejoined")).count();
+    let others = csv
+        .lines()
+        .filter(|l| l.starts_with("alg1,") && l.split(',').nth(3) != Some("7") && !l.ends_with(",rejoined"))
+        .count();
     assert_eq!(others, 19 * 300, "the other agents reported every tick");
     // The others against the simulator with agent 7 silent while it was away. Not bit for bit:
     // the simulator's 7 goes on estimating while silent, the restarted one starts from its
@@ -475,7 +658,20 @@ fn a_restarted_agent_rejoins_the_run() {
     let sim_dir = tmp.path().join("sim");
     let silent = format!("faults.silent=[{{agent = 7, ticks = [{}, {}]}}]", gap.0 + 1, gap.1 - 1);
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/case4.toml", "--algorithm", "alg1", "--set", "ticks=300", "--set", &silent, "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    sim.args([
+        "sim",
+        "scenarios/case4.toml",
+        "--algorithm",
+        "alg1",
+        "--set",
+        "ticks=300",
+        "--set",
+        &silent,
+        "--out",
+        sim_dir.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ]);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
     let sim_csv = std::fs::read_to_string(sim_dir.join("ticks.csv")).expect("sim csv");
@@ -496,7 +692,10 @@ fn a_restarted_agent_rejoins_the_run() {
     let own = mean_error(&csv, &|t, agent| agent == "7" && t >= after && t < after + 50);
     let others_after = mean_error(&csv, &|t, agent| agent != "7" && t >= after && t < after + 50);
     eprintln!("the others' MSEE: run {run_msee:.5}, simulator with 7 silent {sim_msee:.5} (ratio {:.4}); agent 7 after its return {own:.4} m², the others {others_after:.4}", run_msee / sim_msee);
-    assert!((run_msee / sim_msee - 1.0).abs() < REJOIN_TOLERANCE, "the others' MSEE {run_msee} m², the simulator's {sim_msee} m²");
+    assert!(
+        (run_msee / sim_msee - 1.0).abs() < REJOIN_TOLERANCE,
+        "the others' MSEE {run_msee} m², the simulator's {sim_msee} m²"
+    );
     assert!(own <= 1.5 * others_after, "agent 7 after its return: {own} m² against the others' {others_after} m²");
 }
 

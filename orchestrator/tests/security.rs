@@ -32,7 +32,13 @@ async fn open(endpoint: &str, credentials: Option<&Path>) -> Result<zenoh::Sessi
 /// Opens a router session that dials `endpoint` (and listens on loopback only), failing unless
 /// the link is made within a few seconds.
 async fn join_as_router(endpoint: &str, credentials: &Path) -> Result<zenoh::Session, String> {
-    let mut args = cotrack_net::ZenohArgs { mode: Some(cotrack_net::args::Mode::Router), connect: vec![endpoint.to_string()], listen: vec!["tcp/127.0.0.1:0".into()], ..Default::default() }.with_credentials(Some(credentials));
+    let mut args = cotrack_net::ZenohArgs {
+        mode: Some(cotrack_net::args::Mode::Router),
+        connect: vec![endpoint.to_string()],
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        ..Default::default()
+    }
+    .with_credentials(Some(credentials));
     args.cfg.push("connect/timeout_ms:{ router: 3000, peer: 3000, client: 3000 }".into());
     args.cfg.push("connect/exit_on_failure:{ router: true, peer: true, client: true }".into());
     match tokio::time::timeout(Duration::from_secs(10), cotrack_net::open(&args)).await {
@@ -81,7 +87,8 @@ fn garbage(port: u16, tls: bool) -> Vec<TcpStream> {
     let mut half = TcpStream::connect(address).expect("the listener takes a connection");
     // A TLS record header announcing a 16 KiB handshake, then 40 bytes of it; or the first
     // bytes of a zenoh frame on TCP.
-    let start: Vec<u8> = if tls { [&[0x16, 0x03, 0x01, 0x40, 0x00][..], &noise(99, 40)].concat() } else { vec![0x40, 0x00, 0x01] };
+    let start: Vec<u8> =
+        if tls { [&[0x16, 0x03, 0x01, 0x40, 0x00][..], &noise(99, 40)].concat() } else { vec![0x40, 0x00, 0x01] };
     half.write_all(&start).expect("writes");
     held.push(half);
     for _ in 0..100 {
@@ -138,14 +145,19 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
     assert_eq!(net.pids.len(), 1 + 25, "the supervisor and the network's 25 processes");
     let state = net.state();
     // Router 0: every process's first choice.
-    let (run, endpoint) = (state["run"].as_str().expect("run").to_string(), state["endpoints"][0].as_str().expect("endpoint").to_string());
+    let (run, endpoint) = (
+        state["run"].as_str().expect("run").to_string(),
+        state["endpoints"][0].as_str().expect("endpoint").to_string(),
+    );
     let router_0 = net.pid_of("router-0");
     let cli = PathBuf::from(state["credentials"].as_str().expect("the state file names the CLI credential"));
     let rt = runtime();
 
     // Sessions: none without the right password.
     let wrong = tmp.path().join("wrong.json");
-    Credential { user: "cli".into(), password: "0".repeat(64), tls: None, dictionary: None }.save(&wrong).expect("save");
+    Credential { user: "cli".into(), password: "0".repeat(64), tls: None, dictionary: None }
+        .save(&wrong)
+        .expect("save");
     rt.block_on(async {
         let none = open(&endpoint, None).await;
         assert!(none.is_err(), "a client without credentials opened a session");
@@ -159,7 +171,8 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
     let elsewhere = tmp.path().join("no-state.json");
     for (creds, says) in [(None, "refused a session without credentials"), (Some(&wrong), "refused the credential")] {
         let mut c = cotrack();
-        c.args(["attack", "start", "--agents", "5", "--run", &run, "--connect", &endpoint]).env("COTRACK_STATE", &elsewhere);
+        c.args(["attack", "start", "--agents", "5", "--run", &run, "--connect", &endpoint])
+            .env("COTRACK_STATE", &elsewhere);
         if let Some(file) = creds {
             c.arg("--credentials").arg(file);
         }
@@ -177,13 +190,20 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
         assert_eq!(e.metadata().expect("meta").permissions().mode() & 0o777, 0o600, "{}", e.path().display());
     }
     let all = passwords(&secrets);
-    let mut texts: Vec<(String, String)> = files_outside_secrets(&net.dir).into_iter().map(|p| (p.display().to_string(), std::fs::read_to_string(&p).unwrap_or_default())).collect();
+    let mut texts: Vec<(String, String)> = files_outside_secrets(&net.dir)
+        .into_iter()
+        .map(|p| (p.display().to_string(), std::fs::read_to_string(&p).unwrap_or_default()))
+        .collect();
     texts.push(("the state file".into(), std::fs::read_to_string(&net.state).expect("state")));
     texts.push(("cotrack up's output".into(), format!("{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out))));
     let mut traced = cotrack();
     traced.args(["status"]).env("COTRACK_STATE", &net.state).env("COTRACK_LOG", "trace");
     let traced = run_bounded(traced, Duration::from_secs(30));
-    assert!(traced.status.success() && stderr(&traced).contains("zenoh"), "status with zenoh's trace log: {}", stderr(&traced));
+    assert!(
+        traced.status.success() && stderr(&traced).contains("zenoh"),
+        "status with zenoh's trace log: {}",
+        stderr(&traced)
+    );
     texts.push(("cotrack status at COTRACK_LOG=trace".into(), stderr(&traced)));
     assert_no_password_in(&texts, &all);
 
@@ -215,7 +235,9 @@ fn a_locked_down_network_admits_only_its_own_processes_and_shrugs_off_garbage() 
     let mesh: Vec<String> = listeners_of(router_0).into_iter().filter(|l| *l != endpoint).collect();
     assert!(mesh.len() == 1 && mesh[0].starts_with("tls/"), "router 0 listens for the mesh over TLS: {mesh:?}");
     rt.block_on(async {
-        let router = join_as_router(&mesh[0], &secrets.join("router-1.json")).await.expect("router 1's credential joins the mesh");
+        let router = join_as_router(&mesh[0], &secrets.join("router-1.json"))
+            .await
+            .expect("router 1's credential joins the mesh");
         let _ = router.close().await;
         let agent = join_as_router(&mesh[0], &secrets.join("agent-3.json")).await;
         assert!(agent.is_err(), "agent 3's credential joined the routers' mesh");
@@ -256,7 +278,18 @@ fn start_router(dir: &Path, scheme: &str) -> Router {
 fn compose_dir(tmp: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let dir = tmp.join(name);
     let mut c = cotrack();
-    c.args(["deploy", "compose", "scenarios/case4.toml", "--agents", "8", "--run", name, "--out", dir.to_str().expect("utf-8")]).args(extra);
+    c.args([
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--agents",
+        "8",
+        "--run",
+        name,
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ])
+    .args(extra);
     let out = run_bounded(c, Duration::from_secs(30));
     assert!(out.status.success(), "deploy compose: {}", stderr(&out));
     dir
@@ -291,9 +324,17 @@ fn a_tls_router_wants_the_runs_certificate_and_the_password_of_the_same_process(
     plain.tls = None;
     let plain = save(&plain, "plain.json");
     runtime().block_on(async {
-        assert!(open(&router.endpoint, Some(&untrusted)).await.is_err(), "a certificate of another run's CA opened a session");
-        assert!(open(&router.endpoint, Some(&plain)).await.is_err(), "a password without a certificate opened a session");
-        let watcher = open(&router.endpoint, Some(&secret(&dir, &format!("agent-{neighbour}")))).await.expect("agent 3's neighbour");
+        assert!(
+            open(&router.endpoint, Some(&untrusted)).await.is_err(),
+            "a certificate of another run's CA opened a session"
+        );
+        assert!(
+            open(&router.endpoint, Some(&plain)).await.is_err(),
+            "a password without a certificate opened a session"
+        );
+        let watcher = open(&router.endpoint, Some(&secret(&dir, &format!("agent-{neighbour}"))))
+            .await
+            .expect("agent 3's neighbour");
         let seen = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
         let s = seen.clone();
         let _sub = watcher
@@ -304,7 +345,9 @@ fn a_tls_router_wants_the_runs_certificate_and_the_password_of_the_same_process(
             .await
             .expect("subscribes");
         for (credential, expected) in [(mixed.as_path(), 0), (secret(&dir, "agent-3").as_path(), 10)] {
-            let session = open(&router.endpoint, Some(credential)).await.unwrap_or_else(|e| panic!("{}: {e}", credential.display()));
+            let session = open(&router.endpoint, Some(credential))
+                .await
+                .unwrap_or_else(|e| panic!("{}: {e}", credential.display()));
             let before = seen.load(std::sync::atomic::Ordering::SeqCst);
             let publisher = session.declare_publisher(keys.neighbour(3)).await.expect("publisher");
             tokio::time::sleep(Duration::from_millis(500)).await;
@@ -327,7 +370,18 @@ fn run_with_garbage_equals_the_simulator(tls: bool) {
     let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
     let mut run = cotrack();
     // One network (alg1): the garbage goes to the first network's listener while it runs.
-    run.args(["run", "scenarios/case4.toml", "--algorithm", "alg1", "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]).stdout(Stdio::piped()).stderr(Stdio::piped());
+    run.args([
+        "run",
+        "scenarios/case4.toml",
+        "--algorithm",
+        "alg1",
+        "--out",
+        run_dir.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped());
     if tls {
         run.arg("--tls");
     }
@@ -349,13 +403,32 @@ fn run_with_garbage_equals_the_simulator(tls: bool) {
     let out = common::wait_output(child, Duration::from_secs(300));
     assert!(out.status.success(), "cotrack run (tls: {tls}): {}", stderr(&out));
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/case4.toml", "--algorithm", "alg1", "--out", sim_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    sim.args([
+        "sim",
+        "scenarios/case4.toml",
+        "--algorithm",
+        "alg1",
+        "--out",
+        sim_dir.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ]);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
-    let (a, b) = (std::fs::read(run_dir.join("ticks.csv")).expect("run"), std::fs::read(sim_dir.join("ticks.csv")).expect("sim"));
-    assert_eq!(String::from_utf8_lossy(&a).lines().filter(|l| l.starts_with("alg1,")).count(), 200 * 20, "every agent reported every tick");
+    let (a, b) = (
+        std::fs::read(run_dir.join("ticks.csv")).expect("run"),
+        std::fs::read(sim_dir.join("ticks.csv")).expect("sim"),
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&a).lines().filter(|l| l.starts_with("alg1,")).count(),
+        200 * 20,
+        "every agent reported every tick"
+    );
     assert!(a == b, "the run's ticks.csv (tls: {tls}) differs from the simulator's");
-    assert!(!run_dir.join("processes").join("alg1").join("secrets").exists(), "a finished run leaves no credentials behind");
+    assert!(
+        !run_dir.join("processes").join("alg1").join("secrets").exists(),
+        "a finished run leaves no credentials behind"
+    );
 }
 
 #[test]

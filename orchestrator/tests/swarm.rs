@@ -23,7 +23,16 @@ impl OwnSwarm {
         let bridge = docker(&["network", "ls", "-q", "--filter", "name=^docker_gwbridge$"]);
         let had_gateway_bridge = !bridge.stdout.trim_ascii().is_empty();
         let listen = format!("127.0.0.1:{}", free_port());
-        let out = docker(&["swarm", "init", "--advertise-addr", "127.0.0.1", "--listen-addr", &listen, "--data-path-addr", "127.0.0.1"]);
+        let out = docker(&[
+            "swarm",
+            "init",
+            "--advertise-addr",
+            "127.0.0.1",
+            "--listen-addr",
+            &listen,
+            "--data-path-addr",
+            "127.0.0.1",
+        ]);
         // From here on, whatever happens, drop leaves the swarm.
         let mut swarm = OwnSwarm { node: String::new(), had_gateway_bridge };
         assert!(out.status.success(), "docker swarm init: {}", text(&out));
@@ -63,7 +72,8 @@ fn single_node_swarm_stacks_spread_over_two_node_groups_equal_the_simulator() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     // Declared first, so dropped last: the stack goes before the swarm.
     let swarm = OwnSwarm::init();
-    let deployed = Deployed::written_as("swarm", "swarm", "scenarios/case4.toml", 8, &["--no-port", "--node-groups", "2"]);
+    let deployed =
+        Deployed::written_as("swarm", "swarm", "scenarios/case4.toml", 8, &["--no-port", "--node-groups", "2"]);
     let stack_text = std::fs::read_to_string(deployed.dir.join("stack.yaml")).expect("stack.yaml");
     let stack: serde_json::Value = serde_json::from_str(&stack_text).expect("stack JSON");
     assert_eq!(stack["x-cotrack"]["tls"], true, "a stack spans machines: TLS by default");
@@ -78,7 +88,11 @@ fn single_node_swarm_stacks_spread_over_two_node_groups_equal_the_simulator() {
     // A group no node is labelled for would leave its agents pending forever: refused.
     swarm.label(&["cotrack-group-0=true"]);
     let out = bounded(cotrack(&["deploy", "up", deployed.dir.to_str().expect("utf-8")]), Duration::from_secs(60));
-    assert!(!out.status.success() && text(&out).contains("cotrack-group-1"), "an unplaceable group is refused: {}", text(&out));
+    assert!(
+        !out.status.success() && text(&out).contains("cotrack-group-1"),
+        "an unplaceable group is refused: {}",
+        text(&out)
+    );
     // One machine standing in for both groups.
     swarm.label(&["cotrack-group-1=true"]);
     deployed.start(&[]);
@@ -87,7 +101,8 @@ fn single_node_swarm_stacks_spread_over_two_node_groups_equal_the_simulator() {
     assert_same_rows(&results, &sim_rows);
     let ours = alg2_of(&results);
     assert_eq!(ours, sim, "the stack's summary of alg2 is the simulator's");
-    let status = bounded(cotrack(&["deploy", "status", deployed.dir.to_str().expect("utf-8")]), Duration::from_secs(30));
+    let status =
+        bounded(cotrack(&["deploy", "status", deployed.dir.to_str().expect("utf-8")]), Duration::from_secs(30));
     assert!(text(&status).contains("agent-7"), "deploy status lists the stack's tasks: {}", text(&status));
     let down = bounded(cotrack(&["deploy", "down", deployed.dir.to_str().expect("utf-8")]), Duration::from_secs(90));
     assert!(down.status.success(), "deploy down: {}", text(&down));
@@ -102,8 +117,10 @@ fn single_node_swarm_stacks_spread_over_two_node_groups_equal_the_simulator() {
     let mut extra = sets.to_vec();
     extra.extend(["--no-port", "--node-groups", "2", "--agents-per-process", "25"]);
     let hosted = Deployed::written_as("swarm", "swarm-hosts", "scenarios/default.toml", 100, &extra);
-    let stack: serde_json::Value = serde_json::from_slice(&std::fs::read(hosted.dir.join("stack.yaml")).expect("stack.yaml")).expect("stack JSON");
-    let hosts: Vec<&String> = stack["services"].as_object().expect("services").keys().filter(|k| k.starts_with("agent")).collect();
+    let stack: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(hosted.dir.join("stack.yaml")).expect("stack.yaml")).expect("stack JSON");
+    let hosts: Vec<&String> =
+        stack["services"].as_object().expect("services").keys().filter(|k| k.starts_with("agent")).collect();
     assert_eq!(hosts, ["agent-host-0", "agent-host-1", "agent-host-2", "agent-host-3"]);
     hosted.start(&[]);
     let results = hosted.stack_results(Duration::from_secs(300));

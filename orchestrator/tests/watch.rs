@@ -36,7 +36,18 @@ fn the_replay_shows_the_flags_of_ticks_csv_and_wants_the_token() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let dir = tmp.path().join("case5");
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/case5.toml", "--algorithm", "alg2", "--set", "ticks=60", "--out", dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]);
+    sim.args([
+        "sim",
+        "scenarios/case5.toml",
+        "--algorithm",
+        "alg2",
+        "--set",
+        "ticks=60",
+        "--out",
+        dir.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ]);
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
     let csv = std::fs::read_to_string(dir.join("ticks.csv")).expect("ticks.csv");
@@ -52,7 +63,16 @@ fn the_replay_shows_the_flags_of_ticks_csv_and_wants_the_token() {
     }
     let (code, page) = watch.get(&format!("/?token={}", watch.token));
     assert!(code == 200 && page.contains("cotrack watch"), "{code}");
-    for outside in ["src=\"http", "href=\"http", "src=\"//", "href=\"//", "url(http", "@import", "fetch(\"http", "EventSource(\"http"] {
+    for outside in [
+        "src=\"http",
+        "href=\"http",
+        "src=\"//",
+        "href=\"//",
+        "url(http",
+        "@import",
+        "fetch(\"http",
+        "EventSource(\"http",
+    ] {
         assert!(!page.contains(outside), "the page fetches nothing from outside: {outside}");
     }
     let (code, body) = watch.get(&format!("/api/replay?token={}", watch.token));

@@ -4,7 +4,7 @@
 
 use anyhow::{Context, Result};
 use cotrack_net::keys::Keys;
-use cotrack_net::messages::{self, AttackCommand, Control, Status, ByzantineCommand};
+use cotrack_net::messages::{self, AttackCommand, ByzantineCommand, Control, Status};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -25,7 +25,8 @@ pub struct Unreachable(String);
 
 /// A session with the router of `target`, as the CLI; a refusal says what to do about it.
 pub async fn connect(target: &RunAddress) -> Result<zenoh::Session> {
-    let mut args = cotrack_net::ZenohArgs::client_of_any(&target.endpoints).with_credentials(target.credentials.as_deref());
+    let mut args =
+        cotrack_net::ZenohArgs::client_of_any(&target.endpoints).with_credentials(target.credentials.as_deref());
     // The routers of a running network are there: a refused session need not be retried for long.
     args.cfg.push("connect/timeout_ms:{ router: -1, peer: -1, client: 3000 }".into());
     let config = args.to_config()?;
@@ -48,7 +49,9 @@ fn listening(endpoint: &str) -> bool {
     use std::net::ToSocketAddrs;
     let Some(address) = endpoint.strip_prefix("tcp/").or_else(|| endpoint.strip_prefix("tls/")) else { return true };
     let address = address.split('#').next().unwrap_or(address);
-    address.to_socket_addrs().is_ok_and(|mut all| all.any(|a| std::net::TcpStream::connect_timeout(&a, Duration::from_secs(1)).is_ok()))
+    address
+        .to_socket_addrs()
+        .is_ok_and(|mut all| all.any(|a| std::net::TcpStream::connect_timeout(&a, Duration::from_secs(1)).is_ok()))
 }
 
 /// The collector's status of the run.
@@ -56,11 +59,18 @@ pub async fn query_status(target: &RunAddress) -> Result<Status> {
     let run = target.run.as_str();
     let keys = Keys::new(run).map_err(anyhow::Error::msg)?;
     let session = connect(target).await?;
-    let replies = session.get(keys.status()).timeout(Duration::from_secs(2)).await.map_err(|e| anyhow::anyhow!("asking {run} for its status: {e}"))?;
+    let replies = session
+        .get(keys.status())
+        .timeout(Duration::from_secs(2))
+        .await
+        .map_err(|e| anyhow::anyhow!("asking {run} for its status: {e}"))?;
     let mut status = None;
     while let Ok(reply) = replies.recv_async().await {
         if let Ok(sample) = reply.result() {
-            status = Some(messages::decode::<Status>(run, &sample.payload().to_bytes()).with_context(|| format!("the status of {run}"))?);
+            status = Some(
+                messages::decode::<Status>(run, &sample.payload().to_bytes())
+                    .with_context(|| format!("the status of {run}"))?,
+            );
         }
     }
     let _ = session.close().await;
@@ -71,7 +81,10 @@ pub async fn query_status(target: &RunAddress) -> Result<Status> {
 pub async fn send_attack(target: &RunAddress, command: &AttackCommand) -> Result<()> {
     let keys = Keys::new(&target.run).map_err(anyhow::Error::msg)?;
     let session = connect(target).await?;
-    session.put(keys.attack_control(), messages::encode(&target.run, command)?).await.map_err(|e| anyhow::anyhow!("sending the attack command to {}: {e}", target.run))?;
+    session
+        .put(keys.attack_control(), messages::encode(&target.run, command)?)
+        .await
+        .map_err(|e| anyhow::anyhow!("sending the attack command to {}: {e}", target.run))?;
     // Closing writes the queued put onto the wire (zenoh drains its pipeline on close).
     session.close().await.map_err(|e| anyhow::anyhow!("closing the session after the attack command: {e}"))?;
     Ok(())
@@ -95,7 +108,10 @@ pub async fn send_byzantine(target: &RunAddress, agents: &[u32], command: &Byzan
 pub async fn send_shutdown(target: &RunAddress) -> Result<()> {
     let keys = Keys::new(&target.run).map_err(anyhow::Error::msg)?;
     let session = connect(target).await?;
-    session.put(keys.control(), messages::encode(&target.run, &Control::Shutdown)?).await.map_err(|e| anyhow::anyhow!("sending the shutdown to {}: {e}", target.run))?;
+    session
+        .put(keys.control(), messages::encode(&target.run, &Control::Shutdown)?)
+        .await
+        .map_err(|e| anyhow::anyhow!("sending the shutdown to {}: {e}", target.run))?;
     session.close().await.map_err(|e| anyhow::anyhow!("closing the session after the shutdown: {e}"))?;
     Ok(())
 }

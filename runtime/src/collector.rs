@@ -4,9 +4,9 @@
 //! `cotrack sim`; the `cotrack up` collector keeps running sums and answers `cotrack status`.
 
 use anyhow::Result;
-use cotrack_core::metrics;
-use cotrack_core::ids::{AgentId, Tick};
 use cotrack_core::faults::FaultPlan;
+use cotrack_core::ids::{AgentId, Tick};
+use cotrack_core::metrics;
 use cotrack_core::ncv::State;
 use cotrack_core::node::Gap;
 use cotrack_net::keys::{Keys, Role};
@@ -93,14 +93,17 @@ impl Collected {
                 if first > last {
                     return;
                 }
-                self.gaps.insert((agent, first), Gap { agent: AgentId(agent), first: Tick(first), last: Tick(last), cause });
+                self.gaps
+                    .insert((agent, first), Gap { agent: AgentId(agent), first: Tick(first), last: Tick(last), cause });
                 let done = self.done_through.entry(agent).or_insert(last);
                 *done = (*done).max(last);
             }
             AgentReport::Tick(r) => {
                 self.last_report_at = Some(std::time::Instant::now());
                 let (tick, agent) = (r.tick, r.agent);
-                if let Some(rejoin) = self.rejoins.iter_mut().find(|j| j.agent == agent && j.reported_at.is_none() && tick > j.left_after) {
+                if let Some(rejoin) =
+                    self.rejoins.iter_mut().find(|j| j.agent == agent && j.reported_at.is_none() && tick > j.left_after)
+                {
                     rejoin.reported_at = Some(tick);
                 }
                 // An agent that closes its session at the end removes its liveliness token in
@@ -198,7 +201,8 @@ impl Collected {
         if !self.target_sim_seen || self.target_sim_present {
             return false;
         }
-        self.tick_complete(self.network_tick) || self.last_report_at.is_none_or(|at| now.saturating_duration_since(at) >= quiet)
+        self.tick_complete(self.network_tick)
+            || self.last_report_at.is_none_or(|at| now.saturating_duration_since(at) >= quiet)
     }
 
     /// The latest tick `agent` is done with (0 before its first report), up to `tick`: the
@@ -225,7 +229,9 @@ impl Collected {
             .reports
             .range((from, 0)..=(last, u32::MAX))
             .filter(|(_, r)| !r.lying)
-            .filter_map(|((tick, _), r)| Some(metrics::squared_errors(&State::from(r.estimate), &State::from(self.truth.get(tick)?.state)).0))
+            .filter_map(|((tick, _), r)| {
+                Some(metrics::squared_errors(&State::from(r.estimate), &State::from(self.truth.get(tick)?.state)).0)
+            })
             .fold((0.0, 0u32), |(s, n), e| (s + e, n + 1));
         (count > 0).then(|| sum / f64::from(count))
     }
@@ -233,11 +239,15 @@ impl Collected {
     pub fn status(&self, run: &str, mode: &str, agents: u32, dropped: u64) -> Status {
         let tick = self.latest.values().map(|r| r.tick).max().unwrap_or(0);
         let means: Vec<f64> = self.error_sums.values().filter(|(_, n)| *n > 0).map(|(s, n)| s / *n as f64).collect();
-        let flagged: Vec<u32> = self.latest.values().filter(|r| r.flagged && r.tick + FRESH_TICKS >= tick).map(|r| r.agent).collect();
-        let fresh_honest: BTreeSet<u32> = self.latest.values().filter(|r| r.tick + FRESH_TICKS >= tick && !r.lying).map(|r| r.agent).collect();
-        let suspected: BTreeSet<u32> = fresh_honest.iter().flat_map(|a| self.latest[a].suspects.iter().copied()).collect();
+        let flagged: Vec<u32> =
+            self.latest.values().filter(|r| r.flagged && r.tick + FRESH_TICKS >= tick).map(|r| r.agent).collect();
+        let fresh_honest: BTreeSet<u32> =
+            self.latest.values().filter(|r| r.tick + FRESH_TICKS >= tick && !r.lying).map(|r| r.agent).collect();
+        let suspected: BTreeSet<u32> =
+            fresh_honest.iter().flat_map(|a| self.latest[a].suspects.iter().copied()).collect();
         let suspected: Vec<u32> = suspected.into_iter().collect();
-        let byzantine: Vec<u32> = self.latest.values().filter(|r| r.lying && r.tick + FRESH_TICKS >= tick).map(|r| r.agent).collect();
+        let byzantine: Vec<u32> =
+            self.latest.values().filter(|r| r.lying && r.tick + FRESH_TICKS >= tick).map(|r| r.agent).collect();
         Status {
             run: run.to_string(),
             mode: mode.to_string(),
@@ -248,7 +258,10 @@ impl Collected {
             flagged,
             attacked_since: self.attacked_since.iter().map(|(a, t)| (*a, *t)).collect(),
             attacked: self.attacked.get(&tick).cloned().unwrap_or_default(),
-            suspected_since: suspected.iter().filter_map(|s| Some((*s, self.suspected_since(*s, &fresh_honest)?))).collect(),
+            suspected_since: suspected
+                .iter()
+                .filter_map(|s| Some((*s, self.suspected_since(*s, &fresh_honest)?)))
+                .collect(),
             suspected,
             byzantine_since: byzantine.iter().filter_map(|a| Some((*a, self.latest.get(a)?.lying_since?))).collect(),
             byzantine,
@@ -260,7 +273,12 @@ impl Collected {
             network_tick: self.network_tick,
             skipped: self.skipped(),
             consensus_ms: {
-                let mut ms: Vec<f64> = self.latest.values().filter(|r| !r.round_us.is_empty()).map(|r| r.round_us.iter().map(|u| f64::from(*u)).sum::<f64>() / 1000.0).collect();
+                let mut ms: Vec<f64> = self
+                    .latest
+                    .values()
+                    .filter(|r| !r.round_us.is_empty())
+                    .map(|r| r.round_us.iter().map(|u| f64::from(*u)).sum::<f64>() / 1000.0)
+                    .collect();
                 ms.sort_by(f64::total_cmp);
                 (!ms.is_empty()).then(|| ms[ms.len() / 2])
             },
@@ -306,12 +324,18 @@ impl Collector {
         let mut subscribers = Vec::new();
         let (d, c) = (data.clone(), changed.clone());
         subscribers.push(
-            cotrack_net::subscribe(session, keys.all_reports(), run.clone(), drops.clone(), move |r: AgentReport, key| {
-                messages::check_sender(Keys::agent_of(key), r.agent())?;
-                d.lock().unwrap_or_else(|p| p.into_inner()).on_report(r);
-                c.notify_waiters();
-                Ok(())
-            })
+            cotrack_net::subscribe(
+                session,
+                keys.all_reports(),
+                run.clone(),
+                drops.clone(),
+                move |r: AgentReport, key| {
+                    messages::check_sender(Keys::agent_of(key), r.agent())?;
+                    d.lock().unwrap_or_else(|p| p.into_inner()).on_report(r);
+                    c.notify_waiters();
+                    Ok(())
+                },
+            )
             .await?,
         );
         let (d, c) = (data.clone(), changed.clone());
@@ -325,11 +349,17 @@ impl Collector {
         );
         let (d, c) = (data.clone(), changed.clone());
         subscribers.push(
-            cotrack_net::subscribe(session, keys.attack_log(), run.clone(), drops.clone(), move |l: AttackLogMsg, _| {
-                d.lock().unwrap_or_else(|p| p.into_inner()).on_attack_log(l);
-                c.notify_waiters();
-                Ok(())
-            })
+            cotrack_net::subscribe(
+                session,
+                keys.attack_log(),
+                run.clone(),
+                drops.clone(),
+                move |l: AttackLogMsg, _| {
+                    d.lock().unwrap_or_else(|p| p.into_inner()).on_attack_log(l);
+                    c.notify_waiters();
+                    Ok(())
+                },
+            )
             .await?,
         );
         let (d, c) = (data.clone(), changed.clone());
@@ -402,7 +432,10 @@ pub(crate) mod tests {
         c.on_presence(Presence::Left(Role::TargetSim, None));
         assert!(!c.finished(2, std::time::Instant::now(), quiet), "agent 1's report of tick 1 is still on its way");
         c.on_report(report(1, 1));
-        assert!(c.finished(2, std::time::Instant::now(), quiet), "the target-sim stopped after tick 1 and every report is in");
+        assert!(
+            c.finished(2, std::time::Instant::now(), quiet),
+            "the target-sim stopped after tick 1 and every report is in"
+        );
         let mut stalled = Collected::default();
         stalled.on_presence(Presence::Joined(Role::Agent, Some(0)));
         stalled.on_presence(Presence::Joined(Role::TargetSim, None));
@@ -497,7 +530,11 @@ pub(crate) mod tests {
             }
         }
         let status = c.status("r", "realtime", 4, 0);
-        assert_eq!((status.suspected, status.suspected_since), (vec![3], vec![(3, 12)]), "agent 0 since 12; the liar's own 'suspicion' does not count");
+        assert_eq!(
+            (status.suspected, status.suspected_since),
+            (vec![3], vec![(3, 12)]),
+            "agent 0 since 12; the liar's own 'suspicion' does not count"
+        );
         assert_eq!(status.byzantine_since, vec![(3, 10)], "its lies began at tick 10, which it did not report");
         c.on_report(at(5, 18, false));
         c.on_attack_log(log(18, Vec::new()));
@@ -517,6 +554,10 @@ pub(crate) mod tests {
         c.on_report(flagged(2, 9));
         c.on_report(report(0, 20));
         let status = c.status("r", "realtime", 3, 0);
-        assert_eq!(status.flagged, vec![1], "agent 1's report is 10 ticks old (it skipped them), agent 2's 11 (silent)");
+        assert_eq!(
+            status.flagged,
+            vec![1],
+            "agent 1's report is 10 ticks old (it skipped them), agent 2's 11 (silent)"
+        );
     }
 }

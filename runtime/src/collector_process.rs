@@ -7,12 +7,12 @@
 use crate::collector::{Collected, Collector};
 use crate::lockstep::{self as run, NetworkRun};
 use crate::telemetry::TelemetryFeed;
-use cotrack_experiment::plan::{self as sim, Plan};
-use cotrack_experiment::runs::RunResults;
-use cotrack_experiment::scenario::ResolvedRun;
 use anyhow::{bail, Context, Result};
 use cotrack_core::config::Profile;
 use cotrack_core::world::World;
+use cotrack_experiment::plan::{self as sim, Plan};
+use cotrack_experiment::runs::RunResults;
+use cotrack_experiment::scenario::ResolvedRun;
 use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::Keys;
 use cotrack_net::messages::{self, Control};
@@ -204,21 +204,51 @@ impl BehindWatch {
 fn resolve(deployment: &Deployment, spec: &ResultsSpec) -> Result<(ResolvedRun, World)> {
     let config = deployment.config.clone();
     let algorithm = deployment.algorithm;
-    let profile = Profile::parse(&spec.profile).with_context(|| format!("profile {:?}: stable | literal", spec.profile))?;
+    let profile =
+        Profile::parse(&spec.profile).with_context(|| format!("profile {:?}: stable | literal", spec.profile))?;
     let world = World::draw(&config, deployment.seed)?;
-    let drawn = Deployment::of_world(&deployment.run, deployment.algorithm, deployment.mode, deployment.ticks, deployment.round_timeout_ms, &config, &world)?;
+    let drawn = Deployment::of_world(
+        &deployment.run,
+        deployment.algorithm,
+        deployment.mode,
+        deployment.ticks,
+        deployment.round_timeout_ms,
+        &config,
+        &world,
+    )?;
     if drawn.positions != deployment.positions || drawn.adjacency != deployment.adjacency || drawn.x0 != deployment.x0 {
-        bail!("the deployment's network is not the one its seed {} and keys draw: results would not match `cotrack sim`", deployment.seed);
+        bail!(
+            "the deployment's network is not the one its seed {} and keys draw: results would not match `cotrack sim`",
+            deployment.seed
+        );
     }
     Ok((ResolvedRun { label: spec.label.clone(), variant: spec.variant.clone(), algorithm, config, profile }, world))
 }
 
-fn write_results(dir: &Path, spec: &ResultsSpec, run: &ResolvedRun, world: &World, net: &NetworkRun, no_plots: bool) -> Result<()> {
+fn write_results(
+    dir: &Path,
+    spec: &ResultsSpec,
+    run: &ResolvedRun,
+    world: &World,
+    net: &NetworkRun,
+    no_plots: bool,
+) -> Result<()> {
     let result = run::network_result(run, world, net)?;
-    let plan = Plan { name: spec.scenario.clone(), description: spec.description.clone(), runs: vec![run.clone()], seeds: vec![world.seed], recorded: None };
+    let plan = Plan {
+        name: spec.scenario.clone(),
+        description: spec.description.clone(),
+        runs: vec![run.clone()],
+        seeds: vec![world.seed],
+        recorded: None,
+    };
     let mut runtime = serde_json::Map::new();
     runtime.insert(run.label.clone(), run::runtime_entry(net, run.config.ticks));
     cotrack_experiment::output::write_json(&dir.join("runtime.json"), &runtime)?;
-    sim::write_results(dir, &plan, &[RunResults { run: run.clone(), seeds: vec![result] }], if no_plots { None } else { Some(world.seed) })?;
+    sim::write_results(
+        dir,
+        &plan,
+        &[RunResults { run: run.clone(), seeds: vec![result] }],
+        if no_plots { None } else { Some(world.seed) },
+    )?;
     Ok(())
 }

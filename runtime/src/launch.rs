@@ -19,7 +19,10 @@ pub fn bin_dir() -> Result<PathBuf> {
 pub fn binary(name: &str) -> Result<PathBuf> {
     let path = bin_dir()?.join(name);
     if !path.is_file() {
-        bail!("{} not found (build the workspace first: cargo build --release --workspace, or set COTRACK_BIN_DIR)", path.display());
+        bail!(
+            "{} not found (build the workspace first: cargo build --release --workspace, or set COTRACK_BIN_DIR)",
+            path.display()
+        );
     }
     Ok(path)
 }
@@ -82,7 +85,11 @@ impl Launcher {
     pub fn spawn_again(&mut self, name: &str, program: &Path, args: &[String]) -> Result<u32> {
         use std::io::Write;
         let log_path = self.log_dir.join(format!("{name}.log"));
-        let mut log = std::fs::OpenOptions::new().create(true).append(true).open(&log_path).with_context(|| format!("cannot open {}", log_path.display()))?;
+        let mut log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log_path)
+            .with_context(|| format!("cannot open {}", log_path.display()))?;
         let _ = writeln!(log, "--- cotrack supervise: {name} started again ---");
         self.spawn_logging(name, program, args, log)
     }
@@ -109,7 +116,10 @@ impl Launcher {
 
     /// Names of children that have exited, with their status.
     pub fn exited(&mut self) -> Vec<(String, std::process::ExitStatus)> {
-        self.children.iter_mut().filter_map(|s| s.child.try_wait().ok().flatten().map(|st| (s.name.clone(), st))).collect()
+        self.children
+            .iter_mut()
+            .filter_map(|s| s.child.try_wait().ok().flatten().map(|st| (s.name.clone(), st)))
+            .collect()
     }
 
     /// The children that have exited since the last call, with their status; they are no
@@ -129,7 +139,9 @@ impl Launcher {
     /// Waits up to `grace` for the children whose names `which` selects to exit.
     pub fn wait_for(&mut self, which: impl Fn(&str) -> bool, grace: Duration) {
         let deadline = Instant::now() + grace;
-        while Instant::now() < deadline && self.children.iter_mut().any(|s| which(&s.name) && matches!(s.child.try_wait(), Ok(None))) {
+        while Instant::now() < deadline
+            && self.children.iter_mut().any(|s| which(&s.name) && matches!(s.child.try_wait(), Ok(None)))
+        {
             std::thread::sleep(Duration::from_millis(20));
         }
     }
@@ -156,7 +168,9 @@ impl Launcher {
     /// network 3 s.
     pub fn stop_after_shutdown(&mut self, grace: Duration) {
         let deadline = Instant::now() + grace;
-        while Instant::now() < deadline && self.children.iter_mut().any(|s| !is_router(&s.name) && matches!(s.child.try_wait(), Ok(None))) {
+        while Instant::now() < deadline
+            && self.children.iter_mut().any(|s| !is_router(&s.name) && matches!(s.child.try_wait(), Ok(None)))
+        {
             std::thread::sleep(Duration::from_millis(20));
         }
         for s in &mut self.children {

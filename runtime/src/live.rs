@@ -39,11 +39,22 @@ pub struct UpOptions {
 pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions) -> Result<(Running, Status)> {
     if let Ok(state) = Running::load() {
         if state.has_live_processes() {
-            bail!("a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another", state.run());
+            bail!(
+                "a network is already up (run {}); cotrack down first, or set COTRACK_STATE for another",
+                state.run()
+            );
         }
     }
     let run_id = format!("{}-up-{}", scenario.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
-    let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Realtime, None, options.round_timeout_ms, &run.config, world)?;
+    let deployment = Deployment::of_world(
+        &run_id,
+        run.algorithm,
+        TickMode::Realtime,
+        None,
+        options.round_timeout_ms,
+        &run.config,
+        world,
+    )?;
     let dir = options.dir.clone();
     let start = StartOptions {
         detached: true,
@@ -71,7 +82,13 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
     // Saved before the supervisor starts: it fills in the PIDs.
     state.save()?;
     let mut launcher = Launcher::new(&dir.join("logs"), true)?;
-    let args = ["supervise".to_string(), "--dir".into(), dir.display().to_string(), "--state".into(), Running::path().display().to_string()];
+    let args = [
+        "supervise".to_string(),
+        "--dir".into(),
+        dir.display().to_string(),
+        "--state".into(),
+        Running::path().display().to_string(),
+    ];
     let supervisor = launcher.spawn("supervisor", &launch::binary("cotrack")?, &args)?;
     let target = RunAddress { run: run_id, endpoints: plan.endpoints.clone(), credentials };
     // Wait for the first ticks, so that `up` returning means the network runs.
@@ -88,14 +105,20 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
             }
             tokio::time::sleep(Duration::from_millis(200)).await;
         }
-        Err(crate::failure(format!("the network did not start ticking within 60 s; see {}", dir.join("logs").display())))
+        Err(crate::failure(format!(
+            "the network did not start ticking within 60 s; see {}",
+            dir.join("logs").display()
+        )))
     });
     match ticking {
         Ok(status) => {
             launcher.detach();
             // A few ticks more, so that an agent slower than dt shows in the status `up` prints.
             let later = cotrack_net::runtime()?.block_on(async {
-                tokio::time::sleep(Duration::from_secs_f64((run.config.dt * f64::from(BEHIND_AFTER_TICKS)).clamp(0.5, 5.0))).await;
+                tokio::time::sleep(Duration::from_secs_f64(
+                    (run.config.dt * f64::from(BEHIND_AFTER_TICKS)).clamp(0.5, 5.0),
+                ))
+                .await;
                 client::query_status(&target).await.ok()
             });
             Ok((Running::load().unwrap_or(state), later.unwrap_or(status)))

@@ -37,7 +37,8 @@ pub struct NetworkRun {
 }
 
 fn unique_run_id(scenario: &str, label: &str) -> String {
-    let clean = |s: &str| s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '-' }).collect::<String>();
+    let clean =
+        |s: &str| s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '-' }).collect::<String>();
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.subsec_nanos());
     format!("{}-{}-{}-{:x}", clean(scenario), clean(label), std::process::id(), nanos)
 }
@@ -58,16 +59,39 @@ pub struct NetworkOptions<'a> {
 
 /// Runs one consensus run as a network of processes and collects it (this process's session
 /// is the run's collector).
-pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: &Path, options: NetworkOptions<'_>) -> Result<NetworkRun> {
+pub async fn network_run(
+    run: &ResolvedRun,
+    world: &World,
+    scenario: &str,
+    dir: &Path,
+    options: NetworkOptions<'_>,
+) -> Result<NetworkRun> {
     let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra, hosting, routers } = options;
     let run_id = unique_run_id(scenario, &run.label);
     let ticks = run.config.ticks;
-    let deployment = Deployment::of_world(&run_id, run.algorithm, TickMode::Lockstep, Some(ticks), round_timeout_ms, &run.config, world)?;
+    let deployment = Deployment::of_world(
+        &run_id,
+        run.algorithm,
+        TickMode::Lockstep,
+        Some(ticks),
+        round_timeout_ms,
+        &run.config,
+        world,
+    )?;
     let started = Instant::now();
     // One router in cotrack run: a lockstep run is a measurement that ends, and any process's
     // death ends it (or leaves it behind, as a killed agent's); a second router is for the
     // benchmark that measures what it costs.
-    let start = network::StartOptions { detached: false, port: None, collector_process: false, security, extra, hosting, routers, lease_ms: None };
+    let start = network::StartOptions {
+        detached: false,
+        port: None,
+        collector_process: false,
+        security,
+        extra,
+        hosting,
+        routers,
+        lease_ms: None,
+    };
     let mut net = network::start(dir, &deployment, &start)?;
     let processes = Some(net.launcher.children.len());
     // However the run ends, its credentials are of no further use.
@@ -78,13 +102,18 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     collector.data.lock().unwrap_or_else(|p| p.into_inner()).faults = run.config.faults.plan(world.seed);
     let progress = if quiet { ProgressBar::hidden() } else { ProgressBar::new(u64::from(ticks)) };
     progress.set_style(
-        ProgressStyle::with_template(&format!("{{spinner}} {}: {{bar:40}} tick {{pos}}/{{len}} {{per_sec}} {{msg}}", run.label))
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} {}: {{bar:40}} tick {{pos}}/{{len}} {{per_sec}} {{msg}}",
+            run.label
+        ))
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let deadline = Instant::now() + timeout;
     let outcome: Result<()> = loop {
         let finished = collector
-            .wait_for(Duration::from_millis(250), |c| c.finished(ticks, Instant::now(), crate::collector::QUIET_AFTER_TARGET_SIM))
+            .wait_for(Duration::from_millis(250), |c| {
+                c.finished(ticks, Instant::now(), crate::collector::QUIET_AFTER_TARGET_SIM)
+            })
             .await;
         let (tick, gone) = {
             let c = collector.data.lock().unwrap_or_else(|p| p.into_inner());
@@ -98,8 +127,13 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
         if finished {
             break Ok(());
         }
-        if let Some((name, status)) = net.launcher.exited().into_iter().find(|(name, st)| !st.success() && !name.starts_with("agent-")) {
-            break Err(crate::failure(format!("{name} exited with {status}; see {}", dir.join("logs").join(format!("{name}.log")).display())));
+        if let Some((name, status)) =
+            net.launcher.exited().into_iter().find(|(name, st)| !st.success() && !name.starts_with("agent-"))
+        {
+            break Err(crate::failure(format!(
+                "{name} exited with {status}; see {}",
+                dir.join("logs").join(format!("{name}.log")).display()
+            )));
         }
         if Instant::now() > deadline {
             break Err(crate::failure(format!("the network did not finish {ticks} ticks in {timeout:?}")));
@@ -121,7 +155,16 @@ pub async fn network_run(run: &ResolvedRun, world: &World, scenario: &str, dir: 
     // Agents leave after their last tick; those that left before it died.
     let dead = dead_agents(&collected, ticks);
     let startup_s = collected.first_truth_at.map_or(f64::NAN, |t| (t - started).as_secs_f64());
-    Ok(NetworkRun { label: run.label.clone(), run_id, processes, wall_s: started.elapsed().as_secs_f64(), startup_s, dead, dropped, collected })
+    Ok(NetworkRun {
+        label: run.label.clone(),
+        run_id,
+        processes,
+        wall_s: started.elapsed().as_secs_f64(),
+        startup_s,
+        dead,
+        dropped,
+        collected,
+    })
 }
 
 /// What runtime.json says of one network run.
@@ -140,7 +183,12 @@ pub fn runtime_entry(r: &NetworkRun, ticks: u32) -> serde_json::Value {
 /// Agents that left before the last tick and did not come back, with the last tick they
 /// reported (not those an outage silenced to the end: they left when the run did).
 pub fn dead_agents(collected: &Collected, ticks: u32) -> Vec<(u32, u32)> {
-    collected.left.iter().filter(|(a, t)| **t < ticks && collected.done_through(**a, ticks) < ticks).map(|(a, t)| (*a, *t)).collect()
+    collected
+        .left
+        .iter()
+        .filter(|(a, t)| **t < ticks && collected.done_through(**a, ticks) < ticks)
+        .map(|(a, t)| (*a, *t))
+        .collect()
 }
 
 /// The drawn world with the run's logged truth and measurements in place of the drawn ones.
@@ -191,7 +239,8 @@ pub fn network_result(run: &ResolvedRun, world: &World, net: &NetworkRun) -> Res
     result.dead_agents = net.dead.clone();
     if run.config.faults.any() {
         // Each agent's totals as of its last report: the same counters the simulator sums.
-        let mut last: std::collections::BTreeMap<u32, &cotrack_net::messages::TickReportMsg> = std::collections::BTreeMap::new();
+        let mut last: std::collections::BTreeMap<u32, &cotrack_net::messages::TickReportMsg> =
+            std::collections::BTreeMap::new();
         for ((_, agent), report) in &net.collected.reports {
             last.insert(*agent, report);
         }
@@ -229,7 +278,10 @@ fn gaps_of(run: &ResolvedRun, seed: u64, collected: &Collected, agents: u32, tic
 fn unreported(collected: &Collected, gaps: &[Gap], agents: u32, ticks: u32) -> Vec<Gap> {
     let mut lost = Vec::new();
     for agent in (0..agents).map(AgentId) {
-        let covered = |t: u32| collected.reports.contains_key(&(t, agent.0)) || gaps.iter().any(|g| g.agent == agent && (g.first.0..=g.last.0).contains(&t));
+        let covered = |t: u32| {
+            collected.reports.contains_key(&(t, agent.0))
+                || gaps.iter().any(|g| g.agent == agent && (g.first.0..=g.last.0).contains(&t))
+        };
         let mut run: Option<Gap> = None;
         for t in 1..=collected.done_through(agent.0, 0).min(ticks) {
             match (&mut run, covered(t)) {
@@ -246,7 +298,11 @@ fn unreported(collected: &Collected, gaps: &[Gap], agents: u32, ticks: u32) -> V
 
 /// Runs every consensus run of `plan` (its first seed) as a network of its own, one after the
 /// other, and the CKF on the first network's logged measurements; results in the plan's order.
-pub async fn run_plan(plan: &Plan, out: &Path, options: NetworkOptions<'_>) -> Result<(Vec<RunResults>, Vec<NetworkRun>)> {
+pub async fn run_plan(
+    plan: &Plan,
+    out: &Path,
+    options: NetworkOptions<'_>,
+) -> Result<(Vec<RunResults>, Vec<NetworkRun>)> {
     let seed = plan.seeds[0];
     let mut results = Vec::new();
     let mut runs = Vec::new();
@@ -255,7 +311,11 @@ pub async fn run_plan(plan: &Plan, out: &Path, options: NetworkOptions<'_>) -> R
         let world = World::draw(&run.config, seed).with_context(|| format!("{}: seed {seed}", run.label))?;
         let dir = out.join("processes").join(run.label.replace('/', "_"));
         if !options.quiet {
-            eprintln!("{}: starting {} agent processes, the target-sim, the attacker and a router", run.label, world.agents());
+            eprintln!(
+                "{}: starting {} agent processes, the target-sim, the attacker and a router",
+                run.label,
+                world.agents()
+            );
         }
         let net = network_run(run, &world, &plan.name, &dir, options).await?;
         let result = network_result(run, &world, &net)?;

@@ -123,7 +123,8 @@ pub fn plan(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Resu
     let settings = match options.lease_ms {
         Some(lease) => {
             let path = dir.join("zenoh.json5");
-            std::fs::write(&path, cotrack_net::settings::zenoh_config(lease)?).with_context(|| format!("cannot write {}", path.display()))?;
+            std::fs::write(&path, cotrack_net::settings::zenoh_config(lease)?)
+                .with_context(|| format!("cannot write {}", path.display()))?;
             Some(path)
         }
         None => None,
@@ -140,7 +141,13 @@ pub fn plan(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Resu
     options.security.warn_if_open(&endpoints.join(", "));
     // Routers mesh over mutual TLS when locked down (they know each other by certificate only).
     let mesh_scheme = if options.security == Security::Open { "tcp" } else { "tls" };
-    let mesh: Vec<String> = if routers > 1 { (0..routers).map(|_| launch::free_port().map(|p| format!("{mesh_scheme}/127.0.0.1:{p}"))).collect::<Result<_>>()? } else { Vec::new() };
+    let mesh: Vec<String> = if routers > 1 {
+        (0..routers)
+            .map(|_| launch::free_port().map(|p| format!("{mesh_scheme}/127.0.0.1:{p}")))
+            .collect::<Result<_>>()?
+    } else {
+        Vec::new()
+    };
     let cotrack = launch::binary("cotrack")?;
     let mut processes = Vec::new();
     for k in 0..routers {
@@ -161,7 +168,12 @@ pub fn plan(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Resu
         if let Some(l) = &locked {
             args.extend(["--credentials".into(), l.credential(Identity::Router(k)).display().to_string()]);
         }
-        processes.push(ProcessSpec { name: router_name(k), program: cotrack.clone(), args, listens_on: Some(ports[k as usize]) });
+        processes.push(ProcessSpec {
+            name: router_name(k),
+            program: cotrack.clone(),
+            args,
+            listens_on: Some(ports[k as usize]),
+        });
     }
     let client_flags = |credentials: Option<&Path>| -> Vec<String> {
         let mut flags = ZenohArgs::client_of_any(&endpoints).with_credentials(credentials);
@@ -174,27 +186,52 @@ pub fn plan(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Resu
         args.extend(client_flags(locked.as_ref().map(|l| l.credential(identity)).as_deref()));
         args
     };
-    let spec = |name: &str, program: PathBuf, args: Vec<String>| ProcessSpec { name: name.to_string(), program, args, listens_on: None };
+    let spec = |name: &str, program: PathBuf, args: Vec<String>| ProcessSpec {
+        name: name.to_string(),
+        program,
+        args,
+        listens_on: None,
+    };
     processes.push(spec("attacker", launch::binary("cotrack-attacker")?, with(Identity::Attacker, &[])));
     processes.push(spec("target-sim", launch::binary("cotrack-target-sim")?, with(Identity::TargetSim, &[])));
     let agent = launch::binary("cotrack-agent")?;
     if options.hosting.per_process <= 1 {
         for i in 0..deployment.agents() {
-            processes.push(spec(&format!("agent-{i}"), agent.clone(), with(Identity::Agent(i), &["--id".into(), i.to_string()])));
+            processes.push(spec(
+                &format!("agent-{i}"),
+                agent.clone(),
+                with(Identity::Agent(i), &["--id".into(), i.to_string()]),
+            ));
         }
     } else {
         let groups = options.hosting.groups(deployment)?;
         for (h, group) in groups.iter().enumerate() {
             let ids = AgentIds::new(group.clone()).context("placing the agents")?;
-            let mut args = vec!["--deployment".to_string(), deployment_path.display().to_string(), "--ids".into(), ids.to_string()];
+            let mut args = vec![
+                "--deployment".to_string(),
+                deployment_path.display().to_string(),
+                "--ids".into(),
+                ids.to_string(),
+            ];
             // A host's agents each prove their own identity: it gets their directory.
             args.extend(client_flags(locked.as_ref().map(|l| l.secrets.dir.as_path())));
             processes.push(spec(&format!("agent-host-{h}"), agent.clone(), args));
         }
         let cut = placement::cut_edges(&deployment.graph()?, &groups);
         let hosting = options.hosting;
-        tracing::info!(hosts = groups.len(), per_process = hosting.per_process, placement = hosting.placement.name(), cut, "agents placed in host processes");
-        std::fs::write(dir.join("placement.json"), serde_json::to_string_pretty(&serde_json::json!({ "placement": hosting.placement, "per_process": hosting.per_process, "hosts": groups, "edges_across_processes": cut }))?)?;
+        tracing::info!(
+            hosts = groups.len(),
+            per_process = hosting.per_process,
+            placement = hosting.placement.name(),
+            cut,
+            "agents placed in host processes"
+        );
+        std::fs::write(
+            dir.join("placement.json"),
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "placement": hosting.placement, "per_process": hosting.per_process, "hosts": groups, "edges_across_processes": cut }),
+            )?,
+        )?;
     }
     if options.collector_process {
         let mut args = vec!["collect".to_string()];
@@ -215,11 +252,13 @@ pub fn launch_one(launcher: &mut Launcher, spec: &ProcessSpec) -> Result<u32> {
 
 /// Writes `dir/processes.json`: every process's name and PID now.
 pub fn record_pids(dir: &Path, pids: &[(String, u32)]) -> Result<()> {
-    let list: Vec<serde_json::Value> = pids.iter().map(|(name, pid)| serde_json::json!({"name": name, "pid": pid})).collect();
+    let list: Vec<serde_json::Value> =
+        pids.iter().map(|(name, pid)| serde_json::json!({"name": name, "pid": pid})).collect();
     let path = dir.join("processes.json");
     // Written whole and renamed: a reader never sees half a list.
     let partial = dir.join("processes.json.partial");
-    std::fs::write(&partial, serde_json::to_string_pretty(&list)?).with_context(|| format!("cannot write {}", partial.display()))?;
+    std::fs::write(&partial, serde_json::to_string_pretty(&list)?)
+        .with_context(|| format!("cannot write {}", partial.display()))?;
     std::fs::rename(&partial, &path).with_context(|| format!("cannot write {}", path.display()))
 }
 

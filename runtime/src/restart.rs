@@ -54,7 +54,12 @@ impl Restarts {
     pub fn new(names: impl IntoIterator<Item = String>) -> Restarts {
         let processes = names
             .into_iter()
-            .map(|name| (name.clone(), State { delay: FIRST_DELAY, record: Record { name, ..Record::default() }, ..State::default() }))
+            .map(|name| {
+                (
+                    name.clone(),
+                    State { delay: FIRST_DELAY, record: Record { name, ..Record::default() }, ..State::default() },
+                )
+            })
             .collect();
         Restarts { processes }
     }
@@ -131,7 +136,10 @@ mod tests {
         assert_eq!(r.exited("router-0", 20 * S, false), Verdict::RestartAt(20 * S + MAX_DELAY));
         // After a long run, a crash is restarted soon again.
         r.restarted("router-0", 30 * S, 103.0);
-        assert_eq!(r.exited("router-0", 30 * S + STABLE_AFTER, false), Verdict::RestartAt(30 * S + STABLE_AFTER + FIRST_DELAY));
+        assert_eq!(
+            r.exited("router-0", 30 * S + STABLE_AFTER, false),
+            Verdict::RestartAt(30 * S + STABLE_AFTER + FIRST_DELAY)
+        );
         let record = &r.records()[0];
         assert_eq!((record.name.as_str(), record.restarts, record.down), ("router-0", 13, true));
     }

@@ -60,7 +60,9 @@ impl Running {
     /// Whether processes of this state still run (a compose project's are the engine's).
     pub fn has_live_processes(&self) -> bool {
         match self {
-            Running::Processes { pids, supervisor, .. } => pids.iter().map(|(_, pid)| pid).chain(supervisor).any(|pid| crate::launch::alive(*pid)),
+            Running::Processes { pids, supervisor, .. } => {
+                pids.iter().map(|(_, pid)| pid).chain(supervisor).any(|pid| crate::launch::alive(*pid))
+            }
             Running::Compose { .. } => false,
         }
     }
@@ -75,8 +77,12 @@ impl Running {
     }
 
     pub fn load_from(path: &Path) -> Result<Running> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("no running network: {} is missing (start one with cotrack up, or pass --run and --connect)", path.display()))?;
+        let text = std::fs::read_to_string(path).with_context(|| {
+            format!(
+                "no running network: {} is missing (start one with cotrack up, or pass --run and --connect)",
+                path.display()
+            )
+        })?;
         serde_json::from_str(&text).with_context(|| format!("{} is not a cotrack up state file", path.display()))
     }
 
@@ -89,7 +95,8 @@ impl Running {
         let mut partial = path.as_os_str().to_owned();
         partial.push(".partial");
         let partial = PathBuf::from(partial);
-        std::fs::write(&partial, serde_json::to_string_pretty(self)? + "\n").with_context(|| format!("cannot write the state file {}", partial.display()))?;
+        std::fs::write(&partial, serde_json::to_string_pretty(self)? + "\n")
+            .with_context(|| format!("cannot write the state file {}", partial.display()))?;
         std::fs::rename(&partial, path).with_context(|| format!("cannot write the state file {}", path.display()))
     }
 

@@ -8,7 +8,9 @@
 use anyhow::{bail, Context, Result};
 use cotrack_net::access::Identity;
 use cotrack_net::credentials::{self, Credential, TlsIdentity};
-use rcgen::{BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair, KeyUsagePurpose};
+use rcgen::{
+    BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair, KeyUsagePurpose,
+};
 use std::path::{Path, PathBuf};
 
 /// The directory of a run's secrets, inside the run's directory.
@@ -71,7 +73,8 @@ impl Drop for RemoveOnDrop {
 /// dictionary's `user:password` lines cannot hold).
 fn password() -> Result<String> {
     let mut bytes = [0u8; 32];
-    getrandom::fill(&mut bytes).map_err(|e| anyhow::anyhow!("the operating system's random number generator failed: {e}"))?;
+    getrandom::fill(&mut bytes)
+        .map_err(|e| anyhow::anyhow!("the operating system's random number generator failed: {e}"))?;
     Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
@@ -81,10 +84,17 @@ fn password() -> Result<String> {
 /// a router among `identities`: routers of the run on other hosts connect to this one) get
 /// their users in the dictionary and certificates whatever the clients use: they know each
 /// other by certificate only (see `cotrack_net::access`).
-pub fn generate(run_dir: &Path, label: &str, identities: &[Identity], routers: u32, tls_names: Option<&[String]>) -> Result<RunSecrets> {
+pub fn generate(
+    run_dir: &Path,
+    label: &str,
+    identities: &[Identity],
+    routers: u32,
+    tls_names: Option<&[String]>,
+) -> Result<RunSecrets> {
     let secrets = RunSecrets::of(run_dir, tls_names.is_some());
     if secrets.dir.exists() {
-        std::fs::remove_dir_all(&secrets.dir).with_context(|| format!("cannot remove the earlier secrets in {}", secrets.dir.display()))?;
+        std::fs::remove_dir_all(&secrets.dir)
+            .with_context(|| format!("cannot remove the earlier secrets in {}", secrets.dir.display()))?;
     }
     create_private_dir(&secrets.dir)?;
     let mesh = routers > 1 || identities.iter().any(|i| matches!(i, Identity::Router(_)));
@@ -113,10 +123,12 @@ pub fn generate(run_dir: &Path, label: &str, identities: &[Identity], routers: u
             Some(ca) if is_router || tls_names.is_some() => Some(ca.identity(&name, is_router)?),
             _ => None,
         };
-        let credential = Credential { user: name, password, tls, dictionary: is_router.then(|| DICTIONARY.to_string()) };
+        let credential =
+            Credential { user: name, password, tls, dictionary: is_router.then(|| DICTIONARY.to_string()) };
         credential.save(&secrets.credential(identity))?;
     }
-    credentials::write_private(&secrets.dictionary(), dictionary.as_bytes()).with_context(|| format!("cannot write {}", secrets.dictionary().display()))?;
+    credentials::write_private(&secrets.dictionary(), dictionary.as_bytes())
+        .with_context(|| format!("cannot write {}", secrets.dictionary().display()))?;
     Ok(secrets)
 }
 
@@ -126,10 +138,15 @@ pub fn existing(run_dir: &Path, identities: &[Identity], tls: bool) -> Result<Ru
     let secrets = RunSecrets::of(run_dir, tls);
     for identity in identities.iter().copied().chain([Identity::Router(0)]) {
         let path = secrets.credential(identity);
-        let credential = Credential::load(&path).with_context(|| format!("--keep-credentials: the credential of {}", identity.name()))?;
+        let credential = Credential::load(&path)
+            .with_context(|| format!("--keep-credentials: the credential of {}", identity.name()))?;
         // A router meshes by certificate whatever its clients use.
         if credential.tls.is_some() != tls && !matches!(identity, Identity::Router(_)) {
-            bail!("--keep-credentials: {} was made {} TLS; make new credentials (drop --keep-credentials)", path.display(), if tls { "without" } else { "with" });
+            bail!(
+                "--keep-credentials: {} was made {} TLS; make new credentials (drop --keep-credentials)",
+                path.display(),
+                if tls { "without" } else { "with" }
+            );
         }
     }
     if !secrets.dictionary().is_file() {
@@ -140,8 +157,13 @@ pub fn existing(run_dir: &Path, identities: &[Identity], tls: bool) -> Result<Ru
 
 fn create_private_dir(dir: &Path) -> Result<()> {
     use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
-    std::fs::DirBuilder::new().recursive(true).mode(0o700).create(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).with_context(|| format!("cannot make {} private", dir.display()))
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+        .with_context(|| format!("cannot create {}", dir.display()))?;
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
+        .with_context(|| format!("cannot make {} private", dir.display()))
 }
 
 /// The run's private certificate authority.
@@ -164,7 +186,8 @@ impl Ca {
         let mut params = CertificateParams::new(Vec::<String>::new())?;
         params.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
         params.distinguished_name.push(DnType::CommonName, format!("cotrack CA of {label}"));
-        params.key_usages = vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign, KeyUsagePurpose::DigitalSignature];
+        params.key_usages =
+            vec![KeyUsagePurpose::KeyCertSign, KeyUsagePurpose::CrlSign, KeyUsagePurpose::DigitalSignature];
         validity(&mut params)?;
         let key = KeyPair::generate()?;
         let pem = params.self_signed(&key)?.pem();
@@ -184,11 +207,17 @@ impl Ca {
         if router && !names.iter().any(|n| n == name) {
             names.push(name.to_string());
         }
-        let mut params = CertificateParams::new(names).with_context(|| format!("a TLS name of the router is not a DNS name or an IP address: {:?}", self.router_names))?;
+        let mut params = CertificateParams::new(names).with_context(|| {
+            format!("a TLS name of the router is not a DNS name or an IP address: {:?}", self.router_names)
+        })?;
         params.distinguished_name.push(DnType::CommonName, name);
         params.use_authority_key_identifier_extension = true;
         params.key_usages = vec![KeyUsagePurpose::DigitalSignature];
-        params.extended_key_usages = if router { vec![ExtendedKeyUsagePurpose::ServerAuth, ExtendedKeyUsagePurpose::ClientAuth] } else { vec![ExtendedKeyUsagePurpose::ClientAuth] };
+        params.extended_key_usages = if router {
+            vec![ExtendedKeyUsagePurpose::ServerAuth, ExtendedKeyUsagePurpose::ClientAuth]
+        } else {
+            vec![ExtendedKeyUsagePurpose::ClientAuth]
+        };
         validity(&mut params)?;
         let key = KeyPair::generate()?;
         let cert = params.signed_by(&key, &self.issuer)?;
@@ -208,7 +237,12 @@ mod tests {
         let s = generate(tmp.path(), "t", &ids, 1, None).expect("secrets");
         assert_eq!(std::fs::metadata(&s.dir).expect("dir").permissions().mode() & 0o777, 0o700);
         for file in s.files().expect("files") {
-            assert_eq!(std::fs::metadata(&file).expect("file").permissions().mode() & 0o777, 0o600, "{}", file.display());
+            assert_eq!(
+                std::fs::metadata(&file).expect("file").permissions().mode() & 0o777,
+                0o600,
+                "{}",
+                file.display()
+            );
         }
         let dictionary = std::fs::read_to_string(s.dictionary()).expect("dictionary");
         assert_eq!(dictionary.lines().count(), 3, "a router that meshes with none is not in it");
@@ -216,7 +250,11 @@ mod tests {
         assert_eq!(a0.password.len(), 64);
         assert!(dictionary.contains(&format!("agent-0:{}\n", a0.password)));
         let again = generate(tmp.path(), "t", &ids, 1, None).expect("again");
-        assert_ne!(Credential::load(&again.credential(Identity::Agent(0))).expect("agent 0").password, a0.password, "a new run, new passwords");
+        assert_ne!(
+            Credential::load(&again.credential(Identity::Agent(0))).expect("agent 0").password,
+            a0.password,
+            "a new run, new passwords"
+        );
         let router = Credential::load(&s.credential(Identity::Router(0))).expect("router");
         assert_eq!(router.dictionary.as_deref(), Some(DICTIONARY));
         assert!(router.tls.is_none(), "one router, no TLS asked: no certificate");
@@ -240,18 +278,30 @@ mod tests {
             let (_, pem) = x509_parser::pem::parse_x509_pem(pem.as_bytes()).expect("PEM");
             let cert = pem.parse_x509().expect("a certificate");
             let sans = cert.subject_alternative_name().expect("extension").expect("names");
-            sans.value.general_names.iter().filter_map(|n| match n { x509_parser::extensions::GeneralName::DNSName(d) => Some(d.to_string()), _ => None }).collect()
+            sans.value
+                .general_names
+                .iter()
+                .filter_map(|n| match n {
+                    x509_parser::extensions::GeneralName::DNSName(d) => Some(d.to_string()),
+                    _ => None,
+                })
+                .collect()
         };
         let (n0, n1) = (names(&t0.cert), names(&t1.cert));
         assert!(n1.contains(&"router-1".to_string()) && !n1.contains(&"router-0".to_string()), "{n1:?}");
         assert!(n0.contains(&"router-0".to_string()) && n0.contains(&"localhost".to_string()), "{n0:?}");
-        assert!(Credential::load(&s.credential(Identity::Agent(0))).expect("agent").tls.is_none(), "the clients stay on passwords");
+        assert!(
+            Credential::load(&s.credential(Identity::Agent(0))).expect("agent").tls.is_none(),
+            "the clients stay on passwords"
+        );
     }
 
     #[test]
     fn with_tls_every_process_gets_a_certificate_of_its_own_name() {
         let tmp = tempfile::tempdir().expect("tempdir");
-        let s = generate(tmp.path(), "t", &[Identity::Agent(3), Identity::Router(0)], 1, Some(&["10.0.0.1".to_string()])).expect("secrets");
+        let s =
+            generate(tmp.path(), "t", &[Identity::Agent(3), Identity::Router(0)], 1, Some(&["10.0.0.1".to_string()]))
+                .expect("secrets");
         let agent = Credential::load(&s.credential(Identity::Agent(3))).expect("agent").tls.expect("tls");
         assert!(agent.cert.starts_with("-----BEGIN CERTIFICATE-----") && agent.key.contains("PRIVATE KEY"));
         let router = Credential::load(&s.credential(Identity::Router(0))).expect("router").tls.expect("tls");

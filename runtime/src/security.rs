@@ -73,7 +73,14 @@ pub const ACCEPT_PENDING: usize = 1024;
 /// `routers` routers, each with a credential of its own and the same access control.
 /// `extra` are identities besides the run's processes and the CLI (a latency probe); `lease_ms`
 /// goes into the routers' settings as into every process's (`cotrack_net::settings`).
-pub fn prepare(dir: &Path, deployment: &Deployment, security: Security, extra: &[Identity], routers: u32, lease_ms: Option<u64>) -> Result<Option<Locked>> {
+pub fn prepare(
+    dir: &Path,
+    deployment: &Deployment,
+    security: Security,
+    extra: &[Identity],
+    routers: u32,
+    lease_ms: Option<u64>,
+) -> Result<Option<Locked>> {
     let Security::Locked { tls } = security else { return Ok(None) };
     let mut identities = Identity::of_run(deployment, extra);
     if routers > 1 {

@@ -27,7 +27,8 @@ const POLL: Duration = Duration::from_millis(50);
 
 pub fn write_plan(dir: &Path, processes: &[ProcessSpec]) -> Result<()> {
     let path = dir.join(LAUNCH);
-    std::fs::write(&path, serde_json::to_string_pretty(processes)?).with_context(|| format!("cannot write {}", path.display()))
+    std::fs::write(&path, serde_json::to_string_pretty(processes)?)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 fn read_plan(dir: &Path) -> Result<Vec<ProcessSpec>> {
@@ -51,7 +52,10 @@ pub fn supervise(dir: &Path, state: Option<PathBuf>) -> Result<()> {
     let plan = read_plan(dir)?;
     let mut launcher = Launcher::new(&dir.join("logs"), true)?;
     let mut restarts = Restarts::new(plan.iter().map(|s| s.name.clone()));
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().context("starting the supervisor's runtime")?;
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the supervisor's runtime")?;
     let outcome = runtime.block_on(async {
         use tokio::signal::unix::{signal, SignalKind};
         // Before the first child: a `down` that comes during the start finds the handler.
@@ -88,8 +92,13 @@ fn step(dir: &Path, plan: &[ProcessSpec], launcher: &mut Launcher, restarts: &mu
     let mut changed = false;
     for (name, status) in launcher.reap() {
         match restarts.exited(&name, now, status.success()) {
-            Verdict::LeftOnPurpose => eprintln!("cotrack supervise: {name} exited ({status}): left on purpose, not restarted"),
-            Verdict::RestartAt(at) => eprintln!("cotrack supervise: {name} crashed ({status}); restarting it in {:.2} s", at.saturating_sub(now).as_secs_f64()),
+            Verdict::LeftOnPurpose => {
+                eprintln!("cotrack supervise: {name} exited ({status}): left on purpose, not restarted")
+            }
+            Verdict::RestartAt(at) => eprintln!(
+                "cotrack supervise: {name} crashed ({status}); restarting it in {:.2} s",
+                at.saturating_sub(now).as_secs_f64()
+            ),
         }
         changed = true;
     }
@@ -136,11 +145,14 @@ fn publish(dir: &Path, state: Option<&Path>, launcher: &Launcher, restarts: &Res
     let pids = launcher.pids();
     network::record_pids(dir, &pids)?;
     if let Some(path) = state {
-        if let Ok(Running::Processes { run, endpoints, dir: run_dir, agents, credentials, .. }) = Running::load_from(path) {
+        if let Ok(Running::Processes { run, endpoints, dir: run_dir, agents, credentials, .. }) =
+            Running::load_from(path)
+        {
             let supervisor = Some(std::process::id());
             Running::Processes { run, endpoints, dir: run_dir, agents, pids, credentials, supervisor }.save_to(path)?;
         }
     }
     let path = dir.join(RESTARTS);
-    std::fs::write(&path, serde_json::to_string_pretty(&restarts.records())?).with_context(|| format!("cannot write {}", path.display()))
+    std::fs::write(&path, serde_json::to_string_pretty(&restarts.records())?)
+        .with_context(|| format!("cannot write {}", path.display()))
 }

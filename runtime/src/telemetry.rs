@@ -79,7 +79,9 @@ impl TelemetryFeed {
                     suspected.extend(r.suspects.iter().copied());
                 }
                 let error_m = match (report, truth) {
-                    (Some(r), Some(t)) => Some(metrics::squared_errors(&State::from(r.estimate), &State::from(t)).0.sqrt()),
+                    (Some(r), Some(t)) => {
+                        Some(metrics::squared_errors(&State::from(r.estimate), &State::from(t)).0.sqrt())
+                    }
                     _ => None,
                 };
                 AgentTelemetry {
@@ -132,7 +134,16 @@ mod tests {
         let mut config = cotrack_core::config::Config::default();
         config.agents = agents;
         let world = cotrack_core::world::World::draw(&config, 1).expect("world");
-        let d = Deployment::of_world("t", cotrack_core::algorithm::Algorithm::Alg2, cotrack_net::deployment::TickMode::Realtime, None, 200, &config, &world).expect("deployment");
+        let d = Deployment::of_world(
+            "t",
+            cotrack_core::algorithm::Algorithm::Alg2,
+            cotrack_net::deployment::TickMode::Realtime,
+            None,
+            200,
+            &config,
+            &world,
+        )
+        .expect("deployment");
         TelemetryFeed::new(&d)
     }
 
@@ -192,10 +203,16 @@ mod tests {
         for tick in 1..=8 {
             measure(&mut c, tick);
         }
-        let ticks = |out: Vec<Telemetry>| out.iter().map(|t| (t.tick, t.agents.iter().filter(|a| a.reported).count())).collect::<Vec<_>>();
+        let ticks = |out: Vec<Telemetry>| {
+            out.iter().map(|t| (t.tick, t.agents.iter().filter(|a| a.reported).count())).collect::<Vec<_>>()
+        };
         c.on_report(report(0, 1));
         c.on_report(report(1, 1));
-        assert_eq!(ticks(f.due(&c, 0)), vec![(1, 2)], "the target-sim 7 ticks ahead sends out no tick the agents are still on");
+        assert_eq!(
+            ticks(f.due(&c, 0)),
+            vec![(1, 2)],
+            "the target-sim 7 ticks ahead sends out no tick the agents are still on"
+        );
         c.on_report(report(0, 2));
         assert!(f.due(&c, 0).is_empty(), "agent 1 is one tick behind agent 0: waited for");
         c.on_report(report(1, 2));

@@ -24,7 +24,11 @@ use tokio::sync::mpsc::unbounded_channel;
 use tokio::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "cotrack-target-sim", version, about = "The cotrack world: the moving target and every agent's TOA measurement, tick by tick.")]
+#[command(
+    name = "cotrack-target-sim",
+    version,
+    about = "The cotrack world: the moving target and every agent's TOA measurement, tick by tick."
+)]
 struct Args {
     /// How long to wait for the attacker's announcement of a tick before measuring without it.
     #[arg(long, default_value_t = 5000)]
@@ -154,18 +158,25 @@ async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -
         let _ = stop.send(Input::Shutdown);
     })?;
     let t = tx.clone();
-    let _reports = cotrack_net::subscribe(&session, keys.all_reports(), run_id.clone(), drops.clone(), move |r: AgentReport, key| {
-        messages::check_sender(Keys::agent_of(key), r.agent())?;
-        let _ = t.send(Input::Report { agent: r.agent(), tick: r.tick() });
-        Ok(())
-    })
+    let _reports = cotrack_net::subscribe(
+        &session,
+        keys.all_reports(),
+        run_id.clone(),
+        drops.clone(),
+        move |r: AgentReport, key| {
+            messages::check_sender(Keys::agent_of(key), r.agent())?;
+            let _ = t.send(Input::Report { agent: r.agent(), tick: r.tick() });
+            Ok(())
+        },
+    )
     .await?;
     let t = tx.clone();
-    let _announce = cotrack_net::subscribe(&session, keys.announce(), run_id.clone(), drops.clone(), move |a: Announce, _| {
-        let _ = t.send(Input::Announce(a));
-        Ok(())
-    })
-    .await?;
+    let _announce =
+        cotrack_net::subscribe(&session, keys.announce(), run_id.clone(), drops.clone(), move |a: Announce, _| {
+            let _ = t.send(Input::Announce(a));
+            Ok(())
+        })
+        .await?;
     let t = tx.clone();
     let _control = cotrack_net::on_shutdown(&session, &keys, drops.clone(), move || {
         let _ = t.send(Input::Shutdown);
@@ -241,7 +252,10 @@ async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -
                 return Ok(());
             }
         }
-        tick_out.put(messages::encode(&run_id, &TickStart { tick: k })?).await.map_err(|e| anyhow::anyhow!("starting tick {k}: {e}"))?;
+        tick_out
+            .put(messages::encode(&run_id, &TickStart { tick: k })?)
+            .await
+            .map_err(|e| anyhow::anyhow!("starting tick {k}: {e}"))?;
         // The attacker publishes tick k's injections, then announces their counts.
         let wait_until = Instant::now() + if deployment.mode == TickMode::Realtime { dt / 2 } else { announce_timeout };
         while net.attacker && !net.announced.contains_key(&k) {
@@ -263,11 +277,22 @@ async fn serve(args: &Args, deployment: &Deployment, session: &zenoh::Session) -
         let measurements = target.step(&positions);
         for (i, (publisher, measurement)) in measurement_out.iter().zip(&measurements).enumerate() {
             let i = i as u32;
-            let message = MeasurementMsg { agent: i, tick: k, measurement: *measurement, injections_expected: counts.get(&i).copied().unwrap_or(0) };
-            publisher.put(messages::encode(&run_id, &message)?).await.map_err(|e| anyhow::anyhow!("publishing agent {i}'s measurement of tick {k}: {e}"))?;
+            let message = MeasurementMsg {
+                agent: i,
+                tick: k,
+                measurement: *measurement,
+                injections_expected: counts.get(&i).copied().unwrap_or(0),
+            };
+            publisher
+                .put(messages::encode(&run_id, &message)?)
+                .await
+                .map_err(|e| anyhow::anyhow!("publishing agent {i}'s measurement of tick {k}: {e}"))?;
         }
         let truth = TruthMsg { tick: k, state: (*target.state()).into(), measurements };
-        truth_out.put(messages::encode(&run_id, &truth)?).await.map_err(|e| anyhow::anyhow!("logging tick {k}: {e}"))?;
+        truth_out
+            .put(messages::encode(&run_id, &truth)?)
+            .await
+            .map_err(|e| anyhow::anyhow!("logging tick {k}: {e}"))?;
     }
     // Lockstep: stay until the last tick is reported, so late reporters still get measured.
     while deployment.mode == TickMode::Lockstep && !net.all_reported(k) {

@@ -15,9 +15,14 @@ use std::sync::Arc;
 
 /// Serves `source` on `address` until ctrl-c or SIGTERM; `ready` gets the bound address and
 /// the token once the page can be opened.
-pub async fn serve(address: SocketAddr, source: server::Source, ready: impl FnOnce(SocketAddr, &token::Token)) -> Result<()> {
+pub async fn serve(
+    address: SocketAddr,
+    source: server::Source,
+    ready: impl FnOnce(SocketAddr, &token::Token),
+) -> Result<()> {
     let token = token::Token::random()?;
-    let listener = tokio::net::TcpListener::bind(address).await.with_context(|| format!("cannot listen on {address}"))?;
+    let listener =
+        tokio::net::TcpListener::bind(address).await.with_context(|| format!("cannot listen on {address}"))?;
     let bound = listener.local_addr().context("the listener's address")?;
     let app = server::App { token: token.clone(), source: Arc::new(source) };
     ready(bound, &token);

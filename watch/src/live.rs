@@ -38,7 +38,8 @@ impl LiveFeed {
         let latest = Arc::new(Mutex::new(None));
         let dropped = Arc::new(AtomicU64::new(0));
         let agents = Arc::new(AtomicU32::new(0));
-        let (tx, newest, drops, size, run) = (ticks.clone(), latest.clone(), dropped.clone(), agents.clone(), target.run.clone());
+        let (tx, newest, drops, size, run) =
+            (ticks.clone(), latest.clone(), dropped.clone(), agents.clone(), target.run.clone());
         let subscriber = session
             .declare_subscriber(keys.telemetry())
             .callback(move |sample| {
@@ -110,12 +111,16 @@ impl AttackRequest {
                 return Ok(Command::Byzantine(self.byzantine.clone(), ByzantineCommand::Stop));
             }
             let name = self.strategy.as_deref().unwrap_or("offset");
-            let strategy = Strategy::parse(name).with_context(|| format!("strategy {name:?}: {}", Strategy::NAMES.join(" | ")))?;
+            let strategy =
+                Strategy::parse(name).with_context(|| format!("strategy {name:?}: {}", Strategy::NAMES.join(" | ")))?;
             let magnitude = self.magnitude.unwrap_or(20.0);
             if !(magnitude.is_finite() && magnitude >= 0.0) {
                 bail!("magnitude {magnitude}: metres, a finite number >= 0");
             }
-            return Ok(Command::Byzantine(self.byzantine.clone(), ByzantineCommand::Start { strategy, magnitude, pull_ticks: 100 }));
+            return Ok(Command::Byzantine(
+                self.byzantine.clone(),
+                ByzantineCommand::Start { strategy, magnitude, pull_ticks: 100 },
+            ));
         }
         if !start {
             return Ok(Command::Attack(AttackCommand::Stop { agents: self.agents.clone() }));
@@ -124,10 +129,18 @@ impl AttackRequest {
             bail!("start: name the victims (agents)");
         }
         let level = self.level.as_deref().unwrap_or("high");
-        let magnitude = Level::parse(level).with_context(|| format!("level {level:?}: low | medium | high or metres"))?.0;
+        let magnitude =
+            Level::parse(level).with_context(|| format!("level {level:?}: low | medium | high or metres"))?.0;
         let shape_name = self.shape.as_deref().unwrap_or("bias");
-        let shape = Shape::parse(shape_name).with_context(|| format!("shape {shape_name:?}: {}", Shape::NAMES.join(" | ")))?;
-        Ok(Command::Attack(AttackCommand::Start { agents: self.agents.clone(), magnitude, shape, direction: None, ticks: None }))
+        let shape =
+            Shape::parse(shape_name).with_context(|| format!("shape {shape_name:?}: {}", Shape::NAMES.join(" | ")))?;
+        Ok(Command::Attack(AttackCommand::Start {
+            agents: self.agents.clone(),
+            magnitude,
+            shape,
+            direction: None,
+            ticks: None,
+        }))
     }
 }
 
@@ -150,11 +163,17 @@ mod tests {
     #[test]
     fn the_pages_requests_become_the_clis_commands_and_bad_ones_say_why() {
         match request(r#"{"action":"start","agents":[5],"level":"low","shape":"bias"}"#).command(20).expect("ok") {
-            Command::Attack(AttackCommand::Start { agents, magnitude, .. }) => assert_eq!((agents, magnitude), (vec![5], 3.0)),
+            Command::Attack(AttackCommand::Start { agents, magnitude, .. }) => {
+                assert_eq!((agents, magnitude), (vec![5], 3.0))
+            }
             _ => panic!("an attack"),
         }
-        assert!(matches!(request(r#"{"action":"stop"}"#).command(20), Ok(Command::Attack(AttackCommand::Stop { agents })) if agents.is_empty()));
-        assert!(matches!(request(r#"{"action":"start","byzantine":[3]}"#).command(20), Ok(Command::Byzantine(a, ByzantineCommand::Start { .. })) if a == [3]));
+        assert!(
+            matches!(request(r#"{"action":"stop"}"#).command(20), Ok(Command::Attack(AttackCommand::Stop { agents })) if agents.is_empty())
+        );
+        assert!(
+            matches!(request(r#"{"action":"start","byzantine":[3]}"#).command(20), Ok(Command::Byzantine(a, ByzantineCommand::Start { .. })) if a == [3])
+        );
         for (bad, why) in [
             (r#"{"action":"start","agents":[20]}"#, "agent 20"),
             (r#"{"action":"go","agents":[1]}"#, "action"),

@@ -47,16 +47,29 @@ pub fn load(dir: &Path, label: Option<&str>, seed: Option<u64>) -> Result<Replay
             .cloned()
             .with_context(|| format!("{}/ticks.csv has no run with agents", dir.display()))?,
     };
-    let info = summary.runs.get(&label).with_context(|| format!("{}/summary.json has no run {label}", dir.display()))?;
-    let seed = seed.or(summary.seeds.first().copied()).with_context(|| format!("{}/summary.json lists no seeds", dir.display()))?;
-    let rows = table[&label].get(&seed).with_context(|| format!("{}/ticks.csv has no rows of {label} for seed {seed}", dir.display()))?;
+    let info =
+        summary.runs.get(&label).with_context(|| format!("{}/summary.json has no run {label}", dir.display()))?;
+    let seed = seed
+        .or(summary.seeds.first().copied())
+        .with_context(|| format!("{}/summary.json lists no seeds", dir.display()))?;
+    let rows = table[&label]
+        .get(&seed)
+        .with_context(|| format!("{}/ticks.csv has no rows of {label} for seed {seed}", dir.display()))?;
     let path = dir.join("network.json");
-    let networks: Networks = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?)
-        .with_context(|| format!("{} is not a network file", path.display()))?;
+    let networks: Networks = serde_json::from_str(
+        &std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?,
+    )
+    .with_context(|| format!("{} is not a network file", path.display()))?;
     let variant = info.variant.clone().unwrap_or_default();
-    let network = networks.get(&variant).and_then(|v| v.get(&seed)).with_context(|| format!("{}: no network of seed {seed}", path.display()))?;
+    let network = networks
+        .get(&variant)
+        .and_then(|v| v.get(&seed))
+        .with_context(|| format!("{}: no network of seed {seed}", path.display()))?;
     // The truth only from the very world the results came from.
-    let world = World::draw(&info.config, seed).ok().filter(|w| w.positions.iter().zip(&network.positions).all(|(a, b)| a.as_slice() == b.as_slice()) && w.positions.len() == network.positions.len());
+    let world = World::draw(&info.config, seed).ok().filter(|w| {
+        w.positions.iter().zip(&network.positions).all(|(a, b)| a.as_slice() == b.as_slice())
+            && w.positions.len() == network.positions.len()
+    });
     let edges = telemetry::edges(&network.adjacency);
     let mut by_tick: BTreeMap<u32, Vec<&TickRow>> = BTreeMap::new();
     // A gap's row has no estimate: in its frame the agent has not reported.
@@ -111,8 +124,11 @@ pub fn load(dir: &Path, label: Option<&str>, seed: Option<u64>) -> Result<Replay
             };
         }
         let means: Vec<f64> = sums.iter().filter(|(_, k)| *k > 0).map(|(s, k)| s / *k as f64).collect();
-        let ids = |keep: &dyn Fn(&AgentTelemetry) -> bool| agents.iter().filter(|a| keep(a)).map(|a| a.id).collect::<Vec<u32>>();
-        let suspected: std::collections::BTreeSet<u32> = agents.iter().filter(|a| !a.lying).flat_map(|a| a.suspects.iter().copied()).collect();
+        let ids = |keep: &dyn Fn(&AgentTelemetry) -> bool| {
+            agents.iter().filter(|a| keep(a)).map(|a| a.id).collect::<Vec<u32>>()
+        };
+        let suspected: std::collections::BTreeSet<u32> =
+            agents.iter().filter(|a| !a.lying).flat_map(|a| a.suspects.iter().copied()).collect();
         frames.push(Telemetry {
             schema: SCHEMA,
             run: label.clone(),
@@ -132,5 +148,13 @@ pub fn load(dir: &Path, label: Option<&str>, seed: Option<u64>) -> Result<Replay
             network_tick: tick,
         });
     }
-    Ok(Replay { dir: dir.display().to_string(), scenario: summary.scenario, runs: with_agents, run: label, seed, has_truth: world.is_some(), frames })
+    Ok(Replay {
+        dir: dir.display().to_string(),
+        scenario: summary.scenario,
+        runs: with_agents,
+        run: label,
+        seed,
+        has_truth: world.is_some(),
+        frames,
+    })
 }

@@ -46,8 +46,16 @@ pub fn router(app: App) -> Router {
 
 /// The token from `?token=` or `Authorization: Bearer`.
 fn given_token(request: &Request) -> Option<String> {
-    let from_query = request.uri().query().and_then(|q| q.split('&').find_map(|kv| kv.strip_prefix("token=")).map(str::to_string));
-    let from_header = || request.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer ")).map(str::to_string);
+    let from_query =
+        request.uri().query().and_then(|q| q.split('&').find_map(|kv| kv.strip_prefix("token=")).map(str::to_string));
+    let from_header = || {
+        request
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .map(str::to_string)
+    };
     from_query.or_else(from_header)
 }
 
@@ -68,8 +76,12 @@ async fn page() -> impl IntoResponse {
 
 async fn info(State(app): State<App>) -> Json<serde_json::Value> {
     Json(match app.source.as_ref() {
-        Source::Live(feed) => json!({ "mode": "live", "run": feed.target.run, "endpoint": feed.target.endpoints.join(", "), "endpoints": feed.target.endpoints }),
-        Source::Replay(r) => json!({ "mode": "replay", "run": r.run, "runs": r.runs, "seed": r.seed, "dir": r.dir, "scenario": r.scenario, "ticks": r.frames.len(), "has_truth": r.has_truth }),
+        Source::Live(feed) => {
+            json!({ "mode": "live", "run": feed.target.run, "endpoint": feed.target.endpoints.join(", "), "endpoints": feed.target.endpoints })
+        }
+        Source::Replay(r) => {
+            json!({ "mode": "replay", "run": r.run, "runs": r.runs, "seed": r.seed, "dir": r.dir, "scenario": r.scenario, "ticks": r.frames.len(), "has_truth": r.has_truth })
+        }
     })
 }
 
@@ -94,7 +106,9 @@ async fn events(State(app): State<App>) -> Response {
     let first = feed.latest.lock().unwrap_or_else(|p| p.into_inner()).clone();
     // A page that falls behind skips the ticks it missed rather than lagging further.
     let later = BroadcastStream::new(feed.ticks.subscribe()).filter_map(Result::ok);
-    let stream = tokio_stream::iter(first).chain(later).map(|text| Ok::<_, std::convert::Infallible>(Event::default().data(text.as_ref())));
+    let stream = tokio_stream::iter(first)
+        .chain(later)
+        .map(|text| Ok::<_, std::convert::Infallible>(Event::default().data(text.as_ref())));
     Sse::new(stream).keep_alive(KeepAlive::default()).into_response()
 }
 
@@ -104,7 +118,11 @@ async fn attack(State(app): State<App>, Json(request): Json<AttackRequest>) -> R
     };
     let agents = feed.agents.load(std::sync::atomic::Ordering::Relaxed);
     if agents == 0 {
-        return (StatusCode::SERVICE_UNAVAILABLE, Json(json!({ "error": "no telemetry yet: the run's size is unknown" }))).into_response();
+        return (
+            StatusCode::SERVICE_UNAVAILABLE,
+            Json(json!({ "error": "no telemetry yet: the run's size is unknown" })),
+        )
+            .into_response();
     }
     let command = match request.command(agents) {
         Ok(c) => c,

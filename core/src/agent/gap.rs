@@ -116,7 +116,13 @@ impl Agent {
     /// instead of at the prediction. Linearised tens of metres off, their information would
     /// mislead the first ticks; the prior keeps its mean and grown covariance, whose
     /// correlations let the ranges correct the stale velocity too.
-    pub(super) fn dkf_reacquisition(&self, inbox: &Inbox, predicted: &State, covariance: &nalgebra::Matrix6<f64>, sigma_r: f64) -> Option<State> {
+    pub(super) fn dkf_reacquisition(
+        &self,
+        inbox: &Inbox,
+        predicted: &State,
+        covariance: &nalgebra::Matrix6<f64>,
+        sigma_r: f64,
+    ) -> Option<State> {
         let fixed = self.fix_after_gap(inbox)?;
         let fix_covariance = fixed.unit_covariance * (sigma_r * sigma_r);
         let predicted_position = covariance.fixed_view::<3, 3>(0, 0).into_owned();

@@ -8,8 +8,8 @@
 
 use super::*;
 use crate::bias::BiasTracker;
-use crate::cross_check;
 use crate::config::ConsensusWeights;
+use crate::cross_check;
 use crate::information::{self, Information};
 use nalgebra::{Matrix6, Vector3};
 
@@ -36,7 +36,13 @@ pub(super) struct Filter {
 
 impl Filter {
     /// `neighbours` in ascending id order; `eps` is the uniform weight.
-    pub(super) fn new(params: InformationParams, position: Vector3<f64>, neighbours: &[Neighbour], eps: f64, initial: &State) -> Option<Filter> {
+    pub(super) fn new(
+        params: InformationParams,
+        position: Vector3<f64>,
+        neighbours: &[Neighbour],
+        eps: f64,
+        initial: &State,
+    ) -> Option<Filter> {
         let covariance = information::prior_covariance(params.x0_sigma);
         let pair = Information::of_estimate(initial, &covariance, 1.0 / f64::from(params.agents))?;
         let degree = neighbours.len() as u32;
@@ -48,7 +54,17 @@ impl Filter {
             })
             .collect();
         let neighbour_positions = neighbours.iter().map(|n| n.position).collect();
-        Some(Filter { params, position, neighbour_positions, weights, covariance, pair, predicted: (*initial, covariance), cusum: 0.0, bias: BiasTracker::default() })
+        Some(Filter {
+            params,
+            position,
+            neighbour_positions,
+            weights,
+            covariance,
+            pair,
+            predicted: (*initial, covariance),
+            cusum: 0.0,
+            bias: BiasTracker::default(),
+        })
     }
 }
 
@@ -117,8 +133,12 @@ impl Agent {
         // The neighbours' ranges (each clean to this agent, or attacked only in its owner's
         // channel) tell a wrong range from a wrong prediction: when the target manoeuvres,
         // every range disagrees with the prediction, and none may be flagged for it.
-        let other_ranges: Vec<(Vector3<f64>, f64)> = inbox.ranges().iter().zip(&filter.neighbour_positions).filter_map(|(r, p)| Some((*p, (*r)?))).collect();
-        let mut others: Vec<f64> = other_ranges.iter().filter_map(|(p, r)| information::range_nis(&at, &covariance, p, *r, params.sigma_r)).collect();
+        let other_ranges: Vec<(Vector3<f64>, f64)> =
+            inbox.ranges().iter().zip(&filter.neighbour_positions).filter_map(|(r, p)| Some((*p, (*r)?))).collect();
+        let mut others: Vec<f64> = other_ranges
+            .iter()
+            .filter_map(|(p, r)| information::range_nis(&at, &covariance, p, *r, params.sigma_r))
+            .collect();
         let typical = median(&mut others);
         // A stale prediction that a fix replaced is not trusted either.
         let prediction_trusted = !reacquired && typical.is_none_or(|m| m <= PREDICTION_GUARD);
@@ -127,7 +147,8 @@ impl Agent {
         // some ranges see and others do not, which their median does not catch.
         let start = Vector3::new(at[0], at[1], at[2]);
         let fit = cross_check::fit_position_robust(&start, &other_ranges, params.sigma_r, params.nis_threshold);
-        let check = fit.as_ref().zip(range).and_then(|(f, r)| cross_check::check_range(f, &filter.position, r, params.sigma_r));
+        let check =
+            fit.as_ref().zip(range).and_then(|(f, r)| cross_check::check_range(f, &filter.position, r, params.sigma_r));
         let cross = check.map(|c| c.nis());
         let mut flagged = false;
         // What was held against the threshold, reported as the tick's statistic.
@@ -167,7 +188,9 @@ impl Agent {
                 // their error; the prediction, the network's, tells).
                 let correction = filter.bias.flagged(check.as_ref(), params.nis_threshold);
                 correction.map(|c| (r - c.bias, variance + c.variance)).filter(|(r, v)| {
-                    prediction_trusted && information::range_nis(&at, &covariance, &filter.position, *r, v.sqrt()).is_some_and(|n| n <= params.nis_threshold)
+                    prediction_trusted
+                        && information::range_nis(&at, &covariance, &filter.position, *r, v.sqrt())
+                            .is_some_and(|n| n <= params.nis_threshold)
                 })
             }
             _ => None,
@@ -176,7 +199,8 @@ impl Agent {
             filter.bias.clean();
         }
         let compensated = flagged && usable.is_some();
-        let measured = usable.and_then(|(r, v)| information::range_information_with_variance(&at, &filter.position, r, v));
+        let measured =
+            usable.and_then(|(r, v)| information::range_information_with_variance(&at, &filter.position, r, v));
         filter.pair = match &measured {
             Some(info) => prior.add(info),
             None => prior,
@@ -206,10 +230,14 @@ impl Agent {
                 information::consensus_step(&filter.pair, inbox.information(), eps)
             } else {
                 let weights = &filter.weights;
-                information::weighted_consensus_step(&filter.pair, inbox.information_by_slot().map(|(slot, pair)| (pair, weights[slot])))
+                information::weighted_consensus_step(
+                    &filter.pair,
+                    inbox.information_by_slot().map(|(slot, pair)| (pair, weights[slot])),
+                )
             };
         } else {
-            let neighbours: Vec<Information> = inbox.information_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, p)| p).collect();
+            let neighbours: Vec<Information> =
+                inbox.information_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, p)| p).collect();
             let trim = self.trim_after_exclusion();
             let filter = self.filter();
             filter.pair = crate::resilient::information_step(&filter.pair, &neighbours, eps, trim);

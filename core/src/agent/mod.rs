@@ -14,8 +14,8 @@ use crate::config::FMode;
 use crate::consensus::{self, Hull};
 use crate::detector;
 use crate::estimator::{self, Innovation};
-use crate::inbox::Inbox;
 use crate::ids::{AgentId, Round, Tick};
+use crate::inbox::Inbox;
 use crate::multilateration::Geometry;
 use crate::ncv::{self, State};
 use crate::toa::Measurement;
@@ -149,7 +149,10 @@ impl Agent {
         let mu_all_rows = estimator::step_size(params.step, &geometry, &all_rows);
         let degree = neighbours.len();
         let filter = match &params.information {
-            Some(p) => Some(information::Filter::new(*p, position, &neighbours, params.eps, &initial_estimate).ok_or(SetupError::NonFiniteEstimate(id))?),
+            Some(p) => Some(
+                information::Filter::new(*p, position, &neighbours, params.eps, &initial_estimate)
+                    .ok_or(SetupError::NonFiniteEstimate(id))?,
+            ),
             None => None,
         };
         let mut agent = Agent {
@@ -469,7 +472,11 @@ impl Agent {
     /// The (tick, stage) that follows the current one.
     fn next_key(&self) -> (u32, u32) {
         if !self.started {
-            if self.stage < self.params.rounds { (0, self.stage + 1) } else { (1, 0) }
+            if self.stage < self.params.rounds {
+                (0, self.stage + 1)
+            } else {
+                (1, 0)
+            }
         } else if self.stage < self.params.rounds {
             (self.tick.0, self.stage + 1)
         } else {

@@ -90,7 +90,9 @@ pub struct TickReport {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Event {
     /// The start-up phase is over: `f^(0)` is known and tick 1 can take measurements.
-    Started { f_hat: f64 },
+    Started {
+        f_hat: f64,
+    },
     Tick(TickReport),
 }
 

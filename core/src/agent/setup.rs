@@ -112,7 +112,15 @@ impl Neighbour {
     /// Agent `i`'s neighbours in `graph` with their positions and degrees, as the simulator
     /// and the runtime both tell an agent of them.
     pub fn all_of(graph: &Graph, positions: &[Vector3<f64>], i: usize) -> Vec<Neighbour> {
-        graph.neighbours(i).iter().map(|&j| Neighbour { id: AgentId(j), position: positions[j as usize], degree: graph.degree(j as usize) as u32 }).collect()
+        graph
+            .neighbours(i)
+            .iter()
+            .map(|&j| Neighbour {
+                id: AgentId(j),
+                position: positions[j as usize],
+                degree: graph.degree(j as usize) as u32,
+            })
+            .collect()
     }
 }
 

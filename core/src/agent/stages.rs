@@ -55,7 +55,11 @@ impl Agent {
     fn merge_hulls(&mut self, inbox: &Inbox) {
         let f = self.params.resilient_f as usize;
         // The trusted hulls are gathered before `self.hull` is borrowed for the merge.
-        let trusted: Vec<Hull> = if f == 0 { Vec::new() } else { inbox.hulls_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, h)| *h).collect() };
+        let trusted: Vec<Hull> = if f == 0 {
+            Vec::new()
+        } else {
+            inbox.hulls_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, h)| *h).collect()
+        };
         let trim = self.trim_after_exclusion();
         let Some(hull) = self.hull.as_mut() else { return };
         if f == 0 {
@@ -80,7 +84,8 @@ impl Agent {
         // F = 0 keeps its own sum in ascending neighbour id (the trimmed mean sums in sorted
         // order): the runs without resilient consensus keep their bits.
         let adopted = if f == 0 {
-            let (sum, count) = inbox.estimates_at(last, self.params.dt).fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
+            let (sum, count) =
+                inbox.estimates_at(last, self.params.dt).fold((State::zeros(), 0usize), |(s, c), e| (s + e, c + 1));
             (count > 0).then(|| sum / count as f64)
         } else {
             // A liar among them must not set the estimate of an agent that has none to trust.
@@ -205,7 +210,8 @@ impl Agent {
             self.estimate = if f == 0 {
                 consensus::consensus_step(&self.estimate, inbox.estimates(), self.params.eps)
             } else {
-                let neighbours: Vec<State> = inbox.estimates_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, x)| *x).collect();
+                let neighbours: Vec<State> =
+                    inbox.estimates_by_slot().filter(|(slot, _)| self.trusted(*slot)).map(|(_, x)| *x).collect();
                 resilient::wmsr_step(&self.estimate, &neighbours, self.params.eps, self.trim_after_exclusion())
             };
             self.merge_hulls(inbox);
@@ -232,7 +238,13 @@ impl Agent {
             mismatch_used: outcome.mismatch_used,
             error_bound: self.error_bound,
             messages_missed: outcome.messages_missed,
-            suspects: outcome.suspected.iter().enumerate().filter(|(_, s)| **s).map(|(slot, _)| self.neighbours[slot]).collect(),
+            suspects: outcome
+                .suspected
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| **s)
+                .map(|(slot, _)| self.neighbours[slot])
+                .collect(),
             reacquired: outcome.reacquired,
         }));
         self.estimate_of = self.tick;

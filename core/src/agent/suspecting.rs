@@ -14,7 +14,8 @@ impl Agent {
         if self.stage == 1 {
             let estimates = match &self.filter {
                 Some(filter) => filter.pair.state().map(|own| {
-                    let implied = inbox.information_by_slot().filter_map(|(slot, pair)| Some((slot, pair.state()?))).collect();
+                    let implied =
+                        inbox.information_by_slot().filter_map(|(slot, pair)| Some((slot, pair.state()?))).collect();
                     (own, implied)
                 }),
                 None => Some((self.estimate, inbox.estimates_by_slot().map(|(slot, x)| (slot, *x)).collect())),
@@ -24,9 +25,11 @@ impl Agent {
             }
         }
         let p = &self.params;
-        let first_hull_round = p.f_mode == FMode::Distributed && p.hull_rounds > 0 && self.stage == p.rounds + 1 - p.hull_rounds;
+        let first_hull_round =
+            p.f_mode == FMode::Distributed && p.hull_rounds > 0 && self.stage == p.rounds + 1 - p.hull_rounds;
         if let (true, Some(own)) = (first_hull_round, self.hull) {
-            let (slots, diameters): (Vec<usize>, Vec<f64>) = inbox.hulls_by_slot().map(|(slot, h)| (slot, h.diameter())).unzip();
+            let (slots, diameters): (Vec<usize>, Vec<f64>) =
+                inbox.hulls_by_slot().map(|(slot, h)| (slot, h.diameter())).unzip();
             for (slot, out) in slots.into_iter().zip(suspicion::outlying_diameters(own.diameter(), &diameters)) {
                 self.outcome.suspected[slot] |= out;
             }

@@ -11,7 +11,10 @@ fn read(keys: serde_json::Value) -> Result<Config, ConfigError> {
 fn errors_name_the_key_on_every_kind_of_error() {
     let err = read(json!({"pp": 0.3})).expect_err("unknown");
     assert!(err.key == "pp" && err.message.starts_with("unknown key `pp`; the keys here are `agents`, `p`,"), "{err}");
-    assert_eq!(read(json!({"p": "x"})).expect_err("type"), ConfigError::new("p", "expected a number, found string \"x\""));
+    assert_eq!(
+        read(json!({"p": "x"})).expect_err("type"),
+        ConfigError::new("p", "expected a number, found string \"x\"")
+    );
     let err = read(json!({"step": "two"})).expect_err("name");
     assert!(err.key == "step" && err.message.contains("`inv_lmax` or `one`"), "{err}");
     assert_eq!(read(json!({"attack": {"nope": 1}})).expect_err("attack key").key, "attack.nope");
@@ -20,7 +23,10 @@ fn errors_name_the_key_on_every_kind_of_error() {
     let err = read(json!({"attack": {"levels": ["low", "huge"]}})).expect_err("level");
     assert!(err.key == "attack.levels[1]" && err.message.contains("\"low\""), "{err}");
     assert_eq!(read(json!({"attack": {"direction": [0, 0, 0]}})).expect_err("zero").key, "attack.direction");
-    assert_eq!(read(json!({"target_velocity": [1, 2]})).expect_err("length"), ConfigError::new("target_velocity", "expected [x, y, z], found 2 values"));
+    assert_eq!(
+        read(json!({"target_velocity": [1, 2]})).expect_err("length"),
+        ConfigError::new("target_velocity", "expected [x, y, z], found 2 values")
+    );
     assert_eq!(read(json!({"attack": {"onset": 30}})).expect("valid").attack.onset, 30);
 }
 

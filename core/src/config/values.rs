@@ -82,7 +82,11 @@ impl<'de> Visitor<'de> for LevelVisitor {
     }
 
     fn visit_i64<E: de::Error>(self, metres: i64) -> Result<Level, E> {
-        if metres >= 0 { Ok(Level(metres as f64)) } else { Err(E::invalid_value(de::Unexpected::Signed(metres), &self)) }
+        if metres >= 0 {
+            Ok(Level(metres as f64))
+        } else {
+            Err(E::invalid_value(de::Unexpected::Signed(metres), &self))
+        }
     }
 
     fn visit_u64<E: de::Error>(self, metres: u64) -> Result<Level, E> {
@@ -145,7 +149,9 @@ fn plain_words(message: &str) -> String {
         let known = known.strip_prefix("one of ").unwrap_or(known);
         return format!("unknown key {name}; the keys here are {known}");
     }
-    if let Some((length, expected)) = message.strip_prefix("invalid length ").and_then(|rest| rest.split_once(", expected ")) {
+    if let Some((length, expected)) =
+        message.strip_prefix("invalid length ").and_then(|rest| rest.split_once(", expected "))
+    {
         let expected = match expected {
             "an array of length 3" => "[x, y, z]",
             "an array of length 2" => "two whole numbers",

@@ -159,7 +159,9 @@ fn a_delayed_message_is_released_at_its_time() {
 
 /// The reports a node has emitted since the last call.
 fn reports(node: &mut Node) -> Vec<crate::agent::TickReport> {
-    std::iter::from_fn(|| node.poll_event()).filter_map(|e| if let Event::Tick(r) = e { Some(r) } else { None }).collect()
+    std::iter::from_fn(|| node.poll_event())
+        .filter_map(|e| if let Event::Tick(r) = e { Some(r) } else { None })
+        .collect()
 }
 
 /// The ticks of the reports a node has emitted since the last call.
@@ -202,7 +204,10 @@ fn behind_in_realtime_a_node_finishes_its_tick_then_goes_on_at_the_newest_measur
     for n in nodes.iter_mut() {
         assert_eq!(reported(n), [1, 3], "tick 1 finished and reported, 2 skipped, 3 done");
         let gap = Gap { agent: n.agent().id(), first: Tick(2), last: Tick(2), cause: GapCause::Behind };
-        assert_eq!(std::iter::from_fn(|| n.poll_notice()).collect::<Vec<_>>(), [Notice::Rejoined { from: Tick(2), to: Tick(3) }, Notice::Gap(gap)]);
+        assert_eq!(
+            std::iter::from_fn(|| n.poll_notice()).collect::<Vec<_>>(),
+            [Notice::Rejoined { from: Tick(2), to: Tick(3) }, Notice::Gap(gap)]
+        );
         assert_eq!(n.tick(), Tick(4));
         assert_eq!(n.stats().stages_timed_out, 0, "both went on at the same tick: no one waited");
     }
@@ -224,11 +229,20 @@ fn a_realtime_skip_grows_the_error_bound_by_the_ticks_missed_only() {
     let [first, after_skip] = &reports[..] else { panic!("ticks 1 and 3 reported: {reports:?}") };
     assert_eq!((first.tick, after_skip.tick), (Tick(1), Tick(3)));
     let c = config();
-    assert!(first.error_bound < c.rho0 - 1.0, "tick 1's bound {} is below rho0 {}: the check below tells them apart", first.error_bound, c.rho0);
+    assert!(
+        first.error_bound < c.rho0 - 1.0,
+        "tick 1's bound {} is below rho0 {}: the check below tells them apart",
+        first.error_bound,
+        c.rho0
+    );
     let norm_a = first.threshold / (c.rho0 + first.mismatch_used + c.b_w + c.b_v);
     let grown = norm_a * first.error_bound + c.b_w;
     let expected = norm_a * (grown + after_skip.mismatch_used + c.b_w + c.b_v);
-    assert!((after_skip.threshold - expected).abs() <= 1e-12 * expected, "threshold {} after the skip, {expected} from tick 1's bound", after_skip.threshold);
+    assert!(
+        (after_skip.threshold - expected).abs() <= 1e-12 * expected,
+        "threshold {} after the skip, {expected} from tick 1's bound",
+        after_skip.threshold
+    );
 }
 
 #[test]
@@ -240,7 +254,11 @@ fn in_lockstep_a_later_measurement_abandons_the_tick_in_progress() {
     nodes[0].handle_measurement(Duration::ZERO, measurement(1));
     let _ = std::iter::from_fn(|| nodes[0].poll_notice()).count();
     nodes[0].handle_measurement(Duration::ZERO, measurement(2));
-    assert_eq!(nodes[0].poll_notice(), Some(Notice::Rejoined { from: Tick(1), to: Tick(2) }), "the run went on without it");
+    assert_eq!(
+        nodes[0].poll_notice(),
+        Some(Notice::Rejoined { from: Tick(1), to: Tick(2) }),
+        "the run went on without it"
+    );
     let gap = Gap { agent: AgentId(0), first: Tick(1), last: Tick(1), cause: GapCause::Rejoined };
     assert_eq!(nodes[0].poll_notice(), Some(Notice::Gap(gap)));
     nodes[0].handle_presence(Duration::ZERO, AgentId(1), false);
@@ -279,7 +297,8 @@ fn catching_up_from_a_ticks_last_stage_keeps_the_next_ticks_first_messages() {
     let _ = nodes.iter_mut().map(reported).count();
     // Tick 2 in step up to its last stage.
     while nodes[1].agent().stage() < config().rounds {
-        let sent: Vec<Vec<NeighborMessage>> = nodes.iter_mut().map(|n| std::iter::from_fn(|| n.poll_transmit()).collect()).collect();
+        let sent: Vec<Vec<NeighborMessage>> =
+            nodes.iter_mut().map(|n| std::iter::from_fn(|| n.poll_transmit()).collect()).collect();
         for (from, messages) in sent.iter().enumerate() {
             messages.iter().for_each(|m| nodes[1 - from].handle_neighbour(Duration::ZERO, m));
         }
@@ -349,7 +368,11 @@ fn a_realtime_skip_keeps_the_dkf_covariance() {
     let statistic = skipped_to.statistic.expect("a NIS");
     // Measured: 46.9 (67.5 with the covariance not grown over the missed tick; the prior's
     // covariance: 0.36), against a threshold of 15.1.
-    assert!(skipped_to.flagged && statistic > 40.0, "the bias right after the skip: NIS {statistic}, threshold {}", skipped_to.threshold);
+    assert!(
+        skipped_to.flagged && statistic > 40.0,
+        "the bias right after the skip: NIS {statistic}, threshold {}",
+        skipped_to.threshold
+    );
 }
 
 /// A neighbour's last message can reach an agent after its liveliness token has gone (the

@@ -37,7 +37,8 @@ fn a_trimmed_hull_ignores_f_inflated_hulls() {
 }
 
 fn pair_at(x: f64, weight: f64) -> Information {
-    Information::of_estimate(&State::new(x, x, x, 0.0, 0.0, 0.0), &prior_covariance(5.0), weight).expect("positive definite")
+    Information::of_estimate(&State::new(x, x, x, 0.0, 0.0, 0.0), &prior_covariance(5.0), weight)
+        .expect("positive definite")
 }
 
 #[test]

@@ -4,8 +4,8 @@
 
 use cotrack_core::config::Profile;
 use cotrack_experiment::plan::plan_of;
-use cotrack_experiment::scenario::Algorithm;
 use cotrack_experiment::runs::{run_all, RunResults, SeedResult};
+use cotrack_experiment::scenario::Algorithm;
 use std::path::Path;
 
 pub const SEEDS: &str = "1..=20";
@@ -54,19 +54,28 @@ pub fn mean_and_error(values: &[f64]) -> (f64, f64) {
 pub fn holds_at_least(what: &str, values: &[f64], measured: f64) {
     let (mean, se) = mean_and_error(values);
     eprintln!("{what}: mean {mean:.4}, standard error {se:.4}, measured {measured}");
-    assert!(mean >= measured - 3.0 * se, "{what}: mean {mean:.4} < measured {measured} - 3 x {se:.4}; per seed {values:.3?}");
+    assert!(
+        mean >= measured - 3.0 * se,
+        "{what}: mean {mean:.4} < measured {measured} - 3 x {se:.4}; per seed {values:.3?}"
+    );
 }
 
 /// The mean is within 3 standard errors of the measured value, either way.
 pub fn holds_near(what: &str, values: &[f64], measured: f64) {
     let (mean, se) = mean_and_error(values);
     eprintln!("{what}: mean {mean:.4}, standard error {se:.4}, measured {measured}");
-    assert!((mean - measured).abs() <= 3.0 * se, "{what}: mean {mean:.4} vs measured {measured} +- 3 x {se:.4}; per seed {values:.3?}");
+    assert!(
+        (mean - measured).abs() <= 3.0 * se,
+        "{what}: mean {mean:.4} vs measured {measured} +- 3 x {se:.4}; per seed {values:.3?}"
+    );
 }
 
 /// The mean is at most the measured value plus 3 standard errors.
 pub fn holds_at_most(what: &str, values: &[f64], measured: f64) {
     let (mean, se) = mean_and_error(values);
     eprintln!("{what}: mean {mean:.4}, standard error {se:.4}, measured {measured}");
-    assert!(mean <= measured + 3.0 * se, "{what}: mean {mean:.4} > measured {measured} + 3 x {se:.4}; per seed {values:.3?}");
+    assert!(
+        mean <= measured + 3.0 * se,
+        "{what}: mean {mean:.4} > measured {measured} + 3 x {se:.4}; per seed {values:.3?}"
+    );
 }

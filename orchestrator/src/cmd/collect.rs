@@ -27,6 +27,7 @@ pub fn collect(args: CollectArgs) -> Result<()> {
     if args.process.die_with_parent {
         cotrack_net::process::die_with_parent();
     }
-    let options = CollectOptions { results: args.results, spec: args.spec, no_plots: args.no_plots, timeout_s: args.timeout_s };
+    let options =
+        CollectOptions { results: args.results, spec: args.spec, no_plots: args.no_plots, timeout_s: args.timeout_s };
     collector_process::collect(&args.process.deployment, &args.process.zenoh, options)
 }

@@ -10,7 +10,9 @@ use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Args)]
-#[command(after_help = "Writes compare.md, compare.csv and compare.png. Every scenario runs every chosen algorithm on the same seeds, so the draws (graph, noise, attack) are the same across a row's algorithms.")]
+#[command(
+    after_help = "Writes compare.md, compare.csv and compare.png. Every scenario runs every chosen algorithm on the same seeds, so the draws (graph, noise, attack) are the same across a row's algorithms."
+)]
 pub struct CompareArgs {
     /// Scenario files, e.g. scenarios/default.toml scenarios/case5.toml.
     #[arg(required = true)]
@@ -43,9 +45,11 @@ pub fn run(args: CompareArgs) -> Result<()> {
     let rows = compare::compare(&args.scenarios, &args.seeds, args.profile, &args.set, &args.algorithm, args.quiet)?;
     let mut written = compare::write(&args.out, &rows, &args.seeds)?;
     if let Some(markdown) = &args.update {
-        let text = std::fs::read_to_string(markdown).with_context(|| format!("--update {}: cannot read it", markdown.display()))?;
+        let text = std::fs::read_to_string(markdown)
+            .with_context(|| format!("--update {}: cannot read it", markdown.display()))?;
         let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
-        let updated = compare::replace_section(&text, &compare::markdown(&rows, &args.seeds), &command).with_context(|| format!("--update {}", markdown.display()))?;
+        let updated = compare::replace_section(&text, &compare::markdown(&rows, &args.seeds), &command)
+            .with_context(|| format!("--update {}", markdown.display()))?;
         std::fs::write(markdown, updated).with_context(|| format!("cannot write {}", markdown.display()))?;
         written.push(markdown.clone());
     }

@@ -186,7 +186,10 @@ pub fn run(args: DeployArgs) -> Result<()> {
             let status = if !endpoints.is_empty() {
                 let target = RunAddress { run: w.run.clone(), endpoints, credentials: w.credentials() };
                 cotrack_net::runtime()?.block_on(client::query_status(&target)).map(|s| {
-                    println!("run {} ({}), tick {}; alive {:?}; flagged {:?}; attacked {:?}", s.run, s.mode, s.tick, s.alive, s.flagged, s.attacked);
+                    println!(
+                        "run {} ({}), tick {}; alive {:?}; flagged {:?}; attacked {:?}",
+                        s.run, s.mode, s.tick, s.alive, s.flagged, s.attacked
+                    );
                 })
             } else if w.swarm {
                 Err(anyhow::anyhow!("the stack publishes no port (written with --no-port): its status is in docker service logs {}_collector", w.project))
@@ -196,7 +199,10 @@ pub fn run(args: DeployArgs) -> Result<()> {
             let summary = w.dir.join("results").join("summary.json");
             match status {
                 Err(_) if summary.is_file() => {
-                    println!("the run is over: results in {}", summary.parent().map_or_else(String::new, |p| p.display().to_string()));
+                    println!(
+                        "the run is over: results in {}",
+                        summary.parent().map_or_else(String::new, |p| p.display().to_string())
+                    );
                     Ok(())
                 }
                 other => other,
@@ -208,8 +214,14 @@ pub fn run(args: DeployArgs) -> Result<()> {
 fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
     let agents: Vec<String> = args.agents.iter().map(|n| format!("agents={n}")).collect();
     // Refuse contradictory security flags before anything is resolved or written.
-    if let Some(out) = args.out.as_deref().filter(|o| o.extension().is_some_and(|e| e == "yaml" || e == "yml" || e == "json")) {
-        bail!("--out {}: --out is the deployment's directory (compose.yaml goes inside it): --out {}", out.display(), out.parent().map_or_else(|| ".".to_string(), |p| p.display().to_string()));
+    if let Some(out) =
+        args.out.as_deref().filter(|o| o.extension().is_some_and(|e| e == "yaml" || e == "yml" || e == "json"))
+    {
+        bail!(
+            "--out {}: --out is the deployment's directory (compose.yaml goes inside it): --out {}",
+            out.display(),
+            out.parent().map_or_else(|| ".".to_string(), |p| p.display().to_string())
+        );
     }
     let options = ComposeOptions {
         dir: args.out.clone(),
@@ -238,12 +250,24 @@ fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
     let report = project::write(&plan, &run, &world, &options)?;
     println!("{}", report.summary);
     match report.written {
-        Some(w) => println!("  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline{})", w.file.display(), args.image, if w.swarm { ", on every node" } else { "" }),
+        Some(w) => println!(
+            "  cotrack deploy up {}    (image {}: deploy/build-image.sh builds it offline{})",
+            w.file.display(),
+            args.image,
+            if w.swarm { ", on every node" } else { "" }
+        ),
         None => {
             let dir = args.out.clone().unwrap_or_default();
             let dir = if dir.as_os_str().is_empty() { "DIR".to_string() } else { dir.display().to_string() };
-            println!("  kubectl apply -k {dir}    (image {} on every node, or in a registry the cluster reaches: --image)", args.image);
-            println!("  results: kubectl apply -f {dir}/{} && kubectl cp <namespace>/results-reader:{} ./results", cotrack_compose::k8s::RESULTS_READER, spec::RESULTS);
+            println!(
+                "  kubectl apply -k {dir}    (image {} on every node, or in a registry the cluster reaches: --image)",
+                args.image
+            );
+            println!(
+                "  results: kubectl apply -f {dir}/{} && kubectl cp <namespace>/results-reader:{} ./results",
+                cotrack_compose::k8s::RESULTS_READER,
+                spec::RESULTS
+            );
         }
     }
     Ok(())

@@ -39,7 +39,9 @@ pub enum Checked {
 fn parse_role(text: &str) -> Result<Checked, String> {
     match text {
         "router" => Ok(Checked::Router),
-        _ => Role::parse(text).map(Checked::Process).ok_or_else(|| format!("expected router | agent | target-sim | attacker | collector, found {text}")),
+        _ => Role::parse(text)
+            .map(Checked::Process)
+            .ok_or_else(|| format!("expected router | agent | target-sim | attacker | collector, found {text}")),
     }
 }
 
@@ -73,7 +75,12 @@ fn check(args: &HealthArgs) -> Result<()> {
         let found = match &key {
             None => true,
             Some(key) => {
-                let replies = session.liveliness().get(key).timeout(timeout).await.map_err(|e| anyhow::anyhow!("asking for the liveliness token {key}: {e}"))?;
+                let replies = session
+                    .liveliness()
+                    .get(key)
+                    .timeout(timeout)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("asking for the liveliness token {key}: {e}"))?;
                 let mut found = false;
                 while let Ok(reply) = replies.recv_async().await {
                     found |= reply.result().is_ok();

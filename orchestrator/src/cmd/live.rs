@@ -38,8 +38,16 @@ pub struct UpArgs {
 pub fn up(args: UpArgs) -> Result<()> {
     let (plan, run, world) = args.scenario.one_run(&[])?;
     let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
-    let round_timeout_ms = args.round_timeout_ms.unwrap_or_else(|| cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt));
-    let options = UpOptions { dir: dir.clone(), port: args.port, round_timeout_ms, security: args.security.security(), hosting: args.hosting.hosting(), routers: args.routers };
+    let round_timeout_ms =
+        args.round_timeout_ms.unwrap_or_else(|| cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt));
+    let options = UpOptions {
+        dir: dir.clone(),
+        port: args.port,
+        round_timeout_ms,
+        security: args.security.security(),
+        hosting: args.hosting.hosting(),
+        routers: args.routers,
+    };
     let (state, status) = live::up(&plan.name, &run, &world, &options)?;
     let processes = if args.hosting.agents_per_process > 1 {
         let hosts = match &state {
@@ -51,7 +59,14 @@ pub fn up(args: UpArgs) -> Result<()> {
         "agent processes".to_string()
     };
     let routers = state.endpoints().len();
-    println!("network {} is up: {} {processes}, {routers} router{} on {}, tick {}", state.run(), status.agents, if routers == 1 { "" } else { "s" }, state.endpoints().join(" and "), status.tick);
+    println!(
+        "network {} is up: {} {processes}, {routers} router{} on {}, tick {}",
+        state.run(),
+        status.agents,
+        if routers == 1 { "" } else { "s" },
+        state.endpoints().join(" and "),
+        status.tick
+    );
     println!("  supervised: a process that crashes is restarted (logs/supervisor.log)");
     println!("  cotrack status | cotrack attack start --agents 5,17 --level high | cotrack attack stop | cotrack down");
     println!("  logs: {}", dir.join("logs").display());
@@ -84,7 +99,9 @@ pub fn status(args: StatusArgs) -> Result<()> {
     let status = cotrack_net::runtime()?.block_on(client::query_status(&target))?;
     // What this machine's supervisor restarted (a network of `cotrack up` only).
     let restarts = match Running::load() {
-        Ok(Running::Processes { dir, run, .. }) if run == status.run => Some(cotrack_runtime::supervisor::restarts(&dir)),
+        Ok(Running::Processes { dir, run, .. }) if run == status.run => {
+            Some(cotrack_runtime::supervisor::restarts(&dir))
+        }
         _ => None,
     };
     if args.json {
@@ -101,15 +118,23 @@ pub fn status(args: StatusArgs) -> Result<()> {
     println!("attacked: {} (ground truth, from the attacker's log)", since(&status.attacked, &status.attacked_since));
     println!("suspected: {} (by a neighbour, in its latest report)", since(&status.suspected, &status.suspected_since));
     if !status.byzantine.is_empty() {
-        println!("compromised: {} (ground truth, from their own reports)", since(&status.byzantine, &status.byzantine_since));
+        println!(
+            "compromised: {} (ground truth, from their own reports)",
+            since(&status.byzantine, &status.byzantine_since)
+        );
     }
     match status.running_msee_pos {
         Some(m) => println!("running average position MSEE: {m:.4} m²"),
         None => println!("running average position MSEE: -"),
     }
     match status.recent_msee_pos {
-        Some(m) => println!("position MSEE of the last {} ticks (honest agents): {m:.4} m²", cotrack_runtime::collector::RECENT_TICKS),
-        None => println!("position MSEE of the last {} ticks (honest agents): -", cotrack_runtime::collector::RECENT_TICKS),
+        Some(m) => println!(
+            "position MSEE of the last {} ticks (honest agents): {m:.4} m²",
+            cotrack_runtime::collector::RECENT_TICKS
+        ),
+        None => {
+            println!("position MSEE of the last {} ticks (honest agents): -", cotrack_runtime::collector::RECENT_TICKS)
+        }
     }
     println!("dropped messages: {}", status.dropped_messages);
     let behind = status.network_tick.saturating_sub(status.tick);
@@ -126,11 +151,15 @@ pub fn status(args: StatusArgs) -> Result<()> {
     match restarts.as_deref() {
         Some([]) => println!("restarts: none (the supervisor restarts a process that crashes)"),
         Some(list) => {
-            let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
+            let now =
+                std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
             let named: Vec<String> = list
                 .iter()
                 .map(|r| {
-                    let ago = r.last_restart_unix_s.map(|t| format!(", last {:.0} s ago", (now - t).max(0.0))).unwrap_or_default();
+                    let ago = r
+                        .last_restart_unix_s
+                        .map(|t| format!(", last {:.0} s ago", (now - t).max(0.0)))
+                        .unwrap_or_default();
                     let down = if r.down { ", down now" } else { "" };
                     format!("{} {}x{ago}{down}", r.name, r.restarts)
                 })
@@ -211,9 +240,12 @@ pub fn attack(args: AttackArgs) -> Result<()> {
             let command = ByzantineCommand::Start { strategy, magnitude, pull_ticks };
             return compromise(target, &byzantine, command);
         }
-        AttackArgs::Stop { byzantine, target, .. } if !byzantine.is_empty() => return compromise(target, &byzantine, ByzantineCommand::Stop),
+        AttackArgs::Stop { byzantine, target, .. } if !byzantine.is_empty() => {
+            return compromise(target, &byzantine, ByzantineCommand::Stop)
+        }
         AttackArgs::Start { agents, level, shape, direction, ticks, target, .. } => {
-            let magnitude = Level::parse(&level).with_context(|| format!("--level {level}: low | medium | high or metres"))?.0;
+            let magnitude =
+                Level::parse(&level).with_context(|| format!("--level {level}: low | medium | high or metres"))?.0;
             let direction = match direction {
                 Some(d) if d.len() == 3 && d.iter().any(|v| *v != 0.0) => Some([d[0], d[1], d[2]]),
                 Some(_) => bail!("--direction needs three numbers x,y,z, not all zero"),
@@ -251,8 +283,15 @@ pub fn down(args: DownArgs) -> Result<()> {
     let ours = state.filter(|s| s.run() == target.run);
     match live::down(&target, ours.as_ref())? {
         None => println!("shutdown sent to {}", target.run),
-        Some(stopped) if stopped.killed.is_empty() => println!("network {} is down ({} processes stopped)", target.run, stopped.processes),
-        Some(stopped) => println!("network {} is down; killed {} that did not stop: {:?}", target.run, stopped.killed.len(), stopped.killed),
+        Some(stopped) if stopped.killed.is_empty() => {
+            println!("network {} is down ({} processes stopped)", target.run, stopped.processes)
+        }
+        Some(stopped) => println!(
+            "network {} is down; killed {} that did not stop: {:?}",
+            target.run,
+            stopped.killed.len(),
+            stopped.killed
+        ),
     }
     Ok(())
 }

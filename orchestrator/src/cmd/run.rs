@@ -38,7 +38,10 @@ pub struct RunArgs {
 pub fn run(args: RunArgs) -> Result<()> {
     let plan = args.scenario.plan(&[])?;
     if plan.recorded.is_some() {
-        bail!("{}: cotrack run draws its world from the seed; replay recorded inputs with cotrack sim", args.scenario.scenario.display());
+        bail!(
+            "{}: cotrack run draws its world from the seed; replay recorded inputs with cotrack sim",
+            args.scenario.scenario.display()
+        );
     }
     if plan.seeds.len() > 1 {
         bail!("--seeds: cotrack run runs one seed (--seed N); cotrack sim runs many");
@@ -47,7 +50,15 @@ pub fn run(args: RunArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let runtime = cotrack_net::runtime()?;
     let round_timeout_ms = args.round_timeout_ms.unwrap_or(cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS);
-    let options = NetworkOptions { round_timeout_ms, timeout: Duration::from_secs(args.timeout_s), quiet: args.quiet, security: args.security.security(), extra: &[], hosting: args.hosting.hosting(), routers: 1 };
+    let options = NetworkOptions {
+        round_timeout_ms,
+        timeout: Duration::from_secs(args.timeout_s),
+        quiet: args.quiet,
+        security: args.security.security(),
+        extra: &[],
+        hosting: args.hosting.hosting(),
+        routers: 1,
+    };
     let (results, runs) = runtime.block_on(lockstep::run_plan(&plan, &out, options))?;
     let runtime_info: serde_json::Map<String, serde_json::Value> = runs
         .iter()
@@ -64,7 +75,11 @@ pub fn run(args: RunArgs) -> Result<()> {
     if !args.quiet {
         print!("{}", plan::table(&plan, &results));
         for r in &runs {
-            let dead = if r.dead.is_empty() { String::new() } else { format!(", agents gone (agent, last tick): {:?}", r.dead) };
+            let dead = if r.dead.is_empty() {
+                String::new()
+            } else {
+                format!(", agents gone (agent, last tick): {:?}", r.dead)
+            };
             println!("{}: {} processes, {:.1} s{dead}", r.label, r.processes.unwrap_or_default(), r.wall_s);
         }
         println!("results: {}", out.display());
@@ -74,4 +89,3 @@ pub fn run(args: RunArgs) -> Result<()> {
     }
     Ok(())
 }
-

@@ -1,8 +1,8 @@
 //! `cotrack sim`: a scenario (TOML, or a recorded-inputs JSON file) over one or more seeds.
 
+use crate::args::ScenarioArgs;
 use anyhow::{Context, Result};
 use clap::Args;
-use crate::args::ScenarioArgs;
 use cotrack_experiment::plan::{self, Plan};
 use cotrack_experiment::runs;
 use std::path::PathBuf;
@@ -36,19 +36,18 @@ pub fn run(args: SimArgs) -> Result<()> {
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&plan.name));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     if !args.quiet {
-        eprintln!(
-            "{}: {} run(s) x {} seed(s) -> {}",
-            plan.name,
-            plan.runs.len(),
-            plan.seeds.len(),
-            out.display()
-        );
+        eprintln!("{}: {} run(s) x {} seed(s) -> {}", plan.name, plan.runs.len(), plan.seeds.len(), out.display());
     }
     if let Some(file) = &args.record_inputs {
         plan::record_inputs(file, &plan)?;
     }
     let results = runs::run_all(&plan.runs, &plan.seeds, plan.recorded.as_ref(), args.quiet)?;
-    let figures = plan::write_results(&out, &plan, &results, if args.no_plots { None } else { Some(args.plot_seed.unwrap_or(plan.seeds[0])) })?;
+    let figures = plan::write_results(
+        &out,
+        &plan,
+        &results,
+        if args.no_plots { None } else { Some(args.plot_seed.unwrap_or(plan.seeds[0])) },
+    )?;
     for warning in plan::robustness_warnings(&results) {
         eprintln!("warning: {warning}");
     }

@@ -34,16 +34,25 @@ pub struct WatchArgs {
 
 pub fn run(args: WatchArgs) -> Result<()> {
     if !args.bind.is_loopback() {
-        eprintln!("warning: serving on {} (not loopback): whoever reaches it and has the token can see and attack the run", args.bind);
+        eprintln!(
+            "warning: serving on {} (not loopback): whoever reaches it and has the token can see and attack the run",
+            args.bind
+        );
     }
     let address = SocketAddr::new(args.bind, args.port);
     cotrack_net::runtime()?.block_on(async {
         let source = match &args.results {
             Some(dir) => {
                 if !dir.join("ticks.csv").exists() {
-                    bail!("{}: no ticks.csv there; replay a directory written by cotrack sim or cotrack run", dir.display());
+                    bail!(
+                        "{}: no ticks.csv there; replay a directory written by cotrack sim or cotrack run",
+                        dir.display()
+                    );
                 }
-                Source::Replay(cotrack_watch::replay::load(dir, args.label.as_deref(), args.seed).with_context(|| format!("replaying {}", dir.display()))?)
+                Source::Replay(
+                    cotrack_watch::replay::load(dir, args.label.as_deref(), args.seed)
+                        .with_context(|| format!("replaying {}", dir.display()))?,
+                )
             }
             None => {
                 let target = args.target.resolve()?;
@@ -52,7 +61,9 @@ pub fn run(args: WatchArgs) -> Result<()> {
         };
         let what = match &source {
             Source::Live(feed) => format!("run {} live", feed.target.run),
-            Source::Replay(r) => format!("the replay of {} ({}, seed {}, {} ticks)", r.dir, r.run, r.seed, r.frames.len()),
+            Source::Replay(r) => {
+                format!("the replay of {} ({}, seed {}, {} ticks)", r.dir, r.run, r.seed, r.frames.len())
+            }
         };
         cotrack_watch::serve(address, source, |bound, token| {
             // The token's one appearance: stdout, for the person who started the page. A closed

@@ -35,7 +35,11 @@ impl Watch {
             }
         });
         let line = rx.recv_timeout(Duration::from_secs(30)).expect("cotrack watch printed its address");
-        let url = line.split_whitespace().find(|w| w.starts_with("http://")).unwrap_or_else(|| panic!("no address in {line:?}")).to_string();
+        let url = line
+            .split_whitespace()
+            .find(|w| w.starts_with("http://"))
+            .unwrap_or_else(|| panic!("no address in {line:?}"))
+            .to_string();
         let (base, token) = url.split_once("/?token=").expect("the address carries the token");
         Watch { base: base.to_string(), token: token.to_string(), url, child, _kill: kill }
     }
@@ -88,17 +92,36 @@ fn free_port() -> u16 {
 
 impl Browser {
     pub async fn start() -> Browser {
-        let driver = which("chromedriver").expect("chromedriver is missing: install Debian's chromium and chromium-driver (.ci/run does)");
-        let chromium = which("chromium").expect("chromium is missing: install Debian's chromium and chromium-driver (.ci/run does)");
+        let driver = which("chromedriver")
+            .expect("chromedriver is missing: install Debian's chromium and chromium-driver (.ci/run does)");
+        let chromium = which("chromium")
+            .expect("chromium is missing: install Debian's chromium and chromium-driver (.ci/run does)");
         let port = free_port();
-        let child = Command::new(driver).arg(format!("--port={port}")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("chromedriver starts");
+        let child = Command::new(driver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver starts");
         let kill = KillOnDrop(vec![child.id()]);
         let mut caps = serde_json::Map::new();
-        let args = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1400,1100", "--no-first-run", "--disable-extensions"];
+        let args = [
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-dev-shm-usage",
+            "--window-size=1400,1100",
+            "--no-first-run",
+            "--disable-extensions",
+        ];
         caps.insert("goog:chromeOptions".into(), serde_json::json!({ "binary": chromium, "args": args }));
         let deadline = Instant::now() + Duration::from_secs(30);
         let client = loop {
-            match ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new()).capabilities(caps.clone()).connect(&format!("http://127.0.0.1:{port}")).await {
+            match ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
+                .capabilities(caps.clone())
+                .connect(&format!("http://127.0.0.1:{port}"))
+                .await
+            {
                 Ok(c) => break c,
                 Err(e) if Instant::now() < deadline => {
                     let _ = e;
@@ -128,7 +151,13 @@ impl Browser {
     }
 
     pub async fn click(&self, id: &str) {
-        self.client.find(Locator::Id(id)).await.unwrap_or_else(|e| panic!("#{id}: {e}")).click().await.unwrap_or_else(|e| panic!("click #{id}: {e}"));
+        self.client
+            .find(Locator::Id(id))
+            .await
+            .unwrap_or_else(|e| panic!("#{id}: {e}"))
+            .click()
+            .await
+            .unwrap_or_else(|e| panic!("click #{id}: {e}"));
     }
 
     pub async fn type_into(&self, id: &str, text: &str) {
@@ -166,7 +195,10 @@ pub fn python_with_zenoh() -> PathBuf {
     if !ready.exists() {
         let made = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 -m venv");
         assert!(made.success(), "python3 -m venv {} failed", venv.display());
-        let pip = Command::new(venv.join("bin").join("pip")).args(["install", "--quiet", "eclipse-zenoh==1.10.2", "jsonschema==4.26.0"]).status().expect("pip");
+        let pip = Command::new(venv.join("bin").join("pip"))
+            .args(["install", "--quiet", "eclipse-zenoh==1.10.2", "jsonschema==4.26.0"])
+            .status()
+            .expect("pip");
         assert!(pip.success(), "pip install eclipse-zenoh==1.10.2 jsonschema==4.26.0 failed (the Python package registry must be reachable)");
         std::fs::write(&ready, "").expect("marker");
     }

@@ -20,10 +20,17 @@ pub fn workspace() -> PathBuf {
 pub fn cotrack() -> Command {
     for name in ["cotrack-agent", "cotrack-target-sim", "cotrack-attacker"] {
         let path = Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(name);
-        assert!(path.is_file(), "{} is missing: these tests start the binaries; run `cargo build --release --workspace` first", path.display());
+        assert!(
+            path.is_file(),
+            "{} is missing: these tests start the binaries; run `cargo build --release --workspace` first",
+            path.display()
+        );
     }
     let mut c = Command::new(env!("CARGO_BIN_EXE_cotrack"));
-    c.current_dir(workspace()).env_remove("COTRACK_CREDENTIALS").env_remove("COTRACK_RUN").env_remove("COTRACK_CONNECT");
+    c.current_dir(workspace())
+        .env_remove("COTRACK_CREDENTIALS")
+        .env_remove("COTRACK_RUN")
+        .env_remove("COTRACK_CONNECT");
     c
 }
 
@@ -71,9 +78,7 @@ pub fn alive(pid: u32) -> bool {
 pub fn pids_in(processes_json: &Path) -> Vec<(String, u32)> {
     let text = std::fs::read_to_string(processes_json).unwrap_or_default();
     let list: Vec<serde_json::Value> = serde_json::from_str(&text).unwrap_or_default();
-    list.iter()
-        .filter_map(|p| Some((p["name"].as_str()?.to_string(), p["pid"].as_u64()? as u32)))
-        .collect()
+    list.iter().filter_map(|p| Some((p["name"].as_str()?.to_string(), p["pid"].as_u64()? as u32))).collect()
 }
 
 pub fn all_pids(out: &Path) -> Vec<u32> {
@@ -126,9 +131,15 @@ impl UpNetwork {
     /// The supervisor's PID (first: stopped first, so that it restarts nothing), then every
     /// process of the network now, as the supervisor last recorded them.
     pub fn current_pids(&self) -> Vec<u32> {
-        let state_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&self.state).unwrap_or_default()).unwrap_or_default();
+        let state_json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&self.state).unwrap_or_default()).unwrap_or_default();
         let mut pids: Vec<u32> = state_json["supervisor"].as_u64().map(|p| p as u32).into_iter().collect();
-        pids.extend(state_json["pids"].as_array().map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect::<Vec<_>>()).unwrap_or_default());
+        pids.extend(
+            state_json["pids"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect::<Vec<_>>())
+                .unwrap_or_default(),
+        );
         for (_, pid) in pids_in(&self.dir.join("processes.json")) {
             if !pids.contains(&pid) {
                 pids.push(pid);
@@ -139,7 +150,11 @@ impl UpNetwork {
 
     /// The PID of the process named `name` now.
     pub fn pid_of(&self, name: &str) -> u32 {
-        pids_in(&self.dir.join("processes.json")).into_iter().find(|(n, _)| n == name).map(|(_, p)| p).unwrap_or_else(|| panic!("no process {name} in {}", self.dir.display()))
+        pids_in(&self.dir.join("processes.json"))
+            .into_iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, p)| p)
+            .unwrap_or_else(|| panic!("no process {name} in {}", self.dir.display()))
     }
 
     pub fn cotrack(&self, args: &[&str]) -> Output {
@@ -155,7 +170,12 @@ impl UpNetwork {
     }
 
     /// Polls `cotrack status` until `done` holds (within `limit`, else panics naming `what`).
-    pub fn wait_status(&self, what: &str, limit: Duration, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+    pub fn wait_status(
+        &self,
+        what: &str,
+        limit: Duration,
+        done: impl Fn(&serde_json::Value) -> bool,
+    ) -> serde_json::Value {
         let deadline = std::time::Instant::now() + limit;
         loop {
             let s = self.status();

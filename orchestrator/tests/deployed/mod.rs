@@ -18,7 +18,11 @@ pub fn workspace() -> PathBuf {
 
 /// Runs to completion within `limit`, or is killed (it is ours: we just started it).
 pub fn bounded(mut command: Command, limit: Duration) -> Output {
-    let mut child = command.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap_or_else(|e| panic!("cannot start {command:?}: {e}"));
+    let mut child = command
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {command:?}: {e}"));
     let deadline = Instant::now() + limit;
     while Instant::now() < deadline && matches!(child.try_wait(), Ok(None)) {
         std::thread::sleep(Duration::from_millis(50));
@@ -110,14 +114,27 @@ impl Deployed {
         // From here on, whatever happens, drop removes what was made.
         let swarm = kind == "swarm";
         let scheme = if extra.contains(&"--tls") || (swarm && !extra.contains(&"--insecure")) { "tls" } else { "tcp" };
-        let deployed = Deployed { run: run.clone(), project, dir: dir.clone(), image: image.clone(), port, scheme, swarm, tmp };
+        let deployed =
+            Deployed { run: run.clone(), project, dir: dir.clone(), image: image.clone(), port, scheme, swarm, tmp };
         let mut build = Command::new("bash");
         build.current_dir(workspace()).args(["deploy/build-image.sh", &image]);
         let out = bounded(build, Duration::from_secs(600));
         assert!(out.status.success(), "building {image}: {}", text(&out));
         let port_text = port.to_string();
         let agents_text = agents.to_string();
-        let mut args = vec!["deploy", kind, scenario, "--agents", &agents_text, "--run", &run, "--image", &image, "--port", &port_text];
+        let mut args = vec![
+            "deploy",
+            kind,
+            scenario,
+            "--agents",
+            &agents_text,
+            "--run",
+            &run,
+            "--image",
+            &image,
+            "--port",
+            &port_text,
+        ];
         args.extend(["--out", dir.to_str().expect("utf-8")]);
         args.extend_from_slice(extra);
         let out = bounded(cotrack(&args), Duration::from_secs(30));
@@ -137,8 +154,15 @@ impl Deployed {
     }
 
     pub fn compose(&self, args: &[&str]) -> Output {
-        let mut c = cotrack_compose::project::compose_tool().expect("a compose tool (docker-compose or docker compose)");
-        c.arg("--project-name").arg(&self.project).arg("--project-directory").arg(&self.dir).arg("--file").arg(self.dir.join("compose.yaml")).args(args);
+        let mut c =
+            cotrack_compose::project::compose_tool().expect("a compose tool (docker-compose or docker compose)");
+        c.arg("--project-name")
+            .arg(&self.project)
+            .arg("--project-directory")
+            .arg(&self.dir)
+            .arg("--file")
+            .arg(self.dir.join("compose.yaml"))
+            .args(args);
         bounded(c, Duration::from_secs(120))
     }
 
@@ -172,7 +196,19 @@ impl Deployed {
     /// answers), as the CLI.
     pub fn status(&self) -> Option<Value> {
         let (endpoints, cli) = (format!("{},{}", self.endpoint_of(0), self.endpoint_of(1)), self.credential("cli"));
-        let out = bounded(cotrack(&["status", "--json", "--run", &self.run, "--connect", &endpoints, "--credentials", cli.to_str().expect("utf-8")]), Duration::from_secs(20));
+        let out = bounded(
+            cotrack(&[
+                "status",
+                "--json",
+                "--run",
+                &self.run,
+                "--connect",
+                &endpoints,
+                "--credentials",
+                cli.to_str().expect("utf-8"),
+            ]),
+            Duration::from_secs(20),
+        );
         out.status.success().then(|| serde_json::from_slice(&out.stdout).ok()).flatten()
     }
 
@@ -196,7 +232,12 @@ impl Deployed {
         let collector = self.container("collector");
         let out = docker_within(&["wait", &collector], limit);
         let logs = || text(&self.compose(&["logs", "--no-color", "--tail", "20", "collector", "target-sim"]));
-        assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "0", "the collector did not finish within {limit:?}: {}", logs());
+        assert_eq!(
+            String::from_utf8_lossy(&out.stdout).trim(),
+            "0",
+            "the collector did not finish within {limit:?}: {}",
+            logs()
+        );
         let results = self.dir.join("results");
         assert!(results.join("summary.json").is_file(), "no results: {}", logs());
         results
@@ -209,7 +250,11 @@ impl Drop for Deployed {
             self.remove_stack();
         } else {
             if std::thread::panicking() {
-                eprintln!("--- logs of {} ---\n{}", self.project, text(&self.compose(&["logs", "--no-color", "--tail", "15"])));
+                eprintln!(
+                    "--- logs of {} ---\n{}",
+                    self.project,
+                    text(&self.compose(&["logs", "--no-color", "--tail", "15"]))
+                );
             }
             let _ = self.compose(&["down", "--volumes", "--remove-orphans", "--timeout", "2"]);
         }
@@ -267,7 +312,14 @@ impl Deployed {
         let mut state = String::new();
         while Instant::now() < deadline {
             state = self.task_state("collector");
-            if !state.is_empty() && !state.starts_with("Running") && !state.starts_with("Starting") && !state.starts_with("Preparing") && !state.starts_with("Pending") && !state.starts_with("Assigned") && !state.starts_with("New") {
+            if !state.is_empty()
+                && !state.starts_with("Running")
+                && !state.starts_with("Starting")
+                && !state.starts_with("Preparing")
+                && !state.starts_with("Pending")
+                && !state.starts_with("Assigned")
+                && !state.starts_with("New")
+            {
                 break;
             }
             std::thread::sleep(Duration::from_millis(500));
@@ -305,9 +357,26 @@ pub fn read_json(path: &Path) -> Value {
 
 /// The alg2 rows of `cotrack sim` on case 4 for 8 agents, and its summary of alg2.
 pub fn simulated(dir: &Path) -> (Vec<String>, RunSummary) {
-    let out = bounded(cotrack(&["sim", "scenarios/case4.toml", "--set", "agents=8", "--out", dir.to_str().expect("utf-8"), "--quiet", "--no-plots"]), Duration::from_secs(60));
+    let out = bounded(
+        cotrack(&[
+            "sim",
+            "scenarios/case4.toml",
+            "--set",
+            "agents=8",
+            "--out",
+            dir.to_str().expect("utf-8"),
+            "--quiet",
+            "--no-plots",
+        ]),
+        Duration::from_secs(60),
+    );
     assert!(out.status.success(), "{}", text(&out));
-    let rows = std::fs::read_to_string(dir.join("ticks.csv")).expect("sim").lines().filter(|l| l.starts_with("alg2,")).map(String::from).collect();
+    let rows = std::fs::read_to_string(dir.join("ticks.csv"))
+        .expect("sim")
+        .lines()
+        .filter(|l| l.starts_with("alg2,"))
+        .map(String::from)
+        .collect();
     (rows, alg2_of(dir))
 }
 
@@ -331,7 +400,16 @@ pub fn assert_same_rows(results: &Path, sim_rows: &[String]) {
 pub fn assert_default_equals_sim(tmp: &Path, results: &Path, agents: u32, ticks: usize, sets: &[&str]) {
     let sim = tmp.join("sim");
     let agents_set = format!("agents={agents}");
-    let mut args = vec!["sim", "scenarios/default.toml", "--set", &agents_set, "--out", sim.to_str().expect("utf-8"), "--quiet", "--no-plots"];
+    let mut args = vec![
+        "sim",
+        "scenarios/default.toml",
+        "--set",
+        &agents_set,
+        "--out",
+        sim.to_str().expect("utf-8"),
+        "--quiet",
+        "--no-plots",
+    ];
     args.extend(sets);
     let out = bounded(cotrack(&args), Duration::from_secs(60));
     assert!(out.status.success(), "{}", text(&out));

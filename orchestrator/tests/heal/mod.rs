@@ -40,13 +40,20 @@ pub fn sessions_on(table: &str, port: u16) -> usize {
 
 /// Ticks skipped so far, per agent.
 pub fn skipped(s: &Value) -> BTreeMap<u64, u64> {
-    s["skipped"].as_array().map(|a| a.iter().filter_map(|p| Some((p[0].as_u64()?, p[1].as_u64()?))).collect()).unwrap_or_default()
+    s["skipped"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|p| Some((p[0].as_u64()?, p[1].as_u64()?))).collect())
+        .unwrap_or_default()
 }
 
 /// Per agent (of `agents`), the ticks skipped over the next [`WINDOW`] (after `fault` at its
 /// start), and every agent flagged in a status meanwhile. `status` is `None` while nothing
 /// answers.
-pub fn window(status: &impl Fn() -> Option<Value>, agents: u64, fault: impl FnOnce()) -> (BTreeMap<u64, u64>, Vec<u64>) {
+pub fn window(
+    status: &impl Fn() -> Option<Value>,
+    agents: u64,
+    fault: impl FnOnce(),
+) -> (BTreeMap<u64, u64>, Vec<u64>) {
     let before = skipped(&status().expect("a status before the window"));
     fault();
     let end = Instant::now() + WINDOW;
@@ -60,24 +67,44 @@ pub fn window(status: &impl Fn() -> Option<Value>, agents: u64, fault: impl FnOn
         std::thread::sleep(Duration::from_millis(200));
     }
     let after = skipped(&last.expect("the network answered during the window"));
-    let delta = (0..agents).map(|a| (a, after.get(&a).copied().unwrap_or(0).saturating_sub(before.get(&a).copied().unwrap_or(0)))).collect();
+    let delta = (0..agents)
+        .map(|a| (a, after.get(&a).copied().unwrap_or(0).saturating_sub(before.get(&a).copied().unwrap_or(0))))
+        .collect();
     (delta, flagged)
 }
 
 /// Per agent, the mean of the ticks skipped in several windows without a fault.
 pub fn mean_of(windows: &[&BTreeMap<u64, u64>]) -> BTreeMap<u64, f64> {
     let agents: std::collections::BTreeSet<u64> = windows.iter().flat_map(|w| w.keys().copied()).collect();
-    agents.into_iter().map(|a| (a, windows.iter().map(|w| w.get(&a).copied().unwrap_or(0) as f64).sum::<f64>() / windows.len().max(1) as f64)).collect()
+    agents
+        .into_iter()
+        .map(|a| {
+            (
+                a,
+                windows.iter().map(|w| w.get(&a).copied().unwrap_or(0) as f64).sum::<f64>()
+                    / windows.len().max(1) as f64,
+            )
+        })
+        .collect()
 }
 
 /// Asserts that no agent skipped more than `allowed` ticks beyond what it skipped without a
 /// fault (`quiet`, per agent), and that nobody was flagged.
-pub fn assert_went_on(what: &str, skips: &BTreeMap<u64, u64>, quiet: &BTreeMap<u64, f64>, allowed: u64, flagged: &[u64]) {
+pub fn assert_went_on(
+    what: &str,
+    skips: &BTreeMap<u64, u64>,
+    quiet: &BTreeMap<u64, f64>,
+    allowed: u64,
+    flagged: &[u64],
+) {
     eprintln!("{what}: ticks skipped per agent {skips:?}, without a fault {quiet:?}");
     assert!(flagged.is_empty(), "{what} flagged {flagged:?}");
     for (agent, n) in skips {
         let without = quiet.get(agent).copied().unwrap_or(0.0);
-        assert!(*n as f64 <= without + allowed as f64, "agent {agent} skipped {n} ticks after {what}, {without} without a fault ({allowed} more allowed)");
+        assert!(
+            *n as f64 <= without + allowed as f64,
+            "agent {agent} skipped {n} ticks after {what}, {without} without a fault ({allowed} more allowed)"
+        );
     }
 }
 
@@ -114,7 +141,11 @@ pub fn back_and_20_ticks_on(status: &impl Fn() -> Option<Value>, what: &str, bef
             std::thread::sleep(Duration::from_millis(100));
         }
     };
-    let back = wait(Duration::from_secs(30), &|s| tick_of(s) > before + 5, "a status of a later tick after the routers' return");
+    let back = wait(
+        Duration::from_secs(30),
+        &|s| tick_of(s) > before + 5,
+        "a status of a later tick after the routers' return",
+    );
     let t0 = tick_of(&back);
     wait(Duration::from_secs(20), &|s| tick_of(s) >= t0 + 20, &format!("20 ticks after the return at tick {t0}"))
 }
@@ -130,7 +161,9 @@ pub fn assert_heals_from_outage(status: &impl Fn() -> Option<Value>, agents: usi
     assert!(ids(&after["flagged"]).is_empty(), "{what}: flagged 20 ticks after the return: {after}");
     assert_eq!(ids(&after["alive"]).len(), agents, "{what}: {after}");
     let (now, flagged) = recent(status, 5);
-    eprintln!("{what}: recent MSEE {before:.4} m² before, {now:.4} m² from 20 ticks after the return on; flagged {flagged:?}");
+    eprintln!(
+        "{what}: recent MSEE {before:.4} m² before, {now:.4} m² from 20 ticks after the return on; flagged {flagged:?}"
+    );
     assert!(now < 2.0 * before, "{what}: recent MSEE {now} m² from 20 ticks after the return on, {before} m² before");
     assert!(flagged.is_empty(), "{what}: flagged after the return: {flagged:?}");
 }

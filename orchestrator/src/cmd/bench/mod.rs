@@ -81,7 +81,17 @@ pub fn run(args: BenchArgs) -> Result<()> {
     };
     println!(
         "{:<34} {:>7} {:>6} {:>10} {:>12} {:>16} {:>14} {:>11} {:>9} {:>15} {:>8}",
-        "case", "edges", "maxdeg", "world (s)", "alg2 run (s)", "agent-rounds/s", "messages/s", "dkf run (s)", "dkf/alg2", "one-by-one (s)", "speed-up"
+        "case",
+        "edges",
+        "maxdeg",
+        "world (s)",
+        "alg2 run (s)",
+        "agent-rounds/s",
+        "messages/s",
+        "dkf run (s)",
+        "dkf/alg2",
+        "one-by-one (s)",
+        "speed-up"
     );
     for c in cases {
         let t0 = Instant::now();
@@ -93,7 +103,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
             let mut deliveries = 0;
             for _ in 0..b.repeat.max(1) {
                 let t = Instant::now();
-                deliveries = sim::run_consensus(&world, &c.config, algorithm, delivery).with_context(|| format!("{} ({what})", c.name))?.deliveries;
+                deliveries = sim::run_consensus(&world, &c.config, algorithm, delivery)
+                    .with_context(|| format!("{} ({what})", c.name))?
+                    .deliveries;
                 times.push(t.elapsed().as_secs_f64());
             }
             times.sort_by(f64::total_cmp);

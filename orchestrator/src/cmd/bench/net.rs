@@ -6,15 +6,15 @@
 //! latency is measured through the same router while the network runs. With `--routers 1,2`
 //! every mode also runs with two meshed routers, to measure what the second one costs.
 
-use cotrack_experiment::scenario::{Algorithm, ResolvedRun};
-use cotrack_runtime::lockstep::{network_run, NetworkOptions, NetworkRun};
-use cotrack_runtime::security::Security;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use cotrack_core::config::{Config, Profile};
 use cotrack_core::world::World;
+use cotrack_experiment::scenario::{Algorithm, ResolvedRun};
 use cotrack_net::access::Identity;
 use cotrack_net::keys::Keys;
+use cotrack_runtime::lockstep::{network_run, NetworkOptions, NetworkRun};
+use cotrack_runtime::security::Security;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -107,10 +107,22 @@ async fn one_hop_latency(args: &cotrack_net::ZenohArgs, keys: &Keys, pings: u32)
     let a = cotrack_net::open(args).await?;
     let b = cotrack_net::open(args).await?;
     let (ping_key, pong_key) = (keys.probe("ping"), keys.probe("pong"));
-    let echo = b.declare_publisher(pong_key.clone()).await.map_err(|e| anyhow::anyhow!("the probe's publisher on {pong_key}: {e}"))?;
-    let pings_in = b.declare_subscriber(ping_key.clone()).await.map_err(|e| anyhow::anyhow!("the probe's subscriber on {ping_key}: {e}"))?;
-    let pongs = a.declare_subscriber(pong_key.clone()).await.map_err(|e| anyhow::anyhow!("the probe's subscriber on {pong_key}: {e}"))?;
-    let ping = a.declare_publisher(ping_key.clone()).await.map_err(|e| anyhow::anyhow!("the probe's publisher on {ping_key}: {e}"))?;
+    let echo = b
+        .declare_publisher(pong_key.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("the probe's publisher on {pong_key}: {e}"))?;
+    let pings_in = b
+        .declare_subscriber(ping_key.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("the probe's subscriber on {ping_key}: {e}"))?;
+    let pongs = a
+        .declare_subscriber(pong_key.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("the probe's subscriber on {pong_key}: {e}"))?;
+    let ping = a
+        .declare_publisher(ping_key.clone())
+        .await
+        .map_err(|e| anyhow::anyhow!("the probe's publisher on {ping_key}: {e}"))?;
     let echo_task = tokio::spawn(async move {
         while let Ok(sample) = pings_in.recv_async().await {
             if echo.put(sample.payload().to_bytes().to_vec()).await.is_err() {
@@ -122,7 +134,9 @@ async fn one_hop_latency(args: &cotrack_net::ZenohArgs, keys: &Keys, pings: u32)
     // before that is lost and would count as a missed ping.
     let warm_until = Instant::now() + Duration::from_secs(5);
     loop {
-        ping.put(u32::MAX.to_le_bytes().to_vec()).await.map_err(|e| anyhow::anyhow!("warm-up ping on {ping_key}: {e}"))?;
+        ping.put(u32::MAX.to_le_bytes().to_vec())
+            .await
+            .map_err(|e| anyhow::anyhow!("warm-up ping on {ping_key}: {e}"))?;
         if let Ok(Ok(_)) = tokio::time::timeout(Duration::from_millis(50), pongs.recv_async()).await {
             break;
         }
@@ -156,17 +170,20 @@ async fn probe_args(dir: &Path, security: Security) -> Result<(cotrack_net::Zeno
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    let endpoint = std::fs::read_to_string(&endpoint_file).with_context(|| format!("cannot read {}", endpoint_file.display()))?;
+    let endpoint =
+        std::fs::read_to_string(&endpoint_file).with_context(|| format!("cannot read {}", endpoint_file.display()))?;
     let deployment = cotrack_net::deployment::Deployment::load(&dir.join("deployment.json"))?;
     let keys = Keys::new(&deployment.run).map_err(anyhow::Error::msg)?;
-    let credentials = (security != Security::Open).then(|| cotrack_runtime::secrets::RunSecrets::of(dir, security.tls()).credential(Identity::Probe));
+    let credentials = (security != Security::Open)
+        .then(|| cotrack_runtime::secrets::RunSecrets::of(dir, security.tls()).credential(Identity::Probe));
     let endpoints: Vec<String> = endpoint.lines().map(str::to_string).collect();
     Ok((cotrack_net::ZenohArgs::client_of_any(&endpoints).with_credentials(credentials.as_deref()), keys))
 }
 
 /// Every agent's round times of the run, ms, sorted.
 pub(super) fn round_ms(net: &NetworkRun) -> Vec<f64> {
-    let mut round_ms: Vec<f64> = net.collected.reports.values().flat_map(|r| r.round_us.iter().map(|u| f64::from(*u) / 1e3)).collect();
+    let mut round_ms: Vec<f64> =
+        net.collected.reports.values().flat_map(|r| r.round_us.iter().map(|u| f64::from(*u) / 1e3)).collect();
     round_ms.sort_by(f64::total_cmp);
     round_ms
 }
@@ -198,14 +215,31 @@ struct Measured {
     net: NetworkRun,
 }
 
-fn measure(b: &NetBench, run: &ResolvedRun, world: &World, (mode, routers): (Mode, u32), index: u32) -> Result<Measured> {
+fn measure(
+    b: &NetBench,
+    run: &ResolvedRun,
+    world: &World,
+    (mode, routers): (Mode, u32),
+    index: u32,
+) -> Result<Measured> {
     let dir = std::env::temp_dir().join(format!("cotrack-bench-net-{}-{index}", std::process::id()));
     let security = mode.security();
     let runtime = cotrack_net::runtime()?;
     let cpu_before = children_cpu_s();
     let (net, latency) = runtime.block_on(async {
-        let hosting = cotrack_runtime::network::Hosting { per_process: b.agents_per_process.first().copied().unwrap_or(1), placement: b.placement };
-        let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security, extra: &[Identity::Probe], hosting, routers };
+        let hosting = cotrack_runtime::network::Hosting {
+            per_process: b.agents_per_process.first().copied().unwrap_or(1),
+            placement: b.placement,
+        };
+        let options = NetworkOptions {
+            round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS,
+            timeout: Duration::from_secs(1800),
+            quiet: false,
+            security,
+            extra: &[Identity::Probe],
+            hosting,
+            routers,
+        };
         let network = network_run(run, world, "bench", &dir, options);
         let probe = async {
             let (args, keys) = probe_args(&dir, security).await?;
@@ -213,9 +247,9 @@ fn measure(b: &NetBench, run: &ResolvedRun, world: &World, (mode, routers): (Mod
             tokio::time::sleep(Duration::from_millis(1500)).await;
             // Bounded: a run shorter than the probe ends with its router, and the probe's
             // session would wait for a router that is gone.
-            tokio::time::timeout(Duration::from_secs(60), one_hop_latency(&args, &keys, b.pings))
-                .await
-                .map_err(|_| anyhow::anyhow!("no latency within 60 s: the run probably ended first (more --ticks or --rounds)"))?
+            tokio::time::timeout(Duration::from_secs(60), one_hop_latency(&args, &keys, b.pings)).await.map_err(
+                |_| anyhow::anyhow!("no latency within 60 s: the run probably ended first (more --ticks or --rounds)"),
+            )?
         };
         tokio::join!(network, probe)
     });
@@ -228,13 +262,28 @@ fn measure(b: &NetBench, run: &ResolvedRun, world: &World, (mode, routers): (Mod
     let mut rss_mib: Vec<f64> = net.collected.reports.values().map(|r| r.max_rss_kib as f64 / 1024.0).collect();
     rss_mib.sort_by(f64::total_cmp);
     let ticking_s = ticking_s(&net);
-    Ok(Measured { mode, routers, round_ms, ticks_per_s: f64::from(b.ticks) / ticking_s, startup_s: net.startup_s, cpu_s, wall_s: net.wall_s, rss_mib, latency_ms, net })
+    Ok(Measured {
+        mode,
+        routers,
+        round_ms,
+        ticks_per_s: f64::from(b.ticks) / ticking_s,
+        startup_s: net.startup_s,
+        cpu_s,
+        wall_s: net.wall_s,
+        rss_mib,
+        latency_ms,
+        net,
+    })
 }
 
 /// A variant's name: the mode, and the routers where there are several.
 fn label(mode: Mode, routers: u32) -> String {
     let mode = format!("{mode:?}").to_lowercase();
-    if routers == 1 { mode } else { format!("{mode}/{routers}r") }
+    if routers == 1 {
+        mode
+    } else {
+        format!("{mode}/{routers}r")
+    }
 }
 
 pub fn run(b: NetBench) -> Result<()> {
@@ -257,7 +306,13 @@ pub fn run(b: NetBench) -> Result<()> {
     config.eps = b.eps;
     config.validate().map_err(|e| anyhow::anyhow!("the benchmark's network: {e}"))?;
     let world = World::draw(&config, b.seed).context("drawing the network")?;
-    let run = ResolvedRun { label: "bench".into(), variant: None, algorithm: Algorithm::Alg2, config, profile: Profile::Stable };
+    let run = ResolvedRun {
+        label: "bench".into(),
+        variant: None,
+        algorithm: Algorithm::Alg2,
+        config,
+        profile: Profile::Stable,
+    };
     println!(
         "N = {}, p = {}, L = {}, {} ticks; {} edges, max degree {}; {} agent processes + routers, target-sim, attacker; {} x {}",
         agents,
@@ -293,7 +348,9 @@ pub fn run(b: NetBench) -> Result<()> {
             all.push(one);
         }
     }
-    let per_mode = |(mode, routers): (Mode, u32), f: &dyn Fn(&Measured) -> f64| median(&all.iter().filter(|m| m.mode == mode && m.routers == routers).map(f).collect::<Vec<_>>());
+    let per_mode = |(mode, routers): (Mode, u32), f: &dyn Fn(&Measured) -> f64| {
+        median(&all.iter().filter(|m| m.mode == mode && m.routers == routers).map(f).collect::<Vec<_>>())
+    };
     let round_of = |m: &Measured| percentile(&m.round_ms, 0.5);
     let base = variants[0];
     let base_round = per_mode(base, &round_of);

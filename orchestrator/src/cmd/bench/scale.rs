@@ -32,7 +32,14 @@ pub fn sweep(b: &NetBench) -> Result<()> {
     if b.agents.iter().any(|&n| n < 2) || b.agents_per_process.contains(&0) {
         bail!("--agents must be at least 2 and --agents-per-process at least 1");
     }
-    println!("sweep: N in {:?}, agents per process in {:?} ({} placement), L = {}, {} ticks, {mode:?}, one network each", b.agents, b.agents_per_process, b.placement.name(), b.rounds, b.ticks);
+    println!(
+        "sweep: N in {:?}, agents per process in {:?} ({} placement), L = {}, {} ticks, {mode:?}, one network each",
+        b.agents,
+        b.agents_per_process,
+        b.placement.name(),
+        b.rounds,
+        b.ticks
+    );
     let mut rows = Vec::new();
     for &agents in &b.agents {
         let p = b.p.unwrap_or_else(|| (b.mean_degree / f64::from(agents - 1)).min(1.0));
@@ -44,7 +51,13 @@ pub fn sweep(b: &NetBench) -> Result<()> {
         config.eps = b.eps;
         config.validate().map_err(|e| anyhow::anyhow!("the sweep's network of {agents} agents: {e}"))?;
         let world = World::draw(&config, b.seed).with_context(|| format!("drawing the network of {agents} agents"))?;
-        let run = ResolvedRun { label: "bench".into(), variant: None, algorithm: Algorithm::Alg2, config, profile: Profile::Stable };
+        let run = ResolvedRun {
+            label: "bench".into(),
+            variant: None,
+            algorithm: Algorithm::Alg2,
+            config,
+            profile: Profile::Stable,
+        };
         let mut done = Vec::new();
         for &k in &b.agents_per_process {
             let k = k.min(agents);
@@ -55,7 +68,15 @@ pub fn sweep(b: &NetBench) -> Result<()> {
             let hosting = Hosting { per_process: k, placement: b.placement };
             let groups = placement::place(&world.graph, k as usize, b.placement);
             let dir = std::env::temp_dir().join(format!("cotrack-bench-scale-{}-{agents}-{k}", std::process::id()));
-            let options = NetworkOptions { round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS, timeout: Duration::from_secs(1800), quiet: false, security: mode.security(), extra: &[], hosting, routers: 1 };
+            let options = NetworkOptions {
+                round_timeout_ms: cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS,
+                timeout: Duration::from_secs(1800),
+                quiet: false,
+                security: mode.security(),
+                extra: &[],
+                hosting,
+                routers: 1,
+            };
             let cpu_before = children_cpu_s();
             let net = cotrack_net::runtime()?.block_on(network_run(&run, &world, "scale", &dir, options));
             let cpu_s = children_cpu_s() - cpu_before;

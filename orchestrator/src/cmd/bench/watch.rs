@@ -40,7 +40,8 @@ fn tree(root: u32) -> Vec<u32> {
     for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
         let Some(pid) = entry.file_name().to_str().and_then(|n| n.parse::<u32>().ok()) else { continue };
         let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else { continue };
-        let ppid = stat.rsplit(')').next().and_then(|r| r.split_whitespace().nth(1)).and_then(|p| p.parse::<u32>().ok());
+        let ppid =
+            stat.rsplit(')').next().and_then(|r| r.split_whitespace().nth(1)).and_then(|p| p.parse::<u32>().ok());
         if let Some(ppid) = ppid {
             parents.push((pid, ppid));
         }
@@ -74,13 +75,21 @@ impl Drop for Started {
             let _ = child.wait();
         }
         if self.up {
-            let _ = Command::new(&self.cotrack).arg("down").env("COTRACK_STATE", &self.state).stdout(Stdio::null()).status();
+            let _ = Command::new(&self.cotrack)
+                .arg("down")
+                .env("COTRACK_STATE", &self.state)
+                .stdout(Stdio::null())
+                .status();
         }
     }
 }
 
 fn network_tick(cotrack: &Path, state: &Path) -> Result<u64> {
-    let out = Command::new(cotrack).args(["status", "--json"]).env("COTRACK_STATE", state).output().context("cotrack status")?;
+    let out = Command::new(cotrack)
+        .args(["status", "--json"])
+        .env("COTRACK_STATE", state)
+        .output()
+        .context("cotrack status")?;
     let status: serde_json::Value = serde_json::from_slice(&out.stdout).context("cotrack status --json")?;
     status["tick"].as_u64().context("the status has no tick")
 }
@@ -91,16 +100,28 @@ pub fn run(b: WatchBench) -> Result<()> {
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let state = dir.join("up.json");
     let mut started = Started { cotrack: cotrack.clone(), state: state.clone(), up: false, children: Vec::new() };
-    let up = Command::new(&cotrack).arg("up").arg(&b.scenario).arg("--out").arg(dir.join("up")).env("COTRACK_STATE", &state).stdout(Stdio::null()).status().context("cotrack up")?;
+    let up = Command::new(&cotrack)
+        .arg("up")
+        .arg(&b.scenario)
+        .arg("--out")
+        .arg(dir.join("up"))
+        .env("COTRACK_STATE", &state)
+        .stdout(Stdio::null())
+        .status()
+        .context("cotrack up")?;
     if !up.success() {
         bail!("cotrack up {} failed", b.scenario.display());
     }
     started.up = true;
     let state_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&state).context("the state file")?)?;
-    let run_pids: Vec<u32> = state_json["pids"].as_array().map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect()).unwrap_or_default();
+    let run_pids: Vec<u32> = state_json["pids"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|p| p[1].as_u64().map(|x| x as u32)).collect())
+        .unwrap_or_default();
     let window = Duration::from_secs(b.seconds);
     let measure = |extra: &[u32]| -> Result<(f64, f64, f64)> {
-        let (t0, run0, extra0, at) = (network_tick(&cotrack, &state)?, total_cpu(&run_pids), total_cpu(extra), Instant::now());
+        let (t0, run0, extra0, at) =
+            (network_tick(&cotrack, &state)?, total_cpu(&run_pids), total_cpu(extra), Instant::now());
         std::thread::sleep(window);
         let (t1, run1, extra1) = (network_tick(&cotrack, &state)?, total_cpu(&run_pids), total_cpu(extra));
         let s = at.elapsed().as_secs_f64();
@@ -108,7 +129,13 @@ pub fn run(b: WatchBench) -> Result<()> {
     };
     eprintln!("{} processes of the run; windows of {} s", run_pids.len(), b.seconds);
     let before = measure(&[])?;
-    let mut watch = Command::new(&cotrack).args(["watch", "--port", "0"]).env("COTRACK_STATE", &state).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().context("cotrack watch")?;
+    let mut watch = Command::new(&cotrack)
+        .args(["watch", "--port", "0"])
+        .env("COTRACK_STATE", &state)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .context("cotrack watch")?;
     let stdout = watch.stdout.take().context("watch's stdout")?;
     let watch_pid = watch.id();
     started.children.push(watch);
@@ -117,9 +144,20 @@ pub fn run(b: WatchBench) -> Result<()> {
     reader.read_line(&mut line).context("reading watch's address")?;
     // Whatever else it prints, read and dropped, so that it never writes into a closed pipe.
     std::thread::spawn(move || std::io::copy(&mut reader, &mut std::io::sink()));
-    let url = line.split_whitespace().find(|w| w.starts_with("http://")).with_context(|| format!("no address in {line:?}"))?.to_string();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .with_context(|| format!("no address in {line:?}"))?
+        .to_string();
     let browser = Command::new(&b.browser)
-        .args(["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run", "--window-size=1400,1100"])
+        .args([
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-dev-shm-usage",
+            "--no-first-run",
+            "--window-size=1400,1100",
+        ])
         .arg(format!("--user-data-dir={}", dir.join("browser").display()))
         .arg(&url)
         .stdout(Stdio::null())
@@ -154,7 +192,11 @@ pub fn run(b: WatchBench) -> Result<()> {
     println!("{:<32} {:>16.3} {:>12.2}", "without the page", before.0, before.2);
     println!("{:<32} {:>16.3} {:>12.2}", "with cotrack watch and a page", with_run, with_ticks);
     println!("{:<32} {:>16.3} {:>12.2}", "without the page, again", after.0, after.2);
-    println!("the page adds {:+.1}% to the run's CPU (against the mean of the two windows without; they differ by {:.1}%)", 100.0 * (with_run / baseline - 1.0), 100.0 * (after.0 / before.0 - 1.0).abs());
+    println!(
+        "the page adds {:+.1}% to the run's CPU (against the mean of the two windows without; they differ by {:.1}%)",
+        100.0 * (with_run / baseline - 1.0),
+        100.0 * (after.0 / before.0 - 1.0).abs()
+    );
     println!("besides the run: cotrack watch {:.3} cores, the headless browser {:.3} cores", with_watch, browser_cpu);
     Ok(())
 }
