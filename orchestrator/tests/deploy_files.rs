@@ -1,0 +1,189 @@
+//! What `cotrack deploy` writes, read back without docker: one service per process, locked
+//! down by default, TLS beyond loopback, and errors that say what is wrong; and the process
+//! binaries' exit code on a broken deployment file.
+
+mod common;
+
+use std::process::{Command, Output};
+
+fn cotrack(args: &[&str]) -> Output {
+    common::cotrack().args(args).output().expect("the cotrack binary runs")
+}
+
+fn stderr(output: &Output) -> String {
+    common::stderr(output)
+}
+
+#[test]
+fn deploy_compose_writes_a_self_contained_directory_of_one_service_per_process() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path().join("d");
+    let file = dir.join("compose.yaml");
+    let out = cotrack(&[
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--agents",
+        "5",
+        "--run",
+        "t1",
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let dir = file.parent().expect("dir");
+    for name in [
+        "deployment.json",
+        "zenoh.json5",
+        "router.json5",
+        "results.json",
+        ".env",
+        "secrets/cli.json",
+        "secrets/router-0.json",
+        "secrets/router-1.json",
+        "secrets/router.dict",
+    ] {
+        assert!(dir.join(name).is_file(), "{name} missing");
+    }
+    assert!(dir.join("results").is_dir());
+    let compose: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&file).expect("compose")).expect("compose.yaml is JSON");
+    let services = compose["services"].as_object().expect("services");
+    assert_eq!(services.len(), 5 + 6, "5 agents, two routers, target-sim, attacker, collector, and the cli service");
+    assert_eq!(compose["x-cotrack"]["run"], "t1");
+    let deployment: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("deployment.json")).expect("deployment")).expect("json");
+    assert_eq!(deployment["positions"].as_array().map(Vec::len), Some(5));
+    assert_eq!(
+        (deployment["mode"].as_str(), deployment["ticks"].as_u64(), deployment["algorithm"].as_str()),
+        (Some("lockstep"), Some(200), Some("alg2"))
+    );
+    let spec: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("results.json")).expect("spec")).expect("json");
+    assert_eq!((spec["scenario"].as_str(), spec["label"].as_str()), (Some("case4"), Some("alg2")));
+    assert_eq!(std::fs::read_to_string(dir.join(".env")).expect(".env"), "COMPOSE_PROJECT_NAME=cotrack-t1\n");
+}
+
+/// Which security a deployment gets: locked by default, TLS by default when the router is
+/// reachable beyond loopback, plaintext there only with --insecure, nothing with --open; fresh
+/// credentials each time unless kept.
+#[test]
+fn deploy_compose_locks_down_by_default_and_uses_tls_beyond_loopback() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let write = |name: &str, extra: &[&str]| {
+        let dir = tmp.path().join(name);
+        let file = dir.join("compose.yaml");
+        let mut args = vec![
+            "deploy",
+            "compose",
+            "scenarios/case4.toml",
+            "--agents",
+            "3",
+            "--run",
+            name,
+            "--out",
+            dir.to_str().expect("utf-8"),
+        ];
+        args.extend_from_slice(extra);
+        let out = cotrack(&args);
+        assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+        let compose: serde_json::Value = serde_json::from_slice(&std::fs::read(&file).expect("compose")).expect("json");
+        (compose["x-cotrack"]["locked"].as_bool(), compose["x-cotrack"]["tls"].as_bool(), stderr(&out))
+    };
+    assert_eq!(write("local", &[]).0, Some(true));
+    assert_eq!(write("local", &[]).1, Some(false), "loopback only: plaintext");
+    assert_eq!(write("wide", &["--bind", "0.0.0.0"]).1, Some(true), "a router reachable from other hosts gets TLS");
+    assert_eq!(write("peer", &["--peer-router", "tls/10.0.0.1:7447"]).1, Some(true));
+    assert_eq!(write("insecure", &["--bind", "0.0.0.0", "--insecure"]).1, Some(false));
+    let (locked, _, warned) = write("open", &["--open"]);
+    assert_eq!(locked, Some(false));
+    assert!(warned.contains("--open"), "an open deployment says so: {warned}");
+    assert!(!tmp.path().join("open").join("secrets").exists(), "an open deployment has no credentials");
+    let cli = |name: &str| {
+        std::fs::read_to_string(tmp.path().join(name).join("secrets").join("cli.json")).expect("cli credential")
+    };
+    let first = cli("wide");
+    write("wide", &["--bind", "0.0.0.0", "--keep-credentials"]);
+    assert_eq!(cli("wide"), first, "--keep-credentials keeps them");
+    write("wide", &["--bind", "0.0.0.0"]);
+    assert_ne!(cli("wide"), first, "written again, the deployment gets fresh credentials");
+    let out = cotrack(&[
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--agents",
+        "3",
+        "--run",
+        "wide",
+        "--insecure",
+        "--keep-credentials",
+        "--out",
+        tmp.path().join("wide").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        !out.status.success() && stderr(&out).contains("TLS"),
+        "kept credentials must match the TLS choice: {}",
+        stderr(&out)
+    );
+    let out = cotrack(&[
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--agents",
+        "3",
+        "--run",
+        "peers",
+        "--peer-router",
+        "tcp/10.0.0.1:7447",
+        "--insecure",
+        "--out",
+        tmp.path().join("peers").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        !out.status.success() && stderr(&out).contains("drop --insecure"),
+        "routers connect over TLS: {}",
+        stderr(&out)
+    );
+}
+
+#[test]
+fn deploy_errors_say_what_is_wrong() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path().join("d");
+    let f = dir.to_str().expect("utf-8");
+    let file = dir.join("compose.yaml");
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["deploy", "compose", "scenarios/case4.toml", "--out", file.to_str().expect("utf-8")],
+            "--out is the deployment's directory",
+        ),
+        (&["deploy", "compose", "scenarios/case4.toml", "--ticks", "5", "--out", f], "--ticks is for --mode realtime"),
+        (&["deploy", "compose", "scenarios/case4.toml", "--algorithm", "ckf", "--out", f], "alg1 | alg2"),
+        (&["deploy", "compose", "scenarios/case4.toml", "--run", "a/b", "--out", f], "--run a/b"),
+        (&["deploy", "compose", "scenarios/missing.toml", "--out", f], "missing.toml"),
+        (&["deploy", "up", tmp.path().to_str().expect("utf-8")], "write one with cotrack deploy compose"),
+    ];
+    for (args, expected) in cases {
+        let out = cotrack(args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(stderr(&out).contains(expected), "{args:?}: {}", stderr(&out));
+    }
+}
+
+/// A process binary given a broken deployment exits 2 (bad input) and says which file.
+#[test]
+fn a_process_with_a_broken_deployment_exits_2_naming_the_file() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let file = tmp.path().join("deployment.json");
+    std::fs::write(&file, "{\"run\": \"x\"}").expect("write");
+    for binary in ["cotrack-agent", "cotrack-target-sim", "cotrack-attacker"] {
+        let path = std::path::Path::new(env!("CARGO_BIN_EXE_cotrack")).with_file_name(binary);
+        let mut args = vec!["--deployment", file.to_str().expect("utf-8"), "-e", "tcp/127.0.0.1:9"];
+        if binary == "cotrack-agent" {
+            args.extend(["--id", "0"]);
+        }
+        let out = Command::new(&path).args(&args).output().expect("runs");
+        assert_eq!(out.status.code(), Some(2), "{binary}: {}", stderr(&out));
+        assert!(stderr(&out).contains("deployment.json"), "{binary}: {}", stderr(&out));
+    }
+}
