@@ -1,8 +1,8 @@
 //! The compose deployment end to end: one container per process on a docker network of the
 //! test's own, built offline from a local base image (deploy/base-image.sh builds it the first
-//! time and leaves it as a cache). Each test builds its own image of the workspace's binaries,
-//! names every image, container and network it makes after cotrack, and removes them all when
-//! it ends, also when it fails. Needs a Docker engine and a compose tool, hence `#[ignore]`:
+//! time and leaves it as a cache). The tests share one image of the workspace's binaries, removed
+//! when the test binary has exited; each names every container and network it makes after
+//! cotrack, and removes them all when it ends, also when it fails. Needs a Docker engine and a compose tool, hence `#[ignore]`:
 //! the README's test command (`.ci/run`) runs them with `--include-ignored`.
 
 mod deployed;

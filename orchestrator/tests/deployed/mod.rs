@@ -8,6 +8,36 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+/// The image of this test binary's deployments, built by the first of them (about 9 s) and
+/// removed once the binary has exited, however it ended: an image per test built the same
+/// binaries again each time.
+pub fn shared_image() -> &'static str {
+    static IMAGE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    IMAGE.get_or_init(|| {
+        let pid = std::process::id().to_string();
+        let image = format!("cotrack:test-{pid}");
+        // First, so that an image half built goes too: a shell that waits for this process to
+        // end (a second at most after it), removes the image and ends itself.
+        Command::new("sh")
+            .args([
+                "-c",
+                r#"while kill -0 "$0" 2>/dev/null; do sleep 1; done; docker image rm -f "$1" >/dev/null 2>&1"#,
+                &pid,
+                &image,
+            ])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("the image's remover starts");
+        let mut build = Command::new("bash");
+        build.current_dir(workspace()).args(["deploy/build-image.sh", &image]);
+        let out = bounded(build, Duration::from_secs(600));
+        assert!(out.status.success(), "building {image}: {}", text(&out));
+        image
+    })
+}
+
 /// One deployment at a time: two networks of 12 containers on two cores would let round
 /// deadlines fire and the lockstep comparison with the simulator mean nothing.
 pub static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -108,7 +138,7 @@ impl Deployed {
         let tmp = tempfile::tempdir().expect("tempdir");
         let run = format!("test-{name}-{}", std::process::id());
         let project = format!("cotrack-{run}");
-        let image = format!("cotrack:{run}");
+        let image = shared_image().to_string();
         let port = free_port_pair();
         let dir = tmp.path().join("deployment");
         // From here on, whatever happens, drop removes what was made.
@@ -116,10 +146,6 @@ impl Deployed {
         let scheme = if extra.contains(&"--tls") || (swarm && !extra.contains(&"--insecure")) { "tls" } else { "tcp" };
         let deployed =
             Deployed { run: run.clone(), project, dir: dir.clone(), image: image.clone(), port, scheme, swarm, tmp };
-        let mut build = Command::new("bash");
-        build.current_dir(workspace()).args(["deploy/build-image.sh", &image]);
-        let out = bounded(build, Duration::from_secs(600));
-        assert!(out.status.success(), "building {image}: {}", text(&out));
         let port_text = port.to_string();
         let agents_text = agents.to_string();
         let mut args = vec![
@@ -265,14 +291,11 @@ impl Drop for Deployed {
             let _ = docker(&["rm", "-f", id]);
         }
         let _ = docker(&["network", "rm", &self.network()]);
-        let _ = docker(&["image", "rm", "-f", &self.image]);
         let still = docker(&["ps", "-aq", "--filter", &label]);
         let networks = docker(&["network", "ls", "-q", "--filter", &format!("name={}", self.network())]);
-        let images = docker(&["image", "ls", "-q", &self.image]);
         if !std::thread::panicking() {
             assert!(still.stdout.trim_ascii().is_empty(), "containers left: {}", text(&still));
             assert!(networks.stdout.trim_ascii().is_empty(), "network left: {}", text(&networks));
-            assert!(images.stdout.trim_ascii().is_empty(), "image left: {}", text(&images));
         }
     }
 }
