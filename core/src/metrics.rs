@@ -4,6 +4,18 @@
 use crate::ncv::State;
 use serde::{Deserialize, Serialize};
 
+/// The median of `values` (sorting them in place): the middle one, or the mean of the two
+/// middle ones; `None` for none.
+pub fn median(values: &mut [f64]) -> Option<f64> {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(values[n / 2]),
+        _ => Some((values[n / 2 - 1] + values[n / 2]) / 2.0),
+    }
+}
+
 /// `(||p^ - p||^2, ||x^ - x||^2)`.
 pub fn squared_errors(estimate: &State, truth: &State) -> (f64, f64) {
     let d = estimate - truth;
@@ -274,6 +286,13 @@ impl Summary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn median_of_odd_even_and_no_values() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        assert_eq!(median(&mut []), None);
+    }
     use approx::assert_relative_eq;
 
     #[test]

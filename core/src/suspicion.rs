@@ -17,14 +17,9 @@ pub const SPREAD_FACTOR: f64 = 6.0;
 /// rounding-sized differences.
 pub const FLOOR_M: f64 = 1.0;
 
+/// The median of a non-empty neighbourhood's values (every caller has two or more).
 fn median(values: &mut [f64]) -> f64 {
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
-    if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        (values[n / 2 - 1] + values[n / 2]) / 2.0
-    }
+    crate::metrics::median(values).unwrap_or(0.0)
 }
 
 /// Which of `values` (the neighbours', in slot order) stand out from the neighbourhood.

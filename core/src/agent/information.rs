@@ -73,17 +73,6 @@ impl Filter {
 /// (about 0.45) stays far below, and which a target that changes its velocity soon exceeds.
 const PREDICTION_GUARD: f64 = 3.84;
 
-/// The median (sorts `values`); `None` for none.
-fn median(values: &mut [f64]) -> Option<f64> {
-    values.sort_by(f64::total_cmp);
-    let n = values.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => Some(values[n / 2]),
-        _ => Some((values[n / 2 - 1] + values[n / 2]) / 2.0),
-    }
-}
-
 impl Agent {
     fn filter(&mut self) -> &mut Filter {
         self.filter.as_mut().expect("the dkf's agent has a filter")
@@ -139,7 +128,7 @@ impl Agent {
             .iter()
             .filter_map(|(p, r)| information::range_nis(&at, &covariance, p, *r, params.sigma_r))
             .collect();
-        let typical = median(&mut others);
+        let typical = crate::metrics::median(&mut others);
         // A stale prediction that a fix replaced is not trusted either.
         let prediction_trusted = !reacquired && typical.is_none_or(|m| m <= PREDICTION_GUARD);
         // The own range against the position the neighbours' ranges alone fix (no prediction

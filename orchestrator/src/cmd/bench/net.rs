@@ -89,9 +89,7 @@ pub(super) fn percentile(sorted: &[f64], q: f64) -> f64 {
 }
 
 fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    percentile(&v, 0.5)
+    cotrack_core::metrics::median(&mut values.to_vec()).unwrap_or(f64::NAN)
 }
 
 pub(super) fn children_cpu_s() -> f64 {
