@@ -21,7 +21,7 @@ pub struct BenchArgs {
 
 #[derive(Subcommand)]
 pub enum BenchWhat {
-    /// The in-process simulator: the presets, or one custom size.
+    /// The in-process simulator: its presets (20 agents at L = 20 and at L = 100, 1000 agents), or one custom size.
     Sim(SimBench),
     /// The distributed runtime: one agent process per agent on loopback, lockstep.
     Net(net::NetBench),
