@@ -136,15 +136,16 @@ fn nothing_refers_to_files_outside_the_repository() {
         return;
     };
     let mut offending = Vec::new();
-    let outside = ["../shared", "DESIGN.md"];
+    // Spelt in pieces, so that this file does not name them itself.
+    let outside = [["..", "/shared"].concat(), ["DESIGN", ".md"].concat()];
     for name in out.stdout.split(|b| *b == 0).filter(|n| !n.is_empty()) {
         let name = String::from_utf8_lossy(name).to_string();
-        if name.starts_with("vendor/") || name == "experiment/tests/docs.rs" {
+        if name.starts_with("vendor/") {
             continue;
         }
         let Ok(text) = std::fs::read_to_string(root.join(&name)) else { continue };
-        for needle in outside {
-            if text.contains(needle) {
+        for needle in &outside {
+            if text.contains(needle.as_str()) {
                 offending.push(format!("{name}: {needle}"));
             }
         }
