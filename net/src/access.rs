@@ -10,6 +10,7 @@
 //! egress `declare_subscriber` on it. A rule matches only keys it includes: a subscription to
 //! `report/*` needs a rule on `report/*`, not on `report/3`.
 
+use crate::channels::Channel;
 use crate::deployment::Deployment;
 use crate::keys::{Keys, Role};
 use serde_json::{json, Value};
@@ -32,6 +33,10 @@ pub enum Identity {
     Cli,
     /// `cotrack bench net`'s latency probe, on keys of its own.
     Probe,
+    /// A wire recorder (`--record-wire`): reads every channel of the run, sends nothing. It
+    /// exists only in a run that records its wire: without it no identity reads every
+    /// agent's neighbour channel.
+    Recorder,
 }
 
 impl Identity {
@@ -45,6 +50,7 @@ impl Identity {
             Identity::Collector => "collector".into(),
             Identity::Cli => "cli".into(),
             Identity::Probe => "probe".into(),
+            Identity::Recorder => "recorder".into(),
         }
     }
 
@@ -209,6 +215,12 @@ fn grants(
         }
         Identity::Probe => {
             vec![grant(In, &[PUT, SUB], vec![keys.probe_all()]), grant(Out, &[PUT, SUB], vec![keys.probe_all()])]
+        }
+        Identity::Recorder => {
+            // Literal keys, as every other row: a subscription's key must be one the
+            // publisher's egress rule names, or the publisher never sends for it.
+            let every: Vec<String> = Channel::every(neighbours).into_iter().map(|c| c.key(keys)).collect();
+            vec![grant(In, &[SUB], every.clone()), grant(Out, &[PUT], every)]
         }
     }
 }

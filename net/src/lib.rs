@@ -1,9 +1,9 @@
 //! cotrack-net: what every cotrack process shares on the wire. zenoh config from zenoh's
 //! usual flags ([`args`]), the run's key expressions ([`keys`]), the runtime's messages and
-//! their strict decoding ([`messages`]), the deployment every process reads ([`deployment`]),
-//! liveliness ([`presence`]), process hygiene ([`process`]), and the locked-down run's
-//! credentials ([`credentials`]) and router access control ([`access`]), and the JSON
-//! telemetry any zenoh client can read ([`telemetry`]).
+//! their strict decoding ([`messages`]), each channel's key and type ([`channels`]), the
+//! deployment every process reads ([`deployment`]), liveliness ([`presence`]), process hygiene
+//! ([`process`]), and the locked-down run's credentials ([`credentials`]) and router access
+//! control ([`access`]), and the JSON telemetry any zenoh client can read ([`telemetry`]).
 //!
 //! ```
 //! let keys = cotrack_net::keys::Keys::new("demo").unwrap();
@@ -19,6 +19,7 @@
 pub mod access;
 pub mod agent_ids;
 pub mod args;
+pub mod channels;
 pub mod credentials;
 pub mod deployment;
 pub mod keys;

@@ -48,12 +48,17 @@ fn password(identity: Identity) -> String {
 
 impl Run {
     async fn start(name: &str) -> Run {
+        Run::start_with(name, &[]).await
+    }
+
+    /// A run whose router also knows `extra` (the recorder of `--record-wire`).
+    async fn start_with(name: &str, extra: &[Identity]) -> Run {
         let run = format!("{name}-{}", std::process::id());
         let deployment = deployment(&run);
         let keys = Keys::new(&run).expect("keys");
         let dir = std::env::temp_dir().join(format!("cotrack-access-{run}"));
         std::fs::create_dir_all(&dir).expect("dir");
-        let identities = Identity::of_run(&deployment, &[]);
+        let identities = Identity::of_run(&deployment, extra);
         let dictionary: String = identities.iter().map(|i| format!("{}:{}\n", i.name(), password(*i))).collect();
         cotrack_net::credentials::write_private(&dir.join("router.dict"), dictionary.as_bytes()).expect("dictionary");
         for identity in &identities {
@@ -369,4 +374,84 @@ async fn an_agent_can_announce_only_itself() {
     tokio::time::sleep(WAIT * 3).await;
     let seen = seen.lock().expect("lock").clone();
     assert_eq!(seen, vec![run.keys.alive(Role::Agent, Some(3))], "only agent 3's own token is seen");
+}
+
+/// `--record-wire`'s recorder reads every channel of the run, literal key by literal key, and
+/// sends on none; a run without it has no such identity, and the collector, which writes
+/// `--record`, reads no agent's neighbour channel either way.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_recorder_reads_every_channel_sends_nothing_and_exists_only_when_asked_for() {
+    let plain = Run::start("no-recorder").await;
+    let stray = plain.dir.join("recorder.json");
+    Credential { user: Identity::Recorder.name(), password: password(Identity::Recorder), tls: None, dictionary: None }
+        .save(&stray)
+        .expect("save");
+    assert!(plain.open(Some(&stray)).await.is_err(), "a recorder opened a session in a run that records no wire");
+    drop(plain);
+
+    let run = Run::start_with("recorder", &[Identity::Recorder]).await;
+    let (me, other) = (3u32, run.neighbours(3)[0]);
+    let k = &run.keys;
+    // (key, its rightful sender, a rightful reader)
+    let channels = [
+        (k.neighbour(me), Identity::Agent(me), Identity::Agent(other)),
+        (k.neighbour_to(me, other), Identity::Agent(me), Identity::Agent(other)),
+        (k.measurement(me), Identity::TargetSim, Identity::Agent(me)),
+        (k.injection(me), Identity::Attacker, Identity::Agent(me)),
+        (k.report(me), Identity::Agent(me), Identity::Collector),
+        (k.truth(), Identity::TargetSim, Identity::Collector),
+        (k.attack_log(), Identity::Attacker, Identity::Collector),
+        (k.announce(), Identity::Attacker, Identity::TargetSim),
+        (k.tick(), Identity::TargetSim, Identity::Attacker),
+        (k.control(), Identity::Cli, Identity::Agent(me)),
+        (k.byzantine(me), Identity::Cli, Identity::Agent(me)),
+        (k.attack_control(), Identity::Cli, Identity::Attacker),
+        (k.telemetry(), Identity::Collector, Identity::Cli),
+    ];
+    let mut sessions: std::collections::BTreeMap<Identity, zenoh::Session> = Default::default();
+    for (_, sender, reader) in &channels {
+        for identity in [*sender, *reader, Identity::Recorder, Identity::Collector] {
+            if let std::collections::btree_map::Entry::Vacant(slot) = sessions.entry(identity) {
+                slot.insert(run.session(identity).await);
+            }
+        }
+    }
+    let mut listeners = Vec::new();
+    for (key, _, reader) in &channels {
+        listeners.push((listen(&sessions[&Identity::Recorder], key).await, listen(&sessions[reader], key).await));
+    }
+    let collector_spying = [
+        listen(&sessions[&Identity::Collector], &k.neighbour(me)).await,
+        listen(&sessions[&Identity::Collector], &k.neighbour_to(me, other)).await,
+    ];
+    let put_all = |from: &dyn Fn(Identity) -> Identity| {
+        let mut puts = Vec::new();
+        for (key, sender, _) in &channels {
+            puts.push((key.clone(), sessions[&from(*sender)].clone()));
+        }
+        async move {
+            let mut publishers = Vec::new();
+            for (key, session) in &puts {
+                publishers.push(session.declare_publisher(key.clone()).await.expect("publisher"));
+            }
+            tokio::time::sleep(WAIT).await;
+            for p in &publishers {
+                for _ in 0..10 {
+                    p.put(b"probe".to_vec()).await.expect("put returns Ok");
+                }
+            }
+        }
+    };
+    put_all(&|sender| sender).await;
+    for ((key, _, reader), (recorder, rightful)) in channels.iter().zip(&listeners) {
+        assert_eq!(settle(rightful).await, 10, "{key} reaches {reader:?}");
+        assert_eq!(settle(recorder).await, 10, "the recorder reads {key}");
+    }
+    for (spy, key) in collector_spying.iter().zip([k.neighbour(me), k.neighbour_to(me, other)]) {
+        assert_eq!(settle(spy).await, 0, "the collector read {key}");
+    }
+    put_all(&|_| Identity::Recorder).await;
+    for ((key, _, reader), (_, rightful)) in channels.iter().zip(&listeners) {
+        assert_eq!(settle(rightful).await, 10, "the recorder sent on {key} to {reader:?}");
+    }
 }
