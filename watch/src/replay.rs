@@ -259,7 +259,7 @@ mod tests {
         let dir = tempfile::tempdir().expect("tempdir");
         cotrack_experiment::plan::write_results(dir.path(), &plan, &results, None).expect("results");
         let file = dir.path().join("case4.mcap");
-        cotrack_experiment::recording::record_plan(&file, &plan, &results, 1).expect("recording");
+        cotrack_experiment::recording::record_plan(&file, &plan, &results, 1, &Default::default()).expect("recording");
         let from_dir = load(dir.path(), Some("alg2"), None).expect("directory");
         let from_file = load(&file, Some("alg2"), None).expect("recording");
         assert_eq!(from_file.runs, from_dir.runs);

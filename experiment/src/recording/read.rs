@@ -12,6 +12,8 @@ pub struct RecordedRun {
     pub truth: Vec<Truth>,
     pub agents: Vec<AgentTicks>,
     pub metrics: Vec<Metrics>,
+    /// The run's wire (`--record-wire`), in log-time order.
+    pub wire: Vec<super::wire::RecordedWire>,
 }
 
 /// A recording read back: its runs in the order they were written.
@@ -47,6 +49,18 @@ pub fn read_bytes(bytes: &[u8]) -> Result<Recording> {
         };
         let entry = &mut recording.runs[index].1;
         let (topic, time, data) = (channel.topic.as_str(), message.log_time, &message.data[..]);
+        if let (Some(run_id), Some(key)) = (channel.metadata.get("run_id"), channel.metadata.get("key")) {
+            let Some(name) = key.strip_prefix(&format!("cotrack/{run_id}/")) else {
+                bail!("{topic}: key {key} is not of run {run_id}");
+            };
+            entry.wire.push(super::wire::RecordedWire {
+                name: name.to_string(),
+                run_id: run_id.clone(),
+                nanos: time,
+                bytes: data.to_vec(),
+            });
+            continue;
+        }
         let schema = channel.schema.as_ref().map_or("", |s| s.name.as_str());
         match schema {
             "cotrack.Setup" => {
@@ -61,6 +75,9 @@ pub fn read_bytes(bytes: &[u8]) -> Result<Recording> {
             "cotrack.Metrics" => entry.metrics.push(parse(data, topic, time)?),
             _ => {}
         }
+    }
+    for (_, run) in &mut recording.runs {
+        run.wire.sort_by_key(|w| w.nanos);
     }
     if recording.runs.is_empty() {
         bail!("it holds no cotrack run (no channel with a `run` in its metadata)");

@@ -27,7 +27,7 @@ fn a_recorded_sim_reads_back_and_replays_to_the_same_rows() {
     assert!(dkf.rows.iter().any(|r| r.attacked), "case 4 attacks the dkf within 60 ticks");
     let dir = tempfile::tempdir().expect("tempdir");
     let file = dir.path().join("case4.mcap");
-    let written = record_plan(&file, &plan, &results, 2).expect("recorded");
+    let written = record_plan(&file, &plan, &results, 2, &Default::default()).expect("recorded");
     assert_eq!(written.ticks, 60 * results.len() as u64);
     // Setup once, then five channels a tick, per run.
     assert_eq!(written.messages, results.len() as u64 * (1 + 5 * 60));
@@ -63,7 +63,7 @@ fn a_replay_refuses_a_recording_with_a_lost_tick() {
     let (plan, results) = case4();
     let dir = tempfile::tempdir().expect("tempdir");
     let file = dir.path().join("case4.mcap");
-    record_plan(&file, &plan, &results, 2).expect("recorded");
+    record_plan(&file, &plan, &results, 2, &Default::default()).expect("recorded");
     let mut recording = read(&file).expect("reads");
     recording.runs[0].1.inputs.remove(17);
     let error = format!("{:#}", replay::replay(&recording).err().expect("a hole"));

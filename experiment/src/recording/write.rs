@@ -15,6 +15,8 @@ pub struct RunToRecord<'a> {
     pub run: &'a ResolvedRun,
     pub world: &'a World,
     pub result: &'a SeedResult,
+    /// What a wire recorder received during the run (`--record-wire`).
+    pub wire: Option<&'a super::wire::WireLog>,
 }
 
 /// What a written recording holds.
@@ -25,6 +27,8 @@ pub struct Written {
     pub messages: u64,
     /// Ticks over all runs.
     pub ticks: u64,
+    /// Of the messages, those of the runs' wire.
+    pub wire_messages: u64,
 }
 
 /// The file's description of itself, in its metadata record `cotrack`.
@@ -44,9 +48,10 @@ struct Channels {
     scene: u16,
 }
 
-struct Recorder<W: std::io::Write + std::io::Seek> {
-    writer: mcap::Writer<W>,
+pub(super) struct Recorder<W: std::io::Write + std::io::Seek> {
+    pub(super) writer: mcap::Writer<W>,
     schemas: BTreeMap<&'static str, u16>,
+    pub(super) wire_schemas: BTreeMap<&'static str, u16>,
     messages: u64,
 }
 
@@ -58,7 +63,7 @@ impl Recorder<BufWriter<std::fs::File>> {
         let options = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).profile("");
         let writer =
             options.create(BufWriter::new(file)).with_context(|| format!("cannot write {}", path.display()))?;
-        let mut recorder = Recorder { writer, schemas: BTreeMap::new(), messages: 0 };
+        let mut recorder = Recorder { writer, schemas: BTreeMap::new(), wire_schemas: BTreeMap::new(), messages: 0 };
         let mut metadata = BTreeMap::from([
             ("format".to_string(), FORMAT.to_string()),
             ("scenario".to_string(), scenario.to_string()),
@@ -115,14 +120,19 @@ fn state(x: &cotrack_core::ncv::State) -> [f64; 6] {
 /// Writes the runs (of one seed) to `path`.
 pub fn write(path: &Path, scenario: &str, description: &str, runs: &[RunToRecord]) -> Result<Written> {
     let mut recorder = Recorder::create(path, scenario, None)?;
-    let mut ticks = 0;
+    let (mut ticks, mut wire_messages) = (0, 0);
     for entry in runs {
         ticks += record_run(&mut recorder, scenario, description, entry)
             .with_context(|| format!("{}: recording {}", path.display(), entry.run.label))?;
+        if let Some(log) = entry.wire {
+            wire_messages += recorder
+                .wire(&entry.run.label, log)
+                .with_context(|| format!("{}: recording the wire of {}", path.display(), entry.run.label))?;
+        }
     }
     recorder.writer.finish().with_context(|| format!("cannot finish {}", path.display()))?;
     let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-    Ok(Written { path: path.to_path_buf(), bytes, messages: recorder.messages, ticks })
+    Ok(Written { path: path.to_path_buf(), bytes, messages: recorder.messages + wire_messages, ticks, wire_messages })
 }
 
 fn record_run<W: std::io::Write + std::io::Seek>(
@@ -131,7 +141,7 @@ fn record_run<W: std::io::Write + std::io::Seek>(
     description: &str,
     entry: &RunToRecord,
 ) -> Result<u64> {
-    let RunToRecord { run, world, result } = *entry;
+    let RunToRecord { run, world, result, .. } = *entry;
     let label = run.label.as_str();
     let channels = Channels {
         setup: recorder.channel(label, messages::SETUP)?,
@@ -227,12 +237,14 @@ fn record_run<W: std::io::Write + std::io::Seek>(
 }
 
 /// Records seed `seed` of every run of a finished plan, each in the world it met (drawn again
-/// from the seed, which gives the same world, or the plan's recorded one).
+/// from the seed, which gives the same world, or the plan's recorded one), and the wire of the
+/// runs `wire` has, by label.
 pub fn record_plan(
     path: &Path,
     plan: &crate::plan::Plan,
     results: &[crate::runs::RunResults],
     seed: u64,
+    wire: &BTreeMap<String, super::wire::WireLog>,
 ) -> Result<Written> {
     let mut worlds = Vec::new();
     for result in results {
@@ -247,7 +259,12 @@ pub fn record_plan(
     let runs: Vec<RunToRecord> = results
         .iter()
         .zip(&worlds)
-        .map(|(result, (world, seed_result))| RunToRecord { run: &result.run, world, result: seed_result })
+        .map(|(result, (world, seed_result))| RunToRecord {
+            run: &result.run,
+            world,
+            result: seed_result,
+            wire: wire.get(&result.run.label),
+        })
         .collect();
     write(path, &plan.name, &plan.description, &runs)
 }
@@ -329,6 +346,6 @@ impl LiveRecording {
     pub fn finish(mut self) -> Result<Written> {
         self.recorder.writer.finish().with_context(|| format!("cannot finish {}", self.path.display()))?;
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
-        Ok(Written { path: self.path, bytes, messages: self.recorder.messages, ticks: self.ticks })
+        Ok(Written { path: self.path, bytes, messages: self.recorder.messages, ticks: self.ticks, wire_messages: 0 })
     }
 }

@@ -64,7 +64,7 @@ pub fn run(args: SimArgs) -> Result<()> {
     let recorded = match &args.record {
         Some(file) => {
             let seed = args.plot_seed.unwrap_or(plan.seeds[0]);
-            Some(cotrack_experiment::recording::record_plan(file, &plan, &results, seed)?)
+            Some(cotrack_experiment::recording::record_plan(file, &plan, &results, seed, &Default::default())?)
         }
         None => None,
     };
