@@ -15,7 +15,8 @@ prints, for each run in the file, the ticks at which agents were flagged and the
                         the JSON Schema the file carries (needs `jsonschema`), the scenes against
                         Foxglove's published SceneUpdate (needs `foxglove-schemas-protobuf`)
 
-Every channel is JSON; docs/src/recordings.md lists the channels and their fields.
+Every channel is JSON but the wire's (`--record-wire`: raw postcard bytes, counted here per
+key and decoded by `cotrack wire FILE`); docs/src/recordings.md lists the channels and fields.
 """
 
 import argparse
@@ -36,6 +37,11 @@ def read(path, only_run=None):
         for schema, channel, message in make_reader(f).iter_messages():
             run = channel.metadata.get("run")
             if run is None or (only_run is not None and run != only_run):
+                continue
+            if "key" in channel.metadata:
+                # The run's wire (--record-wire): raw postcard bytes; `cotrack wire` decodes them.
+                wire = runs.setdefault(run, {}).setdefault("wire", {})
+                wire[channel.metadata["key"]] = wire.get(channel.metadata["key"], 0) + 1
                 continue
             try:
                 body = json.loads(message.data)
@@ -81,6 +87,9 @@ def report(runs, every):
             if m["tick"] % every == 0 or n == len(metrics) - 1:
                 msee = m["msee_pos"]
                 print(f"  {m['tick']:4}  {'-' if msee is None else f'{msee:.6g}'}")
+        wire = entry.get("wire")
+        if wire:
+            print(f"  wire: {sum(wire.values())} messages on {len(wire)} keys (cotrack wire FILE decodes them)")
 
 
 def optional(text):
@@ -140,6 +149,8 @@ def validate(runs, schemas, scenes):
     count = 0
     for run, entry in runs.items():
         for kind, messages in entry.items():
+            if kind == "wire":
+                continue
             messages = [(0, messages)] if kind == "setup" else messages
             name = {"setup": "cotrack.Setup", "inputs": "cotrack.Inputs", "truth": "cotrack.Truth",
                     "agents": "cotrack.AgentTicks", "metrics": "cotrack.Metrics"}[kind]

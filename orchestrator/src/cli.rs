@@ -6,7 +6,7 @@ use std::process::ExitCode;
 /// How `cotrack --help` groups the commands: by where a run happens. Every visible command is
 /// in exactly one group (tested).
 const GROUPS: [(&str, &[&str]); 3] = [
-    ("Experiments in this process", &["sim", "compare", "replay", "report", "bench"]),
+    ("Experiments in this process", &["sim", "compare", "replay", "wire", "report", "bench"]),
     ("A network of processes on this machine", &["run", "up", "status", "watch", "attack", "down"]),
     ("Containers and other machines", &["deploy", "router", "health"]),
 ];
@@ -78,6 +78,8 @@ enum Command {
     Health(crate::cmd::health::HealthArgs),
     /// Run an MCAP recording again from its recorded inputs: the same ticks.csv as the recorded run.
     Replay(crate::cmd::replay::ReplayArgs),
+    /// Decode the wire of an MCAP recording (--record-wire): each message as JSON, or counts per key.
+    Wire(crate::cmd::wire::WireArgs),
     /// Redraw the figures of a results directory from its ticks.csv and network.json.
     Report(crate::cmd::report::ReportArgs),
     /// Measure the simulator's speed.
@@ -119,6 +121,7 @@ pub fn main() -> ExitCode {
         Command::Deploy(args) => crate::cmd::deploy::run(args),
         Command::Health(args) => return crate::cmd::health::run(args),
         Command::Replay(args) => crate::cmd::replay::run(args),
+        Command::Wire(args) => crate::cmd::wire::run(args),
         Command::Report(args) => crate::cmd::report::run(args),
         Command::Bench(args) => crate::cmd::bench::run(args),
     };

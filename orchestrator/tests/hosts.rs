@@ -3,6 +3,8 @@
 //! processes on loopback; every test bounds its time and stops what it started, by PID.
 
 mod common;
+#[path = "recording/wire.rs"]
+mod wire;
 
 use common::{all_pids, assert_all_gone, cotrack, run_bounded, serial, stderr, UpNetwork};
 use std::path::Path;
@@ -15,13 +17,19 @@ fn equal_files(run_dir: &Path, sim_dir: &Path, what: &str) {
     }
 }
 
-fn hosted_run_equals_the_simulation(scenario: &str, sets: &[&str], hosting: &[&str]) -> serde_json::Value {
+/// With `wire`, the run records its wire and the wire is held against the protocol: only the
+/// messages between agents of different hosts are on it.
+fn hosted_run_equals_the_simulation(scenario: &str, sets: &[&str], hosting: &[&str], wire: bool) -> serde_json::Value {
     let tmp = tempfile::tempdir().expect("tempdir");
     let (run_dir, sim_dir) = (tmp.path().join("run"), tmp.path().join("sim"));
+    let recording = tmp.path().join("run.mcap");
     let mut run = cotrack();
     run.args(["run", scenario, "--out", run_dir.to_str().expect("utf-8"), "--quiet", "--no-plots"])
         .args(sets)
         .args(hosting);
+    if wire {
+        run.arg("--record").arg(&recording).arg("--record-wire");
+    }
     let out = run_bounded(run, Duration::from_secs(240));
     assert!(out.status.success(), "cotrack run {hosting:?} failed: {}", stderr(&out));
     assert_all_gone(&all_pids(&run_dir));
@@ -30,6 +38,9 @@ fn hosted_run_equals_the_simulation(scenario: &str, sets: &[&str], hosting: &[&s
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "{}", stderr(&out));
     equal_files(&run_dir, &sim_dir, &format!("{scenario} {hosting:?}"));
+    if wire {
+        wire::assert_wire_is_the_protocols(&recording, &run_dir);
+    }
     let first = std::fs::read_dir(run_dir.join("processes"))
         .expect("processes")
         .next()
@@ -50,6 +61,7 @@ fn agents_hosted_six_per_process_equal_the_simulation() {
         "scenarios/case5.toml",
         &["--set", "ticks=60", "--algorithm", "alg2,dkf"],
         &["--agents-per-process", "6"],
+        true,
     );
     let hosts: Vec<usize> =
         placement["hosts"].as_array().expect("hosts").iter().map(|h| h.as_array().expect("ids").len()).collect();
@@ -59,6 +71,7 @@ fn agents_hosted_six_per_process_equal_the_simulation() {
         "scenarios/byzantine.toml",
         &sets,
         &["--agents-per-process", "6", "--placement", "contiguous"],
+        true,
     );
 }
 
@@ -99,7 +112,8 @@ fn two_hundred_agents_in_four_hosts_equal_the_simulation() {
     let _one = serial();
     let sets =
         ["--set", "agents=200", "--set", "p=0.05", "--set", "rounds=20", "--set", "ticks=20", "--algorithm", "alg2"];
-    let placement = hosted_run_equals_the_simulation("scenarios/default.toml", &sets, &["--agents-per-process", "50"]);
+    let placement =
+        hosted_run_equals_the_simulation("scenarios/default.toml", &sets, &["--agents-per-process", "50"], false);
     assert_eq!(placement["hosts"].as_array().map(Vec::len), Some(4), "{placement}");
     let cut = placement["edges_across_processes"].as_u64().expect("cut");
     assert!(cut > 0 && cut < 987, "{placement}");

@@ -15,7 +15,8 @@ use std::time::{Duration, Instant};
 /// `cotrack run` and `cotrack sim` give the same per-tick estimates, statistics and flags for
 /// every agent, bit for bit (byte-identical ticks.csv and summary.json), for the paper's
 /// algorithms and the dkf on case 4, and for the detecting ones on case 5 (its attacks). The
-/// case 4 run is recorded, and its recording read back and replayed ([`recording`]).
+/// case 4 run is recorded with its wire, and its recording read back and replayed, its wire
+/// held against the protocol ([`recording`]); recording the wire leaves every result as it was.
 const ALL: &str = "alg1,alg2,ckf,dkf";
 const DETECTING: &str = "alg2,dkf";
 
@@ -42,7 +43,7 @@ fn distributed_run_equals_in_process_simulation_case4_and_case5() {
             "--no-plots",
         ]);
         if case == "case4" {
-            run.arg("--record").arg(&recording);
+            run.arg("--record").arg(&recording).arg("--record-wire");
         }
         let out = run_bounded(run, Duration::from_secs(240));
         assert!(out.status.success(), "{case}: cotrack run failed: {}", stderr(&out));
@@ -82,6 +83,7 @@ fn distributed_run_equals_in_process_simulation_case4_and_case5() {
         assert!(a == b, "{case}: summary.json differs");
         if case == "case4" {
             recording::assert_recording_replays(&run_dir, &recording);
+            recording::wire::assert_wire_is_the_protocols(&recording, &run_dir);
         }
     }
 }

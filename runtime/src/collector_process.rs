@@ -169,6 +169,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
                 dead: run::dead_agents(&collected, *ticks),
                 dropped: collector.drops.total(),
                 collected,
+                wire: None,
             };
             let written = write_results(dir, spec, run, world, &net, args.no_plots);
             // The run is over either way: every process of it exits.

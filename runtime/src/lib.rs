@@ -1,9 +1,10 @@
 //! cotrack-runtime: the distributed runtime, below the command line and above the wire. It
 //! starts a run's processes ([`launch`], [`network`]) locked down ([`security`], [`secrets`]),
-//! collects their reports over zenoh ([`collector`]), runs a plan in lockstep with the
-//! simulator's results ([`lockstep`]), is the collector process of networks that run on their
-//! own ([`collector_process`], which publishes each tick as JSON: [`telemetry`]), keeps and stops a network that stays up ([`live`],
-//! [`running`]), and talks to a running network as the CLI ([`client`]).
+//! collects their reports over zenoh ([`collector`]), records their wire ([`wire_recorder`]),
+//! runs a plan in lockstep with the simulator's results ([`lockstep`]), is the collector
+//! process of networks that run on their own ([`collector_process`], which publishes each tick
+//! as JSON: [`telemetry`]), keeps and stops a network that stays up ([`live`], [`running`]),
+//! and talks to a running network as the CLI ([`client`]).
 //!
 //! ```no_run
 //! # async fn f() -> anyhow::Result<()> {
@@ -43,3 +44,4 @@ pub mod secrets;
 pub mod security;
 pub mod supervisor;
 pub mod telemetry;
+pub mod wire_recorder;

@@ -6,11 +6,13 @@
 use crate::collector::{Collected, Collector};
 use crate::network;
 use crate::security::Security;
+use crate::wire_recorder::WireRecorder;
 use anyhow::{Context, Result};
 use cotrack_core::ids::{AgentId, Tick};
 use cotrack_core::node::{Gap, GapCause};
 use cotrack_core::world::World;
 use cotrack_experiment::plan::Plan;
+use cotrack_experiment::recording::wire::WireLog;
 use cotrack_experiment::runs::{self, AgentTick, RunResults, SeedResult};
 use cotrack_experiment::scenario::{Algorithm, ResolvedRun};
 use cotrack_net::access::Identity;
@@ -34,6 +36,8 @@ pub struct NetworkRun {
     pub dead: Vec<(u32, u32)>,
     pub dropped: u64,
     pub collected: Collected,
+    /// What the wire recorder received (`--record-wire`).
+    pub wire: Option<WireLog>,
 }
 
 fn unique_run_id(scenario: &str, label: &str) -> String {
@@ -55,6 +59,8 @@ pub struct NetworkOptions<'a> {
     pub hosting: network::Hosting,
     /// Routers, meshed: 1 but to measure what more cost.
     pub routers: u32,
+    /// Record every message on the run's keys, as the run's `recorder` identity receives it.
+    pub record_wire: bool,
 }
 
 /// Runs one consensus run as a network of processes and collects it (this process's session
@@ -66,7 +72,7 @@ pub async fn network_run(
     dir: &Path,
     options: NetworkOptions<'_>,
 ) -> Result<NetworkRun> {
-    let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra, hosting, routers } = options;
+    let NetworkOptions { round_timeout_ms, timeout, quiet, security, extra, hosting, routers, record_wire } = options;
     let run_id = unique_run_id(scenario, &run.label);
     let ticks = run.config.ticks;
     let deployment = Deployment::of_world(
@@ -79,6 +85,10 @@ pub async fn network_run(
         world,
     )?;
     let started = Instant::now();
+    let mut identities = extra.to_vec();
+    if record_wire {
+        identities.push(Identity::Recorder);
+    }
     // One router in cotrack run: a lockstep run is a measurement that ends, and any process's
     // death ends it (or leaves it behind, as a killed agent's); a second router is for the
     // benchmark that measures what it costs.
@@ -88,12 +98,20 @@ pub async fn network_run(
         port: None,
         collector_process: false,
         security,
-        extra,
+        extra: &identities,
         hosting,
         routers,
         lease_ms: None,
     };
-    let mut net = network::start(dir, &deployment, &start)?;
+    let routers_up = network::start_routers(dir, &deployment, &start)?;
+    let wire = match record_wire {
+        true => {
+            let session = cotrack_net::open(&routers_up.client(Identity::Recorder)).await?;
+            Some(WireRecorder::start(session, &deployment).await?)
+        }
+        false => None,
+    };
+    let mut net = network::start_clients(dir, routers_up)?;
     let processes = Some(net.launcher.children.len());
     // However the run ends, its credentials are of no further use.
     let _secrets = crate::secrets::RemoveOnDrop(net.locked.as_ref().map(|l| l.secrets.clone()));
@@ -148,6 +166,10 @@ pub async fn network_run(
     // Stop everything, also on failure: a shutdown message first, then by PID.
     let _ = session.put(keys.control(), messages::encode(&run_id, &Control::Shutdown)?).await;
     net.launcher.stop_after_shutdown(Duration::from_secs(3));
+    let wire = match wire {
+        Some(recorder) => Some(recorder.finish().await),
+        None => None,
+    };
     outcome?;
     let collected = std::mem::take(&mut *collector.data.lock().unwrap_or_else(|p| p.into_inner()));
     let dropped = collector.drops.total();
@@ -165,6 +187,7 @@ pub async fn network_run(
         dead,
         dropped,
         collected,
+        wire,
     })
 }
 

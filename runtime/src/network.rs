@@ -276,15 +276,39 @@ pub fn record_endpoints(dir: &Path, endpoints: &[String]) -> Result<()> {
 
 /// Plans the network of `deployment` in `dir` and starts every process of it.
 pub fn start(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Result<Network> {
+    let routers = start_routers(dir, deployment, options)?;
+    start_clients(dir, routers)
+}
+
+/// A network whose routers listen and whose clients have not started.
+pub struct RoutersUp {
+    launcher: Launcher,
+    plan: NetworkPlan,
+}
+
+impl RoutersUp {
+    /// Client flags for the routers of this run, as `identity`.
+    pub fn client(&self, identity: Identity) -> ZenohArgs {
+        client_of(&self.plan.endpoints, self.plan.locked.as_ref(), identity)
+    }
+}
+
+/// Plans the network and starts its routers: once they all listen, their endpoints are
+/// recorded for the clients.
+pub fn start_routers(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Result<RoutersUp> {
     let mut launcher = Launcher::new(&dir.join("logs"), options.detached)?;
     let plan = plan(dir, deployment, options)?;
-    // The routers first: once they all listen, their endpoints are recorded for the clients.
-    let (routers, clients): (Vec<&ProcessSpec>, Vec<&ProcessSpec>) = plan.processes.iter().partition(|s| s.is_router());
-    for spec in routers {
+    for spec in plan.processes.iter().filter(|s| s.is_router()) {
         launch_one(&mut launcher, spec)?;
     }
     record_endpoints(dir, &plan.endpoints)?;
-    for spec in clients {
+    Ok(RoutersUp { launcher, plan })
+}
+
+/// Starts every client process of a network whose routers are up.
+pub fn start_clients(dir: &Path, up: RoutersUp) -> Result<Network> {
+    let RoutersUp { mut launcher, plan } = up;
+    for spec in plan.processes.iter().filter(|s| !s.is_router()) {
         launch_one(&mut launcher, spec)?;
     }
     record_pids(dir, &launcher.pids())?;

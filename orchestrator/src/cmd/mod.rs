@@ -11,3 +11,4 @@ pub mod run;
 pub mod sim;
 pub mod supervise;
 pub mod watch;
+pub mod wire;

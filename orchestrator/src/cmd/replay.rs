@@ -40,8 +40,12 @@ pub fn run(args: ReplayArgs) -> Result<()> {
 /// The line a command prints for a recording it wrote.
 pub fn describe(written: &Written) -> String {
     let per_tick = written.bytes as f64 / written.ticks.max(1) as f64 / 1000.0;
+    let wire = match written.wire_messages {
+        0 => String::new(),
+        n => format!(", {n} of them the wire's"),
+    };
     format!(
-        "recording: {} ({} messages, {:.1} kB, {per_tick:.2} kB per run-tick)",
+        "recording: {} ({} messages{wire}, {:.1} kB, {per_tick:.2} kB per run-tick)",
         written.path.display(),
         written.messages,
         written.bytes as f64 / 1000.0

@@ -31,6 +31,10 @@ pub struct RunArgs {
     /// again to the same ticks.csv.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Also record every message on the run's keys, raw, as a recorder with read access to
+    /// them all receives it (its own credential and access-control row); needs --record.
+    #[arg(long, requires = "record")]
+    pub record_wire: bool,
     #[arg(long, short)]
     pub quiet: bool,
     #[command(flatten)]
@@ -62,8 +66,9 @@ pub fn run(args: RunArgs) -> Result<()> {
         extra: &[],
         hosting: args.hosting.hosting(),
         routers: 1,
+        record_wire: args.record_wire,
     };
-    let (results, runs) = runtime.block_on(lockstep::run_plan(&plan, &out, options))?;
+    let (results, mut runs) = runtime.block_on(lockstep::run_plan(&plan, &out, options))?;
     let runtime_info: serde_json::Map<String, serde_json::Value> = runs
         .iter()
         .map(|r| {
@@ -74,7 +79,10 @@ pub fn run(args: RunArgs) -> Result<()> {
     cotrack_experiment::output::write_json(&out.join("runtime.json"), &runtime_info)?;
     let figures = plan::write_results(&out, &plan, &results, if args.no_plots { None } else { Some(plan.seeds[0]) })?;
     let recorded = match &args.record {
-        Some(file) => Some(cotrack_experiment::recording::record_plan(file, &plan, &results, plan.seeds[0])?),
+        Some(file) => {
+            let wire = runs.iter_mut().filter_map(|r| Some((r.label.clone(), r.wire.take()?))).collect();
+            Some(cotrack_experiment::recording::record_plan(file, &plan, &results, plan.seeds[0], &wire)?)
+        }
         None => None,
     };
     for warning in plan::robustness_warnings(&results) {

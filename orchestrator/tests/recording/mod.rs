@@ -3,6 +3,8 @@
 //! SceneUpdate among them), replayed to the same ticks.csv, and replayed from what it recorded
 //! rather than from its seed.
 
+pub mod wire;
+
 use super::common::{cotrack, run_bounded, stderr, workspace};
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};

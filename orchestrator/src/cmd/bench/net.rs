@@ -226,6 +226,7 @@ fn measure(
             extra: &[Identity::Probe],
             hosting,
             routers,
+            record_wire: false,
         };
         let network = network_run(run, world, "bench", &dir, options);
         let probe = async {

@@ -76,6 +76,7 @@ pub fn sweep(b: &NetBench) -> Result<()> {
                 extra: &[],
                 hosting,
                 routers: 1,
+                record_wire: false,
             };
             let cpu_before = children_cpu_s();
             let net = cotrack_net::runtime()?.block_on(network_run(&run, &world, "scale", &dir, options));

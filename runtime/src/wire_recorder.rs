@@ -1,0 +1,86 @@
+//! `--record-wire`: a zenoh session of its own, as the run's `recorder` identity, subscribed to
+//! every channel of the run by its literal key, keeping each message's raw bytes as received.
+//! Its access-control row lets it read those keys and send nothing; a run without
+//! `--record-wire` has no such identity. It starts before the run's clients connect, so that
+//! the router hands its subscriptions to each of them as they join and nothing from the first
+//! start-up round on is missed.
+
+use anyhow::Result;
+use cotrack_experiment::recording::wire::{WireChannel, WireLog, WireMessage};
+use cotrack_net::channels::Channel;
+use cotrack_net::deployment::Deployment;
+use cotrack_net::keys::Keys;
+use cotrack_net::ZenohResultExt;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// A running wire recorder.
+pub struct WireRecorder {
+    session: zenoh::Session,
+    log: Arc<Mutex<WireLog>>,
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+impl WireRecorder {
+    /// Subscribes `session` (the recorder's) to every channel of `deployment`'s run.
+    pub async fn start(session: zenoh::Session, deployment: &Deployment) -> Result<WireRecorder> {
+        let keys = Keys::new(&deployment.run)?;
+        let graph = deployment.graph()?;
+        let neighbours: Vec<Vec<u32>> = (0..graph.len()).map(|i| graph.neighbours(i).to_vec()).collect();
+        let channels: Vec<WireChannel> = Channel::every(&neighbours)
+            .into_iter()
+            .map(|c| {
+                let message = c.message();
+                WireChannel {
+                    key: c.key(&keys),
+                    name: c.to_string(),
+                    type_name: message.name,
+                    encoding: message.encoding,
+                    layout: message.layout,
+                }
+            })
+            .collect();
+        let started = Instant::now();
+        let started_unix_nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+        let keys_of: Vec<String> = channels.iter().map(|c| c.key.clone()).collect();
+        let log = Arc::new(Mutex::new(WireLog {
+            run_id: deployment.run.clone(),
+            started_unix_nanos,
+            channels,
+            messages: Vec::new(),
+        }));
+        let mut subscribers = Vec::with_capacity(keys_of.len());
+        for (index, key) in keys_of.into_iter().enumerate() {
+            let log = log.clone();
+            let subscriber = session
+                .declare_subscriber(key.clone())
+                .callback(move |sample| {
+                    let nanos = u64::try_from(started.elapsed().as_nanos()).unwrap_or(u64::MAX);
+                    let bytes = sample.payload().to_bytes().into_owned();
+                    let mut log = log.lock().unwrap_or_else(|p| p.into_inner());
+                    log.messages.push(WireMessage { channel: index, nanos, bytes });
+                })
+                .await
+                .doing(|| format!("recording the wire: subscribing to {key}"))?;
+            subscribers.push(subscriber);
+        }
+        tracing::info!(channels = subscribers.len(), "recording the wire");
+        Ok(WireRecorder { session, log, subscribers })
+    }
+
+    /// Messages received so far.
+    pub fn received(&self) -> usize {
+        self.log.lock().unwrap_or_else(|p| p.into_inner()).messages.len()
+    }
+
+    /// Stops recording and gives back what was received.
+    pub async fn finish(self) -> WireLog {
+        let WireRecorder { session, log, subscribers } = self;
+        drop(subscribers);
+        let _ = session.close().await;
+        let taken = std::mem::take(&mut *log.lock().unwrap_or_else(|p| p.into_inner()));
+        taken
+    }
+}
