@@ -62,6 +62,9 @@ pub struct CollectOptions {
     pub timeout_s: u64,
     /// Write every tick, as its telemetry goes out, to this MCAP recording.
     pub record: Option<PathBuf>,
+    /// Also write the wire into it, received through a session opened with these flags (the
+    /// run's recorder).
+    pub record_wire: Option<cotrack_net::ZenohArgs>,
 }
 
 /// Runs the collector of the deployment at `deployment_path` through `zenoh`'s session.
@@ -88,6 +91,15 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
     let started = Instant::now();
     let deadline = started + Duration::from_secs(args.timeout_s);
     cotrack_net::runtime()?.block_on(async {
+        // Before the collector announces itself (the target-sim waits for it to start tick 1).
+        let wire = match &args.record_wire {
+            Some(recorder) => {
+                let session = cotrack_net::open(recorder).await.context("opening the wire recorder's session")?;
+                Some(crate::wire_recorder::WireRecorder::start(session, &deployment).await?)
+            }
+            None => None,
+        };
+        let wire_header = wire.as_ref().map(|w| w.header());
         let session = cotrack_net::open(zenoh).await?;
         let window = if results.is_some() { None } else { Some(200) };
         let collector = Collector::start(&session, &keys, window).await?;
@@ -128,6 +140,16 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
                     }
                 }
             }
+            if let (Some(w), Some(header)) = (&wire, &wire_header) {
+                // Drained whether or not the recording still takes it: nothing piles up.
+                let batch = w.drain();
+                if let Some(r) = recording.as_mut() {
+                    if let Err(e) = r.wire(header, &batch) {
+                        tracing::error!("the recording stops: its wire could not be written: {e:#}");
+                        recording = None;
+                    }
+                }
+            }
             if done {
                 break Ok(true);
             }
@@ -152,6 +174,13 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
                 }
             }
         };
+        if let (Some(w), Some(header), Some(r)) = (wire, &wire_header, recording.as_mut()) {
+            let last = w.drain();
+            drop(w.finish().await);
+            if let Err(e) = r.wire(header, &last) {
+                tracing::error!("the recording's last wire messages could not be written: {e:#}");
+            }
+        }
         if let Some(r) = recording.take() {
             match r.finish() {
                 Ok(written) => eprintln!("recording: {} ({} ticks, {} bytes)", written.path.display(), written.ticks, written.bytes),

@@ -34,6 +34,8 @@ pub struct UpOptions {
     pub routers: u32,
     /// The collector records every tick to this MCAP file.
     pub record: Option<PathBuf>,
+    /// And every message on the run's keys, as the run's recorder (needs `record`).
+    pub record_wire: bool,
 }
 
 /// Starts a realtime network of `run` on `world`, records it as the running network and
@@ -63,11 +65,12 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
         port: options.port,
         collector_process: true,
         security: options.security,
-        extra: &[],
+        extra: if options.record_wire { &[Identity::Recorder] } else { &[] },
         hosting: options.hosting,
         routers: options.routers,
         lease_ms: Some(cotrack_net::settings::LEASE_MS),
         record: options.record.as_deref(),
+        record_wire: options.record_wire,
     };
     let plan = network::plan(&dir, &deployment, &start)?;
     supervisor::write_plan(&dir, &plan.processes)?;

@@ -94,6 +94,7 @@ pub async fn network_run(
     // benchmark that measures what it costs.
     let start = network::StartOptions {
         record: None,
+        record_wire: false,
         detached: false,
         port: None,
         collector_process: false,

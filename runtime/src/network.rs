@@ -78,6 +78,9 @@ pub struct StartOptions<'a> {
     pub lease_ms: Option<u64>,
     /// The collector process records every tick to this MCAP file (`cotrack up --record`).
     pub record: Option<&'a Path>,
+    /// The collector process also records the wire, as the run's recorder (`--record-wire`;
+    /// the recorder must then be among `extra`).
+    pub record_wire: bool,
 }
 
 /// One process of a network: how to start it (again).
@@ -239,6 +242,12 @@ pub fn plan(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Resu
         let mut args = vec!["collect".to_string()];
         if let Some(path) = &options.record {
             args.extend(["--record".to_string(), path.display().to_string()]);
+        }
+        if options.record_wire {
+            args.push("--record-wire".into());
+            if let Some(l) = &locked {
+                args.extend(["--recorder-credentials".into(), l.credential(Identity::Recorder).display().to_string()]);
+            }
         }
         args.extend(with(Identity::Collector, &[]));
         processes.push(spec("collector", cotrack.clone(), args));

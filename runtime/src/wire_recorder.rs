@@ -70,9 +70,20 @@ impl WireRecorder {
         Ok(WireRecorder { session, log, subscribers })
     }
 
-    /// Messages received so far.
-    pub fn received(&self) -> usize {
-        self.log.lock().unwrap_or_else(|p| p.into_inner()).messages.len()
+    /// The recorder's channels, run id and start, without messages.
+    pub fn header(&self) -> WireLog {
+        let log = self.log.lock().unwrap_or_else(|p| p.into_inner());
+        WireLog {
+            run_id: log.run_id.clone(),
+            started_unix_nanos: log.started_unix_nanos,
+            channels: log.channels.clone(),
+            messages: Vec::new(),
+        }
+    }
+
+    /// The messages received since the last call (a live recording writes them as it goes).
+    pub fn drain(&self) -> Vec<WireMessage> {
+        std::mem::take(&mut self.log.lock().unwrap_or_else(|p| p.into_inner()).messages)
     }
 
     /// Stops recording and gives back what was received.

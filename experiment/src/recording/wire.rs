@@ -62,23 +62,49 @@ pub struct RecordedWire {
 /// The schema encoding of the wire channels: the schema's data is a Rust type's fields.
 pub const SCHEMA_ENCODING: &str = "rust";
 
+/// The wire channels a recording has opened so far: ids and next sequence numbers, by the
+/// index of the recorder's channel.
+#[derive(Default)]
+pub(super) struct WireChannels {
+    ids: BTreeMap<usize, (u16, u32)>,
+    pub(super) messages: u64,
+}
+
 impl<W: std::io::Write + std::io::Seek> Recorder<W> {
     /// Writes `log` as the wire of run `run`: a channel per key that carried anything.
     pub(super) fn wire(&mut self, run: &str, log: &WireLog) -> Result<u64> {
+        let mut opened = WireChannels::default();
+        self.wire_messages(run, log, &log.messages, &mut opened)?;
+        self.wire_metadata(run, log, opened.messages)?;
+        Ok(opened.messages)
+    }
+
+    /// The metadata record `cotrack.wire` of run `run`.
+    pub(super) fn wire_metadata(&mut self, run: &str, log: &WireLog, messages: u64) -> Result<()> {
         let metadata = BTreeMap::from([
             ("run".to_string(), run.to_string()),
             ("run_id".to_string(), log.run_id.clone()),
             ("started_unix_nanos".to_string(), log.started_unix_nanos.to_string()),
             ("channels_subscribed".to_string(), log.channels.len().to_string()),
-            ("messages".to_string(), log.messages.len().to_string()),
+            ("messages".to_string(), messages.to_string()),
         ]);
         self.writer.write_metadata(&mcap::records::Metadata { name: "cotrack.wire".into(), metadata })?;
-        let mut ids: BTreeMap<usize, (u16, u32)> = BTreeMap::new();
-        for message in &log.messages {
+        Ok(())
+    }
+
+    /// Writes `messages` of the channels of `log`, opening a channel the first time it has one.
+    pub(super) fn wire_messages(
+        &mut self,
+        run: &str,
+        log: &WireLog,
+        messages: &[WireMessage],
+        opened: &mut WireChannels,
+    ) -> Result<()> {
+        for message in messages {
             let Some(channel) = log.channels.get(message.channel) else {
                 anyhow::bail!("a wire message of channel {} of {}", message.channel, log.channels.len());
             };
-            let (id, sequence) = match ids.get(&message.channel) {
+            let (id, sequence) = match opened.ids.get(&message.channel) {
                 Some(entry) => *entry,
                 None => {
                     let schema = self.rust_schema(channel)?;
@@ -98,9 +124,10 @@ impl<W: std::io::Write + std::io::Seek> Recorder<W> {
                 publish_time: message.nanos,
             };
             self.writer.write_to_known_channel(&header, &message.bytes)?;
-            ids.insert(message.channel, (id, sequence + 1));
+            opened.ids.insert(message.channel, (id, sequence + 1));
+            opened.messages += 1;
         }
-        Ok(log.messages.len() as u64)
+        Ok(())
     }
 
     /// The schema of a channel's type (0, none, for self-describing JSON).

@@ -281,6 +281,10 @@ pub struct LiveRecording {
     scale: f64,
     path: PathBuf,
     ticks: u64,
+    /// The run's label, its channels' prefix.
+    run: String,
+    /// The wire's channels (`--record-wire`) and those opened so far.
+    wire: Option<(super::wire::WireLog, super::wire::WireChannels)>,
 }
 
 /// One live tick: the rows of the agents that reported it, and what else is known of it.
@@ -313,7 +317,19 @@ impl LiveRecording {
             scale: config.box_size,
             path: path.to_path_buf(),
             ticks: 0,
+            run: setup.run.clone(),
+            wire: None,
         })
+    }
+
+    /// Writes wire messages received since the last call: `log` names the recorder's channels
+    /// (its messages are not read), `messages` are the new ones.
+    pub fn wire(&mut self, log: &super::wire::WireLog, messages: &[super::wire::WireMessage]) -> Result<()> {
+        let (header, opened) = self.wire.get_or_insert_with(|| {
+            let header = super::wire::WireLog { messages: Vec::new(), ..log.clone() };
+            (header, super::wire::WireChannels::default())
+        });
+        self.recorder.wire_messages(&self.run, header, messages, opened)
     }
 
     /// Writes one tick; the ticks come in order, each once.
@@ -344,8 +360,19 @@ impl LiveRecording {
 
     /// Writes the file's index and closes it.
     pub fn finish(mut self) -> Result<Written> {
+        let mut wire_messages = 0;
+        if let Some((header, opened)) = self.wire.take() {
+            self.recorder.wire_metadata(&self.run, &header, opened.messages)?;
+            wire_messages = opened.messages;
+        }
         self.recorder.writer.finish().with_context(|| format!("cannot finish {}", self.path.display()))?;
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
-        Ok(Written { path: self.path, bytes, messages: self.recorder.messages, ticks: self.ticks, wire_messages: 0 })
+        Ok(Written {
+            path: self.path,
+            bytes,
+            messages: self.recorder.messages + wire_messages,
+            ticks: self.ticks,
+            wire_messages,
+        })
     }
 }

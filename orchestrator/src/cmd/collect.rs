@@ -23,6 +23,13 @@ pub struct CollectArgs {
     /// file of that name, never over it).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Also record every message on the run's keys into it, through a session of the run's
+    /// recorder.
+    #[arg(long, requires = "record")]
+    pub record_wire: bool,
+    /// The recorder's credential (a locked-down run).
+    #[arg(long, value_name = "FILE", requires = "record_wire")]
+    pub recorder_credentials: Option<PathBuf>,
     #[command(flatten)]
     pub process: cotrack_net::ProcessArgs,
 }
@@ -37,6 +44,9 @@ pub fn collect(args: CollectArgs) -> Result<()> {
         no_plots: args.no_plots,
         timeout_s: args.timeout_s,
         record: args.record,
+        record_wire: args
+            .record_wire
+            .then(|| args.process.zenoh.clone().with_credentials(args.recorder_credentials.as_deref())),
     };
     collector_process::collect(&args.process.deployment, &args.process.zenoh, options)
 }

@@ -35,6 +35,11 @@ pub struct UpArgs {
     /// plays it.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Also record every message on the run's keys, raw, from when the collector joins: the
+    /// collector reads them as the run's recorder, an identity of its own that may read every
+    /// channel and send on none; needs --record.
+    #[arg(long, requires = "record")]
+    pub record_wire: bool,
     #[command(flatten)]
     pub security: SecurityArgs,
     #[command(flatten)]
@@ -58,6 +63,7 @@ pub fn up(args: UpArgs) -> Result<()> {
             Some(path) => Some(std::env::current_dir().context("the current directory")?.join(path)),
             None => None,
         },
+        record_wire: args.record_wire,
     };
     let (state, status) = live::up(&plan.name, &run, &world, &options)?;
     let processes = if args.hosting.agents_per_process > 1 {
