@@ -154,14 +154,17 @@ fn a_realtime_network_slower_than_dt_warns_and_reports_what_it_finishes() {
 }
 
 /// `cotrack up`, a live attack on two agents flagged within 5 ticks, stopped, flags clear,
-/// `cotrack down`, no process left.
+/// `cotrack down`, no process left; recorded with its wire, which holds what the rows say.
 #[test]
 fn live_attack_on_a_running_network() {
     let _one = serial();
     let tmp = tempfile::tempdir().expect("tempdir");
     let recorded = tmp.path().join("live.mcap");
-    let (net, out) =
-        UpNetwork::start(tmp.path(), "scenarios/default.toml", &["--record", recorded.to_str().expect("utf-8")]);
+    let (net, out) = UpNetwork::start(
+        tmp.path(),
+        "scenarios/default.toml",
+        &["--record", recorded.to_str().expect("utf-8"), "--record-wire"],
+    );
     let state = net.state.clone();
     assert!(out.status.success(), "cotrack up failed: {}", stderr(&out));
     // Should a process have exited before the supervisor first listed them, say which: its log.
@@ -238,6 +241,7 @@ fn live_attack_on_a_running_network() {
     assert_all_gone(&net.pids);
     assert!(!state.exists(), "down removes the state file");
     live_recording::assert_live_recording(&recorded, &shown, &[5, 17], Some((3, tick_before as u32)));
+    live_recording::assert_live_wire(&recorded, &[5, 17], Some(3));
     // A realtime run is not run again: the replay says so and what to do instead.
     let mut replay = common::cotrack();
     replay.arg("replay").arg(&recorded).arg("--out").arg(tmp.path().join("replay"));

@@ -86,3 +86,71 @@ pub fn assert_rows_equal_ticks_csv(recording: &Path, ticks_csv: &Path, label: &s
         assert_eq!((r.flagged, r.attacked), (e.flagged, e.attacked), "{at}: flag and attack");
     }
 }
+
+/// A live recording's wire (`cotrack up --record --record-wire`) against its own ticks: every
+/// payload decodes; every recorded agent row is the report the wire carried for it, to the bit;
+/// every recorded tick has its `tick`, `truth` and each reporting agent's measurement on the
+/// wire; each victim's injections are on exactly the ticks the attacker's log names it; and
+/// the agent that left sends nothing past the tick after its last report.
+pub fn assert_live_wire(recording: &Path, victims: &[u32], left: Option<u32>) {
+    use cotrack_net::channels::Channel;
+    use std::collections::{BTreeMap, BTreeSet};
+    let read = cotrack_experiment::recording::read(recording).expect("the recording reads");
+    let run = &read.runs[0].1;
+    assert!(!run.wire.is_empty(), "no wire recorded");
+    let run_id = run.wire[0].run_id.clone();
+    let keys = cotrack_net::keys::Keys::new(&run_id).expect("run id");
+    // (channel name, tick) -> decoded messages
+    let mut on: BTreeMap<(String, u64), Vec<serde_json::Value>> = BTreeMap::new();
+    for w in &run.wire {
+        let key = format!("cotrack/{run_id}/{}", w.name);
+        let channel = Channel::of_key(&keys, &key).unwrap_or_else(|| panic!("{key} is no key of the run"));
+        let body = channel.decode(&run_id, &w.bytes).unwrap_or_else(|e| panic!("{key} at {} ns: {e}", w.nanos));
+        let tick = body["tick"].as_u64().or_else(|| body["Tick"]["tick"].as_u64());
+        on.entry((w.name.clone(), tick.unwrap_or(u64::MAX))).or_default().push(body);
+    }
+    let ticks: Vec<u64> = run.agents.iter().map(|t| u64::from(t.tick)).collect();
+    for t in &run.agents {
+        let k = u64::from(t.tick);
+        for key in ["tick", "truth"] {
+            assert_eq!(on.get(&(key.to_string(), k)).map(Vec::len), Some(1), "tick {k}: one {key} on the wire");
+        }
+        for row in &t.agents {
+            let i = row.agent.expect("an agent's row");
+            assert!(on.contains_key(&(format!("measurement/{i}"), k)), "tick {k}: agent {i}'s measurement");
+            let reports = on.get(&(format!("report/{i}"), k)).unwrap_or_else(|| panic!("tick {k}: agent {i}'s report"));
+            let sent: Vec<f64> = serde_json::from_value(reports[0]["Tick"]["estimate"].clone()).expect("estimate");
+            let recorded = row.estimate.expect("a reported estimate");
+            assert_eq!(
+                sent.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                recorded.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                "tick {k}: agent {i}'s row is not the report on the wire"
+            );
+            assert_eq!(reports[0]["Tick"]["flagged"], row.flagged, "tick {k}: agent {i}'s flag");
+        }
+    }
+    // Ticks the attacker logged inside the recording (its first and last may be cut off).
+    let logged: BTreeMap<u64, BTreeSet<u64>> = on
+        .iter()
+        .filter(|((key, k), _)| key == "attack/log" && ticks.first() < Some(k) && ticks.last() > Some(k))
+        .map(|((_, k), logs)| {
+            (*k, logs[0]["attacked"].as_array().expect("attacked").iter().filter_map(|a| a.as_u64()).collect())
+        })
+        .collect();
+    for &v in victims {
+        let injected: BTreeSet<u64> =
+            logged.keys().copied().filter(|k| on.contains_key(&(format!("injection/{v}"), *k))).collect();
+        let attacked: BTreeSet<u64> =
+            logged.iter().filter(|(_, a)| a.contains(&u64::from(v))).map(|(k, _)| *k).collect();
+        assert!(!attacked.is_empty(), "agent {v} was never attacked on the wire");
+        assert_eq!(injected, attacked, "agent {v}: ticks injected against ticks the attacker logged");
+    }
+    let Some(gone) = left else { return };
+    let last_report =
+        on.keys().filter(|(key, k)| *key == format!("report/{gone}") && *k != u64::MAX).map(|(_, k)| *k).max();
+    let last_report = last_report.expect("agent reports");
+    // It may have been stopped inside the tick after its last report, not later.
+    let after: Vec<&(String, u64)> =
+        on.keys().filter(|(key, k)| *key == format!("agent/{gone}") && *k > last_report + 1).collect();
+    assert!(after.is_empty(), "agent {gone} sent after the tick after its last report (tick {last_report}): {after:?}");
+}
