@@ -310,6 +310,7 @@ mod tests {
             peer_routers: &[],
             results: true,
             record: false,
+            record_wire: false,
             user: None,
             locked: true,
             tls: true,

@@ -63,6 +63,8 @@ pub struct ComposeOptions {
     pub target: Target,
     /// The collector records every tick to `results/recording.mcap`.
     pub record: bool,
+    /// And every message of the run's keys, as the run's recorder.
+    pub record_wire: bool,
 }
 
 /// What runs a deployment. `node_groups`: spread the agents' containers over this many node
@@ -193,8 +195,11 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
 
     // Each router has its own identity; a second host's router connects to these with router
     // 0's credential.
-    let routers: Vec<Identity> = (0..options.routers).map(Identity::Router).collect();
-    let identities = Identity::of_run(&deployment, &routers);
+    let mut extra: Vec<Identity> = (0..options.routers).map(Identity::Router).collect();
+    if options.record_wire {
+        extra.push(Identity::Recorder);
+    }
+    let identities = Identity::of_run(&deployment, &extra);
     let locked = match security {
         Security::Open => {
             let _ = std::fs::remove_file(dir.join("router.json5"));
@@ -256,6 +261,7 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         peer_routers: &options.peer_routers,
         results,
         record: options.record,
+        record_wire: options.record_wire,
         user,
         locked: locked.is_some(),
         tls: security.tls(),

@@ -27,6 +27,8 @@ pub const RESULTS: &str = "/var/lib/cotrack/results";
 pub const RECORDING: &str = "recording.mcap";
 /// Where each container finds its own credential file.
 pub const CREDENTIAL: &str = "/run/secrets/cotrack.json";
+/// The collector's second credential, the wire recorder's (`--record-wire`).
+pub const RECORDER_CREDENTIAL: &str = "/run/secrets/cotrack-recorder.json";
 /// Where an agent host's container finds its agents' credential files (`agent-<id>.json`).
 pub const HOST_CREDENTIALS: &str = "/run/secrets/agents";
 /// Where the router finds its dictionary (beside its credential, which names it relatively).
@@ -53,6 +55,8 @@ pub struct ComposeSpec<'a> {
     pub results: bool,
     /// The collector records every tick to `results/recording.mcap`.
     pub record: bool,
+    /// And the wire, as the run's recorder (`record` too).
+    pub record_wire: bool,
     /// The user (uid:gid) every container runs as, so that the credentials and results of
     /// whoever deployed are theirs (`None`: the image's own user, 10001).
     pub user: Option<String>,
@@ -321,6 +325,12 @@ impl ComposeSpec<'_> {
         if self.record {
             collect.extend(["--record".into(), format!("{RESULTS}/{RECORDING}")]);
         }
+        if self.record_wire {
+            collect.push("--record-wire".into());
+            if self.locked {
+                collect.extend(["--recorder-credentials".into(), RECORDER_CREDENTIAL.into()]);
+            }
+        }
         // A collector restarted half-way would write results missing the ticks before it.
         let mut collector = self.process(
             "collector",
@@ -335,6 +345,9 @@ impl ComposeSpec<'_> {
         }
         if self.results || self.record {
             push(&mut collector, "volumes", json!(format!("./results:{RESULTS}")));
+        }
+        if self.record_wire && self.locked {
+            self.mount_secret(&mut collector, &format!("{}.json", Identity::Recorder.name()), RECORDER_CREDENTIAL);
         }
         services.insert("collector".into(), collector);
         let mut agent_containers: Vec<(String, Value)> = Vec::new();

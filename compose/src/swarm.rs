@@ -165,6 +165,7 @@ mod tests {
             peer_routers: &[],
             results: true,
             record: false,
+            record_wire: false,
             user: Some("1000:1000".into()),
             locked: true,
             tls: true,

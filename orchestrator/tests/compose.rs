@@ -257,7 +257,7 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let deployed = Deployed::written(
         "live",
-        &["--mode", "realtime", "--set", "attack.victims=0", "--set", "resilient_f=1", "--record"],
+        &["--mode", "realtime", "--set", "attack.victims=0", "--set", "resilient_f=1", "--record", "--record-wire"],
     );
     deployed.start(&[]);
     let state = deployed.dir.join("state.json");
@@ -307,9 +307,13 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
             "{service}: the credential is 0600 and its user's: {lines:?}"
         );
         let files: Vec<&str> = lines[2..].iter().map(String::as_str).collect();
-        let expected: &[&str] =
-            if service == "router-1" { &["cotrack.json", "router.dict"] } else { &["cotrack.json"] };
-        assert_eq!(files, expected, "{service} holds only its own credential");
+        // The collector of a deployment that records its wire reads it as the run's recorder.
+        let expected: &[&str] = match service {
+            "router-1" => &["cotrack.json", "router.dict"],
+            "collector" => &["cotrack-recorder.json", "cotrack.json"],
+            _ => &["cotrack.json"],
+        };
+        assert_eq!(files, expected, "{service} holds only its own credentials");
     }
     // An agent's credential cannot start an attack: the router drops its command.
     let out = deployed.compose(&["exec", "-T", "agent-3", "cotrack", "attack", "start", "--agents", "2"]);
@@ -382,7 +386,7 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
         .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
         .map(|e| cotrack_net::credentials::Credential::load(&e.path()).expect("credential").password)
         .collect();
-    assert_eq!(passwords.len(), 8 + 6, "agents, target-sim, attacker, collector, cli, two routers");
+    assert_eq!(passwords.len(), 8 + 7, "agents, target-sim, attacker, collector, cli, recorder, two routers");
     let mut texts: Vec<(String, String)> =
         ["compose.yaml", ".env", "deployment.json", "router.json5", "zenoh.json5", "results.json", "state.json"]
             .iter()
@@ -405,6 +409,8 @@ fn live_attack_on_a_realtime_compose_deployment_from_the_host_and_from_inside() 
         &[1, 4],
         None,
     );
+    // And its wire, read through the recorder's own credential: the rows are the reports on it.
+    live_recording::assert_live_wire(&deployed.dir.join("results").join("recording.mcap"), &[1, 4], None);
     let label = format!("label=cotrack.run={}", deployed.run);
     assert!(
         docker(&["ps", "-aq", "--filter", &label]).stdout.trim_ascii().is_empty(),

@@ -80,7 +80,7 @@ fn single_node_swarm_stacks_spread_over_two_node_groups_equal_the_simulator() {
         "swarm",
         "scenarios/case4.toml",
         8,
-        &["--no-port", "--node-groups", "2", "--record"],
+        &["--no-port", "--node-groups", "2", "--record", "--record-wire"],
     );
     let stack_text = std::fs::read_to_string(deployed.dir.join("stack.yaml")).expect("stack.yaml");
     let stack: serde_json::Value = serde_json::from_str(&stack_text).expect("stack JSON");
@@ -114,6 +114,17 @@ fn single_node_swarm_stacks_spread_over_two_node_groups_equal_the_simulator() {
     let recording = results.join("recording.mcap");
     live_recording::assert_live_recording(&recording, &serde_json::json!({}), &[], None);
     live_recording::assert_rows_equal_ticks_csv(&recording, &results.join("ticks.csv"), "alg2");
+    // Its wire, over TLS with the recorder's own certificate: the rows are the reports on it,
+    // the scenario's victims injected on exactly their logged ticks.
+    let read = cotrack_experiment::recording::read(&recording).expect("recording");
+    let victims: std::collections::BTreeSet<u32> = read.runs[0]
+        .1
+        .agents
+        .iter()
+        .flat_map(|t| t.agents.iter().filter(|r| r.attacked).filter_map(|r| r.agent))
+        .collect();
+    assert_eq!(victims.len(), 2, "case 4's two victims");
+    live_recording::assert_live_wire(&recording, &victims.into_iter().collect::<Vec<_>>(), None);
     let status =
         bounded(cotrack(&["deploy", "status", deployed.dir.to_str().expect("utf-8")]), Duration::from_secs(30));
     assert!(text(&status).contains("agent-7"), "deploy status lists the stack's tasks: {}", text(&status));

@@ -12,6 +12,7 @@ fn spec() -> ComposeSpec<'static> {
         peer_routers: &[],
         results: true,
         record: false,
+        record_wire: false,
         user: None,
         locked: true,
         tls: false,
@@ -239,4 +240,25 @@ fn a_recorded_deployment_gives_its_collector_the_recording_and_the_results_volum
         command(collector)
     );
     assert!(volumes(collector).contains(&"./results:/var/lib/cotrack/results"), "{:?}", volumes(collector));
+    assert!(!command(collector).contains(&"--record-wire"));
+    assert!(!volumes(collector).iter().any(|v| v.contains("recorder")), "a recorder credential without --record-wire");
+    // With the wire: the recorder's own credential, mounted beside the collector's and named.
+    realtime.record_wire = true;
+    let wired = realtime.to_value();
+    let collector = &wired["services"]["collector"];
+    assert!(
+        command(collector).windows(2).any(|w| w == ["--recorder-credentials", "/run/secrets/cotrack-recorder.json"]),
+        "{:?}",
+        command(collector)
+    );
+    assert!(
+        volumes(collector).contains(&"./secrets/recorder.json:/run/secrets/cotrack-recorder.json:ro"),
+        "{:?}",
+        volumes(collector)
+    );
+    assert!(
+        volumes(collector).contains(&"./secrets/collector.json:/run/secrets/cotrack.json:ro"),
+        "{:?}",
+        volumes(collector)
+    );
 }

@@ -111,6 +111,10 @@ pub struct ComposeArgs {
     /// (compose and swarm).
     #[arg(long)]
     pub record: bool,
+    /// And every message of the run's keys, raw, read by the collector through the run's
+    /// recorder (an identity of its own that may read every channel and send on none).
+    #[arg(long, requires = "record")]
+    pub record_wire: bool,
     #[command(flatten)]
     pub hosting: crate::args::HostingArgs,
 }
@@ -254,6 +258,7 @@ fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
         placement: args.hosting.placement,
         target,
         record: args.record,
+        record_wire: args.record_wire,
     };
     options.security()?;
     let (plan, run, world) = args.scenario.one_run(&agents)?;
