@@ -282,6 +282,7 @@ impl Host {
                         lying: node.agent().lies_at(r.tick),
                         lying_since: node.agent().lying_since(r.tick),
                         reacquired: r.reacquired,
+                        covariance: r.covariance.as_deref().copied(),
                     })
                 }
             };

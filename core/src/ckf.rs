@@ -18,6 +18,16 @@ pub fn run_ckf(
     initial_estimates: &[State],
     ranges: &[Vec<Option<f64>>],
 ) -> Vec<State> {
+    run_ckf_with_covariance(config, positions, initial_estimates, ranges).into_iter().map(|(x, _)| x).collect()
+}
+
+/// [`run_ckf`]'s estimates, each with its covariance `P(k)`.
+pub fn run_ckf_with_covariance(
+    config: &Config,
+    positions: &[Vector3<f64>],
+    initial_estimates: &[State],
+    ranges: &[Vec<Option<f64>>],
+) -> Vec<(State, Matrix6<f64>)> {
     let n = initial_estimates.len().max(1) as f64;
     let mut x = initial_estimates.iter().fold(State::zeros(), |acc, e| acc + e) / n;
     let mut p = Matrix6::zeros();
@@ -52,7 +62,7 @@ pub fn run_ckf(
             let i_kh = Matrix6::identity() - k * h;
             p = i_kh * p * i_kh.transpose() + k * k.transpose() * r;
         }
-        estimates.push(x);
+        estimates.push((x, p));
     }
     estimates
 }

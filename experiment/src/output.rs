@@ -146,6 +146,7 @@ pub fn read_ticks_csv(path: &Path) -> Result<(Vec<String>, TickTable)> {
                 .collect::<Result<_>>()?,
             reacquired: int(18)? == 1,
             gap,
+            covariance: None,
         };
         let run = cols[0].to_string();
         if !table.contains_key(&run) {

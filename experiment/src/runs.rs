@@ -42,6 +42,9 @@ pub struct TickRow {
     /// A tick the agent went on without, and why: it has no estimate (the row's numbers are
     /// NaN and written empty).
     pub gap: Option<GapCause>,
+    /// The dkf's covariance of the estimate, packed (`cotrack_core::information::pack`); not in
+    /// ticks.csv, in recordings.
+    pub covariance: Option<Box<[f64; cotrack_core::information::PACKED]>>,
 }
 
 impl TickRow {
@@ -61,6 +64,7 @@ impl TickRow {
             suspects: Vec::new(),
             reacquired: false,
             gap: Some(cause),
+            covariance: None,
         }
     }
 }
@@ -175,6 +179,8 @@ pub struct AgentTick {
     /// Neighbours it suspected this tick.
     pub suspects: Vec<u32>,
     pub reacquired: bool,
+    /// The dkf's, packed.
+    pub covariance: Option<Box<[f64; cotrack_core::information::PACKED]>>,
 }
 
 /// Runs one resolved run on one seed.
@@ -214,6 +220,7 @@ pub fn run_on_world_attacked(run: &ResolvedRun, world: &World, attacked: &[Vec<b
                                 flagged: r.flagged,
                                 suspects: r.suspects.iter().map(|a| a.0).collect(),
                                 reacquired: r.reacquired,
+                                covariance: r.covariance.clone(),
                             })
                         })
                         .collect()
@@ -237,11 +244,11 @@ pub fn run_on_world_attacked(run: &ResolvedRun, world: &World, attacked: &[Vec<b
 pub fn ckf_result(run: &ResolvedRun, world: &World) -> SeedResult {
     let ranges: Vec<Vec<Option<f64>>> =
         world.measurements.iter().map(|tick| tick.iter().map(|m| m.range(run.config.signal_speed)).collect()).collect();
-    let estimates = ckf::run_ckf(&run.config, &world.positions, &world.initial_estimates, &ranges);
+    let estimates = ckf::run_ckf_with_covariance(&run.config, &world.positions, &world.initial_estimates, &ranges);
     let rows = estimates
         .iter()
         .enumerate()
-        .map(|(k, x)| {
+        .map(|(k, (x, p))| {
             let (err_pos, err_full) = metrics::squared_errors(x, &world.truth[k + 1]);
             TickRow {
                 tick: k as u32 + 1,
@@ -257,10 +264,11 @@ pub fn ckf_result(run: &ResolvedRun, world: &World) -> SeedResult {
                 suspects: Vec::new(),
                 reacquired: false,
                 gap: None,
+                covariance: Some(Box::new(cotrack_core::information::pack(p))),
             }
         })
         .collect();
-    let per_tick: Vec<Vec<State>> = estimates.iter().map(|x| vec![*x]).collect();
+    let per_tick: Vec<Vec<State>> = estimates.iter().map(|(x, _)| vec![*x]).collect();
     let (msee_pos, msee_full) = metrics::average_msee(&per_tick, &world.truth);
     SeedResult {
         seed: world.seed,
@@ -330,6 +338,7 @@ pub fn consensus_result(
                 suspects: r.suspects.clone(),
                 reacquired: r.reacquired,
                 gap: None,
+                covariance: r.covariance.clone(),
             });
         }
     }

@@ -150,6 +150,9 @@ pub struct TickReportMsg {
     pub lying_since: Option<Tick>,
     /// The track was started again from the neighbours' ranges this tick, after a gap.
     pub reacquired: bool,
+    /// The dkf's covariance of the estimate, its upper triangle row by row (21 floats); `None`
+    /// for Algorithms 1 and 2.
+    pub covariance: Option<[f64; 21]>,
 }
 
 /// target-sim -> attacker: tick `tick` is next.

@@ -79,6 +79,9 @@ pub struct AgentTelemetry {
     pub suspects: Vec<u32>,
     /// Inputs it dropped so far.
     pub dropped: u64,
+    /// The covariance of its estimate, 6 x 6 row by row (the dkf's; absent for the others).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covariance: Option<Vec<f64>>,
 }
 
 impl Telemetry {

@@ -67,6 +67,10 @@ fn distributed_run_equals_in_process_simulation_case4_and_case5() {
             "--quiet",
             "--no-plots",
         ]);
+        let sim_recording = tmp.path().join("sim.mcap");
+        if case == "case4" {
+            sim.arg("--record").arg(&sim_recording);
+        }
         let out = run_bounded(sim, Duration::from_secs(60));
         assert!(out.status.success(), "{}", stderr(&out));
         let (a, b) = (
@@ -84,6 +88,7 @@ fn distributed_run_equals_in_process_simulation_case4_and_case5() {
         if case == "case4" {
             recording::assert_recording_replays(&run_dir, &recording);
             recording::wire::assert_wire_is_the_protocols(&recording, &run_dir);
+            recording::assert_same_covariances(&recording, &sim_recording, "dkf");
         }
     }
 }

@@ -248,6 +248,7 @@ pub fn network_result(run: &ResolvedRun, world: &World, net: &NetworkRun) -> Res
                         flagged: r.flagged,
                         suspects: r.suspects.iter().map(|a| a.0).collect(),
                         reacquired: r.reacquired,
+                        covariance: r.covariance.map(Box::new),
                     })
                 })
                 .collect()

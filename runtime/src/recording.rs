@@ -35,13 +35,32 @@ pub fn setup(deployment: &Deployment, world: &World, scenario: &str) -> anyhow::
     })
 }
 
-/// A tick's telemetry as a recording's tick: a row for each agent that reported it.
+/// A tick's telemetry as a recording's tick: a row for each agent that reported it, and a gap
+/// row (`unreported`) for each agent present but silent at it, so that a tick lost on its way
+/// is in the file as lost rather than missing.
 pub fn live_tick(t: &Telemetry) -> LiveTick {
     let rows: Vec<AgentRow> = t
         .agents
         .iter()
-        .filter(|a| a.reported)
+        .filter(|a| a.reported || t.alive.contains(&a.id))
         .map(|a| {
+            if !a.reported {
+                return AgentRow {
+                    agent: Some(a.id),
+                    estimate: None,
+                    err_pos: None,
+                    err_full: None,
+                    statistic: None,
+                    threshold: None,
+                    flagged: false,
+                    attacked: a.attacked,
+                    byzantine: false,
+                    suspects: Vec::new(),
+                    reacquired: false,
+                    gap: Some(cotrack_core::node::GapCause::Unreported.name().to_string()),
+                    covariance: None,
+                };
+            }
             let errors = match (a.estimate, t.truth) {
                 (Some(e), Some(x)) => Some(metrics::squared_errors(&State::from(e), &State::from(x))),
                 _ => None,
@@ -59,6 +78,7 @@ pub fn live_tick(t: &Telemetry) -> LiveTick {
                 suspects: a.suspects.clone(),
                 reacquired: false,
                 gap: None,
+                covariance: a.covariance.clone(),
             }
         })
         .collect();

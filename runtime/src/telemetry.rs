@@ -97,6 +97,9 @@ impl TelemetryFeed {
                     lying: report.is_some_and(|r| r.lying),
                     suspects: report.map(|r| r.suspects.iter().map(|a| a.0).collect()).unwrap_or_default(),
                     dropped: report.map_or(0, |r| r.dropped),
+                    covariance: report
+                        .and_then(|r| r.covariance.as_ref())
+                        .map(|c| cotrack_core::information::unpack(c).as_slice().to_vec()),
                 }
             })
             .collect();

@@ -140,6 +140,7 @@ fn frames(run: &RunView, rows: &[TickRow], truth: &dyn Fn(u32) -> Option<[f64; 6
                 lying: false,
                 suspects: Vec::new(),
                 dropped: 0,
+                covariance: None,
             })
             .collect();
         for row in rows {
@@ -159,6 +160,7 @@ fn frames(run: &RunView, rows: &[TickRow], truth: &dyn Fn(u32) -> Option<[f64; 6
                 attacked: row.attacked,
                 lying: row.byzantine,
                 suspects: row.suspects.clone(),
+                covariance: row.covariance.as_deref().map(|c| cotrack_core::information::unpack(c).as_slice().to_vec()),
                 ..agents[agent].clone()
             };
         }

@@ -91,6 +91,10 @@ pub struct TickReport {
     pub suspects: Vec<AgentId>,
     /// The track was started again from the neighbours' ranges this tick, after a gap.
     pub reacquired: bool,
+    /// The dkf's covariance `P` of the estimate, its upper triangle row by row
+    /// ([`crate::information::pack`]); `None` for the algorithms that keep none. (Boxed: a
+    /// report of the others stays small.)
+    pub covariance: Option<Box<[f64; crate::information::PACKED]>>,
 }
 
 /// An output for the driver.

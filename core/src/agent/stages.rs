@@ -256,6 +256,7 @@ impl Agent {
                 .map(|(slot, _)| self.neighbours[slot])
                 .collect(),
             reacquired: outcome.reacquired,
+            covariance: self.filter.as_ref().map(|f| Box::new(crate::information::pack(&f.covariance))),
         }));
         self.estimate_of = self.tick;
         self.informed = self.tick;

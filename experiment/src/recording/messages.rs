@@ -101,6 +101,10 @@ pub struct AgentRow {
     pub reacquired: bool,
     /// Why the agent has no estimate: `outage`, `no_measurement`, `behind`, `rejoined`.
     pub gap: Option<String>,
+    /// The dkf's covariance of `estimate`, 6 x 6 row by row over [x, y, z, vx, vy, vz] (m², m²/s,
+    /// m²/s²); `null` for the algorithms that keep none.
+    #[serde(default)]
+    pub covariance: Option<Vec<f64>>,
 }
 
 impl AgentRow {
@@ -120,6 +124,10 @@ impl AgentRow {
             suspects: row.suspects.clone(),
             reacquired: row.reacquired,
             gap: row.gap.map(|g| g.name().to_string()),
+            covariance: row
+                .covariance
+                .as_deref()
+                .map(|p| cotrack_core::information::unpack(p).transpose().as_slice().to_vec()),
         }
     }
 
@@ -139,6 +147,11 @@ impl AgentRow {
             suspects: self.suspects.clone(),
             reacquired: self.reacquired,
             gap: self.gap.as_deref().and_then(GapCause::parse),
+            covariance: self
+                .covariance
+                .as_ref()
+                .filter(|c| c.len() == 36)
+                .map(|c| Box::new(cotrack_core::information::pack(&nalgebra::Matrix6::from_row_slice(c)))),
         }
     }
 }

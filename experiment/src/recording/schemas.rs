@@ -100,7 +100,8 @@ pub fn agents() -> Value {
             "byzantine": {"type": "boolean"},
             "suspects": ids(),
             "reacquired": {"type": "boolean"},
-            "gap": {"enum": ["outage", "no_measurement", "behind", "rejoined", null]},
+            "gap": {"enum": ["outage", "no_measurement", "behind", "rejoined", "unreported", null]},
+            "covariance": {"oneOf": [numbers(36), {"type": "null"}]},
         }),
     );
     object(

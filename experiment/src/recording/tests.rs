@@ -50,6 +50,22 @@ fn a_recorded_sim_reads_back_and_replays_to_the_same_rows() {
             result.run.label
         );
     }
+    // The dkf's and the centralised filter's covariance is recorded for every estimate, a
+    // symmetric 6 x 6 with a positive diagonal; Algorithms 1 and 2 keep none.
+    for ((_, recorded), result) in recording.runs.iter().zip(&results) {
+        let rows = recorded.agents.iter().flat_map(|t| &t.agents).filter(|r| r.estimate.is_some());
+        for row in rows {
+            match (&row.covariance, result.run.algorithm) {
+                (Some(p), Algorithm::Dkf | Algorithm::Ckf) => {
+                    assert_eq!(p.len(), 36);
+                    assert!((0..6).all(|i| p[i * 7] > 0.0), "a variance not positive: {p:?}");
+                    assert!((0..6).all(|i| (0..6).all(|j| p[i * 6 + j] == p[j * 6 + i])), "not symmetric: {p:?}");
+                }
+                (None, Algorithm::Alg1 | Algorithm::Alg2) => {}
+                (c, a) => panic!("{}: {a:?} with covariance {c:?}", result.run.label),
+            }
+        }
+    }
     let (replayed_plan, replayed) = replay::replay(&recording).expect("replays");
     assert_eq!(replayed_plan.seeds, vec![2]);
     for (a, b) in results.iter().zip(&replayed) {

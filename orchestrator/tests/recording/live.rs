@@ -115,7 +115,7 @@ pub fn assert_live_wire(recording: &Path, victims: &[u32], left: Option<u32>) {
         for key in ["tick", "truth"] {
             assert_eq!(on.get(&(key.to_string(), k)).map(Vec::len), Some(1), "tick {k}: one {key} on the wire");
         }
-        for row in &t.agents {
+        for row in t.agents.iter().filter(|r| r.gap.is_none()) {
             let i = row.agent.expect("an agent's row");
             assert!(on.contains_key(&(format!("measurement/{i}"), k)), "tick {k}: agent {i}'s measurement");
             let reports = on.get(&(format!("report/{i}"), k)).unwrap_or_else(|| panic!("tick {k}: agent {i}'s report"));

@@ -127,3 +127,24 @@ pub fn assert_recording_replays(run_dir: &Path, recording: &Path) {
     assert_eq!(out.status.code(), Some(2), "cotrack replay of a broken file: {}", stderr(&out));
     assert!(stderr(&out).contains("/alg1/agents") && stderr(&out).contains("does not parse"), "{}", stderr(&out));
 }
+
+/// The covariances of run `label` in two recordings (a network run's and the simulator's) are
+/// the same, to the bit, agent by agent and tick by tick, and there is one for every estimate.
+pub fn assert_same_covariances(a: &Path, b: &Path, label: &str) {
+    let of = |path: &Path| -> Vec<(u32, Option<u32>, Option<Vec<u64>>)> {
+        let read = cotrack_experiment::recording::read(path).expect("recording");
+        let (_, run) = read.runs.iter().find(|(l, _)| l == label).expect("the run");
+        run.agents
+            .iter()
+            .flat_map(|t| {
+                t.agents.iter().map(|r| {
+                    assert_eq!(r.covariance.is_some(), r.estimate.is_some(), "{label}: a covariance for each estimate");
+                    (t.tick, r.agent, r.covariance.as_ref().map(|c| c.iter().map(|x| x.to_bits()).collect()))
+                })
+            })
+            .collect()
+    };
+    let (first, second) = (of(a), of(b));
+    assert!(first.iter().any(|(_, _, c)| c.is_some()), "{label}: no covariance recorded");
+    assert!(first == second, "{label}: the network run's covariances differ from the simulator's");
+}

@@ -23,6 +23,7 @@ pub(crate) fn report(agent: u32, tick: u32) -> AgentReport {
         lying: false,
         lying_since: None,
         reacquired: false,
+        covariance: None,
     })
 }
 
