@@ -1,7 +1,8 @@
 //! A recorded wire (`cotrack run --record-wire`) against the protocol: every run's messages
 //! counted per key and decoded, the counts equal to what docs/src/protocol.md implies for the
-//! run's graph, ticks and rounds (and, in agent hosts, its placement), and `cotrack wire`
-//! decoding every payload to the same counts.
+//! run's graph, ticks and rounds (and, in agent hosts, its placement), the recorded inputs
+//! equal to the measurements and injections on the wire, and `cotrack wire` decoding every
+//! payload to the same counts.
 
 use crate::common::{cotrack, run_bounded, stderr};
 use cotrack_experiment::recording::{self, RecordedRun};
@@ -63,6 +64,10 @@ pub fn assert_wire_is_the_protocols(recording: &Path, run_dir: &Path) {
         let mut counts: BTreeMap<String, usize> = BTreeMap::new();
         let mut stages: BTreeMap<String, BTreeSet<(u64, u64)>> = BTreeMap::new();
         let mut injected: BTreeMap<u64, u64> = BTreeMap::new();
+        // (agent, tick) -> what the agent was sent: its range, its injection.
+        let mut ranges: BTreeMap<(u64, u64), Option<f64>> = BTreeMap::new();
+        let mut injections: BTreeMap<(u64, u64), Vec<f64>> = BTreeMap::new();
+        let signal_speed = run.setup.as_ref().expect("setup").config["signal_speed"].as_f64().expect("signal_speed");
         for message in &run.wire {
             let key = format!("cotrack/{run_id}/{}", message.name);
             let channel = Channel::of_key(&keys, &key).unwrap_or_else(|| panic!("{label}: {key} is no key of the run"));
@@ -79,6 +84,15 @@ pub fn assert_wire_is_the_protocols(recording: &Path, run_dir: &Path) {
                     let tick = body["tick"].as_u64().expect("tick");
                     let fresh = stages.entry(message.name.clone()).or_default().insert((tick, stage));
                     assert!(fresh, "{label}: {key} sent tick {tick} stage {stage} twice");
+                }
+                Channel::Measurement(i) => {
+                    let m: cotrack_core::toa::Measurement =
+                        serde_json::from_value(body["measurement"].clone()).expect("a measurement");
+                    ranges.insert((u64::from(i), body["tick"].as_u64().expect("tick")), m.range(signal_speed));
+                }
+                Channel::Injection(i) => {
+                    let values: Vec<f64> = serde_json::from_value(body["values"].clone()).expect("values");
+                    injections.insert((u64::from(i), body["tick"].as_u64().expect("tick")), values);
                 }
                 Channel::Announce => {
                     for pair in body["counts"].as_array().expect("counts") {
@@ -104,6 +118,27 @@ pub fn assert_wire_is_the_protocols(recording: &Path, run_dir: &Path) {
         for (name, seen) in &stages {
             assert_eq!(seen, &every, "{label}: {name}'s ticks and stages");
         }
+        // The recorded inputs (what `cotrack replay` runs from) are what the agents were sent.
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for inputs in &run.inputs {
+            let k = u64::from(inputs.tick);
+            for (i, range) in inputs.ranges.iter().enumerate() {
+                let sent =
+                    ranges.get(&(i as u64, k)).unwrap_or_else(|| panic!("{label}: no measurement {i} of tick {k}"));
+                assert_eq!(range.map(f64::to_bits), sent.map(f64::to_bits), "{label}: tick {k}: agent {i}'s range");
+                let recorded = &inputs.injection[i];
+                match injections.get(&(i as u64, k)) {
+                    Some(values) => {
+                        assert_eq!(bits(recorded), bits(values), "{label}: tick {k}: agent {i}'s injection")
+                    }
+                    None => assert!(
+                        recorded.iter().all(|x| *x == 0.0),
+                        "{label}: tick {k}: agent {i} injected off the wire"
+                    ),
+                }
+            }
+        }
+        assert_eq!(run.inputs.len() as u64, ticks, "{label}: inputs for every tick");
         all_counts.insert(label.clone(), counts);
     }
     let mut wire = cotrack();
