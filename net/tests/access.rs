@@ -152,6 +152,21 @@ async fn put_seen(session: &zenoh::Session, key: &str, n: usize, listener: &List
     settle(listener).await - before
 }
 
+/// Waits until none of the counts moves (bounded), and returns them.
+async fn settle_all(listeners: &[&Listener]) -> Vec<usize> {
+    let counts = || listeners.iter().map(|l| l.count.load(Ordering::SeqCst)).collect::<Vec<_>>();
+    let mut last = Vec::new();
+    for _ in 0..50 {
+        tokio::time::sleep(WAIT).await;
+        let now = counts();
+        if now == last {
+            return now;
+        }
+        last = now;
+    }
+    last
+}
+
 /// Waits until the count stops moving (bounded), and returns it.
 async fn settle(listener: &Listener) -> usize {
     let mut last = usize::MAX;
@@ -442,16 +457,20 @@ async fn a_recorder_reads_every_channel_sends_nothing_and_exists_only_when_asked
             }
         }
     };
+    let every: Vec<&Listener> =
+        listeners.iter().flat_map(|(recorder, rightful)| [recorder, rightful]).chain(&collector_spying).collect();
     put_all(&|sender| sender).await;
-    for ((key, _, reader), (recorder, rightful)) in channels.iter().zip(&listeners) {
-        assert_eq!(settle(rightful).await, 10, "{key} reaches {reader:?}");
-        assert_eq!(settle(recorder).await, 10, "the recorder reads {key}");
+    let seen = settle_all(&every).await;
+    for (n, (key, _, reader)) in channels.iter().enumerate() {
+        assert_eq!(seen[2 * n + 1], 10, "{key} reaches {reader:?}");
+        assert_eq!(seen[2 * n], 10, "the recorder reads {key}");
     }
-    for (spy, key) in collector_spying.iter().zip([k.neighbour(me), k.neighbour_to(me, other)]) {
-        assert_eq!(settle(spy).await, 0, "the collector read {key}");
+    for (n, key) in [k.neighbour(me), k.neighbour_to(me, other)].iter().enumerate() {
+        assert_eq!(seen[2 * channels.len() + n], 0, "the collector read {key}");
     }
     put_all(&|_| Identity::Recorder).await;
-    for ((key, _, reader), (_, rightful)) in channels.iter().zip(&listeners) {
-        assert_eq!(settle(rightful).await, 10, "the recorder sent on {key} to {reader:?}");
+    let after = settle_all(&every).await;
+    for (n, (key, _, reader)) in channels.iter().enumerate() {
+        assert_eq!(after[2 * n + 1], 10, "the recorder sent on {key} to {reader:?}");
     }
 }
