@@ -175,6 +175,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
             }
         };
         if let (Some(w), Some(header), Some(r)) = (wire, &wire_header, recording.as_mut()) {
+            w.settle(Duration::from_millis(300), Duration::from_secs(3)).await;
             let last = w.drain();
             drop(w.finish().await);
             if let Err(e) = r.wire(header, &last) {

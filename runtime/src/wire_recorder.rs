@@ -11,13 +11,15 @@ use cotrack_net::channels::Channel;
 use cotrack_net::deployment::Deployment;
 use cotrack_net::keys::Keys;
 use cotrack_net::ZenohResultExt;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// A running wire recorder.
 pub struct WireRecorder {
     session: zenoh::Session,
     log: Arc<Mutex<WireLog>>,
+    received: Arc<AtomicU64>,
     subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
 }
 
@@ -51,9 +53,11 @@ impl WireRecorder {
             channels,
             messages: Vec::new(),
         }));
+        let received = Arc::new(AtomicU64::new(0));
         let mut subscribers = Vec::with_capacity(keys_of.len());
         for (index, key) in keys_of.into_iter().enumerate() {
             let log = log.clone();
+            let received = received.clone();
             let subscriber = session
                 .declare_subscriber(key.clone())
                 .callback(move |sample| {
@@ -61,13 +65,14 @@ impl WireRecorder {
                     let bytes = sample.payload().to_bytes().into_owned();
                     let mut log = log.lock().unwrap_or_else(|p| p.into_inner());
                     log.messages.push(WireMessage { channel: index, nanos, bytes });
+                    received.fetch_add(1, Ordering::Relaxed);
                 })
                 .await
                 .doing(|| format!("recording the wire: subscribing to {key}"))?;
             subscribers.push(subscriber);
         }
         tracing::info!(channels = subscribers.len(), "recording the wire");
-        Ok(WireRecorder { session, log, subscribers })
+        Ok(WireRecorder { session, log, received, subscribers })
     }
 
     /// The recorder's channels, run id and start, without messages.
@@ -86,9 +91,28 @@ impl WireRecorder {
         std::mem::take(&mut self.log.lock().unwrap_or_else(|p| p.into_inner()).messages)
     }
 
+    /// Waits until nothing has arrived for `quiet`, or `bound` has passed. The recorder is a
+    /// session of its own, so a message another subscriber already holds (the collector's last
+    /// report, say) can still be on its way here.
+    pub async fn settle(&self, quiet: Duration, bound: Duration) {
+        let deadline = Instant::now() + bound;
+        let mut seen = self.received.load(Ordering::Relaxed);
+        let mut still_since = Instant::now();
+        while Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+            let now = self.received.load(Ordering::Relaxed);
+            if now != seen {
+                seen = now;
+                still_since = Instant::now();
+            } else if still_since.elapsed() >= quiet {
+                return;
+            }
+        }
+    }
+
     /// Stops recording and gives back what was received.
     pub async fn finish(self) -> WireLog {
-        let WireRecorder { session, log, subscribers } = self;
+        let WireRecorder { session, log, subscribers, .. } = self;
         drop(subscribers);
         let _ = session.close().await;
         let taken = std::mem::take(&mut *log.lock().unwrap_or_else(|p| p.into_inner()));
