@@ -80,6 +80,11 @@ named_values!(
     FMode { Distributed = "distributed", Exact = "exact" }
 );
 named_values!(
+    /// Where each agent's own range comes from: `target_sim` (the project's simulated target)
+    /// or `external` (a sensor's readings on `range/<i>`, binned on the run's shared clock).
+    MeasurementSource { TargetSim = "target_sim", External = "external" }
+);
+named_values!(
     /// `literal` is the paper's equations as written; `stable` the smallest changes that work.
     Profile { Stable = "stable", Literal = "literal" }
 );
@@ -273,6 +278,9 @@ keys!(
         "byzantine" => byzantine: ByzantineConfig = ByzantineConfig::default(),
         /// The network's seeded faults (`[faults]`); none by default.
         "faults" => faults: crate::faults::FaultConfig = crate::faults::FaultConfig::default(),
+        /// `external`: the agents take their ranges from sensors outside the project
+        /// (docs/src/sensors.md), on a clock the deployment's start time and `dt` set.
+        "measurement_source" => measurement_source: MeasurementSource = MeasurementSource::TargetSim,
     }
 );
 

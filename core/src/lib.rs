@@ -42,6 +42,7 @@ pub mod placement;
 pub mod resilient;
 pub mod rng;
 pub mod robustness;
+pub mod sensor;
 pub mod sim;
 pub mod suspicion;
 pub mod toa;

@@ -26,13 +26,16 @@ use std::time::Duration;
 /// run never closes a stage early and changes the numbers.
 pub const DEFAULT_SLOT: Duration = Duration::from_millis(2000);
 
-/// An agent's own observation of a tick, as the target-sim sends it.
+/// An agent's own observation of a tick, as the target-sim sends it or an external sensor's
+/// window gives it ([`crate::sensor`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MeasurementInput {
     /// The tick it is of.
     pub tick: Tick,
-    /// The raw observation: a time of arrival or a range.
-    pub measurement: Measurement,
+    /// The raw observation: a time of arrival or a range; `None` for a sensor's empty window.
+    pub measurement: Option<Measurement>,
+    /// The range's standard deviation, where a sensor gave one.
+    pub sigma_m: Option<f64>,
     /// How many injected samples the attacker announced for this agent and tick.
     pub injections_expected: u32,
 }
@@ -200,6 +203,9 @@ pub struct Node {
     when_behind: WhenBehind,
     /// The latest tick a neighbour's message was of.
     newest_neighbour_tick: u32,
+    /// An external sensor's open windows, when ticks come from the shared clock instead of
+    /// the target-sim's measurements.
+    sensor: Option<crate::sensor::RangeBins>,
 }
 
 impl Node {
@@ -226,6 +232,7 @@ impl Node {
             fault_stats: FaultStats::default(),
             when_behind: WhenBehind::Rejoin,
             newest_neighbour_tick: 0,
+            sensor: None,
         }
     }
 
@@ -327,7 +334,7 @@ impl Node {
     /// comes when the whole network is ready, so it has no deadline).
     pub fn poll_timeout(&self) -> Option<Duration> {
         let release = self.delayed.keys().next().map(|(t, _)| *t);
-        [release, self.deadline()].into_iter().flatten().min()
+        [release, self.deadline(), self.sensor_due()].into_iter().flatten().min()
     }
 
     fn deadline(&self) -> Option<Duration> {
@@ -359,6 +366,7 @@ impl Node {
             });
             self.agent.on_deadline();
         }
+        self.close_sensor_windows(now);
         self.settle(now);
     }
 
@@ -474,7 +482,7 @@ impl Node {
             }
             self.apply_outages(Tick(k));
             self.anchor = Some(now);
-            self.agent.on_measurement(input.tick, input.measurement, input.injections_expected);
+            self.agent.on_observation(input.tick, input.measurement, input.sigma_m, input.injections_expected);
         }
     }
 
@@ -496,5 +504,6 @@ impl Node {
 }
 
 mod joining;
+mod sensing;
 #[cfg(test)]
 mod tests;

@@ -304,7 +304,8 @@ pub fn run_consensus(
             }
             let input = MeasurementInput {
                 tick: Tick(k),
-                measurement: world.measurements[k as usize - 1][i],
+                measurement: Some(world.measurements[k as usize - 1][i]),
+                sigma_m: None,
                 injections_expected: expected,
             };
             node.handle_measurement(network.now, input);

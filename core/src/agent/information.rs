@@ -128,7 +128,8 @@ impl Agent {
             }
         };
         let range = inputs.own_range.map(|r| r + inputs.injection.as_ref().map_or(0.0, |v| v[0]));
-        let nis = range.and_then(|r| information::range_nis(&at, &covariance, &filter.position, r, params.sigma_r));
+        let own_sigma = inputs.own_sigma.unwrap_or(params.sigma_r);
+        let nis = range.and_then(|r| information::range_nis(&at, &covariance, &filter.position, r, own_sigma));
         // The neighbours' ranges (each clean to this agent, or attacked only in its owner's
         // channel) tell a wrong range from a wrong prediction: when the target manoeuvres,
         // every range disagrees with the prediction, and none may be flagged for it.
@@ -147,7 +148,7 @@ impl Agent {
         let start = Vector3::new(at[0], at[1], at[2]);
         let fit = cross_check::fit_position_robust(&start, &other_ranges, params.sigma_r, params.nis_threshold);
         let check =
-            fit.as_ref().zip(range).and_then(|(f, r)| cross_check::check_range(f, &filter.position, r, params.sigma_r));
+            fit.as_ref().zip(range).and_then(|(f, r)| cross_check::check_range(f, &filter.position, r, own_sigma));
         let cross = check.map(|c| c.nis());
         let mut flagged = false;
         // What was held against the threshold, reported as the tick's statistic.
@@ -178,7 +179,7 @@ impl Agent {
             (Some(_), None) => filter.cusum = 0.0,
             (None, _) => {}
         }
-        let variance = params.sigma_r * params.sigma_r;
+        let variance = own_sigma * own_sigma;
         let usable = match range {
             Some(r) if !flagged => Some((r, variance)),
             Some(r) if params.compensate => {

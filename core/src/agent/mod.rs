@@ -39,6 +39,8 @@ pub use setup::{AgentParams, AgentSetup, InformationParams, Neighbour, SetupErro
 struct TickInputs {
     measurement_in: bool,
     own_range: Option<f64>,
+    /// The own range's standard deviation where its sensor gave one (the dkf's; else `sigma_r`).
+    own_sigma: Option<f64>,
     injections_expected: u32,
     injections_received: u32,
     /// Sum of the injections received, one entry per row.
@@ -71,6 +73,10 @@ struct TickOutcome {
     /// Per neighbour slot: left out of this tick's consensus, its track stale while this
     /// agent's is live (empty when none is).
     left_out: Vec<bool>,
+    /// No range reached this tick's update, the own nor any neighbour's (Algorithms 1 and 2;
+    /// sensors outside the project that are silent): the tick corrected nothing, and the
+    /// information it holds ages as through a gap. The dkf's covariance grows by itself.
+    uncorrected: bool,
 }
 
 /// One agent's protocol state: its estimate, its detector and the tick and stage it is in.
@@ -310,16 +316,30 @@ impl Agent {
     /// samples the attacker announced for this agent and tick (0 without an attack): it only
     /// tells the agent how long to wait, so that no race decides what it computes.
     pub fn on_measurement(&mut self, tick: Tick, measurement: Measurement, injections_expected: u32) {
+        self.on_observation(tick, Some(measurement), None, injections_expected);
+    }
+
+    /// As [`Agent::on_measurement`], for a tick that may have come without a measurement (an
+    /// external sensor's empty window: the agent predicts) and with the range's standard
+    /// deviation `sigma_m` where its sensor gave one.
+    pub fn on_observation(
+        &mut self,
+        tick: Tick,
+        measurement: Option<Measurement>,
+        sigma_m: Option<f64>,
+        injections_expected: u32,
+    ) {
         if !self.started || tick != self.tick || self.stage != 0 || self.inputs.measurement_in {
             self.stats.drop(Dropped::WrongTick);
             return;
         }
-        let range = measurement.range(self.params.signal_speed);
-        if range.is_none() {
+        let range = measurement.and_then(|m| m.range(self.params.signal_speed));
+        if measurement.is_some() && range.is_none() {
             self.stats.drop(Dropped::NonFinite);
         }
         self.inputs.measurement_in = true;
         self.inputs.own_range = range;
+        self.inputs.own_sigma = sigma_m.filter(|s| s.is_finite() && *s > 0.0);
         self.inputs.injections_expected = injections_expected;
         let stale = self.information_age() > 1
             || (self.reacquiring.is_some() && self.live_ticks_taken < gap::LIVE_TICKS_TO_CATCH_UP);

@@ -131,6 +131,7 @@ impl Agent {
         self.adopt_neighbours_mean(inbox);
         let inputs = std::mem::take(&mut self.inputs);
         let ranges = inbox.ranges();
+        self.outcome.uncorrected = inputs.own_range.is_none() && ranges.iter().all(Option::is_none);
         let delta_prev = self.previous_mismatch(inbox);
         if let Some(exact) = inputs.exact_mismatch {
             self.mismatch = exact;
@@ -259,7 +260,9 @@ impl Agent {
             covariance: self.filter.as_ref().map(|f| Box::new(crate::information::pack(&f.covariance))),
         }));
         self.estimate_of = self.tick;
-        self.informed = self.tick;
+        if !outcome.uncorrected {
+            self.informed = self.tick;
+        }
         self.tick = Tick(self.tick.0 + 1);
         self.stage = 0;
     }

@@ -16,7 +16,7 @@ fn config() -> Config {
     c
 }
 
-fn node(id: u32, faults: Option<FaultPlan>) -> Node {
+pub(super) fn node(id: u32, faults: Option<FaultPlan>) -> Node {
     node_of(id, Algorithm::Alg2, crate::ncv::State::zeros(), faults)
 }
 
@@ -38,11 +38,16 @@ fn node_of(id: u32, algorithm: Algorithm, initial_estimate: crate::ncv::State, f
 }
 
 fn measurement(tick: u32) -> MeasurementInput {
-    MeasurementInput { tick: Tick(tick), measurement: Measurement::Range { metres: 10.0 }, injections_expected: 0 }
+    MeasurementInput {
+        tick: Tick(tick),
+        measurement: Some(Measurement::Range { metres: 10.0 }),
+        sigma_m: None,
+        injections_expected: 0,
+    }
 }
 
 /// Delivers each node's messages to the other until neither has any.
-fn exchange(nodes: &mut [Node; 2], now: Duration) {
+pub(super) fn exchange(nodes: &mut [Node; 2], now: Duration) {
     loop {
         let mut any = false;
         for from in 0..2 {
