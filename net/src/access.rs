@@ -33,6 +33,9 @@ pub enum Identity {
     Cli,
     /// `cotrack bench net`'s latency probe, on keys of its own.
     Probe,
+    /// Agent `i`'s ranging sensor, in a run with external measurements: it may publish on
+    /// `range/<i>` and nothing else, so a stolen sensor credential feeds one agent at most.
+    Sensor(u32),
     /// A wire recorder (`--record-wire`): reads every channel of the run, sends nothing. It
     /// exists only in a run that records its wire: without it no identity reads every
     /// agent's neighbour channel.
@@ -51,6 +54,7 @@ impl Identity {
             Identity::Cli => "cli".into(),
             Identity::Probe => "probe".into(),
             Identity::Recorder => "recorder".into(),
+            Identity::Sensor(i) => format!("sensor-{i}"),
         }
     }
 
@@ -58,6 +62,9 @@ impl Identity {
     pub fn of_run(deployment: &Deployment, extra: &[Identity]) -> Vec<Identity> {
         let mut all = vec![Identity::TargetSim, Identity::Attacker, Identity::Collector, Identity::Cli];
         all.extend((0..deployment.agents()).map(Identity::Agent));
+        if deployment.sensor_clock().is_some() {
+            all.extend((0..deployment.agents()).map(Identity::Sensor));
+        }
         all.extend_from_slice(extra);
         all
     }
@@ -128,6 +135,9 @@ fn grants(
             let to_each: Vec<String> = around.iter().map(|&j| keys.neighbour_to(i, j)).collect();
             let mut inbound = from_neighbours.clone();
             inbound.extend([keys.measurement(i), keys.injection(i), keys.byzantine(i), keys.control()]);
+            if deployment.sensor_clock().is_some() {
+                inbound.push(keys.range(i));
+            }
             let mut watched: Vec<String> = around.iter().map(|&j| keys.alive(Role::Agent, Some(j))).collect();
             watched.push(keys.alive(Role::TargetSim, None));
             let mut g = vec![
@@ -216,6 +226,7 @@ fn grants(
         Identity::Probe => {
             vec![grant(In, &[PUT, SUB], vec![keys.probe_all()]), grant(Out, &[PUT, SUB], vec![keys.probe_all()])]
         }
+        Identity::Sensor(i) => vec![grant(In, &[PUT], vec![keys.range(i)]), grant(Out, &[SUB], vec![keys.range(i)])],
         Identity::Recorder => {
             // Literal keys, as every other row: a subscription's key must be one the
             // publisher's egress rule names, or the publisher never sends for it.

@@ -15,6 +15,8 @@ pub enum Channel {
     Measurement(u32),
     /// `injection/<i>`: attacker -> agent i.
     Injection(u32),
+    /// `range/<i>`: sensor i -> agent i (JSON, runs with external measurements).
+    Range(u32),
     /// `agent/<i>`: agent i -> its neighbours.
     Neighbour(u32),
     /// `agent/<i>/to/<j>`: agent i -> neighbour j alone (an equivocating agent).
@@ -61,7 +63,7 @@ impl Channel {
         let mut all = Vec::new();
         for (i, around) in neighbours.iter().enumerate() {
             let i = i as u32;
-            all.extend([Channel::Measurement(i), Channel::Injection(i), Channel::Neighbour(i)]);
+            all.extend([Channel::Measurement(i), Channel::Range(i), Channel::Injection(i), Channel::Neighbour(i)]);
             all.extend(around.iter().map(|&j| Channel::NeighbourTo(i, j)));
             all.extend([Channel::Report(i), Channel::Byzantine(i)]);
         }
@@ -82,6 +84,7 @@ impl Channel {
         match self {
             Channel::Measurement(i) => keys.measurement(i),
             Channel::Injection(i) => keys.injection(i),
+            Channel::Range(i) => keys.range(i),
             Channel::Neighbour(i) => keys.neighbour(i),
             Channel::NeighbourTo(i, j) => keys.neighbour_to(i, j),
             Channel::Report(i) => keys.report(i),
@@ -104,6 +107,7 @@ impl Channel {
         Some(match parts.as_slice() {
             ["measurement", i] => Channel::Measurement(id(i)?),
             ["injection", i] => Channel::Injection(id(i)?),
+            ["range", i] => Channel::Range(id(i)?),
             ["agent", i] => Channel::Neighbour(id(i)?),
             ["agent", i, "to", j] => Channel::NeighbourTo(id(i)?, id(j)?),
             ["report", i] => Channel::Report(id(i)?),
@@ -130,6 +134,11 @@ impl Channel {
                 "cotrack_net::messages::InjectionMsg",
                 "{ agent: u32, tick: u32, values: [f64] }",
             ),
+            Channel::Range(_) => MessageType {
+                name: "cotrack_net::messages::RangeMsg",
+                encoding: "json",
+                layout: "{ t: f64, range_m: f64, sigma_m?: f64 } (examples/range.schema.json)",
+            },
             Channel::Neighbour(_) | Channel::NeighbourTo(..) => postcard(
                 "cotrack_core::wire::NeighborMessage",
                 "{ sender: u32, tick: u32, body: Startup { round: u32, estimate: [f64; 6], hull } | Ranges { range: Option<f64>, previous: [f64; 6], as_of: u32, stale: bool } | Consensus { round: u32, estimate: [f64; 6], hull: Option<hull> } | Information { round: u32, vector: [f64; 6], matrix: [f64; 21] } }",
@@ -166,6 +175,9 @@ impl Channel {
         let json = match self {
             Channel::Measurement(_) => as_json::<m::MeasurementMsg>(run, bytes)?,
             Channel::Injection(_) => as_json::<m::InjectionMsg>(run, bytes)?,
+            Channel::Range(_) => serde_json::from_slice::<m::RangeMsg>(bytes)
+                .map(|r| to_json(&r))
+                .map_err(|e| DecodeError::Wire(cotrack_core::wire::WireError::Malformed(e.to_string())))?,
             Channel::Neighbour(i) | Channel::NeighbourTo(i, _) => {
                 let message: cotrack_core::wire::NeighborMessage = messages::decode(run, bytes)?;
                 if message.sender.0 != i {
@@ -219,8 +231,8 @@ mod tests {
         let keys = Keys::new("run-1").expect("keys");
         let neighbours = vec![vec![1, 2], vec![0], vec![0]];
         let every = Channel::every(&neighbours);
-        // 3 agents x (measurement, injection, agent, report, byzantine), 4 directed edges, 7 run-wide.
-        assert_eq!(every.len(), 3 * 5 + 4 + 7);
+        // 3 agents x (measurement, range, injection, agent, report, byzantine), 4 directed edges, 7 run-wide.
+        assert_eq!(every.len(), 3 * 6 + 4 + 7);
         for channel in every {
             let key = channel.key(&keys);
             assert_eq!(Channel::of_key(&keys, &key), Some(channel), "{key}");

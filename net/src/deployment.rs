@@ -53,6 +53,10 @@ pub struct Deployment {
     pub adjacency: Vec<Vec<u8>>,
     /// Each agent's estimate before the start-up phase.
     pub x0: Vec<[f64; 6]>,
+    /// With `measurement_source = "external"`: the Unix time at which tick 1's window opens
+    /// (each tick is the scenario's `dt`), on the clock every agent and sensor shares.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_start_unix_s: Option<f64>,
 }
 
 /// The round deadline of a lockstep run: far above a round's milliseconds, so that a loaded
@@ -98,7 +102,14 @@ impl Deployment {
             positions: world.positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
             adjacency: world.graph.adjacency(),
             x0: world.initial_estimates.iter().map(|x| [x[0], x[1], x[2], x[3], x[4], x[5]]).collect(),
+            sensor_start_unix_s: None,
         })
+    }
+
+    /// The run's sensor clock, `(tick 1's Unix start, dt)`, when its agents take their ranges
+    /// from sensors outside the project.
+    pub fn sensor_clock(&self) -> Option<(f64, f64)> {
+        self.sensor_start_unix_s.map(|start| (start, self.config.dt))
     }
 
     /// Reads and checks a deployment file; any problem is [`crate::process::BadInput`].
@@ -135,6 +146,16 @@ impl Deployment {
             bail!("algorithm {}: the centralised filter is no network; alg1 | alg2 | dkf", self.algorithm.name());
         }
         self.graph()?;
+        let external = self.config.measurement_source == cotrack_core::config::MeasurementSource::External;
+        match (external, self.sensor_start_unix_s) {
+            (true, None) => bail!("measurement_source = external needs the run's sensor_start_unix_s: the Unix time tick 1 begins, which every agent and sensor shares"),
+            (false, Some(_)) => bail!("sensor_start_unix_s is set, but the scenario's measurement_source is not external"),
+            (true, Some(t)) if !(t.is_finite() && t > 0.0) => bail!("sensor_start_unix_s = {t}: a Unix time in seconds"),
+            _ => {}
+        }
+        if external && self.mode != TickMode::Realtime {
+            bail!("measurement_source = external runs in realtime only: a sensor's ticks are the clock's, not the network's");
+        }
         Ok(())
     }
 

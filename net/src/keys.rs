@@ -34,6 +34,11 @@ impl Keys {
         self.key(&format!("measurement/{agent}"))
     }
 
+    /// sensor i -> agent i: a range from outside the project (JSON, [`crate::messages::RangeMsg`]).
+    pub fn range(&self, agent: u32) -> String {
+        self.key(&format!("range/{agent}"))
+    }
+
     /// attacker -> agent i: data injected on its measurement channel.
     pub fn injection(&self, agent: u32) -> String {
         self.key(&format!("injection/{agent}"))

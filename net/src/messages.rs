@@ -42,6 +42,20 @@ pub struct MeasurementMsg {
     pub injections_expected: u32,
 }
 
+/// sensor -> agent: one reading of a ranging sensor outside the project, as JSON (not
+/// postcard: any language's JSON library writes it; the run is in the key, not the body).
+/// `examples/range.schema.json` is its JSON Schema.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RangeMsg {
+    /// When the sensor measured, Unix seconds on the agent's (synchronised) clock.
+    pub t: f64,
+    /// The range, metres.
+    pub range_m: f64,
+    /// Its standard deviation, metres (the dkf's; Algorithms 1 and 2 keep `b_v`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma_m: Option<f64>,
+}
+
 /// attacker -> victim: data to add to its `y_i`, row-normalised metres, one per row.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct InjectionMsg {
@@ -276,6 +290,8 @@ pub struct Status {
     pub recent_msee_pos: Option<f64>,
     /// Messages dropped, the collector's and every agent's, so far.
     pub dropped_messages: u64,
+    /// False when the ranges come from sensors outside the project: no truth, no MSEE.
+    pub ground_truth: bool,
     /// The latest tick each agent reported, by agent.
     pub reported: Vec<(u32, u32)>,
     /// Agents that left and came back: when they came back and when they reported again.

@@ -49,6 +49,15 @@ pub struct Telemetry {
     /// up with dt. (Added to schema 1 without a bump: absent in older messages.)
     #[serde(default)]
     pub network_tick: u32,
+    /// False when the run's ranges come from sensors outside the project: there is no truth,
+    /// no error and no MSEE, only estimates, flags and suspicion. (Added to schema 1 without a
+    /// bump: absent, it is true.)
+    #[serde(default = "yes")]
+    pub ground_truth: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// One agent at one tick.

@@ -25,21 +25,22 @@ struct Run {
     _router: zenoh::Session,
 }
 
-fn deployment(run: &str) -> Deployment {
+fn deployment(run: &str, sensed: bool) -> Deployment {
     // The default scenario's size: 20 agents, G(20, 0.5).
     let mut config = Scenario::default();
     config.ticks = 10;
+    if sensed {
+        config.measurement_source = cotrack_core::config::MeasurementSource::External;
+    }
     let world = World::draw(&config, 1).expect("world");
-    Deployment::of_world(
-        run,
-        cotrack_core::algorithm::Algorithm::Alg2,
-        TickMode::Lockstep,
-        Some(10),
-        100,
-        &config,
-        &world,
-    )
-    .expect("deployment")
+    let mode = if sensed { TickMode::Realtime } else { TickMode::Lockstep };
+    let mut d =
+        Deployment::of_world(run, cotrack_core::algorithm::Algorithm::Alg2, mode, Some(10), 100, &config, &world)
+            .expect("deployment");
+    if sensed {
+        d.sensor_start_unix_s = Some(1.0e9);
+    }
+    d
 }
 
 fn password(identity: Identity) -> String {
@@ -53,8 +54,17 @@ impl Run {
 
     /// A run whose router also knows `extra` (the recorder of `--record-wire`).
     async fn start_with(name: &str, extra: &[Identity]) -> Run {
+        Run::start_of(name, extra, false).await
+    }
+
+    /// A run whose agents take their ranges from sensors (`measurement_source = external`).
+    async fn start_sensed(name: &str) -> Run {
+        Run::start_of(name, &[], true).await
+    }
+
+    async fn start_of(name: &str, extra: &[Identity], sensed: bool) -> Run {
         let run = format!("{name}-{}", std::process::id());
-        let deployment = deployment(&run);
+        let deployment = deployment(&run, sensed);
         let keys = Keys::new(&run).expect("keys");
         let dir = std::env::temp_dir().join(format!("cotrack-access-{run}"));
         std::fs::create_dir_all(&dir).expect("dir");
@@ -473,4 +483,50 @@ async fn a_recorder_reads_every_channel_sends_nothing_and_exists_only_when_asked
     for (n, (key, _, reader)) in channels.iter().enumerate() {
         assert_eq!(after[2 * n + 1], 10, "the recorder sent on {key} to {reader:?}");
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sensor_feeds_its_own_agent_only_and_exists_only_in_a_run_with_sensors() {
+    let plain = Run::start("no-sensors").await;
+    let stray = plain.dir.join("sensor-3.json");
+    let sensor = Identity::Sensor(3);
+    Credential { user: sensor.name(), password: password(sensor), tls: None, dictionary: None }
+        .save(&stray)
+        .expect("save");
+    assert!(plain.open(Some(&stray)).await.is_err(), "a sensor opened a session in a run fed by the target-sim");
+    drop(plain);
+
+    let run = Run::start_sensed("sensors").await;
+    let (me, other) = (3u32, 4u32);
+    let k = &run.keys;
+    let sensor = run.session(Identity::Sensor(me)).await;
+    let (agent, other_agent) = (run.session(Identity::Agent(me)).await, run.session(Identity::Agent(other)).await);
+    let collector = run.session(Identity::Collector).await;
+    let own = listen(&agent, &k.range(me)).await;
+    let others = listen(&other_agent, &k.range(other)).await;
+    let nosy_collector = listen(&collector, &k.range(me)).await;
+    // A session of its own: a session's puts reach its own subscribers without the router.
+    let ears = run.session(Identity::Sensor(me)).await;
+    let sensor_reads = [
+        listen(&ears, &k.measurement(me)).await,
+        listen(&ears, &k.neighbour(me)).await,
+        listen(&ears, &k.report(me)).await,
+    ];
+    assert_eq!(put_seen(&sensor, &k.range(me), 20, &own).await, 20, "sensor {me}'s ranges reach agent {me}");
+    assert_eq!(settle(&nosy_collector).await, 0, "the collector read a sensor's ranges");
+    assert_eq!(put_seen(&sensor, &k.range(other), 20, &others).await, 0, "sensor {me} fed agent {other}");
+    // Nor does an agent (or anyone else) forge a sensor, nor a sensor anything else.
+    assert_eq!(put_seen(&agent, &k.range(other), 20, &others).await, 0, "agent {me} forged sensor {other}");
+    let attacker = run.session(Identity::Attacker).await;
+    assert_eq!(put_seen(&attacker, &k.range(other), 20, &others).await, 0, "the attacker forged sensor {other}");
+    let neighbour = run.session(Identity::Agent(run.neighbours(me)[0])).await;
+    let on_me = listen(&neighbour, &k.neighbour(me)).await;
+    assert_eq!(put_seen(&sensor, &k.neighbour(me), 20, &on_me).await, 0, "sensor {me} spoke as agent {me}");
+    // What the agent and the target-sim publish does not reach the sensor.
+    let target_sim = run.session(Identity::TargetSim).await;
+    put_seen(&target_sim, &k.measurement(me), 10, &sensor_reads[0]).await;
+    put_seen(&agent, &k.neighbour(me), 10, &on_me).await;
+    put_seen(&agent, &k.report(me), 10, &sensor_reads[2]).await;
+    let heard: Vec<usize> = settle_all(&sensor_reads.iter().collect::<Vec<_>>()).await;
+    assert_eq!(heard, vec![0, 0, 0], "a sensor read the run's other channels");
 }
