@@ -12,10 +12,11 @@ use cotrack_core::agent::{Agent, Event};
 use cotrack_core::byzantine::Liar;
 use cotrack_core::ids::AgentId;
 use cotrack_core::node::{MeasurementInput, Node, Notice, WhenBehind};
+use cotrack_core::sensor::{RangeReading, SensorClock};
 use cotrack_core::wire::NeighborMessage;
 use cotrack_net::deployment::{Deployment, TickMode};
 use cotrack_net::keys::{Keys, Role};
-use cotrack_net::messages::{self, AgentReport, ByzantineCommand, TickReportMsg};
+use cotrack_net::messages::{self, AgentReport, ByzantineCommand, RangeMsg, TickReportMsg};
 use cotrack_net::presence::Presence;
 use cotrack_net::ZenohArgs;
 use cotrack_net::ZenohResultExt;
@@ -43,6 +44,8 @@ pub struct Host {
     ids: Vec<u32>,
     agents: Vec<Hosted>,
     epoch: Instant,
+    /// Unix seconds at `epoch`: a sensor's stamps are Unix time, the nodes' clock this one.
+    epoch_unix_s: f64,
 }
 
 impl Host {
@@ -52,6 +55,12 @@ impl Host {
         let keys = Keys::new(&deployment.run)?;
         let faults = deployment.config.faults.plan(deployment.seed);
         let slot_of = |j: u32| ids.iter().position(|&i| i == j);
+        let (epoch, epoch_unix_s) = (Instant::now(), unix_now_s());
+        let sensor_clock = deployment.sensor_clock().map(|(start_unix_s, dt)| {
+            // A range beyond ten box diagonals is no range of this world.
+            let max_range_m = 10.0 * deployment.config.box_size * 3f64.sqrt();
+            SensorClock::new(start_unix_s - epoch_unix_s, dt, max_range_m)
+        });
         let mut agents = Vec::with_capacity(ids.len());
         for (slot, &id) in ids.iter().enumerate() {
             let setup = deployment.agent_setup(id)?;
@@ -64,13 +73,15 @@ impl Host {
             if deployment.mode == TickMode::Realtime {
                 node.set_when_behind(WhenBehind::FinishThenNewest);
             }
-            let link = Link::open(&zenoh.for_agent(id), &keys, id, slot, &remote, tx).await?;
+            if let Some(clock) = sensor_clock {
+                node.set_sensor_clock(clock);
+            }
+            let link = Link::open(&zenoh.for_agent(id), &keys, id, slot, &remote, tx, sensor_clock.is_some()).await?;
             agents.push(Hosted { id, position, node, link, local, remote });
         }
         if let Some(first) = agents.first_mut() {
             first.link.watch_shutdown(&keys, tx).await?;
         }
-        let epoch = Instant::now();
         for hosted in &mut agents {
             // Neighbours in this process are there as long as it is.
             for j in hosted.local.clone() {
@@ -79,7 +90,7 @@ impl Host {
             }
             hosted.link.announce(&keys, hosted.id).await?;
         }
-        Ok(Host { deployment, keys, ids: ids.to_vec(), agents, epoch })
+        Ok(Host { deployment, keys, ids: ids.to_vec(), agents, epoch, epoch_unix_s })
     }
 
     fn now(&self) -> Duration {
@@ -94,7 +105,9 @@ impl Host {
         // starts tick 1 only once it has every agent's one `Started` report: containers start in
         // any order, and an agent done with start-up before the target-sim subscribed would hold
         // the run at tick 0 for good. (A transport matter: the node's messages wait in it.)
-        let mut target_sim = false;
+        // Sensors are not waited for: their ticks are the clock's, and a silent one is a run of
+        // ticks without a measurement.
+        let mut target_sim = self.deployment.sensor_clock().is_some();
         while !(target_sim && self.agents.iter().all(|a| a.node.all_neighbours_present())) {
             match rx.recv().ok() {
                 Some(Input::Presence(Presence::Joined(Role::TargetSim, _))) => target_sim = true,
@@ -114,8 +127,9 @@ impl Host {
             while hosted.node.poll_notice().is_some() {}
             tracing::info!(
                 agent = hosted.id,
-                "all {} neighbours and the target-sim present",
-                hosted.local.len() + hosted.remote.len()
+                "all {} neighbours and the {} present",
+                hosted.local.len() + hosted.remote.len(),
+                if self.deployment.sensor_clock().is_some() { "run's clock" } else { "target-sim" }
             );
             hosted.node.start(now);
         }
@@ -155,15 +169,34 @@ impl Host {
                 Some(Input::Measurement(slot, m)) => {
                     let input = MeasurementInput {
                         tick: m.tick,
-                        measurement: m.measurement,
+                        measurement: Some(m.measurement),
+                        sigma_m: None,
                         injections_expected: m.injections_expected,
                     };
                     self.agents[slot].node.handle_measurement(now, input);
                 }
                 Some(Input::Injection(slot, i)) => self.agents[slot].node.handle_injection(now, i.tick, &i.values),
+                Some(Input::Range(slot, r)) => self.sensed(slot, now, &r),
                 Some(Input::Byzantine(slot, command)) => self.compromise(slot, command),
                 Some(Input::Presence(p)) => self.presence(p),
             }
+        }
+    }
+
+    /// A sensor's reading, its Unix stamp put on the nodes' clock; one refused is counted (in
+    /// the agent's drops, which its reports carry) and its first of a kind logged.
+    fn sensed(&mut self, slot: usize, now: Duration, r: &RangeMsg) {
+        let reading = RangeReading { t_s: r.t - self.epoch_unix_s, range_m: r.range_m, sigma_m: r.sigma_m };
+        let hosted = &mut self.agents[slot];
+        if let Err(why) = hosted.node.handle_range(now, reading) {
+            let detail = format!(
+                "agent {}: a range of {} m stamped {:.3} s, at {:.3} s",
+                hosted.id,
+                r.range_m,
+                r.t,
+                self.epoch_unix_s + now.as_secs_f64()
+            );
+            hosted.link.drops.record(&format!("range_{}", why.name()), &detail);
         }
     }
 
@@ -337,6 +370,10 @@ impl Host {
         }
         first_error.map_or(Ok(()), Err)
     }
+}
+
+fn unix_now_s() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// Peak resident set size of this process, KiB: Linux's VmHWM. Not getrusage's ru_maxrss,

@@ -8,7 +8,7 @@ use anyhow::Result;
 use cotrack_core::ids::AgentId;
 use cotrack_core::wire::NeighborMessage;
 use cotrack_net::keys::{Keys, Role};
-use cotrack_net::messages::{self, ByzantineCommand, Drops, InjectionMsg, MeasurementMsg};
+use cotrack_net::messages::{self, ByzantineCommand, Drops, InjectionMsg, MeasurementMsg, RangeMsg};
 use cotrack_net::presence;
 use cotrack_net::ZenohArgs;
 use cotrack_net::ZenohResultExt;
@@ -46,6 +46,30 @@ where
     .await
 }
 
+/// Subscribes the agent's sensor channel: JSON readings, not postcard envelopes (a sensor is
+/// written in any language). One that does not parse is counted and logged once.
+async fn sensor(
+    session: &zenoh::Session,
+    key: String,
+    slot: usize,
+    drops: Arc<Drops>,
+    tx: Sender<Input>,
+) -> Result<zenoh::pubsub::Subscriber<()>> {
+    Ok(session
+        .declare_subscriber(key.clone())
+        .callback(move |sample| match serde_json::from_slice::<RangeMsg>(&sample.payload().to_bytes()) {
+            Ok(reading) => {
+                let _ = tx.send(Input::Range(slot, reading));
+            }
+            Err(e) => drops.record(
+                "range_malformed",
+                &format!("a reading on {} that is not a range's JSON: {e}", sample.key_expr()),
+            ),
+        })
+        .await
+        .doing(|| format!("subscribing to {key}"))?)
+}
+
 impl Link {
     /// Opens agent `id`'s session (hosted as `slot`) and subscribes what it reads over zenoh:
     /// `remote` are its neighbours in other processes.
@@ -56,6 +80,7 @@ impl Link {
         slot: usize,
         remote: &[u32],
         tx: &Sender<Input>,
+        sensed: bool,
     ) -> Result<Link> {
         let session = cotrack_net::open(zenoh).await.map_err(|e| e.context(format!("agent {id}")))?;
         let drops = Arc::new(Drops::default());
@@ -87,6 +112,9 @@ impl Link {
             )
             .await?,
         );
+        if sensed {
+            subscribers.push(sensor(&session, keys.range(id), slot, drops.clone(), tx.clone()).await?);
+        }
         subscribers.push(
             forward::<InjectionMsg, _>(
                 &session,

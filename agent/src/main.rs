@@ -2,6 +2,8 @@
 //! agent host). A thin zenoh shell around `cotrack_core::agent::Agent`: it subscribes to each
 //! agent's measurement, injection channel and neighbours, feeds what arrives to the core's
 //! `Node` with the clock's reading, publishes what it hands back, and wakes it when it asks.
+//! With external measurements it takes each agent's ranges from its sensor's `range/<i>`
+//! instead, and the node bins them into ticks on the run's shared clock.
 //! Deadlines, buffering, rejoining and faults are the node's: the simulator runs the same code.
 //! This shell computes and decides nothing itself.
 //!
@@ -16,7 +18,7 @@ use clap::Parser;
 use cotrack_core::wire::NeighborMessage;
 use cotrack_net::agent_ids::AgentIds;
 use cotrack_net::deployment::Deployment;
-use cotrack_net::messages::{ByzantineCommand, InjectionMsg, MeasurementMsg};
+use cotrack_net::messages::{ByzantineCommand, InjectionMsg, MeasurementMsg, RangeMsg};
 use cotrack_net::presence::Presence;
 use cotrack_net::ProcessArgs;
 use std::sync::mpsc::channel;
@@ -46,6 +48,8 @@ pub enum Input {
     Neighbour(usize, NeighborMessage),
     Measurement(usize, MeasurementMsg),
     Injection(usize, InjectionMsg),
+    /// A reading of the agent's own sensor (runs with external measurements).
+    Range(usize, RangeMsg),
     Byzantine(usize, ByzantineCommand),
     Presence(Presence),
     Shutdown,

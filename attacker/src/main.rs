@@ -1,7 +1,8 @@
 //! cotrack-attacker: false data injection, scripted (the scenario's attack, drawn from the
 //! seed exactly as `cotrack sim` draws it) and live (`cotrack attack start|stop`). For each
 //! tick the target-sim announces, it publishes each victim's injected data on the victim's
-//! measurement channel, then tells the target-sim how many samples each victim gets. It logs
+//! measurement channel, then tells the target-sim how many samples each victim gets (with
+//! sensors outside the project, the run's clock starts each tick instead). It logs
 //! the ground truth for the orchestrator; no agent ever sees it.
 //!
 //! `cotrack-attacker --deployment run/deployment.json -e tcp/127.0.0.1:7447`
@@ -86,6 +87,25 @@ fn apply(command: AttackCommand, tick: u32, agents: u32, seed: u64, live: &mut V
     }
 }
 
+/// Tick k in the middle of its window (`start + (k - 1/2) dt`, Unix seconds): the injection
+/// reaches the victim while the window is open, and waits in its node for the tick.
+async fn clock_ticks(start: f64, dt: f64, tx: tokio::sync::mpsc::UnboundedSender<Input>) {
+    let unix_now =
+        || std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
+    let mut k = (((unix_now() - start) / dt).floor().max(0.0) as u32) + 1;
+    loop {
+        let at = start + (f64::from(k) - 0.5) * dt;
+        let wait = at - unix_now();
+        if wait > 0.0 {
+            tokio::time::sleep(std::time::Duration::from_secs_f64(wait)).await;
+        }
+        if tx.send(Input::Tick(k)).is_err() {
+            return;
+        }
+        k += 1;
+    }
+}
+
 async fn run(args: Args) -> Result<()> {
     let deployment = Deployment::load(&args.process.deployment)?;
     let session = cotrack_net::open(&args.process.zenoh).await?;
@@ -119,6 +139,8 @@ async fn serve(deployment: &Deployment, session: &zenoh::Session) -> Result<()> 
         Ok(())
     })
     .await?;
+    // With sensors outside the project no target-sim starts ticks: the run's clock does.
+    let _clock = deployment.sensor_clock().map(|(start, dt)| tokio::spawn(clock_ticks(start, dt, tx.clone())));
     let t = tx.clone();
     let _commands = cotrack_net::subscribe(
         session,

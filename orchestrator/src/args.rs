@@ -202,3 +202,16 @@ impl Target {
         }
     }
 }
+
+/// A run whose ranges come from sensors at run time has nothing to simulate them from.
+pub fn refuse_external(plan: &Plan, command: &str) -> Result<()> {
+    if let Some(run) =
+        plan.runs.iter().find(|r| r.config.measurement_source == cotrack_core::config::MeasurementSource::External)
+    {
+        bail!(
+            "{}: measurement_source = external takes each agent's ranges from its sensor while the network runs, and {command} has no sensors; run it with cotrack up (or cotrack deploy) and feed it, e.g. with examples/sensor.py",
+            run.label
+        );
+    }
+    Ok(())
+}

@@ -69,6 +69,9 @@ pub struct Collected {
     /// When the first tick's log and the latest report arrived (for ticks per second).
     pub first_truth_at: Option<std::time::Instant>,
     pub last_report_at: Option<std::time::Instant>,
+    /// The ranges come from sensors outside the project: no truth will come, and a tick is
+    /// complete without one.
+    pub no_truth: bool,
 }
 
 impl Collected {
@@ -219,7 +222,7 @@ impl Collected {
     /// Every agent still present is done with `tick` (reported it, or said it went on without
     /// it), and its log and ground truth are in.
     pub fn tick_complete(&self, tick: u32) -> bool {
-        self.truth.contains_key(&tick)
+        (self.no_truth || self.truth.contains_key(&tick))
             && self.attacked.contains_key(&tick)
             && self.present.iter().all(|a| self.done_through(*a, tick) >= tick)
     }
@@ -272,6 +275,7 @@ impl Collected {
             running_msee_pos: (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64),
             recent_msee_pos: self.recent_msee_pos(),
             dropped_messages: dropped + self.latest.values().map(|r| r.dropped).sum::<u64>(),
+            ground_truth: !self.no_truth,
             reported: self.latest.values().map(|r| (r.agent.0, r.tick.0)).collect(),
             rejoins: self.rejoins.clone(),
             network_tick: self.network_tick,

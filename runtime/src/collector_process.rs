@@ -103,6 +103,7 @@ pub fn collect(deployment_path: &Path, zenoh: &cotrack_net::ZenohArgs, args: Col
         let session = cotrack_net::open(zenoh).await?;
         let window = if results.is_some() { None } else { Some(200) };
         let collector = Collector::start(&session, &keys, window).await?;
+        collector.data.lock().unwrap_or_else(|p| p.into_inner()).no_truth = deployment.sensor_clock().is_some();
         let mut feed = TelemetryFeed::new(&deployment);
         let scenario = results.as_ref().map_or(deployment.run.clone(), |(_, _, spec, ..)| spec.scenario.clone());
         let mut recording = match &args.record {

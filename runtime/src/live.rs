@@ -40,6 +40,11 @@ pub struct UpOptions {
 
 /// Starts a realtime network of `run` on `world`, records it as the running network and
 /// returns once it ticks (with the state and its first status).
+/// How long after `cotrack up` a run with external measurements begins tick 1: its processes
+/// start and finish the start-up phase first (2 to 4 s with 20 agents on two loaded cores). A
+/// window that closes before an agent has started makes it join the run then.
+pub const SENSOR_START_AFTER_S: f64 = 8.0;
+
 pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions) -> Result<(Running, Status)> {
     if let Ok(state) = Running::load() {
         if state.has_live_processes() {
@@ -50,7 +55,7 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
         }
     }
     let run_id = format!("{}-up-{}", scenario.replace(|c: char| !c.is_ascii_alphanumeric(), "-"), std::process::id());
-    let deployment = Deployment::of_world(
+    let mut deployment = Deployment::of_world(
         &run_id,
         run.algorithm,
         TickMode::Realtime,
@@ -59,6 +64,10 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
         &run.config,
         world,
     )?;
+    if run.config.measurement_source == cotrack_core::config::MeasurementSource::External {
+        let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_secs_f64();
+        deployment.sensor_start_unix_s = Some(now + SENSOR_START_AFTER_S);
+    }
     let dir = options.dir.clone();
     let start = StartOptions {
         detached: true,

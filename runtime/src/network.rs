@@ -198,7 +198,10 @@ pub fn plan(dir: &Path, deployment: &Deployment, options: &StartOptions) -> Resu
         listens_on: None,
     };
     processes.push(spec("attacker", launch::binary("cotrack-attacker")?, with(Identity::Attacker, &[])));
-    processes.push(spec("target-sim", launch::binary("cotrack-target-sim")?, with(Identity::TargetSim, &[])));
+    // With external measurements the sensors measure and the clock ticks: no target-sim.
+    if deployment.sensor_clock().is_none() {
+        processes.push(spec("target-sim", launch::binary("cotrack-target-sim")?, with(Identity::TargetSim, &[])));
+    }
     let agent = launch::binary("cotrack-agent")?;
     if options.hosting.per_process <= 1 {
         for i in 0..deployment.agents() {

@@ -120,6 +120,7 @@ impl TelemetryFeed {
             suspected: suspected.into_iter().collect(),
             running_msee_pos: status.running_msee_pos,
             dropped_messages: status.dropped_messages,
+            ground_truth: !c.no_truth,
             network_tick: c.network_tick,
         }
     }

@@ -186,6 +186,7 @@ fn frames(run: &RunView, rows: &[TickRow], truth: &dyn Fn(u32) -> Option<[f64; 6
             agents,
             running_msee_pos: (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64),
             dropped_messages: 0,
+            ground_truth: truth.is_some(),
             network_tick: tick,
         });
     }

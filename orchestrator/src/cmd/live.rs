@@ -40,6 +40,12 @@ pub struct UpArgs {
     /// channel and send on none; needs --record.
     #[arg(long, requires = "record")]
     pub record_wire: bool,
+    /// Take each agent's ranges from its own sensor on `cotrack/<run>/range/<i>` (JSON, with
+    /// the credential secrets/sensor-<i>.json) instead of the target-sim, ticking on the run's
+    /// clock from a start time in the deployment (as `measurement_source = "external"` in the
+    /// scenario); examples/sensor.py plays a CSV of ranges into it.
+    #[arg(long)]
+    pub external_measurements: bool,
     #[command(flatten)]
     pub security: SecurityArgs,
     #[command(flatten)]
@@ -47,7 +53,10 @@ pub struct UpArgs {
 }
 
 pub fn up(args: UpArgs) -> Result<()> {
-    let (plan, run, world) = args.scenario.one_run(&[])?;
+    let (plan, mut run, world) = args.scenario.one_run(&[])?;
+    if args.external_measurements {
+        run.config.measurement_source = cotrack_core::config::MeasurementSource::External;
+    }
     let dir = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(format!("{}-up", plan.name)));
     let round_timeout_ms =
         args.round_timeout_ms.unwrap_or_else(|| cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt));
@@ -140,11 +149,16 @@ pub fn status(args: StatusArgs) -> Result<()> {
             since(&status.byzantine, &status.byzantine_since)
         );
     }
+    if !status.ground_truth {
+        println!("no ground truth: the ranges come from sensors outside the project, so no error or MSEE can be known; the estimates, flags and suspicion above are the agents' own");
+    }
     match status.running_msee_pos {
+        _ if !status.ground_truth => {}
         Some(m) => println!("running average position MSEE: {m:.4} m²"),
         None => println!("running average position MSEE: -"),
     }
     match status.recent_msee_pos {
+        _ if !status.ground_truth => {}
         Some(m) => println!(
             "position MSEE of the last {} ticks (honest agents): {m:.4} m²",
             cotrack_runtime::collector::RECENT_TICKS

@@ -45,6 +45,7 @@ pub struct RunArgs {
 
 pub fn run(args: RunArgs) -> Result<()> {
     let plan = args.scenario.plan(&[])?;
+    crate::args::refuse_external(&plan, "cotrack run")?;
     if plan.recorded.is_some() {
         bail!(
             "{}: cotrack run draws its world from the seed; replay recorded inputs with cotrack sim",
