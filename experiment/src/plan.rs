@@ -136,6 +136,55 @@ pub fn record_inputs(file: &Path, plan: &Plan) -> Result<()> {
     Ok(())
 }
 
+/// Writes the first seed's world as a sensor would see it (`agent,tick,t_s,range_m`: each
+/// agent's clean range of each tick, stamped `t_s` seconds after tick 1's window opens, in
+/// the middle of its tick) and its truth (`tick,t_s,x,y,z,vx,vy,vz`) to `truth`: the input of
+/// `examples/sensor.py`, and what a run fed by it is scored against.
+pub fn export_ranges(file: &Path, truth: &Path, plan: &Plan) -> Result<()> {
+    use std::fmt::Write as _;
+    let run = plan.runs.first().context("the scenario has no runs")?;
+    let world = match &plan.recorded {
+        Some(r) => r.world.clone(),
+        None => cotrack_core::world::World::draw(&run.config, plan.seeds[0])
+            .with_context(|| format!("{}: seed {}", run.label, plan.seeds[0]))?,
+    };
+    let dt = run.config.dt;
+    let stamp = |k: usize| (k as f64 + 0.5) * dt;
+    let mut ranges = String::from("agent,tick,t_s,range_m\n");
+    for (k, row) in world.measurements.iter().enumerate() {
+        for (i, m) in row.iter().enumerate() {
+            let range = m.range(run.config.signal_speed).map_or("nan".to_string(), |r| format!("{r:?}"));
+            let _ = writeln!(ranges, "{i},{},{:?},{range}", k + 1, stamp(k));
+        }
+    }
+    let mut states = String::from("tick,t_s,x,y,z,vx,vy,vz\n");
+    // truth[k] is x(k), from k = 0.
+    for (k, x) in world.truth.iter().enumerate().skip(1) {
+        let _ = writeln!(
+            states,
+            "{k},{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
+            stamp(k - 1),
+            x[0],
+            x[1],
+            x[2],
+            x[3],
+            x[4],
+            x[5]
+        );
+    }
+    std::fs::write(file, ranges).with_context(|| format!("cannot write {}", file.display()))?;
+    std::fs::write(truth, states).with_context(|| format!("cannot write {}", truth.display()))?;
+    eprintln!(
+        "ranges of seed {} ({} agents, {} ticks): {}; truth: {}",
+        plan.seeds[0],
+        world.positions.len(),
+        world.measurements.len(),
+        file.display(),
+        truth.display()
+    );
+    Ok(())
+}
+
 pub fn write_results(out: &Path, plan: &Plan, results: &[RunResults], plot_seed: Option<u64>) -> Result<Vec<PathBuf>> {
     crate::summary::SummaryFile::of(&plan.name, &plan.description, results).write(out)?;
     output::write_ticks_csv(&out.join("ticks.csv"), results)?;

@@ -39,6 +39,11 @@ pub struct SimArgs {
     /// recording: Foxglove opens it, `cotrack replay` runs it again.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Also write the first seed's measured ranges (noisy, never attacked), per agent and tick, as a sensor's CSV
+    /// (`agent,tick,t_s,range_m`) for `examples/sensor.py`, and its truth next to it
+    /// (`<FILE stem>.truth.csv`) to score a run fed by them.
+    #[arg(long, value_name = "FILE.csv")]
+    pub export_ranges: Option<PathBuf>,
     /// No progress bar and no table.
     #[arg(long, short)]
     pub quiet: bool,
@@ -46,6 +51,7 @@ pub struct SimArgs {
 
 pub fn run(args: SimArgs) -> Result<()> {
     let plan: Plan = args.scenario.plan(&[])?;
+    crate::args::refuse_external(&plan, "cotrack sim")?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(&plan.name));
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     if !args.quiet {
@@ -53,6 +59,9 @@ pub fn run(args: SimArgs) -> Result<()> {
     }
     if let Some(file) = &args.record_inputs {
         plan::record_inputs(file, &plan)?;
+    }
+    if let Some(file) = &args.export_ranges {
+        plan::export_ranges(file, &truth_beside(file), &plan)?;
     }
     let results = runs::run_all(&plan.runs, &plan.seeds, plan.recorded.as_ref(), args.quiet)?;
     let figures = plan::write_results(
@@ -82,6 +91,12 @@ pub fn run(args: SimArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `ranges.csv` -> `ranges.truth.csv`, beside it.
+pub fn truth_beside(file: &std::path::Path) -> PathBuf {
+    let stem = file.file_stem().map_or("ranges".into(), |s| s.to_string_lossy().into_owned());
+    file.with_file_name(format!("{stem}.truth.csv"))
 }
 
 #[cfg(test)]
