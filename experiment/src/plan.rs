@@ -137,9 +137,9 @@ pub fn record_inputs(file: &Path, plan: &Plan) -> Result<()> {
 }
 
 /// Writes the first seed's world as a sensor would see it (`agent,tick,t_s,range_m`: each
-/// agent's measured range of each tick (noisy, never attacked), stamped `t_s` seconds after tick 1's window opens, in
-/// the middle of its tick) and its truth (`tick,t_s,x,y,z,vx,vy,vz`) to `truth`: the input of
-/// `examples/sensor.py`, and what a run fed by it is scored against.
+/// agent's measured range of each tick, noisy and never attacked, stamped `t_s` seconds after
+/// tick 1's window opens, in the middle of its tick) and its truth (`tick,t_s,x,y,z,vx,vy,vz`)
+/// to `truth`: the input of `examples/sensor.py`, and what a run fed by it is scored against.
 pub fn export_ranges(file: &Path, truth: &Path, plan: &Plan) -> Result<()> {
     use std::fmt::Write as _;
     let run = plan.runs.first().context("the scenario has no runs")?;
