@@ -316,6 +316,7 @@ impl Host {
                         lying_since: node.agent().lying_since(r.tick),
                         reacquired: r.reacquired,
                         covariance: r.covariance.as_deref().copied(),
+                        unmeasured_total: node.stats().measurements_missing,
                     })
                 }
             };

@@ -167,6 +167,9 @@ pub struct TickReportMsg {
     /// The dkf's covariance of the estimate, its upper triangle row by row (21 floats); `None`
     /// for Algorithms 1 and 2.
     pub covariance: Option<[f64; 21]>,
+    /// Ticks so far whose update went without its own range (an empty sensor window, a range
+    /// that was not a number).
+    pub unmeasured_total: u64,
 }
 
 /// target-sim -> attacker: tick `tick` is next.
@@ -292,6 +295,8 @@ pub struct Status {
     pub dropped_messages: u64,
     /// False when the ranges come from sensors outside the project: no truth, no MSEE.
     pub ground_truth: bool,
+    /// Ticks without the agent's own range so far, summed over the agents' latest reports.
+    pub ticks_unmeasured: u64,
     /// The latest tick each agent reported, by agent.
     pub reported: Vec<(u32, u32)>,
     /// Agents that left and came back: when they came back and when they reported again.

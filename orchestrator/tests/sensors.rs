@@ -209,9 +209,14 @@ fn sensors_outside_the_project_feed_a_network_as_the_target_sim_does() {
         at_end["dropped_messages"]
     );
     assert!(lossy_msee <= 2.0 * fed_msee, "MSEE {lossy_msee} with losses, {fed_msee} through the target-sim");
-    // Every late reading was refused and counted (none of the others are, before the bad ones).
+    // Every late reading was refused and counted; every lost or late one left a tick without
+    // its range, which the agents count too (with the ticks before the sensors began).
     let dropped = at_end["dropped_messages"].as_u64().expect("dropped");
     assert!(dropped >= late, "{dropped} drops counted, {late} late readings sent: {at_end}");
+    let unmeasured = at_end["ticks_unmeasured"].as_u64().expect("ticks_unmeasured");
+    let lost = counts["dropped"].as_u64().expect("dropped") + late;
+    eprintln!("ticks without a range counted: {unmeasured}; readings lost or late: {lost}");
+    assert!(unmeasured >= lost, "{unmeasured} ticks without a range counted, {lost} readings lost or late: {at_end}");
     let log = |agent: u32| std::fs::read_to_string(lossy.dir.join(format!("logs/agent-{agent}.log"))).expect("log");
     let (three, four) = (log(3), log(4));
     for kind in ["range_malformed", "range_negative", "range_future", "range_absurd", "range_bad_sigma", "range_late"] {

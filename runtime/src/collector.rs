@@ -276,6 +276,7 @@ impl Collected {
             recent_msee_pos: self.recent_msee_pos(),
             dropped_messages: dropped + self.latest.values().map(|r| r.dropped).sum::<u64>(),
             ground_truth: !self.no_truth,
+            ticks_unmeasured: self.latest.values().map(|r| r.unmeasured_total).sum(),
             reported: self.latest.values().map(|r| (r.agent.0, r.tick.0)).collect(),
             rejoins: self.rejoins.clone(),
             network_tick: self.network_tick,

@@ -262,6 +262,12 @@ fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
     };
     options.security()?;
     let (plan, run, world) = args.scenario.one_run(&agents)?;
+    if run.config.measurement_source == cotrack_core::config::MeasurementSource::External {
+        anyhow::bail!(
+            "measurement_source = external: the deployments do not take ranges from sensors yet (their start time and \
+             sensor credentials are not written); run it with cotrack up --external-measurements"
+        );
+    }
     let report = project::write(&plan, &run, &world, &options)?;
     println!("{}", report.summary);
     match report.written {

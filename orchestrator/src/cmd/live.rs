@@ -168,6 +168,12 @@ pub fn status(args: StatusArgs) -> Result<()> {
         }
     }
     println!("dropped messages: {}", status.dropped_messages);
+    if status.ticks_unmeasured > 0 {
+        println!(
+            "ticks without the agent's own range: {} (over every agent; each predicted and went on with its neighbours)",
+            status.ticks_unmeasured
+        );
+    }
     let behind = status.network_tick.saturating_sub(status.tick);
     if behind > 2 {
         println!("behind: the target-sim is at tick {}, the agents' latest report is of tick {} ({behind} ticks behind: they cannot keep up with dt)", status.network_tick, status.tick);

@@ -24,6 +24,7 @@ pub(crate) fn report(agent: u32, tick: u32) -> AgentReport {
         lying_since: None,
         reacquired: false,
         covariance: None,
+        unmeasured_total: 0,
     })
 }
 
