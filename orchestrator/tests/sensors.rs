@@ -127,6 +127,28 @@ with zenoh.open(conf) as s:
     time.sleep(1.0)
 "#;
 
+/// What sensor.py sends is what the schema says a reading is, and the schema refuses what
+/// the agents refuse that a schema can see.
+const SCHEMA_CHECK: &str = r#"
+import json, sys, jsonschema
+schema = json.load(open(sys.argv[1]))
+v = jsonschema.Draft202012Validator(schema)
+v.validate({"t": 1766419200.125, "range_m": 34.67})
+v.validate({"t": 1766419200.125, "range_m": 34.67, "sigma_m": 0.3})
+for bad in [{"range_m": 3.0}, {"t": 1.0, "range_m": -1.0}, {"t": 1.0, "range_m": 3.0, "sigma_m": 0}, {"t": "now", "range_m": 3.0}]:
+    assert not v.is_valid(bad), bad
+"#;
+
+#[test]
+fn the_range_schema_takes_a_reading_and_refuses_what_agents_refuse() {
+    let out = Command::new(common::browser::python_with_zenoh())
+        .args(["-c", SCHEMA_CHECK])
+        .arg(workspace().join("examples/range.schema.json"))
+        .output()
+        .expect("python");
+    assert!(out.status.success(), "{}", stderr(&out));
+}
+
 #[test]
 fn sensors_outside_the_project_feed_a_network_as_the_target_sim_does() {
     let _one = serial();
