@@ -116,3 +116,88 @@ fn an_empty_window_is_a_tick_without_a_measurement_and_a_late_reading_is_counted
     assert_eq!(nodes[0].sensor_stats().map(|s| s.refused_total()), Some(2));
     assert_eq!(nodes[0].tick(), Tick(7), "refusals leave the agent where it was");
 }
+
+/// A dkf pair fed four ticks of ranges, every reading with `sigma_m`.
+fn dkf_reports(sigma_m: Option<f64>) -> Vec<crate::agent::TickReport> {
+    let mut nodes = [0, 1]
+        .map(|i| super::super::tests::node_of(i, crate::algorithm::Algorithm::Dkf, crate::ncv::State::zeros(), None));
+    nodes.iter_mut().for_each(|n| n.start(Duration::ZERO));
+    exchange(&mut nodes, Duration::ZERO);
+    reports(&mut nodes);
+    for k in 1..=4 {
+        for (i, n) in nodes.iter_mut().enumerate() {
+            let input = MeasurementInput {
+                tick: Tick(k),
+                measurement: Some(Measurement::Range { metres: ranges(i as u32, k) }),
+                sigma_m,
+                injections_expected: 0,
+            };
+            n.handle_measurement(Duration::ZERO, input);
+        }
+        exchange(&mut nodes, Duration::ZERO);
+    }
+    reports(&mut nodes).remove(0)
+}
+
+#[test]
+fn a_sensors_sigma_weighs_its_range_in_the_dkf_and_its_absence_is_sigma_r() {
+    let config = crate::config::Config::default();
+    let (none, as_sigma_r, tight) = (dkf_reports(None), dkf_reports(Some(config.sigma_r)), dkf_reports(Some(0.01)));
+    assert_eq!(none.len(), 4);
+    let bits = |r: &[crate::agent::TickReport]| -> Vec<Vec<u64>> {
+        r.iter()
+            .map(|t| t.covariance.as_ref().expect("the dkf's covariance").iter().map(|x| x.to_bits()).collect())
+            .collect()
+    };
+    assert_eq!(bits(&none), bits(&as_sigma_r), "no sigma is the scenario's sigma_r, bit for bit");
+    assert_ne!(bits(&none), bits(&tight), "a sensor's sigma is not ignored");
+    // A tighter range leaves the agent surer of its position along it.
+    let trace = |r: &crate::agent::TickReport| {
+        let p = crate::information::unpack(r.covariance.as_ref().expect("covariance"));
+        p[(0, 0)] + p[(1, 1)] + p[(2, 2)]
+    };
+    assert!(trace(&tight[3]) < trace(&none[3]), "{} vs {}", trace(&tight[3]), trace(&none[3]));
+}
+
+/// Whether agent 0's range message of tick 4 calls its track stale, after ticks 1-3 in which
+/// agent i had a range only where `measured(i, tick)`.
+fn stale_at_tick_4(measured: impl Fn(u32, u32) -> bool) -> bool {
+    let mut nodes = started();
+    let mut stale = None;
+    for k in 1..=4 {
+        for (i, n) in nodes.iter_mut().enumerate() {
+            let metres = ranges(i as u32, k);
+            let input = MeasurementInput {
+                tick: Tick(k),
+                measurement: (k == 4 || measured(i as u32, k)).then_some(Measurement::Range { metres }),
+                sigma_m: None,
+                injections_expected: 0,
+            };
+            n.handle_measurement(Duration::ZERO, input);
+        }
+        loop {
+            let mut any = false;
+            for from in 0..2 {
+                while let Some(m) = nodes[from].poll_transmit() {
+                    if let (0, 4, crate::wire::Body::Ranges { stale: s, .. }) = (from, m.tick.0, &m.body) {
+                        stale = Some(*s);
+                    }
+                    nodes[1 - from].handle_neighbour(Duration::ZERO, &m);
+                    any = true;
+                }
+            }
+            if !any {
+                break;
+            }
+        }
+    }
+    stale.expect("agent 0's ranges of tick 4")
+}
+
+#[test]
+fn ticks_no_range_reached_age_the_track_as_a_gap_does() {
+    assert!(!stale_at_tick_4(|_, _| true), "ranges every tick: a live track");
+    assert!(!stale_at_tick_4(|i, k| i == 1 || k != 3), "its own range missing, its neighbour's in: live");
+    assert!(stale_at_tick_4(|_, k| k != 3), "a tick no range reached: stale, to be re-acquired");
+    assert!(stale_at_tick_4(|_, k| k == 1), "two such ticks: stale");
+}

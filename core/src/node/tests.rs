@@ -20,7 +20,12 @@ pub(super) fn node(id: u32, faults: Option<FaultPlan>) -> Node {
     node_of(id, Algorithm::Alg2, crate::ncv::State::zeros(), faults)
 }
 
-fn node_of(id: u32, algorithm: Algorithm, initial_estimate: crate::ncv::State, faults: Option<FaultPlan>) -> Node {
+pub(super) fn node_of(
+    id: u32,
+    algorithm: Algorithm,
+    initial_estimate: crate::ncv::State,
+    faults: Option<FaultPlan>,
+) -> Node {
     let mut c = config();
     c.agents = 2;
     let other = 1 - id;
