@@ -13,7 +13,8 @@ beside the run's other credentials). `cotrack sim --export-ranges` writes such a
     .venv/bin/python examples/sensor.py ranges.csv
     .venv/bin/python examples/sensor.py ranges.csv --drop 0.1 --late 0.05 --jitter-ms 5
 
-Readings for ticks already past when it starts are skipped (counted as such). The clocks are
+Readings for ticks already past when it starts are skipped (counted as such). It prints what
+it did as JSON: readings sent (the late among them counted again in `late`), dropped, past. The clocks are
 assumed synchronised: a reading is stamped with the run's clock, `start + t_s`.
 """
 
@@ -112,16 +113,19 @@ def main():
                 counts["dropped"] += 1
                 continue
             delay = rng.uniform(0.0, args.jitter_ms / 1000.0)
-            if rng.random() < args.late:
-                counts["late"] += 1
+            late = rng.random() < args.late
+            if late:
                 delay += 2.0 * dt
-            schedule.append((start + t_s + delay, start + t_s, agent, range_m, sigma))
+            schedule.append((start + t_s + delay, start + t_s, agent, range_m, sigma, late))
         schedule.sort()
-        for send_at, stamp, agent, range_m, sigma in schedule:
+        # Counted as sent (and late) only when sent: readings of ticks already past are not.
+        for send_at, stamp, agent, range_m, sigma, late in schedule:
             wait = send_at - time.time()
             if wait < -dt:
                 counts["past"] += 1
                 continue
+            if late:
+                counts["late"] += 1
             if wait > 0:
                 time.sleep(wait)
             body = {"t": stamp, "range_m": range_m}

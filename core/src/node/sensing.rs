@@ -14,11 +14,18 @@ impl Node {
     }
 
     /// A reading of the agent's sensor (its stamp on the driver's clock): binned into its
-    /// tick, or refused and counted. Refused without a sensor clock.
+    /// tick, or refused and counted. The windows due by `now` close first: the clock, not
+    /// when the driver got round to its timeout, decides what is late. Refused without a
+    /// sensor clock.
     pub fn handle_range(&mut self, now: Duration, reading: RangeReading) -> Result<Tick, Refused> {
-        let Some(bins) = self.sensor.as_mut() else { return Err(Refused::Late) };
-        let taken = bins.offer(now.as_secs_f64(), reading);
+        if self.sensor.is_none() {
+            return Err(Refused::Late);
+        }
         self.close_sensor_windows(now);
+        let taken = match self.sensor.as_mut() {
+            Some(bins) => bins.offer(now.as_secs_f64(), reading),
+            None => Err(Refused::Late),
+        };
         self.settle(now);
         taken
     }

@@ -201,3 +201,14 @@ fn ticks_no_range_reached_age_the_track_as_a_gap_does() {
     assert!(stale_at_tick_4(|_, k| k != 3), "a tick no range reached: stale, to be re-acquired");
     assert!(stale_at_tick_4(|_, k| k == 1), "two such ticks: stale");
 }
+
+#[test]
+fn a_reading_handled_after_its_window_should_have_closed_is_late_though_no_timeout_came() {
+    let mut nodes = started();
+    let clock = SensorClock::new(1.0, 0.1, 1000.0);
+    nodes[0].set_sensor_clock(clock);
+    // Tick 1's window closed at 1.12 s; the driver never called handle_timeout.
+    let reading = RangeReading { t_s: 1.05, range_m: 10.0, sigma_m: None };
+    assert_eq!(nodes[0].handle_range(Duration::from_millis(1130), reading), Err(Refused::Late));
+    assert_eq!(nodes[0].sensor_stats().map(|s| s.empty_ticks), Some(1), "tick 1 closed empty");
+}

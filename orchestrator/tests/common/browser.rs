@@ -190,6 +190,9 @@ fn which(name: &str) -> Option<PathBuf> {
 /// A Python with the eclipse-zenoh package: a virtual environment under target/, made from the
 /// Python package registry the first time (the version of zenoh the workspace uses).
 pub fn python_with_zenoh() -> PathBuf {
+    // Tests of one binary run in parallel: two making the same environment at once fail.
+    static MAKING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = MAKING.lock().unwrap_or_else(|p| p.into_inner());
     let venv = super::workspace().join("target").join("python-zenoh");
     let python = venv.join("bin").join("python");
     let ready = venv.join("ready-zenoh-1.10.2-jsonschema-4.26.0");
