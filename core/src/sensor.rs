@@ -109,8 +109,6 @@ pub struct SensorStats {
     pub refused: BTreeMap<Refused, u64>,
     /// Windows that closed with no reading in them.
     pub empty_ticks: u64,
-    /// Windows that closed before the agent had finished its start-up.
-    pub before_start: u64,
 }
 
 impl SensorStats {
@@ -216,11 +214,6 @@ impl RangeBins {
         self.open.retain(|k, _| *k > newest);
         self.closed_through = newest;
         closed
-    }
-
-    /// Counts a closed window the agent could not take yet (it was still starting).
-    pub fn count_before_start(&mut self) {
-        self.stats.before_start += 1;
     }
 }
 

@@ -18,14 +18,9 @@ impl Node {
     /// when the driver got round to its timeout, decides what is late. Refused without a
     /// sensor clock.
     pub fn handle_range(&mut self, now: Duration, reading: RangeReading) -> Result<Tick, Refused> {
-        if self.sensor.is_none() {
-            return Err(Refused::Late);
-        }
         self.close_sensor_windows(now);
-        let taken = match self.sensor.as_mut() {
-            Some(bins) => bins.offer(now.as_secs_f64(), reading),
-            None => Err(Refused::Late),
-        };
+        let Some(bins) = self.sensor.as_mut() else { return Err(Refused::Late) };
+        let taken = bins.offer(now.as_secs_f64(), reading);
         self.settle(now);
         taken
     }
@@ -46,11 +41,6 @@ impl Node {
         let Some(bins) = self.sensor.as_mut() else { return };
         let closed = bins.close_due(now.as_secs_f64());
         for (tick, reading) in closed {
-            if self.agent.tick().0 == 0 {
-                if let Some(bins) = self.sensor.as_mut() {
-                    bins.count_before_start();
-                }
-            }
             let input = MeasurementInput {
                 tick,
                 measurement: reading.map(|r| Measurement::Range { metres: r.range_m }),
