@@ -76,7 +76,7 @@ impl Host {
             if let Some(clock) = sensor_clock {
                 node.set_sensor_clock(clock);
             }
-            let link = Link::open(&zenoh.for_agent(id), &keys, id, slot, &remote, tx, sensor_clock.is_some()).await?;
+            let link = Link::open(&zenoh.for_agent(id), &keys, id, slot, &remote, tx, &deployment).await?;
             agents.push(Hosted { id, position, node, link, local, remote });
         }
         if let Some(first) = agents.first_mut() {
@@ -293,7 +293,7 @@ impl Host {
                 Event::Started { f_hat } => AgentReport::Started { agent: AgentId(id), f_hat },
                 Event::Tick(r) => {
                     let node = &mut hosted.node;
-                    AgentReport::Tick(TickReportMsg {
+                    let report = TickReportMsg {
                         agent: AgentId(id),
                         tick: r.tick,
                         estimate: r.estimate.into(),
@@ -317,7 +317,11 @@ impl Host {
                         reacquired: r.reacquired,
                         covariance: r.covariance.as_deref().copied(),
                         unmeasured_total: node.stats().measurements_missing,
-                    })
+                    };
+                    if let Some(ros2) = &mut hosted.link.ros2 {
+                        ros2.publish(&report, unix_now_ns())?;
+                    }
+                    AgentReport::Tick(report)
                 }
             };
             hosted
@@ -371,6 +375,10 @@ impl Host {
         }
         first_error.map_or(Ok(()), Err)
     }
+}
+
+fn unix_now_ns() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as i64)
 }
 
 fn unix_now_s() -> f64 {

@@ -3,10 +3,12 @@
 //! publishers and its liveliness token. Every hosted agent has one, so the router's access
 //! control sees each agent as itself, host process or not.
 
+use crate::ros2_out::Ros2Out;
 use crate::Input;
 use anyhow::Result;
 use cotrack_core::ids::AgentId;
 use cotrack_core::wire::NeighborMessage;
+use cotrack_net::deployment::Deployment;
 use cotrack_net::keys::{Keys, Role};
 use cotrack_net::messages::{self, ByzantineCommand, Drops, InjectionMsg, MeasurementMsg, RangeMsg};
 use cotrack_net::presence;
@@ -22,6 +24,8 @@ pub struct Link {
     pub reports: zenoh::pubsub::Publisher<'static>,
     /// Messages of this agent's subscriptions that did not decode or were refused.
     pub drops: Arc<Drops>,
+    /// Its ROS 2 node, in a run with `--ros2`.
+    pub ros2: Option<Ros2Out>,
     subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     token: Option<zenoh::liveliness::LivelinessToken>,
 }
@@ -72,7 +76,8 @@ async fn sensor(
 
 impl Link {
     /// Opens agent `id`'s session (hosted as `slot`) and subscribes what it reads over zenoh:
-    /// `remote` are its neighbours in other processes.
+    /// `remote` are its neighbours in other processes. With sensors in `deployment`, it reads
+    /// its sensor; with ROS 2 out, it is a ROS 2 node too.
     pub async fn open(
         zenoh: &ZenohArgs,
         keys: &Keys,
@@ -80,8 +85,9 @@ impl Link {
         slot: usize,
         remote: &[u32],
         tx: &Sender<Input>,
-        sensed: bool,
+        deployment: &Deployment,
     ) -> Result<Link> {
+        let (sensed, ros2_domain) = (deployment.sensor_clock().is_some(), deployment.ros2_domain);
         let session = cotrack_net::open(zenoh).await.map_err(|e| e.context(format!("agent {id}")))?;
         let drops = Arc::new(Drops::default());
         let run = keys.run().to_string();
@@ -146,7 +152,11 @@ impl Link {
         );
         let out = cotrack_net::publisher(&session, keys.neighbour(id)).await?;
         let reports = cotrack_net::publisher(&session, keys.report(id)).await?;
-        Ok(Link { session, out, reports, drops, subscribers, token: None })
+        let ros2 = match ros2_domain {
+            Some(domain) => Some(Ros2Out::open(&session, domain, id).await?),
+            None => None,
+        };
+        Ok(Link { session, out, reports, drops, ros2, subscribers, token: None })
     }
 
     /// The run's shutdown, read once per process (on its first agent's session).
@@ -172,6 +182,7 @@ impl Link {
     /// pipeline on close): the last reports reach the router without a sleep.
     pub async fn close(self, id: u32) -> Result<()> {
         drop(self.subscribers);
+        drop(self.ros2);
         drop(self.token);
         Ok(self.session.close().await.doing(|| format!("agent {id}: closing the session"))?)
     }

@@ -3,7 +3,8 @@
 //! agent's measurement, injection channel and neighbours, feeds what arrives to the core's
 //! `Node` with the clock's reading, publishes what it hands back, and wakes it when it asks.
 //! With external measurements it takes each agent's ranges from its sensor's `range/<i>`
-//! instead, and the node bins them into ticks on the run's shared clock.
+//! instead, and the node bins them into ticks on the run's shared clock. With `--ros2` in the
+//! deployment each agent is also a ROS 2 node publishing its estimate and detector.
 //! Deadlines, buffering, rejoining and faults are the node's: the simulator runs the same code.
 //! This shell computes and decides nothing itself.
 //!
@@ -12,6 +13,7 @@
 
 mod host;
 mod link;
+mod ros2_out;
 
 use anyhow::{bail, Result};
 use clap::Parser;

@@ -65,6 +65,8 @@ pub struct ComposeOptions {
     pub record: bool,
     /// And every message of the run's keys, as the run's recorder.
     pub record_wire: bool,
+    /// Every agent also publishes in this ROS 2 domain (`--ros2`).
+    pub ros2_domain: Option<u32>,
 }
 
 /// What runs a deployment. `node_groups`: spread the agents' containers over this many node
@@ -186,7 +188,9 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         TickMode::Lockstep => cotrack_net::deployment::LOCKSTEP_ROUND_TIMEOUT_MS,
         TickMode::Realtime => cotrack_net::deployment::realtime_round_timeout_ms(run.config.dt),
     });
-    let deployment = Deployment::of_world(&run_id, run.algorithm, mode, ticks, round_timeout_ms, &run.config, world)?;
+    let mut deployment =
+        Deployment::of_world(&run_id, run.algorithm, mode, ticks, round_timeout_ms, &run.config, world)?;
+    deployment.ros2_domain = options.ros2_domain;
     deployment.save(&dir.join("deployment.json"))?;
     let write_file = |name: &str, text: String| {
         std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()))

@@ -13,6 +13,7 @@
 use crate::channels::Channel;
 use crate::deployment::Deployment;
 use crate::keys::{Keys, Role};
+use crate::ros2;
 use serde_json::{json, Value};
 
 /// One process of a run, as the router knows it.
@@ -40,6 +41,10 @@ pub enum Identity {
     /// exists only in a run that records its wire: without it no identity reads every
     /// agent's neighbour channel.
     Recorder,
+    /// ROS 2 nodes (on `rmw_zenoh_cpp`) of a run with `--ros2`: they may read the agents'
+    /// ROS 2 topics and the ROS 2 graph's liveliness tokens of the run's domain, declare their
+    /// own tokens, and nothing else: no key of the run, no publication an agent reads.
+    Ros2,
 }
 
 impl Identity {
@@ -55,6 +60,7 @@ impl Identity {
             Identity::Probe => "probe".into(),
             Identity::Recorder => "recorder".into(),
             Identity::Sensor(i) => format!("sensor-{i}"),
+            Identity::Ros2 => "ros2".into(),
         }
     }
 
@@ -64,6 +70,9 @@ impl Identity {
         all.extend((0..deployment.agents()).map(Identity::Agent));
         if deployment.sensor_clock().is_some() {
             all.extend((0..deployment.agents()).map(Identity::Sensor));
+        }
+        if deployment.ros2_domain.is_some() {
+            all.push(Identity::Ros2);
         }
         all.extend_from_slice(extra);
         all
@@ -115,18 +124,18 @@ fn grants(
         ]
     };
     match identity {
-        Identity::Router(_) => vec![
-            grant(
-                In,
-                &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY],
-                vec![keys.everything()],
-            ),
-            grant(
-                Out,
-                &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY],
-                vec![keys.everything()],
-            ),
-        ],
+        Identity::Router(_) => {
+            // A run's routers forward its keys between them, and with --ros2 the domain's
+            // topics and graph (outside `cotrack/`; `@ros2_lv` matches no wildcard but itself).
+            let mut all = vec![keys.everything()];
+            if let Some(domain) = deployment.ros2_domain {
+                all.extend([ros2::all_topics(domain), ros2::all_tokens(domain)]);
+            }
+            vec![
+                grant(In, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], all.clone()),
+                grant(Out, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], all),
+            ]
+        }
         Identity::Agent(i) => {
             let around = &neighbours[i as usize];
             let mut from_neighbours: Vec<String> = around.iter().map(|&j| keys.neighbour(j)).collect();
@@ -150,6 +159,15 @@ fn grants(
                 grant(Out, &[TOKEN], watched),
             ];
             g.extend(own_token(Role::Agent, Some(i)));
+            if let Some(domain) = deployment.ros2_domain {
+                let topics = vec![ros2::Topic::estimate(i).key(domain), ros2::Topic::diagnostics().key(domain)];
+                g.extend([
+                    grant(In, &[PUT], topics),
+                    // Whatever a ROS 2 node subscribes to in the domain that its topics fall in.
+                    grant(Out, &[SUB], vec![ros2::all_topics(domain)]),
+                    grant(In, &[TOKEN], vec![ros2::agent_tokens(domain, i)]),
+                ]);
+            }
             g
         }
         Identity::TargetSim => {
@@ -227,6 +245,18 @@ fn grants(
             vec![grant(In, &[PUT, SUB], vec![keys.probe_all()]), grant(Out, &[PUT, SUB], vec![keys.probe_all()])]
         }
         Identity::Sensor(i) => vec![grant(In, &[PUT], vec![keys.range(i)]), grant(Out, &[SUB], vec![keys.range(i)])],
+        Identity::Ros2 => {
+            let Some(domain) = deployment.ros2_domain else { return Vec::new() };
+            let mut topics = every(&|i| ros2::Topic::estimate(i).key(domain));
+            topics.push(ros2::Topic::diagnostics().key(domain));
+            let graph = vec![ros2::all_tokens(domain)];
+            vec![
+                grant(In, &[SUB], vec![ros2::all_topics(domain)]),
+                grant(Out, &[PUT], topics),
+                grant(In, &[TOKEN, WATCH, LIVELINESS_QUERY], graph.clone()),
+                grant(Out, &[TOKEN], graph),
+            ]
+        }
         Identity::Recorder => {
             // Literal keys, as every other row: a subscription's key must be one the
             // publisher's egress rule names, or the publisher never sends for it.

@@ -57,7 +57,14 @@ pub struct Deployment {
     /// (each tick is the scenario's `dt`), on the clock every agent and sensor shares.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensor_start_unix_s: Option<f64>,
+    /// With `--ros2`: the ROS 2 domain (`ROS_DOMAIN_ID`) every agent also publishes its
+    /// estimate and detector in, as `rmw_zenoh` does (see [`crate::ros2`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros2_domain: Option<u32>,
 }
+
+/// The largest ROS 2 domain id (ROS 2's own limit, from the DDS port arithmetic).
+pub const MAX_ROS2_DOMAIN: u32 = 232;
 
 /// The round deadline of a lockstep run: far above a round's milliseconds, so that a loaded
 /// machine never closes a stage early, which would change the numbers.
@@ -103,6 +110,7 @@ impl Deployment {
             adjacency: world.graph.adjacency(),
             x0: world.initial_estimates.iter().map(|x| [x[0], x[1], x[2], x[3], x[4], x[5]]).collect(),
             sensor_start_unix_s: None,
+            ros2_domain: None,
         })
     }
 
@@ -152,6 +160,9 @@ impl Deployment {
             (false, Some(_)) => bail!("sensor_start_unix_s is set, but the scenario's measurement_source is not external"),
             (true, Some(t)) if !(t.is_finite() && t > 0.0) => bail!("sensor_start_unix_s = {t}: a Unix time in seconds"),
             _ => {}
+        }
+        if let Some(domain) = self.ros2_domain.filter(|&d| d > MAX_ROS2_DOMAIN) {
+            bail!("ros2_domain = {domain}: ROS 2 domain ids run from 0 to {MAX_ROS2_DOMAIN}");
         }
         if external && self.mode != TickMode::Realtime {
             bail!("measurement_source = external runs in realtime only: a sensor's ticks are the clock's, not the network's");

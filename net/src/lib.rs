@@ -27,6 +27,7 @@ pub mod logging;
 pub mod messages;
 pub mod presence;
 pub mod process;
+pub mod ros2;
 pub mod settings;
 pub mod telemetry;
 pub mod zenoh_errors;

@@ -134,6 +134,29 @@ impl SecurityArgs {
     }
 }
 
+/// ROS 2 out: the flags of `cotrack up` and `cotrack deploy`.
+#[derive(Args, Clone, Debug, Default)]
+pub struct Ros2Args {
+    /// Every agent is also a ROS 2 node (/cotrack/agent_<i>) publishing its estimate
+    /// (geometry_msgs/msg/PoseWithCovarianceStamped on /cotrack/agent_<i>/estimate) and its
+    /// detector (diagnostic_msgs/msg/DiagnosticArray on /diagnostics) exactly as rmw_zenoh
+    /// (ROS 2 Jazzy) does, for ROS 2 nodes on rmw_zenoh_cpp that connect to the run's router
+    /// with the credential secrets/ros2.json (docs: "ROS 2").
+    #[arg(long)]
+    pub ros2: bool,
+    /// The ROS 2 domain (ROS_DOMAIN_ID) of --ros2.
+    #[arg(long, default_value_t = 0, value_name = "ID", requires = "ros2",
+          value_parser = clap::value_parser!(u32).range(0..=i64::from(cotrack_net::deployment::MAX_ROS2_DOMAIN)))]
+    pub ros2_domain: u32,
+}
+
+impl Ros2Args {
+    /// The domain to publish in, if any.
+    pub fn domain(&self) -> Option<u32> {
+        self.ros2.then_some(self.ros2_domain)
+    }
+}
+
 /// How many agents share a process: the flags of `cotrack run`, `up` and `bench net`.
 #[derive(Args, Clone, Debug)]
 pub struct HostingArgs {

@@ -64,6 +64,60 @@ fn deploy_compose_writes_a_self_contained_directory_of_one_service_per_process()
     assert_eq!(std::fs::read_to_string(dir.join(".env")).expect(".env"), "COMPOSE_PROJECT_NAME=cotrack-t1\n");
 }
 
+/// `--ros2` reaches the deployment: its domain in deployment.json, a `ros2` credential, and a
+/// router row for it that reads the domain's topics and graph and no key of the run.
+#[test]
+fn deploy_compose_with_ros2_writes_the_domain_and_a_ros2_identity() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path().join("r");
+    let out = cotrack(&[
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--agents",
+        "3",
+        "--run",
+        "r1",
+        "--mode",
+        "realtime",
+        "--ros2",
+        "--ros2-domain",
+        "7",
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let read = |name: &str| -> serde_json::Value {
+        let text = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        // router.json5 is JSON after its comment lines.
+        let json: String = text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n");
+        serde_json::from_str(&json).unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
+    assert_eq!(read("deployment.json")["ros2_domain"], 7);
+    assert!(dir.join("secrets/ros2.json").is_file(), "the ros2 credential");
+    let acl = read("router.json5")["access_control"].clone();
+    let rules: Vec<&serde_json::Value> = acl["rules"]
+        .as_array()
+        .expect("rules")
+        .iter()
+        .filter(|r| r["id"].as_str().is_some_and(|id| id.starts_with("ros2-")))
+        .collect();
+    let keys: Vec<&str> =
+        rules.iter().flat_map(|r| r["key_exprs"].as_array().expect("keys")).filter_map(|k| k.as_str()).collect();
+    assert!(keys.contains(&"7/**") && keys.contains(&"@ros2_lv/7/**"), "{keys:?}");
+    assert!(keys.iter().all(|k| !k.starts_with("cotrack/")), "the ros2 identity has no key of the run: {keys:?}");
+    let out = cotrack(&[
+        "deploy",
+        "compose",
+        "scenarios/case4.toml",
+        "--ros2-domain",
+        "3",
+        "--out",
+        tmp.path().join("x").to_str().expect("utf-8"),
+    ]);
+    assert!(!out.status.success() && stderr(&out).contains("--ros2"), "a domain without --ros2: {}", stderr(&out));
+}
+
 /// Which security a deployment gets: locked by default, TLS by default when the router is
 /// reachable beyond loopback, plaintext there only with --insecure, nothing with --open; fresh
 /// credentials each time unless kept.

@@ -36,6 +36,8 @@ pub struct UpOptions {
     pub record: Option<PathBuf>,
     /// And every message on the run's keys, as the run's recorder (needs `record`).
     pub record_wire: bool,
+    /// Every agent also publishes in this ROS 2 domain (`--ros2`).
+    pub ros2_domain: Option<u32>,
 }
 
 /// Starts a realtime network of `run` on `world`, records it as the running network and
@@ -64,6 +66,7 @@ pub fn up(scenario: &str, run: &ResolvedRun, world: &World, options: &UpOptions)
         &run.config,
         world,
     )?;
+    deployment.ros2_domain = options.ros2_domain;
     if run.config.measurement_source == cotrack_core::config::MeasurementSource::External {
         let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_secs_f64();
         deployment.sensor_start_unix_s = Some(now + SENSOR_START_AFTER_S);

@@ -116,6 +116,8 @@ pub struct ComposeArgs {
     #[arg(long, requires = "record")]
     pub record_wire: bool,
     #[command(flatten)]
+    pub ros2: crate::args::Ros2Args,
+    #[command(flatten)]
     pub hosting: crate::args::HostingArgs,
 }
 
@@ -259,6 +261,7 @@ fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
         target,
         record: args.record,
         record_wire: args.record_wire,
+        ros2_domain: args.ros2.domain(),
     };
     options.security()?;
     let (plan, run, world) = args.scenario.one_run(&agents)?;

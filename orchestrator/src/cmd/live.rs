@@ -1,7 +1,7 @@
 //! A network that keeps running: `cotrack up` starts it (realtime ticks), `cotrack status`,
 //! `cotrack attack start|stop` and `cotrack down` talk to it over zenoh from another terminal.
 
-use crate::args::{HostingArgs, ScenarioArgs, SecurityArgs, Target};
+use crate::args::{HostingArgs, Ros2Args, ScenarioArgs, SecurityArgs, Target};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use cotrack_core::config::{default_injection, Level, Lie, Shape, Strategy};
@@ -47,6 +47,8 @@ pub struct UpArgs {
     #[arg(long)]
     pub external_measurements: bool,
     #[command(flatten)]
+    pub ros2: Ros2Args,
+    #[command(flatten)]
     pub security: SecurityArgs,
     #[command(flatten)]
     pub hosting: HostingArgs,
@@ -73,6 +75,7 @@ pub fn up(args: UpArgs) -> Result<()> {
             None => None,
         },
         record_wire: args.record_wire,
+        ros2_domain: args.ros2.domain(),
     };
     let (state, status) = live::up(&plan.name, &run, &world, &options)?;
     let processes = if args.hosting.agents_per_process > 1 {

@@ -187,23 +187,24 @@ fn which(name: &str) -> Option<PathBuf> {
     std::env::var_os("PATH").and_then(|paths| std::env::split_paths(&paths).map(|p| p.join(name)).find(|p| p.is_file()))
 }
 
-/// A Python with the eclipse-zenoh package: a virtual environment under target/, made from the
-/// Python package registry the first time (the version of zenoh the workspace uses).
+/// A Python with the eclipse-zenoh package (the version of zenoh the workspace uses), and the
+/// jsonschema and rosbags packages the checks use: a virtual environment under target/, made
+/// from the Python package registry the first time.
 pub fn python_with_zenoh() -> PathBuf {
     // Tests of one binary run in parallel: two making the same environment at once fail.
     static MAKING: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _one = MAKING.lock().unwrap_or_else(|p| p.into_inner());
     let venv = super::workspace().join("target").join("python-zenoh");
     let python = venv.join("bin").join("python");
-    let ready = venv.join("ready-zenoh-1.10.2-jsonschema-4.26.0");
+    let ready = venv.join("ready-zenoh-1.10.2-jsonschema-4.26.0-rosbags-0.11.9");
     if !ready.exists() {
         let made = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 -m venv");
         assert!(made.success(), "python3 -m venv {} failed", venv.display());
         let pip = Command::new(venv.join("bin").join("pip"))
-            .args(["install", "--quiet", "eclipse-zenoh==1.10.2", "jsonschema==4.26.0"])
+            .args(["install", "--quiet", "eclipse-zenoh==1.10.2", "jsonschema==4.26.0", "rosbags==0.11.9"])
             .status()
             .expect("pip");
-        assert!(pip.success(), "pip install eclipse-zenoh==1.10.2 jsonschema==4.26.0 failed (the Python package registry must be reachable)");
+        assert!(pip.success(), "pip install eclipse-zenoh==1.10.2 jsonschema==4.26.0 rosbags==0.11.9 failed (the Python package registry must be reachable)");
         std::fs::write(&ready, "").expect("marker");
     }
     python
