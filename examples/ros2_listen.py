@@ -116,6 +116,7 @@ def main():
         except Exception as e:  # a payload rosbags cannot decode is reported, not hidden
             line = {"key": key, "error": f"{type(e).__name__}: {e}"}
         line["key"] = key
+        line["bytes"] = len(payload)
         line["attachment"] = attachment(raw)
         print(json.dumps(line), file=out)
     out.close()

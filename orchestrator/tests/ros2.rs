@@ -69,10 +69,12 @@ with zenoh.open(conf()) as reader, zenoh.open(conf()) as spoofer:
 print(json.dumps(seen))
 "#;
 
-/// What the collector recorded of each (tick, agent): its (estimate, flag, covariance), and
-/// the agent-ticks it recorded as gaps.
+/// One recorded report: its estimate, flag and covariance.
+type Report = ([f64; 6], bool, Option<Vec<f64>>);
+
+/// What the collector recorded of each (tick, agent), and the agent-ticks it recorded as gaps.
 struct Recorded {
-    reports: BTreeMap<(u32, u32), ([f64; 6], bool, Option<Vec<f64>>)>,
+    reports: BTreeMap<(u32, u32), Report>,
     gaps: BTreeSet<(u32, u32)>,
 }
 
