@@ -75,18 +75,7 @@ def main():
     parser.add_argument("--open", action="store_true", help="the run has no access control (cotrack up --open): connect without credentials")
     args = parser.parse_args()
 
-    endpoints, run_dir = args.connect, args.run_dir
-    if not (endpoints and run_dir):
-        path = sensor.state_file()
-        try:
-            with open(path) as f:
-                state = json.load(f)
-        except OSError as e:
-            sys.exit(f"no running network: cannot read {path} ({e.strerror}); start one with cotrack up --ros2, or pass --run-dir and --connect")
-        endpoints = endpoints or state["endpoints"]
-        run_dir = run_dir or state["dir"]
-    with open(os.path.join(run_dir, "deployment.json")) as f:
-        deployment = json.load(f)
+    endpoints, run_dir, deployment = sensor.running_network(args.connect, args.run_dir, "cotrack up --ros2")
     domain = deployment.get("ros2_domain")
     if domain is None:
         sys.exit(f"{run_dir}: this run publishes nothing for ROS 2; start it with --ros2")

@@ -51,6 +51,22 @@ def config_for(endpoints, credential):
     return conf
 
 
+def running_network(endpoints, run_dir, how_to_start):
+    """The routers' endpoints, the run's directory and its deployment: as given, or from the
+    state file of `cotrack up`."""
+    if not (endpoints and run_dir):
+        path = state_file()
+        try:
+            with open(path) as f:
+                state = json.load(f)
+        except OSError as e:
+            sys.exit(f"no running network: cannot read {path} ({e.strerror}); start one with {how_to_start}, or pass --run-dir and --connect")
+        endpoints = endpoints or state["endpoints"]
+        run_dir = run_dir or state["dir"]
+    with open(os.path.join(run_dir, "deployment.json")) as f:
+        return endpoints, run_dir, json.load(f)
+
+
 def read_ranges(path, agents):
     rows = []
     with open(path, newline="") as f:
@@ -78,18 +94,7 @@ def main():
     parser.add_argument("--open", action="store_true", help="the run has no access control (cotrack up --open): connect without credentials")
     args = parser.parse_args()
 
-    endpoints, run_dir = args.connect, args.run_dir
-    if not (endpoints and run_dir):
-        path = state_file()
-        try:
-            with open(path) as f:
-                state = json.load(f)
-        except OSError as e:
-            sys.exit(f"no running network: cannot read {path} ({e.strerror}); start one with cotrack up, or pass --run-dir and --connect")
-        endpoints = endpoints or state["endpoints"]
-        run_dir = run_dir or state["dir"]
-    with open(os.path.join(run_dir, "deployment.json")) as f:
-        deployment = json.load(f)
+    endpoints, run_dir, deployment = running_network(args.connect, args.run_dir, "cotrack up")
     start = deployment.get("sensor_start_unix_s")
     if start is None:
         sys.exit(f"{run_dir}: this run takes its ranges from the target-sim; start it with external measurements")
