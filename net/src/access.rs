@@ -94,6 +94,8 @@ const QUERYABLE: &str = "declare_queryable";
 const TOKEN: &str = "liveliness_token";
 const WATCH: &str = "declare_liveliness_subscriber";
 const LIVELINESS_QUERY: &str = "liveliness_query";
+/// What routers pass between them.
+const EVERY_MESSAGE: &[&str] = &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY];
 
 struct Grant {
     flow: Flow,
@@ -131,10 +133,7 @@ fn grants(
             if let Some(domain) = deployment.ros2_domain {
                 all.extend([ros2::all_topics(domain), ros2::all_tokens(domain)]);
             }
-            vec![
-                grant(In, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], all.clone()),
-                grant(Out, &[PUT, "delete", SUB, QUERY, REPLY, QUERYABLE, TOKEN, WATCH, LIVELINESS_QUERY], all),
-            ]
+            vec![grant(In, EVERY_MESSAGE, all.clone()), grant(Out, EVERY_MESSAGE, all)]
         }
         Identity::Agent(i) => {
             let around = &neighbours[i as usize];
