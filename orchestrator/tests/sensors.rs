@@ -13,11 +13,16 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+/// Every run of the test (the export and the three networks) at twice the default scenario's
+/// tick: at dt = 0.1 s its consensus takes about 40% of a tick on an idle machine, so a shared
+/// machine's load spikes stall agents past their deadlines in one network and not the other,
+/// and the comparison would measure the machine instead of where the ranges come from.
+const SLOWER_TICKS: [&str; 4] = ["--set", "dt=0.2", "--set", "ticks=160"];
 /// Ticks both networks are compared over: the sensors have begun (they start a few seconds
 /// after `up` returns, and the tracks re-acquire within a few ticks) and no attack yet.
-const COMPARED: RangeInclusive<u32> = 60..=150;
+const COMPARED: RangeInclusive<u32> = 40..=120;
 /// The attack on the sensor-fed network starts after this tick.
-const ATTACK_AFTER: u64 = 155;
+const ATTACK_AFTER: u64 = 125;
 
 /// Every recorded estimate, by (tick, agent).
 fn estimates(recording: &Path) -> BTreeMap<(u32, u32), [f64; 6]> {
@@ -94,6 +99,7 @@ fn up(tmp: &Path, name: &str, extra: &[&str]) -> (UpNetwork, std::path::PathBuf)
     std::fs::create_dir_all(&dir).expect("dir");
     let recorded = dir.join("run.mcap");
     let mut flags = vec!["--record", recorded.to_str().expect("utf-8")];
+    flags.extend_from_slice(&SLOWER_TICKS);
     flags.extend_from_slice(extra);
     let (net, out) = UpNetwork::start(&dir, "scenarios/default.toml", &flags);
     assert!(out.status.success(), "cotrack up {extra:?}: {}", stderr(&out));
@@ -158,18 +164,23 @@ fn sensors_outside_the_project_feed_a_network_as_the_target_sim_does() {
     let ranges = tmp.path().join("ranges.csv");
     let truth_csv = tmp.path().join("ranges.truth.csv");
     let mut sim = cotrack();
-    sim.args(["sim", "scenarios/default.toml", "--quiet", "--no-plots", "--export-ranges"])
+    sim.args(["sim", "scenarios/default.toml", "--quiet", "--no-plots"])
+        .args(SLOWER_TICKS)
+        .arg("--export-ranges")
         .arg(&ranges)
         .arg("--out")
         .arg(tmp.path().join("sim"));
     let out = run_bounded(sim, Duration::from_secs(60));
     assert!(out.status.success(), "export: {}", stderr(&out));
     let truth = truth(&truth_csv);
-    assert_eq!(truth.len(), 200);
+    assert_eq!(truth.len(), 160);
 
     // The same world's ranges through the target-sim.
     let (fed, fed_mcap) = up(tmp.path(), "target-sim", &[]);
-    fed.wait_status("tick 160", Duration::from_secs(40), |s| s["tick"].as_u64().is_some_and(|t| t >= 160));
+    let compared_end = u64::from(*COMPARED.end());
+    fed.wait_status("past the comparison", Duration::from_secs(40), |s| {
+        s["tick"].as_u64().is_some_and(|t| t >= compared_end + 10)
+    });
     down(&fed);
     let (fed_msee, fed_counts) = score(&estimates(&fed_mcap), &truth, COMPARED);
 
@@ -189,7 +200,8 @@ fn sensors_outside_the_project_feed_a_network_as_the_target_sim_does() {
     status::assert_flagged_within_5_ticks(&shown, &[5, 17], before["tick"].as_u64().expect("tick"));
     let counts = played(playing);
     down(&sensed);
-    let (sensed_msee, sensed_counts) = score(&estimates(&sensed_mcap), &truth, COMPARED);
+    let sensed_estimates = estimates(&sensed_mcap);
+    let (sensed_msee, sensed_counts) = score(&sensed_estimates, &truth, COMPARED);
     eprintln!(
         "ticks {COMPARED:?}: position MSEE {fed_msee:.4} m² through the target-sim, {sensed_msee:.4} m² through the \
          sensors ({:.2}x); sensor.py {counts}",
@@ -199,7 +211,8 @@ fn sensors_outside_the_project_feed_a_network_as_the_target_sim_does() {
         let (f, s) = (fed_counts.get(&agent).copied().unwrap_or(0), sensed_counts.get(&agent).copied().unwrap_or(0));
         assert!(
             f64::from(s) >= 0.9 * f64::from(f),
-            "agent {agent} reported {s} ticks through the sensors, {f} through the target-sim"
+            "agent {agent} reported {s} ticks through the sensors, {f} through the target-sim; not through the sensors: {:?}",
+            COMPARED.filter(|t| !sensed_estimates.contains_key(&(*t, agent))).collect::<Vec<_>>()
         );
     }
     assert!(sensed_msee <= 1.2 * fed_msee, "MSEE {sensed_msee} through the sensors, {fed_msee} through the target-sim");
