@@ -2,6 +2,7 @@
 //! neighbour, because eq. 7 sums them in ascending neighbour order (the same bits whatever the
 //! arrival order); hulls are merged on arrival, since max and min do not depend on order.
 
+use crate::agent::Liveness;
 use crate::consensus::Hull;
 use crate::ids::Tick;
 use crate::information::{unpack, Information, PACKED};
@@ -96,10 +97,10 @@ impl Inbox {
     }
 
     /// Every neighbour marked alive has sent.
-    pub(crate) fn has_all_alive(&self, alive: &[bool]) -> bool {
+    pub(crate) fn has_all_alive(&self, alive: &Liveness) -> bool {
         // Every neighbour sent (the usual case), or some are gone and the rest sent.
         self.is_complete()
-            || (alive.contains(&false) && self.estimates.iter().zip(alive).all(|(e, a)| e.is_some() || !a))
+            || (alive.any_absent() && self.estimates.iter().zip(alive.slots()).all(|(e, a)| e.is_some() || !a))
     }
 
     pub(crate) fn missing(&self) -> usize {

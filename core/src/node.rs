@@ -324,7 +324,9 @@ impl Node {
         self.notices.pop_front()
     }
 
-    /// The durations of the consensus rounds closed since the last call, microseconds.
+    /// The durations of the consensus rounds closed since the last call, microseconds: at
+    /// most the latest two ticks' (a driver that never takes them, as the simulator, does not
+    /// make them grow without end).
     pub fn take_round_us(&mut self) -> Vec<u32> {
         std::mem::take(&mut self.round_us)
     }
@@ -492,6 +494,10 @@ impl Node {
             return;
         }
         if self.at.0 >= 1 && self.at.1 >= 1 {
+            let kept = 2 * self.agent.rounds() as usize;
+            if self.round_us.len() >= kept.max(1) {
+                self.round_us.drain(..kept / 2);
+            }
             self.round_us.push(u32::try_from(now.saturating_sub(self.stage_began).as_micros()).unwrap_or(u32::MAX));
         }
         if at.1 == 0 {

@@ -35,7 +35,7 @@ impl Agent {
         if let Some(waiting) = self.ahead.remove(&key) {
             for (slot, body) in waiting {
                 // In step with this agent: a neighbour marked gone is back.
-                self.alive[slot] = true;
+                self.alive.set(slot, true);
                 self.inbox.insert(slot, &body);
             }
         }

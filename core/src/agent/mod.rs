@@ -22,10 +22,13 @@ use crate::toa::Measurement;
 use crate::wire::{Body, NeighborMessage};
 use std::collections::{BTreeMap, VecDeque};
 
+pub(crate) use liveness::Liveness;
+
 mod ahead;
 mod gap;
 mod information;
 mod joining;
+mod liveness;
 mod outputs;
 mod setup;
 mod stages;
@@ -129,7 +132,7 @@ pub struct Agent {
     hull: Option<Hull>,
     inbox: Inbox,
     /// Neighbours the driver believes present; a stage does not wait for the others.
-    alive: Vec<bool>,
+    alive: Liveness,
     /// After `rejoin` or `skip_to`: start from the neighbours' estimates at the next range
     /// exchange, and how it got there.
     adopting: Option<Return>,
@@ -210,7 +213,7 @@ impl Agent {
             started: false,
             hull: None,
             inbox: Inbox::new(degree),
-            alive: vec![true; degree],
+            alive: Liveness::all(degree),
             adopting: None,
             next_inbox: Inbox::new(degree),
             ahead: BTreeMap::new(),
@@ -406,13 +409,13 @@ impl Agent {
         }
         let key = (message.tick.0, stage);
         let current = (self.tick.0, self.stage);
-        if !self.alive[slot] && self.started && message.tick.0 + 1 >= self.tick.0 {
+        if !self.alive.is_alive(slot) && self.started && message.tick.0 + 1 >= self.tick.0 {
             // A neighbour that left is back, a tick behind at most: wait for it again. Not only
             // once its message is exactly in step: after a router's death every agent saw its
             // neighbours leave and come back, closed its stages alone at once, and received
             // their messages late, never in step, for good (measured: every neighbour message
             // dropped as late, no range in any update, the track lost within a minute).
-            self.alive[slot] = true;
+            self.alive.set(slot, true);
         }
         if key < current {
             self.stats.drop(Dropped::Late);
@@ -442,7 +445,7 @@ impl Agent {
     /// wait for a neighbour that left; whatever it still sends is used.
     pub fn set_neighbour_alive(&mut self, neighbour: AgentId, alive: bool) {
         if let Ok(slot) = self.neighbours.binary_search(&neighbour) {
-            self.alive[slot] = alive;
+            self.alive.set(slot, alive);
             if !alive {
                 self.advance(false);
             }

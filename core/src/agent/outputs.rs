@@ -127,6 +127,11 @@ pub struct Waiting {
 }
 
 impl super::Agent {
+    /// L: its consensus rounds per tick.
+    pub fn rounds(&self) -> u32 {
+        self.params.rounds
+    }
+
     /// What it waits for now, for a driver that owns the deadlines.
     pub fn waiting(&self) -> Waiting {
         let measuring = self.started && self.stage == 0;

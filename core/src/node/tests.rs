@@ -80,9 +80,12 @@ fn a_perfect_exchange_never_reaches_a_deadline_and_times_its_rounds() {
         }
         exchange(&mut nodes, now);
         assert!(nodes.iter().all(|n| n.tick() == Tick(k + 1)));
+        if k == 1 {
+            assert_eq!(nodes[0].take_round_us().len(), 3, "one timing per consensus round");
+        }
     }
     assert_eq!(nodes[0].stats().stages_timed_out, 0);
-    assert_eq!(nodes[0].take_round_us().len(), 3 * 3, "one timing per consensus round");
+    assert_eq!(nodes[0].take_round_us().len(), 2 * 3, "the latest two ticks' timings, when not taken");
 }
 
 #[test]
