@@ -149,6 +149,38 @@ mod tests {
     }
 
     #[test]
+    fn a_message_with_any_infinite_or_nan_float_is_not_finite() {
+        // 18 floats: the estimate, then the hull's maxima and minima.
+        let consensus = |f: [f64; 18]| NeighborMessage {
+            sender: AgentId(1),
+            tick: Tick(2),
+            body: Body::Consensus {
+                round: Round(1),
+                estimate: f[..6].try_into().expect("6"),
+                hull: Some(Box::new(Hull {
+                    max: f[6..12].try_into().expect("6"),
+                    min: f[12..].try_into().expect("6"),
+                })),
+            },
+        };
+        assert!(consensus([-f64::MAX; 18]).is_finite());
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for at in 0..18 {
+                let mut f = [0.5; 18];
+                f[at] = bad;
+                assert!(!consensus(f).is_finite(), "{bad} at {at}");
+            }
+        }
+        let ranges = |range: Option<f64>| NeighborMessage {
+            sender: AgentId(1),
+            tick: Tick(2),
+            body: Body::Ranges { range, previous: [f64::MAX; 6], as_of: Tick(1), stale: false },
+        };
+        assert!(ranges(None).is_finite() && ranges(Some(f64::MAX)).is_finite());
+        assert!(!ranges(Some(f64::NAN)).is_finite() && !ranges(Some(f64::NEG_INFINITY)).is_finite());
+    }
+
+    #[test]
     fn trailing_bytes_are_rejected() {
         let m = NeighborMessage {
             sender: AgentId(3),
