@@ -17,15 +17,20 @@ pub(crate) struct Inbox {
     as_of: Vec<Tick>,
     /// Stage 0: each neighbour's track is stale (see [`Body::Ranges`]).
     stale: Vec<bool>,
-    /// The `dkf`'s information matrices (its vectors are kept in `estimates`).
+    /// The `dkf`'s information matrices (its vectors are kept in `estimates`); empty until
+    /// the first comes, so that the other algorithms' inboxes do not carry them.
     matrices: Vec<Option<[f64; PACKED]>>,
-    /// Each neighbour's hull too, for the trimmed merge of resilient consensus.
+    /// Each neighbour's hull too, for the trimmed merge of resilient consensus; empty until
+    /// the first comes (the `dkf` sends none).
     hulls: Vec<Option<Hull>>,
     hull: Option<Hull>,
     filled: usize,
-    /// Whether any range, matrix or hull went in since the last clear: clearing those rows is
-    /// most of a stage's memory traffic in a large network, and most stages hold none of them.
-    side_data: bool,
+    /// Which of the ranges, matrices and hulls rows took something since the last clear:
+    /// clearing those rows is most of a stage's memory traffic in a large network, and a stage
+    /// fills one kind at most (ranges at stage 0, hulls or matrices in rounds), often none.
+    ranges_in: bool,
+    matrices_in: bool,
+    hulls_in: bool,
 }
 
 impl Inbox {
@@ -35,11 +40,13 @@ impl Inbox {
             ranges: vec![None; neighbours],
             as_of: vec![Tick(0); neighbours],
             stale: vec![false; neighbours],
-            matrices: vec![None; neighbours],
-            hulls: vec![None; neighbours],
+            matrices: Vec::new(),
+            hulls: Vec::new(),
             hull: None,
             filled: 0,
-            side_data: false,
+            ranges_in: false,
+            matrices_in: false,
+            hulls_in: false,
         }
     }
 
@@ -47,12 +54,18 @@ impl Inbox {
         if self.filled > 0 {
             self.estimates.iter_mut().for_each(|e| *e = None);
         }
-        if self.side_data {
+        if self.ranges_in {
             self.ranges.iter_mut().for_each(|r| *r = None);
             self.stale.iter_mut().for_each(|s| *s = false);
+            self.ranges_in = false;
+        }
+        if self.matrices_in {
             self.matrices.iter_mut().for_each(|m| *m = None);
+            self.matrices_in = false;
+        }
+        if self.hulls_in {
             self.hulls.iter_mut().for_each(|h| *h = None);
-            self.side_data = false;
+            self.hulls_in = false;
         }
         self.hull = None;
         self.filled = 0;
@@ -70,18 +83,24 @@ impl Inbox {
                 self.ranges[slot] = *range;
                 self.as_of[slot] = *as_of;
                 self.stale[slot] = *stale;
-                self.side_data = true;
+                self.ranges_in = true;
                 (previous, None)
             }
             Body::Information { vector, matrix, .. } => {
+                if self.matrices.is_empty() {
+                    self.matrices = vec![None; self.estimates.len()];
+                }
                 self.matrices[slot] = Some(**matrix);
-                self.side_data = true;
+                self.matrices_in = true;
                 (vector, None)
             }
         };
         self.estimates[slot] = Some(State::from(*estimate));
         if let Some(hull) = hull {
-            self.side_data = true;
+            if self.hulls.is_empty() {
+                self.hulls = vec![None; self.estimates.len()];
+            }
+            self.hulls_in = true;
             self.hulls[slot] = Some(*hull);
             match self.hull.as_mut() {
                 Some(merged) => merged.merge(hull),
