@@ -223,7 +223,12 @@ fn sensors_outside_the_project_feed_a_network_as_the_target_sim_does() {
     let counts = played(playing);
     let late = counts["late"].as_u64().expect("late");
     assert!(late > 0 && counts["dropped"].as_u64() > Some(0), "{counts}");
-    let at_end = lossy.status();
+    // The agents count a late reading when it comes, and report the count with their next
+    // tick: the counts are read two ticks after the last reading was sent.
+    let last_sent = lossy.status()["tick"].as_u64().expect("tick");
+    let at_end = lossy.wait_status("two ticks after the last reading", Duration::from_secs(5), |s| {
+        s["tick"].as_u64() >= Some(last_sent + 2)
+    });
     let bad = Command::new(common::browser::python_with_zenoh())
         .args(["-c", BAD_INPUT])
         .arg(workspace().join("examples"))
