@@ -494,9 +494,9 @@ impl Node {
             return;
         }
         if self.at.0 >= 1 && self.at.1 >= 1 {
-            let kept = 2 * self.agent.rounds() as usize;
-            if self.round_us.len() >= kept.max(1) {
-                self.round_us.drain(..kept / 2);
+            let per_tick = self.agent.rounds() as usize;
+            if self.round_us.len() >= 2 * per_tick {
+                self.round_us.drain(..per_tick);
             }
             self.round_us.push(u32::try_from(now.saturating_sub(self.stage_began).as_micros()).unwrap_or(u32::MAX));
         }
