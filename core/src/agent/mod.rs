@@ -240,26 +240,6 @@ impl Agent {
         Ok(agent)
     }
 
-    /// Its id.
-    pub fn id(&self) -> AgentId {
-        self.id
-    }
-
-    /// Its neighbours, ascending.
-    pub fn neighbours(&self) -> &[AgentId] {
-        &self.neighbours
-    }
-
-    /// Its current estimate `x_i`.
-    pub fn estimate(&self) -> &State {
-        &self.estimate
-    }
-
-    /// What it dropped, and how often a stage closed short.
-    pub fn stats(&self) -> &AgentStats {
-        &self.stats
-    }
-
     /// Compromises the agent (`Some`: its messages lie from the liar's onset) or ends it.
     pub fn set_liar(&mut self, liar: Option<Liar>) {
         self.liar = liar;
@@ -273,31 +253,6 @@ impl Agent {
     /// The first tick of the lies its messages of `tick` are part of (`None`: honest then).
     pub fn lying_since(&self, tick: Tick) -> Option<Tick> {
         self.liar.as_ref().filter(|l| l.lies_at(tick.0)).map(|l| Tick(l.onset()))
-    }
-
-    /// Its measurement model: its own and its neighbours' positions.
-    pub fn geometry(&self) -> &Geometry {
-        &self.geometry
-    }
-
-    /// The tick the agent is working on (0 during start-up).
-    pub fn tick(&self) -> Tick {
-        self.tick
-    }
-
-    /// The exchange the agent is in: 0 for ranges, then the rounds 1..=L.
-    pub fn stage(&self) -> u32 {
-        self.stage
-    }
-
-    /// Whether the agent is in stage 0 of its tick without its own measurement yet.
-    pub fn needs_measurement(&self) -> bool {
-        self.started && self.stage == 0 && !self.inputs.measurement_in
-    }
-
-    /// `f(k-1)` as this agent knows it (`f^` in distributed mode).
-    pub fn mismatch(&self) -> f64 {
-        self.mismatch
     }
 
     /// The next message to broadcast to every neighbour.

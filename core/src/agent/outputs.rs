@@ -1,8 +1,9 @@
-//! What an agent hands back: per-tick reports and events, what it waits for, and the counts
-//! of everything it could not use.
+//! What an agent hands back: per-tick reports and events, what it waits for, the counts of
+//! everything it could not use, and what a driver may read of its state.
 
 use crate::config::FMode;
 use crate::ids::{AgentId, Tick};
+use crate::multilateration::Geometry;
 use crate::ncv::State;
 use std::collections::BTreeMap;
 
@@ -127,6 +128,51 @@ pub struct Waiting {
 }
 
 impl super::Agent {
+    /// Its id.
+    pub fn id(&self) -> AgentId {
+        self.id
+    }
+
+    /// Its neighbours, ascending.
+    pub fn neighbours(&self) -> &[AgentId] {
+        &self.neighbours
+    }
+
+    /// Its current estimate `x_i`.
+    pub fn estimate(&self) -> &State {
+        &self.estimate
+    }
+
+    /// What it dropped, and how often a stage closed short.
+    pub fn stats(&self) -> &AgentStats {
+        &self.stats
+    }
+
+    /// Its measurement model: its own and its neighbours' positions.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// The tick the agent is working on (0 during start-up).
+    pub fn tick(&self) -> Tick {
+        self.tick
+    }
+
+    /// The exchange the agent is in: 0 for ranges, then the rounds 1..=L.
+    pub fn stage(&self) -> u32 {
+        self.stage
+    }
+
+    /// Whether the agent is in stage 0 of its tick without its own measurement yet.
+    pub fn needs_measurement(&self) -> bool {
+        self.started && self.stage == 0 && !self.inputs.measurement_in
+    }
+
+    /// `f(k-1)` as this agent knows it (`f^` in distributed mode).
+    pub fn mismatch(&self) -> f64 {
+        self.mismatch
+    }
+
     /// L: its consensus rounds per tick.
     pub fn rounds(&self) -> u32 {
         self.params.rounds
