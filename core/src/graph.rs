@@ -209,9 +209,43 @@ impl Graph {
         }
     }
 
-    /// The longest shortest path (BFS from every node); the graph must be connected.
+    /// The longest shortest path; the graph must be connected. Breadth-first searches from
+    /// every node, 64 at a time (one bit each) and the batches in parallel: a level then
+    /// costs one pass over the edges for 64 searches, where one search at a time made the
+    /// diameter most of the setup of a 10 000-agent run.
     pub fn diameter(&self) -> usize {
-        (0..self.len()).map(|s| self.distances_from(s).into_iter().flatten().max().unwrap_or(0)).max().unwrap_or(0)
+        use rayon::prelude::*;
+        let sources = self.len().div_ceil(64);
+        (0..sources)
+            .into_par_iter()
+            .map(|batch| self.widest_from(batch * 64..self.len().min(batch * 64 + 64)))
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The largest distance from any of `sources` (at most 64) to a node it reaches.
+    fn widest_from(&self, sources: std::ops::Range<usize>) -> usize {
+        let n = self.len();
+        let (mut seen, mut frontier, mut next) = (vec![0u64; n], vec![0u64; n], vec![0u64; n]);
+        for (bit, s) in sources.enumerate() {
+            seen[s] |= 1 << bit;
+            frontier[s] |= 1 << bit;
+        }
+        let mut depth = 0;
+        loop {
+            let mut reached_any = 0u64;
+            for (v, list) in self.neighbours.iter().enumerate() {
+                let reached = list.iter().fold(0u64, |acc, &u| acc | frontier[u as usize]) & !seen[v];
+                next[v] = reached;
+                seen[v] |= reached;
+                reached_any |= reached;
+            }
+            if reached_any == 0 {
+                return depth;
+            }
+            depth += 1;
+            std::mem::swap(&mut frontier, &mut next);
+        }
     }
 }
 
@@ -228,6 +262,40 @@ mod tests {
             a[i + 1][i] = 1;
         }
         a
+    }
+
+    /// The diameter by one breadth-first search per node, as defined.
+    fn diameter_one_search_at_a_time(g: &Graph) -> usize {
+        (0..g.len()).map(|s| g.distances_from(s).into_iter().flatten().max().unwrap_or(0)).max().unwrap_or(0)
+    }
+
+    #[test]
+    fn diameter_in_batches_equals_one_search_at_a_time() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        // Sizes around the batch of 64, sparse and dense, and paths (the longest diameters).
+        for n in [1, 2, 5, 63, 64, 65, 130, 300] {
+            for p in [0.02, 0.1, 0.5] {
+                // A random tree keeps the graph connected; the other edges come with p.
+                let mut a = vec![vec![0u8; n]; n];
+                for i in 1..n {
+                    let j = rng.random_range(0..i);
+                    a[i][j] = 1;
+                    a[j][i] = 1;
+                }
+                for i in 0..n {
+                    for j in i + 1..n {
+                        if rng.random_bool(p) {
+                            a[i][j] = 1;
+                            a[j][i] = 1;
+                        }
+                    }
+                }
+                let g = Graph::from_adjacency(&a).expect("connected");
+                assert_eq!(g.diameter(), diameter_one_search_at_a_time(&g), "n {n} p {p}");
+            }
+            let g = Graph::from_adjacency(&path(n)).expect("valid");
+            assert_eq!(g.diameter(), n - 1, "path of {n}");
+        }
     }
 
     #[test]
