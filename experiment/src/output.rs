@@ -172,10 +172,14 @@ pub fn networks(results: &[RunResults]) -> Networks {
     all
 }
 
+/// Writes `value` as pretty JSON and a newline, streamed: a 10 000-agent network's file is
+/// too large to hold as one string as well.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
-    let mut text = serde_json::to_string_pretty(value)?;
-    text.push('\n');
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    let context = || format!("cannot write {}", path.display());
+    let mut file = BufWriter::new(std::fs::File::create(path).with_context(context)?);
+    serde_json::to_writer_pretty(&mut file, value).with_context(context)?;
+    file.write_all(b"\n").with_context(context)?;
+    file.flush().with_context(context)
 }
 
 #[cfg(test)]
