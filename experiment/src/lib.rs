@@ -16,6 +16,7 @@
 pub mod compare;
 pub mod inputs;
 pub mod keys;
+pub mod network_view;
 pub mod output;
 pub mod plan;
 pub mod plots;

@@ -176,18 +176,14 @@ pub fn network(path: &Path, title: &str, view: &NetworkView) -> Result<()> {
         .draw()
         .map_err(err)?;
     let n = view.positions.len();
-    for i in 0..n {
-        for j in (i + 1)..n {
-            if view.adjacency[i][j] == 1 {
-                let (a, b) = (view.positions[i], view.positions[j]);
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        vec![(a[0], a[1]), (b[0], b[1])],
-                        RGBColor(170, 170, 170).stroke_width(1),
-                    )))
-                    .map_err(err)?;
-            }
-        }
+    for [i, j] in view.edges() {
+        let (a, b) = (view.positions[i as usize], view.positions[j as usize]);
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(a[0], a[1]), (b[0], b[1])],
+                RGBColor(170, 170, 170).stroke_width(1),
+            )))
+            .map_err(err)?;
     }
     let attacked = |i: usize| view.attacked_agents.contains(&(i as u32));
     chart

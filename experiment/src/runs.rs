@@ -3,6 +3,7 @@
 //! do not depend on how the work was scheduled.
 
 use crate::inputs::RecordedInputs;
+pub use crate::network_view::NetworkView;
 use crate::scenario::{Algorithm, ResolvedRun};
 use anyhow::{Context, Result};
 use cotrack_core::byzantine;
@@ -18,8 +19,8 @@ use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::sync::Mutex;
 
-/// A graph's adjacency and a W-MSR F: what a robustness check is decided for.
-type GraphAndF = (Vec<Vec<u8>>, u32);
+/// A graph's neighbour lists and a W-MSR F: what a robustness check is decided for.
+type GraphAndF = (Vec<Vec<u32>>, u32);
 
 /// One estimator's output at one (tick, agent); the CKF has a single row per tick (`agent: None`).
 #[derive(Clone, Debug, PartialEq)]
@@ -67,18 +68,6 @@ impl TickRow {
             covariance: None,
         }
     }
-}
-
-/// The network a seed drew, for the figures.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct NetworkView {
-    pub seed: u64,
-    pub positions: Vec<[f64; 3]>,
-    pub adjacency: Vec<Vec<u8>>,
-    pub attacked_agents: Vec<u32>,
-    /// Compromised agents (ground truth).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub byzantine_agents: Vec<u32>,
 }
 
 /// One run on one seed.
@@ -134,12 +123,16 @@ pub fn world_for(run: &ResolvedRun, seed: u64, recorded: Option<&RecordedInputs>
     }
 }
 
+fn neighbour_lists(world: &World) -> Vec<Vec<u32>> {
+    (0..world.agents()).map(|i| world.graph.neighbours(i).to_vec()).collect()
+}
+
 fn network_view(world: &World) -> NetworkView {
     let ticks = world.ticks() as u32;
     NetworkView {
         seed: world.seed,
         positions: world.positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
-        adjacency: world.graph.adjacency(),
+        neighbours: neighbour_lists(world),
         attacked_agents: (0..world.agents())
             .filter(|&i| (1..=ticks).any(|k| world.attacked(i, k)))
             .map(|i| i as u32)
@@ -157,12 +150,11 @@ fn robustness_of(run: &ResolvedRun, world: &World, liars: usize) -> Option<Robus
     // Every run of a seed has the same graph, and the exact check takes a tenth of a second
     // at 20 agents (seconds at 25): decide it once per graph and F.
     static DECIDED: Mutex<BTreeMap<GraphAndF, Robustness>> = Mutex::new(BTreeMap::new());
-    let key = (world.graph.adjacency(), f);
+    let key = (neighbour_lists(world), f);
     if let Some(known) = DECIDED.lock().ok().and_then(|d| d.get(&key).cloned()) {
         return Some(known);
     }
-    let neighbours: Vec<Vec<u32>> = (0..world.agents()).map(|i| world.graph.neighbours(i).to_vec()).collect();
-    let decided = Robustness::of(&neighbours, f);
+    let decided = Robustness::of(&key.0, f);
     if let Ok(mut d) = DECIDED.lock() {
         d.insert(key, decided.clone());
     }

@@ -84,7 +84,7 @@ pub fn load(dir: &Path, label: Option<&str>, seed: Option<u64>) -> Result<Replay
         algorithm: info.algorithm.name(),
         dt: info.config.dt,
         positions: &network.positions,
-        adjacency: &network.adjacency,
+        edges: network.edges(),
         origin: &format!("{}/ticks.csv", dir.display()),
     };
     let frames = frames(&run, rows, &truth)?;
@@ -105,14 +105,15 @@ struct RunView<'a> {
     algorithm: &'a str,
     dt: f64,
     positions: &'a [[f64; 3]],
-    adjacency: &'a [Vec<u8>],
+    /// Every link once, `[i, j]` with `i < j`.
+    edges: Vec<[u32; 2]>,
     /// Where the rows come from, for errors.
     origin: &'a str,
 }
 
 /// The per-tick telemetry of a run's rows, as the live feed would have carried it.
 fn frames(run: &RunView, rows: &[TickRow], truth: &dyn Fn(u32) -> Option<[f64; 6]>) -> Result<Vec<Telemetry>> {
-    let edges = telemetry::edges(run.adjacency);
+    let edges = run.edges.clone();
     let mut by_tick: BTreeMap<u32, Vec<&TickRow>> = BTreeMap::new();
     // A gap's row has no estimate: in its frame the agent has not reported.
     for row in rows.iter().filter(|r| r.agent.is_some() && r.gap.is_none()) {
@@ -229,7 +230,7 @@ pub fn load_recording(path: &Path, label: Option<&str>) -> Result<Replay> {
         algorithm: &setup.algorithm,
         dt,
         positions: &setup.positions,
-        adjacency: &setup.adjacency,
+        edges: telemetry::edges(&setup.adjacency),
         origin: &path.display().to_string(),
     };
     let frames = frames(&run, &rows, &|tick| truth.get(&tick).copied())?;
