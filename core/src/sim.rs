@@ -181,39 +181,46 @@ impl Network<'_> {
     /// the phase's messages. The agents sum in ascending neighbour id whatever the arrival
     /// order (`delivery_order_does_not_change_a_single_bit`), so this gives the same bits as
     /// one message at a time.
+    ///
+    /// Each node's messages stay in its own outbox, gathered in parallel, and a receiver reads
+    /// its neighbours' outboxes in ascending id: that is the sending order (node by node, a
+    /// node's broadcasts before its directed messages), with nothing gathered in one thread.
     fn drain_in_phases(&mut self, nodes: &mut [Node]) {
-        let now = self.now;
-        let mut sent: Vec<(Option<AgentId>, NeighborMessage)> = Vec::new();
-        let mut to_each: Vec<Vec<u32>> = vec![Vec::new(); nodes.len()];
+        use rayon::prelude::*;
+        let (now, graph) = (self.now, &self.world.graph);
+        let mut outboxes: Vec<Vec<(Option<AgentId>, NeighborMessage)>> = vec![Vec::new(); nodes.len()];
         loop {
-            sent.clear();
-            for node in nodes.iter_mut() {
+            nodes.par_iter_mut().zip(outboxes.par_iter_mut()).with_min_len(32).for_each(|(node, outbox)| {
+                outbox.clear();
                 while let Some(message) = node.poll_transmit() {
-                    sent.push((None, message));
+                    outbox.push((None, message));
                 }
                 while let Some((to, message)) = node.poll_directed() {
-                    sent.push((Some(to), message));
+                    outbox.push((Some(to), message));
                 }
-            }
-            if sent.is_empty() {
+            });
+            if outboxes.iter().all(Vec::is_empty) {
                 return;
             }
-            to_each.iter_mut().for_each(Vec::clear);
-            for (m, (to, message)) in sent.iter().enumerate() {
-                for &j in self.world.graph.neighbours(message.sender.index()) {
-                    if to.is_none_or(|to| to.0 == j) {
-                        to_each[j as usize].push(m as u32);
+            let outboxes = &outboxes;
+            let deliveries: u64 = nodes
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(32)
+                .map(|(j, node)| {
+                    let mut taken = 0;
+                    for &sender in graph.neighbours(j) {
+                        for (to, message) in &outboxes[sender as usize] {
+                            if to.is_none_or(|to| to.0 as usize == j) {
+                                node.handle_neighbour(now, message);
+                                taken += 1;
+                            }
+                        }
                     }
-                }
-            }
-            self.deliveries += to_each.iter().map(|l| l.len() as u64).sum::<u64>();
-            let deliver = |(node, list): (&mut Node, &Vec<u32>)| {
-                for &m in list {
-                    node.handle_neighbour(now, &sent[m as usize].1);
-                }
-            };
-            use rayon::prelude::*;
-            nodes.par_iter_mut().zip(to_each.par_iter()).with_min_len(32).for_each(deliver);
+                    taken
+                })
+                .sum();
+            self.deliveries += deliveries;
         }
     }
 
