@@ -374,9 +374,19 @@ impl Node {
 
     /// A neighbour's message, as it arrived: the faults decide its fate, then the agent takes it.
     pub fn handle_neighbour(&mut self, now: Duration, message: &NeighborMessage) {
+        self.receive_neighbour(now, message, None);
+    }
+
+    /// [`Node::handle_neighbour`] with where the sender stands in this node's neighbour list
+    /// (see [`Agent::on_neighbor_message_in_slot`]).
+    pub fn handle_neighbour_in_slot(&mut self, now: Duration, message: &NeighborMessage, slot: usize) {
+        self.receive_neighbour(now, message, Some(slot));
+    }
+
+    fn receive_neighbour(&mut self, now: Duration, message: &NeighborMessage, slot: Option<usize>) {
         self.newest_neighbour_tick = self.newest_neighbour_tick.max(message.tick.0);
         match self.faults.as_ref().map_or(Fate::Delivered, |f| f.fate(message, self.agent.id())) {
-            Fate::Delivered => self.agent.on_neighbor_message(message),
+            Fate::Delivered => self.agent.on_neighbor_message_in_slot(message, slot),
             Fate::Lost => self.fault_stats.lost += 1,
             Fate::Delayed(by) => {
                 self.fault_stats.delayed += 1;

@@ -8,6 +8,7 @@ use crate::agent::{Agent, AgentParams, AgentSetup, AgentStats, Event, Neighbour,
 use crate::byzantine::Liar;
 use crate::config::{Config, FMode};
 use crate::consensus;
+use crate::graph::Graph;
 use crate::ids::{AgentId, Tick};
 use crate::multilateration::Geometry;
 use crate::node::{FaultStats, Gap, GapCause, MeasurementInput, Node, Notice, DEFAULT_SLOT};
@@ -122,6 +123,9 @@ struct Network<'w> {
     /// Messages on their way, with their one recipient if they have one.
     in_flight: VecDeque<(Option<AgentId>, NeighborMessage)>,
     order: Option<ChaCha8Rng>,
+    /// `slot_at[s][k]`: where `s` stands in the neighbour list of its `k`-th neighbour, which
+    /// spares each delivery the receiver's search for its sender.
+    slot_at: Vec<Vec<u32>>,
     one_by_one: bool,
     deliveries: u64,
     /// The virtual clock: it moves only when nothing is in flight and a node waits for a
@@ -161,12 +165,12 @@ impl Network<'_> {
             };
             let Some((to, message)) = message else { break };
             let sender = message.sender.index();
-            for &j in self.world.graph.neighbours(sender) {
+            for (&j, &slot) in self.world.graph.neighbours(sender).iter().zip(&self.slot_at[sender]) {
                 if to.is_some_and(|to| to.0 != j) {
                     continue;
                 }
                 let receiver = &mut nodes[j as usize];
-                receiver.handle_neighbour(self.now, &message);
+                receiver.handle_neighbour_in_slot(self.now, &message, slot as usize);
                 self.deliveries += 1;
                 Network::take(receiver, &mut self.in_flight);
             }
@@ -209,10 +213,10 @@ impl Network<'_> {
                 .with_min_len(32)
                 .map(|(j, node)| {
                     let mut taken = 0;
-                    for &sender in graph.neighbours(j) {
+                    for (slot, &sender) in graph.neighbours(j).iter().enumerate() {
                         for (to, message) in &outboxes[sender as usize] {
                             if to.is_none_or(|to| to.0 as usize == j) {
-                                node.handle_neighbour(now, message);
+                                node.handle_neighbour_in_slot(now, message, slot);
                                 taken += 1;
                             }
                         }
@@ -248,6 +252,16 @@ impl Network<'_> {
     }
 }
 
+/// For each node and each of its neighbours, where the node stands in that neighbour's list.
+fn slots_at_neighbours(graph: &Graph) -> Vec<Vec<u32>> {
+    (0..graph.len())
+        .map(|s| {
+            let at = |&j: &u32| graph.neighbours(j as usize).binary_search(&(s as u32)).map_or(u32::MAX, |k| k as u32);
+            graph.neighbours(s).iter().map(at).collect()
+        })
+        .collect()
+}
+
 /// Runs Algorithm 1 or 2 over `world` with the config's estimator keys (and its `[faults]`).
 pub fn run_consensus(
     world: &World,
@@ -270,6 +284,7 @@ pub fn run_consensus(
             Delivery::Fifo | Delivery::OneByOne => None,
             Delivery::Shuffled(seed) => Some(rng::cell(seed, rng::Stream::AttackNoise, u64::MAX, 0)),
         },
+        slot_at: slots_at_neighbours(&world.graph),
         one_by_one: delivery == Delivery::OneByOne,
         deliveries: 0,
         now: Duration::ZERO,

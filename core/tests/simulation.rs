@@ -133,6 +133,57 @@ fn exchange(agents: &mut [Agent], silent: Option<usize>) {
     panic!("the exchange did not settle");
 }
 
+/// [`exchange`], each message handed over with the slot hint `hint(receiver, sender)`.
+fn exchange_with_hint(agents: &mut [Agent], hint: impl Fn(usize, usize) -> Option<usize>) {
+    for _ in 0..100 {
+        let mut any = false;
+        for i in 0..agents.len() {
+            while let Some(m) = agents[i].next_outgoing() {
+                any = true;
+                for j in 0..agents.len() {
+                    if j != i && agents[j].neighbours().contains(&AgentId(i as u32)) {
+                        agents[j].on_neighbor_message_in_slot(&m, hint(j, i));
+                    }
+                }
+            }
+        }
+        if !any {
+            return;
+        }
+    }
+    panic!("the exchange did not settle");
+}
+
+#[test]
+fn a_slot_hint_is_checked_so_a_wrong_one_changes_nothing() {
+    // Hint 0 is right for agent 1's first neighbour (0), wrong for its second (2), and out
+    // of range or wrong for the ends; none of it may change a bit or a count.
+    let (mut plain, mut hinted) = (line(), line());
+    for tick in 0..=3 {
+        for agents in [&mut plain, &mut hinted] {
+            if tick > 0 {
+                agents.iter_mut().for_each(|a| a.on_measurement(Tick(tick), Measurement::Range { metres: 8.0 }, 0));
+            }
+        }
+        exchange(&mut plain, None);
+        exchange_with_hint(&mut hinted, |receiver, _| if receiver == 0 { Some(7) } else { Some(0) });
+    }
+    for (a, b) in plain.iter().zip(&hinted) {
+        assert_eq!(a.tick(), Tick(4));
+        let bits = |x: &State| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(a.estimate()), bits(b.estimate()), "agent {:?}", a.id());
+        assert_eq!(a.stats().dropped, b.stats().dropped, "agent {:?}", a.id());
+    }
+    // A stranger is refused whatever slot it is said to be in.
+    let stranger = NeighborMessage {
+        sender: AgentId(7),
+        tick: Tick(4),
+        body: Body::Ranges { range: Some(1.0), previous: [0.0; 6], as_of: Tick(3), stale: false },
+    };
+    hinted[1].on_neighbor_message_in_slot(&stranger, Some(1));
+    assert_eq!(hinted[1].stats().dropped.get(&Dropped::UnknownSender), Some(&1));
+}
+
 #[test]
 fn a_silent_neighbour_is_closed_out_by_the_deadline_and_counted() {
     let mut agents = line();

@@ -341,7 +341,15 @@ impl Agent {
 
     /// A neighbour's message, of any tick and stage, in any order: buffered if early, dropped and counted if late, malformed or not from a neighbour.
     pub fn on_neighbor_message(&mut self, message: &NeighborMessage) {
-        let Ok(slot) = self.neighbours.binary_search(&message.sender) else {
+        self.on_neighbor_message_in_slot(message, None);
+    }
+
+    /// [`Agent::on_neighbor_message`] from a driver that knows where the sender stands in
+    /// this agent's neighbour list (the simulator, from its graph): the hint is checked against
+    /// the list and searched past when wrong, so it changes nothing but the search it saves.
+    pub fn on_neighbor_message_in_slot(&mut self, message: &NeighborMessage, slot_hint: Option<usize>) {
+        let hinted = slot_hint.filter(|&s| self.neighbours.get(s) == Some(&message.sender));
+        let Some(slot) = hinted.or_else(|| self.neighbours.binary_search(&message.sender).ok()) else {
             self.stats.drop(Dropped::UnknownSender);
             return;
         };
