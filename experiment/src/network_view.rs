@@ -55,7 +55,7 @@ impl TryFrom<StoredNetworkView> for NetworkView {
                 .iter()
                 .map(|row| row.iter().enumerate().filter(|&(_, &a)| a != 0).map(|(j, _)| j as u32).collect())
                 .collect(),
-            (Some(_), Some(_)) => return Err("seed's network has both `neighbours` and `adjacency`".into()),
+            (Some(_), Some(_)) => return Err("a seed's network has both `neighbours` and `adjacency`".into()),
             (None, None) => return Err("a seed's network has neither `neighbours` nor `adjacency`".into()),
         };
         if neighbours.len() != n {
