@@ -112,14 +112,14 @@ pub fn suspicion(
     warmup: u32,
 ) -> Suspicion {
     let (mut hit, mut lies, mut false_alarms, mut honest) = (0u64, 0u64, 0u64, 0u64);
-    let mut counts: std::collections::BTreeMap<(u32, u32), (u32, u32)> = Default::default();
+    // `counts[i][slot]`: how often agent i suspected its slot-th neighbour, of the ticks it reported.
+    let mut counts: Vec<Vec<(u32, u32)>> = neighbours.iter().map(|n| vec![(0, 0); n.len()]).collect();
     for (k, tick) in suspects.iter().enumerate().skip(warmup as usize) {
         let k = k as u32 + 1;
         for (i, list) in tick.iter().enumerate() {
             let Some(list) = list else { continue };
-            for &j in &neighbours[i] {
+            for (&j, entry) in neighbours[i].iter().zip(counts[i].iter_mut()) {
                 let suspected = list.contains(&j);
-                let entry = counts.entry((j, i as u32)).or_default();
                 entry.1 += 1;
                 entry.0 += u32::from(suspected);
                 if lying(j, k) {
@@ -133,13 +133,20 @@ pub fn suspicion(
         }
     }
     let share = |a: u64, b: u64| (b > 0).then(|| a as f64 / b as f64);
-    let mut suspected_by: Vec<(u32, Vec<u32>)> = Vec::new();
-    for ((j, i), (suspected, seen)) in counts {
-        if 2 * suspected > seen {
-            match suspected_by.last_mut() {
-                Some((agent, by)) if *agent == j => by.push(i),
-                _ => suspected_by.push((j, vec![i])),
+    let mut by_most: Vec<(u32, u32)> = Vec::new();
+    for (i, (list, seen)) in neighbours.iter().zip(&counts).enumerate() {
+        for (&j, (suspected, seen)) in list.iter().zip(seen) {
+            if 2 * suspected > *seen {
+                by_most.push((j, i as u32));
             }
+        }
+    }
+    by_most.sort_unstable();
+    let mut suspected_by: Vec<(u32, Vec<u32>)> = Vec::new();
+    for (j, i) in by_most {
+        match suspected_by.last_mut() {
+            Some((agent, by)) if *agent == j => by.push(i),
+            _ => suspected_by.push((j, vec![i])),
         }
     }
     Suspicion { tpr: share(hit, lies), fpr: share(false_alarms, honest), suspected_by }
@@ -302,6 +309,26 @@ mod tests {
         assert_eq!(median(&mut []), None);
     }
     use approx::assert_relative_eq;
+
+    /// A triangle 0-1-2 and a pendant 3 on 2; agent 1 lies from tick 2; warm-up 1 tick.
+    #[test]
+    fn suspicion_by_hand() {
+        let neighbours = vec![vec![1, 2], vec![0, 2], vec![0, 1, 3], vec![2]];
+        let s = |ids: &[u32]| Some(ids.to_vec());
+        let suspects = vec![
+            vec![s(&[1, 2]), None, s(&[1]), s(&[2])], // the warm-up: not counted
+            vec![s(&[1]), None, s(&[1]), s(&[])],
+            vec![s(&[1]), None, s(&[3]), s(&[])],
+            vec![s(&[]), None, s(&[1]), s(&[])],
+        ];
+        let lying = |j: u32, k: u32| j == 1 && k >= 2;
+        let got = suspicion(&suspects, &neighbours, &lying, 1);
+        // Lies seen: by agents 0 and 2, three ticks each; each suspected two of them.
+        assert_eq!(got.tpr, Some(4.0 / 6.0));
+        // Honest pairs: 0-2, 2-0, 2-3, 3-2 over three ticks; agent 2 suspected 3 once.
+        assert_eq!(got.fpr, Some(1.0 / 12.0));
+        assert_eq!(got.suspected_by, vec![(1, vec![0, 2])]);
+    }
 
     #[test]
     fn msee_by_hand() {
