@@ -14,11 +14,18 @@ use std::path::Path;
 /// A float as the shortest text that parses back to the same bits; scientific notation where
 /// plain digits would be long.
 pub fn float(x: f64) -> String {
-    if x != 0.0 && x.is_finite() && (x.abs() >= 1e16 || x.abs() < 1e-5) {
-        format!("{x:e}")
+    let mut text = String::new();
+    push_float(&mut text, x);
+    text
+}
+
+/// [`float`], appended to `out`.
+pub fn push_float(out: &mut String, x: f64) {
+    let _ = if x != 0.0 && x.is_finite() && (x.abs() >= 1e16 || x.abs() < 1e-5) {
+        write!(out, "{x:e}")
     } else {
-        format!("{x}")
-    }
+        write!(out, "{x}")
+    };
 }
 
 /// `reacquired` is 1 where an agent started its track again from its neighbours' ranges; `gap`
@@ -30,44 +37,61 @@ pub const CSV_HEADER: &str =
 const COLUMNS: usize = 20;
 
 pub fn write_ticks_csv(path: &Path, results: &[RunResults]) -> Result<()> {
+    use rayon::prelude::*;
     let file = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
     let mut out = BufWriter::new(file);
     writeln!(out, "{CSV_HEADER}")?;
-    let mut line = String::with_capacity(256);
     for result in results {
         for seed in &result.seeds {
-            for row in &seed.rows {
-                line.clear();
-                let _ = write!(line, "{},{},{},", result.run.label, seed.seed, row.tick);
-                if let Some(agent) = row.agent {
-                    let _ = write!(line, "{agent}");
+            let prefix = format!("{},{},", result.run.label, seed.seed);
+            // Formatted in parallel, a batch at a time (the text of a large run's rows would be
+            // hundreds of megabytes at once), and written in order.
+            for batch in seed.rows.chunks(ROWS_PER_CHUNK * CHUNKS_PER_BATCH) {
+                let texts: Vec<String> =
+                    batch.par_chunks(ROWS_PER_CHUNK).map(|rows| csv_lines(&prefix, rows)).collect();
+                for text in texts {
+                    out.write_all(text.as_bytes())?;
                 }
-                for v in row.estimate.iter().chain([&row.err_pos, &row.err_full]) {
-                    line.push(',');
-                    if row.gap.is_none() {
-                        line.push_str(&float(*v));
-                    }
-                }
-                for v in [row.statistic, row.threshold] {
-                    line.push(',');
-                    if let Some(v) = v {
-                        line.push_str(&float(v));
-                    }
-                }
-                let _ =
-                    write!(line, ",{},{},{},", u8::from(row.flagged), u8::from(row.attacked), u8::from(row.byzantine));
-                // Space-separated ids: one CSV field.
-                for (n, id) in row.suspects.iter().enumerate() {
-                    let _ = write!(line, "{}{id}", if n > 0 { " " } else { "" });
-                }
-                let _ = write!(line, ",{},{}", u8::from(row.reacquired), row.gap.map_or("", GapCause::name));
-                line.push('\n');
-                out.write_all(line.as_bytes())?;
             }
         }
     }
     out.flush()?;
     Ok(())
+}
+
+const ROWS_PER_CHUNK: usize = 1024;
+const CHUNKS_PER_BATCH: usize = 32;
+
+/// The lines of `rows`, each after `prefix` (its run and seed fields).
+fn csv_lines(prefix: &str, rows: &[TickRow]) -> String {
+    let mut line = String::with_capacity(rows.len() * 200);
+    for row in rows {
+        line.push_str(prefix);
+        let _ = write!(line, "{},", row.tick);
+        if let Some(agent) = row.agent {
+            let _ = write!(line, "{agent}");
+        }
+        for v in row.estimate.iter().chain([&row.err_pos, &row.err_full]) {
+            line.push(',');
+            if row.gap.is_none() {
+                push_float(&mut line, *v);
+            }
+        }
+        for v in [row.statistic, row.threshold] {
+            line.push(',');
+            if let Some(v) = v {
+                push_float(&mut line, v);
+            }
+        }
+        let _ = write!(line, ",{},{},{},", u8::from(row.flagged), u8::from(row.attacked), u8::from(row.byzantine));
+        // Space-separated ids: one CSV field.
+        for (n, id) in row.suspects.iter().enumerate() {
+            let _ = write!(line, "{}{id}", if n > 0 { " " } else { "" });
+        }
+        let _ = write!(line, ",{},{}", u8::from(row.reacquired), row.gap.map_or("", GapCause::name));
+        line.push('\n');
+    }
+    line
 }
 
 /// `ticks.csv` read back: rows by run label, then by seed, in file order.
