@@ -127,6 +127,8 @@ struct Network<'w> {
     /// spares each delivery the receiver's search for its sender.
     slot_at: Vec<Vec<u32>>,
     one_by_one: bool,
+    /// Each node's messages of the phase in hand (`drain_in_phases`), kept between phases.
+    outboxes: Vec<Outbox>,
     deliveries: u64,
     /// The virtual clock: it moves only when nothing is in flight and a node waits for a
     /// deadline (or a delayed message), so a perfect network never reaches one.
@@ -192,19 +194,20 @@ impl Network<'_> {
     fn drain_in_phases(&mut self, nodes: &mut [Node]) {
         use rayon::prelude::*;
         let (now, graph) = (self.now, &self.world.graph);
-        let mut outboxes: Vec<Vec<(Option<AgentId>, NeighborMessage)>> = vec![Vec::new(); nodes.len()];
+        let mut outboxes = std::mem::take(&mut self.outboxes);
+        outboxes.resize_with(nodes.len(), Outbox::default);
         loop {
             nodes.par_iter_mut().zip(outboxes.par_iter_mut()).with_min_len(32).for_each(|(node, outbox)| {
                 outbox.clear();
                 while let Some(message) = node.poll_transmit() {
-                    outbox.push((None, message));
+                    outbox.push(None, message);
                 }
                 while let Some((to, message)) = node.poll_directed() {
-                    outbox.push((Some(to), message));
+                    outbox.push(Some(to), message);
                 }
             });
-            if outboxes.iter().all(Vec::is_empty) {
-                return;
+            if outboxes.iter().all(Outbox::is_empty) {
+                break;
             }
             let outboxes = &outboxes;
             let deliveries: u64 = nodes
@@ -214,7 +217,7 @@ impl Network<'_> {
                 .map(|(j, node)| {
                     let mut taken = 0;
                     for (slot, &sender) in graph.neighbours(j).iter().enumerate() {
-                        for (to, message) in &outboxes[sender as usize] {
+                        for (to, message) in outboxes[sender as usize].messages() {
                             if to.is_none_or(|to| to.0 as usize == j) {
                                 node.handle_neighbour_in_slot(now, message, slot);
                                 taken += 1;
@@ -226,6 +229,7 @@ impl Network<'_> {
                 .sum();
             self.deliveries += deliveries;
         }
+        self.outboxes = outboxes;
     }
 
     /// Delivers, and moves the clock to the next deadline while some node is not yet at
@@ -249,6 +253,39 @@ impl Network<'_> {
                 }
             }
         }
+    }
+}
+
+/// One node's messages of a phase. Nearly always one broadcast, kept inline so that the
+/// receivers of a large network find it in one array, in sending order, rather than behind
+/// a pointer per node; the rest (an equivocating liar's, a node that closed two stages)
+/// follow it.
+#[derive(Default)]
+struct Outbox {
+    first: Option<(Option<AgentId>, NeighborMessage)>,
+    more: Vec<(Option<AgentId>, NeighborMessage)>,
+}
+
+impl Outbox {
+    fn clear(&mut self) {
+        self.first = None;
+        self.more.clear();
+    }
+
+    fn push(&mut self, to: Option<AgentId>, message: NeighborMessage) {
+        if self.first.is_none() {
+            self.first = Some((to, message));
+        } else {
+            self.more.push((to, message));
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.first.is_none()
+    }
+
+    fn messages(&self) -> impl Iterator<Item = &(Option<AgentId>, NeighborMessage)> {
+        self.first.iter().chain(&self.more)
     }
 }
 
@@ -286,6 +323,7 @@ pub fn run_consensus(
         },
         slot_at: slots_at_neighbours(&world.graph),
         one_by_one: delivery == Delivery::OneByOne,
+        outboxes: Vec::new(),
         deliveries: 0,
         now: Duration::ZERO,
     };
