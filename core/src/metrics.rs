@@ -133,17 +133,18 @@ pub fn suspicion(
         }
     }
     let share = |a: u64, b: u64| (b > 0).then(|| a as f64 / b as f64);
-    let mut by_most: Vec<(u32, u32)> = Vec::new();
-    for (i, (list, seen)) in neighbours.iter().zip(&counts).enumerate() {
-        for (&j, (suspected, seen)) in list.iter().zip(seen) {
+    // (suspected agent, by whom) for every pair suspected in more than half its ticks.
+    let mut pairs: Vec<(u32, u32)> = Vec::new();
+    for (i, (neighbours_of_i, counts_of_i)) in neighbours.iter().zip(&counts).enumerate() {
+        for (&j, (suspected, seen)) in neighbours_of_i.iter().zip(counts_of_i) {
             if 2 * suspected > *seen {
-                by_most.push((j, i as u32));
+                pairs.push((j, i as u32));
             }
         }
     }
-    by_most.sort_unstable();
+    pairs.sort_unstable();
     let mut suspected_by: Vec<(u32, Vec<u32>)> = Vec::new();
-    for (j, i) in by_most {
+    for (j, i) in pairs {
         match suspected_by.last_mut() {
             Some((agent, by)) if *agent == j => by.push(i),
             _ => suspected_by.push((j, vec![i])),

@@ -64,34 +64,34 @@ const CHUNKS_PER_BATCH: usize = 32;
 
 /// The lines of `rows`, each after `prefix` (its run and seed fields).
 fn csv_lines(prefix: &str, rows: &[TickRow]) -> String {
-    let mut line = String::with_capacity(rows.len() * 200);
+    let mut text = String::with_capacity(rows.len() * 200);
     for row in rows {
-        line.push_str(prefix);
-        let _ = write!(line, "{},", row.tick);
+        text.push_str(prefix);
+        let _ = write!(text, "{},", row.tick);
         if let Some(agent) = row.agent {
-            let _ = write!(line, "{agent}");
+            let _ = write!(text, "{agent}");
         }
         for v in row.estimate.iter().chain([&row.err_pos, &row.err_full]) {
-            line.push(',');
+            text.push(',');
             if row.gap.is_none() {
-                push_float(&mut line, *v);
+                push_float(&mut text, *v);
             }
         }
         for v in [row.statistic, row.threshold] {
-            line.push(',');
+            text.push(',');
             if let Some(v) = v {
-                push_float(&mut line, v);
+                push_float(&mut text, v);
             }
         }
-        let _ = write!(line, ",{},{},{},", u8::from(row.flagged), u8::from(row.attacked), u8::from(row.byzantine));
+        let _ = write!(text, ",{},{},{},", u8::from(row.flagged), u8::from(row.attacked), u8::from(row.byzantine));
         // Space-separated ids: one CSV field.
         for (n, id) in row.suspects.iter().enumerate() {
-            let _ = write!(line, "{}{id}", if n > 0 { " " } else { "" });
+            let _ = write!(text, "{}{id}", if n > 0 { " " } else { "" });
         }
-        let _ = write!(line, ",{},{}", u8::from(row.reacquired), row.gap.map_or("", GapCause::name));
-        line.push('\n');
+        let _ = write!(text, ",{},{}", u8::from(row.reacquired), row.gap.map_or("", GapCause::name));
+        text.push('\n');
     }
-    line
+    text
 }
 
 /// `ticks.csv` read back: rows by run label, then by seed, in file order.
