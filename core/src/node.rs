@@ -468,7 +468,19 @@ impl Node {
 
     /// Hands the agent a buffered measurement (with its injections first) once it can take
     /// it, and keeps the slot anchor and the round timings in step with the agent.
+    #[inline]
     fn settle(&mut self, now: Duration) {
+        // After nearly every message the agent is in the stage it was in and waits for no
+        // measurement: nothing to hand over or follow (the check costs less than the work).
+        let unmoved = (self.agent.tick().0, self.agent.stage()) == self.at && !self.agent.needs_measurement();
+        if unmoved && self.gone.is_empty() && !self.may_catch_up() {
+            return;
+        }
+        self.settle_moved(now);
+    }
+
+    #[inline(never)]
+    fn settle_moved(&mut self, now: Duration) {
         self.catch_up_with_neighbours();
         loop {
             // A gone neighbour's last messages can come after its token (which can overtake

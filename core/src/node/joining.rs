@@ -72,19 +72,23 @@ impl Node {
         }
     }
 
+    /// Whether a neighbour's message has been of a later tick than the agent's, in realtime.
+    #[inline]
+    pub(super) fn may_catch_up(&self) -> bool {
+        let at = self.agent.tick().0;
+        self.when_behind == WhenBehind::FinishThenNewest && at != 0 && self.newest_neighbour_tick > at
+    }
+
     /// Behind in realtime, neighbours that finished a moment earlier may have gone on at a
     /// later tick than this agent: each would wait for the other's messages until its stage
     /// deadlines. A neighbour's message of a later tick whose measurement is here says where
     /// the run is: this agent abandons its tick and goes on there (the latest such tick, so
     /// neighbours agree within a round).
     pub(super) fn catch_up_with_neighbours(&mut self) {
-        if self.when_behind != WhenBehind::FinishThenNewest {
+        if !self.may_catch_up() {
             return;
         }
         let at = self.agent.tick().0;
-        if at == 0 || self.newest_neighbour_tick <= at {
-            return;
-        }
         if let Some((&to, _)) = self.measurements.range(at + 1..=self.newest_neighbour_tick).next_back() {
             self.rejoin_at(Tick(to));
         }
