@@ -459,18 +459,34 @@ impl Agent {
     }
 
     /// Closes stages for as long as they are complete (or `force`d, for the first one).
-    fn advance(&mut self, mut force: bool) {
+    #[inline]
+    fn advance(&mut self, force: bool) {
+        // Most messages complete no stage: that answer stays inline, the closing does not.
+        if force || self.stage_ready() {
+            self.close_ready_stages(force);
+        }
+    }
+
+    /// Every message the current stage waits for is in (and, at a tick's range exchange, the
+    /// tick's own inputs).
+    #[inline]
+    fn stage_ready(&self) -> bool {
+        let complete = self.inbox.has_all_alive(&self.alive);
+        if self.started && self.stage == 0 {
+            let inputs = &self.inputs;
+            complete
+                && inputs.measurement_in
+                && inputs.injections_received >= inputs.injections_expected
+                && (self.params.f_mode != FMode::Exact || inputs.exact_mismatch.is_some())
+        } else {
+            complete
+        }
+    }
+
+    #[inline(never)]
+    fn close_ready_stages(&mut self, mut force: bool) {
         loop {
-            let complete = self.inbox.has_all_alive(&self.alive);
-            let ready = if self.started && self.stage == 0 {
-                let inputs = &self.inputs;
-                complete
-                    && inputs.measurement_in
-                    && inputs.injections_received >= inputs.injections_expected
-                    && (self.params.f_mode != FMode::Exact || inputs.exact_mismatch.is_some())
-            } else {
-                complete
-            };
+            let ready = self.stage_ready();
             if !(ready || force) {
                 return;
             }
