@@ -78,14 +78,35 @@ impl Hull {
 
     /// Every bound is finite.
     pub fn is_finite(&self) -> bool {
-        self.max.iter().chain(&self.min).all(|v| v.is_finite())
+        all_finite(&self.max) & all_finite(&self.min)
     }
+}
+
+/// Every value is finite. Every message is checked, so without a branch per value: `v * 0.0`
+/// is zero for every finite `v` and NaN for an infinity or a NaN, and a NaN stays in a sum.
+#[inline]
+pub fn all_finite(values: &[f64]) -> bool {
+    values.iter().fold(0.0, |sum, v| sum + v * 0.0) == 0.0
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn all_finite_agrees_with_is_finite_at_every_position() {
+        let finite = [0.0, -0.0, f64::MAX, f64::MIN, f64::MIN_POSITIVE, 5e-324, -1.5];
+        assert!(all_finite(&finite));
+        assert!(all_finite(&[]));
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN, -f64::NAN] {
+            for at in 0..finite.len() {
+                let mut values = finite;
+                values[at] = bad;
+                assert!(!all_finite(&values), "{bad} at {at}");
+            }
+        }
+    }
 
     #[test]
     fn consensus_step_by_hand() {

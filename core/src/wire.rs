@@ -86,12 +86,14 @@ impl NeighborMessage {
 
     /// Every float in it is finite.
     pub fn is_finite(&self) -> bool {
-        let all = |v: &[f64; 6]| v.iter().all(|x| x.is_finite());
+        use crate::consensus::all_finite;
         match &self.body {
-            Body::Startup { estimate, hull, .. } => all(estimate) && hull.is_finite(),
-            Body::Ranges { range, previous, .. } => range.is_none_or(f64::is_finite) && all(previous),
-            Body::Consensus { estimate, hull, .. } => all(estimate) && hull.as_ref().is_none_or(|h| h.is_finite()),
-            Body::Information { vector, matrix, .. } => all(vector) && matrix.iter().all(|x| x.is_finite()),
+            Body::Startup { estimate, hull, .. } => all_finite(estimate) & hull.is_finite(),
+            Body::Ranges { range, previous, .. } => range.is_none_or(f64::is_finite) & all_finite(previous),
+            Body::Consensus { estimate, hull, .. } => {
+                all_finite(estimate) & hull.as_ref().is_none_or(|h| h.is_finite())
+            }
+            Body::Information { vector, matrix, .. } => all_finite(vector) & all_finite(&matrix[..]),
         }
     }
 }
