@@ -36,7 +36,8 @@ pub fn outlying_estimates(own: &State, values: &[State]) -> Vec<bool> {
         centre[c] = median(&mut column);
     }
     let distances: Vec<f64> = values.iter().map(|x| (x - centre).norm()).collect();
-    let mut typical = distances.clone();
+    let mut typical = Vec::with_capacity(values.len() + 1);
+    typical.extend_from_slice(&distances);
     typical.push((own - centre).norm());
     let bound = SPREAD_FACTOR * median(&mut typical) + FLOOR_M;
     distances.iter().map(|d| *d > bound).collect()
@@ -47,9 +48,11 @@ pub fn outlying_diameters(own: f64, values: &[f64]) -> Vec<bool> {
     if values.len() < 2 {
         return vec![false; values.len()];
     }
-    let mut all = values.to_vec();
+    let mut all = Vec::with_capacity(values.len() + 1);
+    all.extend_from_slice(values);
     all.push(own);
-    let centre = median(&mut all.clone());
+    // The medians do not depend on order: `all` may be sorted in place.
+    let centre = median(&mut all);
     let mut spread: Vec<f64> = all.iter().map(|v| (v - centre).abs()).collect();
     let bound = centre + SPREAD_FACTOR * median(&mut spread) + FLOOR_M;
     values.iter().map(|v| *v > bound).collect()

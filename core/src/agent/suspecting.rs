@@ -18,7 +18,11 @@ impl Agent {
                         inbox.information_by_slot().filter_map(|(slot, pair)| Some((slot, pair.state()?))).collect();
                     (own, implied)
                 }),
-                None => Some((self.estimate, inbox.estimates_by_slot().map(|(slot, x)| (slot, *x)).collect())),
+                None => {
+                    let mut by_slot = Vec::with_capacity(degree);
+                    by_slot.extend(inbox.estimates_by_slot().map(|(slot, x)| (slot, *x)));
+                    Some((self.estimate, by_slot))
+                }
             };
             if let Some((own, by_slot)) = estimates {
                 self.mark(&own, by_slot);
@@ -28,8 +32,11 @@ impl Agent {
         let first_hull_round =
             p.f_mode == FMode::Distributed && p.hull_rounds > 0 && self.stage == p.rounds + 1 - p.hull_rounds;
         if let (true, Some(own)) = (first_hull_round, self.hull) {
-            let (slots, diameters): (Vec<usize>, Vec<f64>) =
-                inbox.hulls_by_slot().map(|(slot, h)| (slot, h.diameter())).unzip();
+            let (mut slots, mut diameters) = (Vec::with_capacity(degree), Vec::with_capacity(degree));
+            for (slot, hull) in inbox.hulls_by_slot() {
+                slots.push(slot);
+                diameters.push(hull.diameter());
+            }
             for (slot, out) in slots.into_iter().zip(suspicion::outlying_diameters(own.diameter(), &diameters)) {
                 self.outcome.suspected[slot] |= out;
             }
