@@ -216,13 +216,19 @@ impl Network<'_> {
                 .with_min_len(32)
                 .map(|(j, node)| {
                     let mut taken = 0;
-                    for (slot, &sender) in graph.neighbours(j).iter().enumerate() {
-                        for (to, message) in outboxes[sender as usize].messages() {
-                            if to.is_none_or(|to| to.0 as usize == j) {
-                                node.handle_neighbour_in_slot(now, message, slot);
-                                taken += 1;
-                            }
+                    let mut take = |slot: usize, (to, message): &(Option<AgentId>, NeighborMessage)| {
+                        if to.is_none_or(|to| to.0 as usize == j) {
+                            node.handle_neighbour_in_slot(now, message, slot);
+                            taken += 1;
                         }
+                    };
+                    // The first message and the rest apart, not chained: the chained iterator
+                    // cost about 25 instructions a delivery (callgrind, 1000 agents).
+                    for (slot, &sender) in graph.neighbours(j).iter().enumerate() {
+                        let outbox = &outboxes[sender as usize];
+                        let Some(first) = &outbox.first else { continue };
+                        take(slot, first);
+                        outbox.more.iter().for_each(|message| take(slot, message));
                     }
                     taken
                 })
@@ -282,10 +288,6 @@ impl Outbox {
 
     fn is_empty(&self) -> bool {
         self.first.is_none()
-    }
-
-    fn messages(&self) -> impl Iterator<Item = &(Option<AgentId>, NeighborMessage)> {
-        self.first.iter().chain(&self.more)
     }
 }
 
