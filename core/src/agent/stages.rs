@@ -8,7 +8,9 @@ impl Agent {
     pub(super) fn close_stage(&mut self) {
         let following = self.next_key();
         // The next stage's inbox becomes the current one; the closed one is cleared for reuse.
-        let closing = std::mem::replace(&mut self.inbox, std::mem::replace(&mut self.next_inbox, Inbox::new(0)));
+        // (Swapped in place, then taken: each move of an inbox is a call to memcpy.)
+        std::mem::swap(&mut self.inbox, &mut self.next_inbox);
+        let closing = std::mem::replace(&mut self.next_inbox, Inbox::new(0));
         if !self.started {
             self.close_startup_round(&closing);
         } else if self.stage == 0 && self.filter.is_some() {
