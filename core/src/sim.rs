@@ -222,8 +222,8 @@ impl Network<'_> {
                             taken += 1;
                         }
                     };
-                    // The first message and the rest apart, not chained: the chained iterator
-                    // cost about 25 instructions a delivery (callgrind, 1000 agents).
+                    // The first message and the rest apart: chained, the iterator's state was
+                    // a sizeable share of every delivery (see the measurement log).
                     for (slot, &sender) in graph.neighbours(j).iter().enumerate() {
                         let outbox = &outboxes[sender as usize];
                         let Some(first) = &outbox.first else { continue };
