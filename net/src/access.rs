@@ -64,11 +64,15 @@ impl Identity {
         }
     }
 
-    /// The identities of a run of `deployment`: every process, the CLI, and `extra`.
+    /// The identities of a run of `deployment`: every process, the CLI, and `extra`. A run fed
+    /// by sensors has a sensor per agent and no target-sim: a target-sim credential nothing
+    /// uses would only be one more that could feed every agent if stolen.
     pub fn of_run(deployment: &Deployment, extra: &[Identity]) -> Vec<Identity> {
-        let mut all = vec![Identity::TargetSim, Identity::Attacker, Identity::Collector, Identity::Cli];
+        let sensed = deployment.sensor_clock().is_some();
+        let mut all = if sensed { Vec::new() } else { vec![Identity::TargetSim] };
+        all.extend([Identity::Attacker, Identity::Collector, Identity::Cli]);
         all.extend((0..deployment.agents()).map(Identity::Agent));
-        if deployment.sensor_clock().is_some() {
+        if sensed {
             all.extend((0..deployment.agents()).map(Identity::Sensor));
         }
         if deployment.ros2_domain.is_some() {

@@ -507,11 +507,7 @@ async fn a_sensor_feeds_its_own_agent_only_and_exists_only_in_a_run_with_sensors
     let nosy_collector = listen(&collector, &k.range(me)).await;
     // A session of its own: a session's puts reach its own subscribers without the router.
     let ears = run.session(Identity::Sensor(me)).await;
-    let sensor_reads = [
-        listen(&ears, &k.measurement(me)).await,
-        listen(&ears, &k.neighbour(me)).await,
-        listen(&ears, &k.report(me)).await,
-    ];
+    let sensor_reads = [listen(&ears, &k.neighbour(me)).await, listen(&ears, &k.report(me)).await];
     assert_eq!(put_seen(&sensor, &k.range(me), 20, &own).await, 20, "sensor {me}'s ranges reach agent {me}");
     assert_eq!(settle(&nosy_collector).await, 0, "the collector read a sensor's ranges");
     assert_eq!(put_seen(&sensor, &k.range(other), 20, &others).await, 0, "sensor {me} fed agent {other}");
@@ -522,11 +518,16 @@ async fn a_sensor_feeds_its_own_agent_only_and_exists_only_in_a_run_with_sensors
     let neighbour = run.session(Identity::Agent(run.neighbours(me)[0])).await;
     let on_me = listen(&neighbour, &k.neighbour(me)).await;
     assert_eq!(put_seen(&sensor, &k.neighbour(me), 20, &on_me).await, 0, "sensor {me} spoke as agent {me}");
-    // What the agent and the target-sim publish does not reach the sensor.
-    let target_sim = run.session(Identity::TargetSim).await;
-    put_seen(&target_sim, &k.measurement(me), 10, &sensor_reads[0]).await;
+    // What the agent publishes does not reach the sensor.
     put_seen(&agent, &k.neighbour(me), 10, &on_me).await;
-    put_seen(&agent, &k.report(me), 10, &sensor_reads[2]).await;
+    put_seen(&agent, &k.report(me), 10, &sensor_reads[1]).await;
     let heard: Vec<usize> = settle_all(&sensor_reads.iter().collect::<Vec<_>>()).await;
-    assert_eq!(heard, vec![0, 0, 0], "a sensor read the run's other channels");
+    assert_eq!(heard, vec![0, 0], "a sensor read the run's other channels");
+    // Nor is there a target-sim to feed the agents measurements: its credential is refused.
+    let target_sim = Identity::TargetSim;
+    let stray = run.dir.join("stray-target-sim.json");
+    Credential { user: target_sim.name(), password: password(target_sim), tls: None, dictionary: None }
+        .save(&stray)
+        .expect("save");
+    assert!(run.open(Some(&stray)).await.is_err(), "a target-sim opened a session in a run fed by sensors");
 }
