@@ -309,6 +309,8 @@ mod tests {
             bind: "127.0.0.1",
             peer_routers: &[],
             results: true,
+            sensors: false,
+            sensor_start_after_up_s: None,
             record: false,
             record_wire: false,
             user: None,

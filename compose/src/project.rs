@@ -4,6 +4,7 @@
 //! `ps`). `cotrack status` and `cotrack attack` reach a deployment that is up through the
 //! router's port published on the host.
 
+use crate::sensor_start::{self, SensorStart};
 use crate::spec::{self, ComposeSpec};
 use crate::swarm::Swarm;
 use anyhow::{bail, Context, Result};
@@ -67,6 +68,9 @@ pub struct ComposeOptions {
     pub record_wire: bool,
     /// Every agent also publishes in this ROS 2 domain (`--ros2`).
     pub ros2_domain: Option<u32>,
+    /// When tick 1 begins, for a run whose agents take their ranges from sensors
+    /// (`measurement_source = "external"`); unused otherwise.
+    pub sensor_start: SensorStart,
 }
 
 /// What runs a deployment. `node_groups`: spread the agents' containers over this many node
@@ -150,6 +154,20 @@ pub struct WriteReport {
 pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOptions) -> Result<WriteReport> {
     let security = options.security()?;
     let n = run.config.agents;
+    let external = run.config.measurement_source == cotrack_core::config::MeasurementSource::External;
+    if external {
+        if options.mode == TickMode::Lockstep {
+            bail!("measurement_source = external runs in realtime only (--mode realtime): the sensors' ticks are the clock's, not the network's");
+        }
+        if options.ticks.is_some() {
+            bail!("--ticks with measurement_source = external: a run fed by sensors has no truth to write results against; it runs until cotrack deploy down, and --record keeps every tick");
+        }
+        if matches!(options.target, Target::Kubernetes { .. })
+            && matches!(options.sensor_start, SensorStart::AfterUp(_))
+        {
+            bail!("measurement_source = external on Kubernetes: kubectl, not cotrack deploy up, starts it, so tick 1's start must be written now: --sensor-start UNIX_TIME, e.g. --sensor-start $(( $(date +%s) + 300 ))");
+        }
+    }
     let (mode, ticks) = match options.mode {
         TickMode::Realtime => (TickMode::Realtime, options.ticks),
         TickMode::Lockstep => {
@@ -191,6 +209,9 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
     let mut deployment =
         Deployment::of_world(&run_id, run.algorithm, mode, ticks, round_timeout_ms, &run.config, world)?;
     deployment.ros2_domain = options.ros2_domain;
+    if external {
+        deployment.sensor_start_unix_s = Some(sensor_start::written_start(options.sensor_start)?);
+    }
     deployment.save(&dir.join("deployment.json"))?;
     let write_file = |name: &str, text: String| {
         std::fs::write(dir.join(name), text).with_context(|| format!("cannot write {}", dir.join(name).display()))
@@ -264,6 +285,11 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         bind: &options.bind,
         peer_routers: &options.peer_routers,
         results,
+        sensors: external,
+        sensor_start_after_up_s: match options.sensor_start {
+            SensorStart::AfterUp(after) if external => Some(after),
+            _ => None,
+        },
         record: options.record,
         record_wire: options.record_wire,
         user,
@@ -305,11 +331,18 @@ pub fn write(plan: &Plan, run: &ResolvedRun, world: &World, options: &ComposeOpt
         Target::Swarm { .. } => "processes, stack",
         Target::Kubernetes { .. } => "pods, namespace",
     };
+    let sensed = match (external, options.sensor_start) {
+        (false, _) => String::new(),
+        (true, SensorStart::AfterUp(after)) => {
+            format!(", ranges from sensors (no target-sim), tick 1 {after} s after deploy up")
+        }
+        (true, SensorStart::At(t)) => format!(", ranges from sensors (no target-sim), tick 1 at Unix time {t}"),
+    };
     let summary = format!(
-        "{}: {} agents{hosted}{grouped}, {} {what} {project}, {mode_name} {}, {how}",
+        "{}: {} agents{hosted}{grouped}, {} {what} {project}, {mode_name} {}{sensed}, {how}",
         file.display(),
         n,
-        agent_containers + 3 + options.routers as usize,
+        agent_containers + if external { 2 } else { 3 } + options.routers as usize,
         ticks.map_or("until down".to_string(), |t| format!("{t} ticks"))
     );
     security.warn_if_open(&format!("the router's port {}:{}", options.bind, options.port));

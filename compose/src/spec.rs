@@ -53,6 +53,10 @@ pub struct ComposeSpec<'a> {
     pub peer_routers: &'a [String],
     /// The collector writes results (a deployment with a fixed number of ticks).
     pub results: bool,
+    /// The agents take their ranges from sensors outside the deployment: no target-sim.
+    pub sensors: bool,
+    /// `deploy up` sets tick 1's start this many seconds after it starts the deployment.
+    pub sensor_start_after_up_s: Option<f64>,
     /// The collector records every tick to `results/recording.mcap`.
     pub record: bool,
     /// And the wire, as the run's recorder (`record` too).
@@ -310,10 +314,12 @@ impl ComposeSpec<'_> {
         for k in 0..self.routers.max(1) {
             services.insert(Self::router_service(k), self.router(k));
         }
-        services.insert(
-            "target-sim".into(),
-            self.process("target-sim", "target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"),
-        );
+        if !self.sensors {
+            services.insert(
+                "target-sim".into(),
+                self.process("target-sim", "target-sim", "cotrack-target-sim", &[], &["target-sim"], "on-failure"),
+            );
+        }
         services.insert(
             "attacker".into(),
             self.process("attacker", "attacker", "cotrack-attacker", &[], &["attacker"], "on-failure"),
@@ -378,7 +384,10 @@ impl ComposeSpec<'_> {
             services.insert(name, service);
         }
         let network_labels = json!({ "project": "cotrack", "cotrack.run": self.run });
-        let meta = json!({ "run": self.run, "project": self.project, "agents": self.agents, "routers": self.routers.max(1), "router_port": self.host_port, "router_bind": self.bind, "locked": self.locked, "tls": self.tls });
+        let mut meta = json!({ "run": self.run, "project": self.project, "agents": self.agents, "routers": self.routers.max(1), "router_port": self.host_port, "router_bind": self.bind, "locked": self.locked, "tls": self.tls });
+        if let Some(after) = self.sensor_start_after_up_s {
+            meta["sensor_start_after_up_s"] = json!(after);
+        }
         if let Some(placement) = &self.swarm {
             return swarm::stack(services, placement, meta, network_labels, &format!("{}-net", self.project));
         }

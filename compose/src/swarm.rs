@@ -164,6 +164,8 @@ mod tests {
             bind: "0.0.0.0",
             peer_routers: &[],
             results: true,
+            sensors: false,
+            sensor_start_after_up_s: None,
             record: false,
             record_wire: false,
             user: Some("1000:1000".into()),

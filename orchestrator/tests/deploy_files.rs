@@ -206,7 +206,7 @@ fn deploy_errors_say_what_is_wrong() {
     let dir = tmp.path().join("d");
     let f = dir.to_str().expect("utf-8");
     let file = dir.join("compose.yaml");
-    let cases: [(&[&str], &str); 6] = [
+    let cases: [(&[&str], &str); 10] = [
         (
             &["deploy", "compose", "scenarios/case4.toml", "--out", file.to_str().expect("utf-8")],
             "--out is the deployment's directory",
@@ -216,12 +216,84 @@ fn deploy_errors_say_what_is_wrong() {
         (&["deploy", "compose", "scenarios/case4.toml", "--run", "a/b", "--out", f], "--run a/b"),
         (&["deploy", "compose", "scenarios/missing.toml", "--out", f], "missing.toml"),
         (&["deploy", "up", tmp.path().to_str().expect("utf-8")], "write one with cotrack deploy compose"),
+        (
+            &["deploy", "compose", "scenarios/case4.toml", "--external-measurements", "--mode", "lockstep", "--out", f],
+            "realtime only",
+        ),
+        (
+            &["deploy", "compose", "scenarios/case4.toml", "--external-measurements", "--ticks", "50", "--out", f],
+            "no truth to write results against",
+        ),
+        (
+            &["deploy", "compose", "scenarios/case4.toml", "--sensor-start", "up+5", "--out", f],
+            "add --external-measurements",
+        ),
+        (&["deploy", "k8s", "scenarios/case4.toml", "--external-measurements", "--out", f], "--sensor-start UNIX_TIME"),
     ];
     for (args, expected) in cases {
         let out = cotrack(args);
         assert!(!out.status.success(), "{args:?} succeeded");
         assert!(stderr(&out).contains(expected), "{args:?}: {}", stderr(&out));
     }
+}
+
+/// A deployment fed by sensors: no target-sim, a sensor credential per agent, realtime, and a
+/// start that `deploy up` sets (`up+S`) or one written once for every host (a Unix time).
+#[test]
+fn deploy_compose_with_external_measurements_writes_sensors_instead_of_a_target_sim() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let read = |path: std::path::PathBuf| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+            .expect("json")
+    };
+    let dir = tmp.path().join("after-up");
+    let written_at = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).expect("clock").as_secs_f64();
+    let d = dir.to_str().expect("utf-8");
+    let out =
+        cotrack(&["deploy", "compose", "scenarios/case4.toml", "--agents", "4", "--external-measurements", "--out", d]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("tick 1 20 s after deploy up"), "{}", stderr(&out));
+    let compose = read(dir.join("compose.yaml"));
+    let services = compose["services"].as_object().expect("services");
+    assert!(!services.contains_key("target-sim"), "{:?}", services.keys().collect::<Vec<_>>());
+    assert_eq!(services.len(), 4 + 5, "4 agents, two routers, attacker, collector, and the cli service");
+    assert_eq!(compose["x-cotrack"]["sensor_start_after_up_s"], 20.0);
+    let deployment = read(dir.join("deployment.json"));
+    assert_eq!(deployment["mode"], "realtime");
+    assert_eq!(deployment["config"]["measurement_source"], "external");
+    let start = deployment["sensor_start_unix_s"].as_f64().expect("a start");
+    assert!((start - written_at - 20.0).abs() < 10.0, "start {start}, written at {written_at}");
+    for i in 0..4 {
+        assert!(dir.join(format!("secrets/sensor-{i}.json")).is_file(), "sensor {i}'s credential");
+    }
+    assert!(!dir.join("secrets/target-sim.json").exists(), "a target-sim credential beside the sensors");
+    let router = std::fs::read_to_string(dir.join("router.json5")).expect("router.json5");
+    assert!(router.contains("sensor-3"), "no access-control row for sensor 3");
+
+    // A fixed start, as for several hosts and Kubernetes: written once, as given.
+    let fixed = tmp.path().join("k8s");
+    let out = cotrack(&[
+        "deploy",
+        "k8s",
+        "scenarios/case4.toml",
+        "--agents",
+        "4",
+        "--external-measurements",
+        "--sensor-start",
+        "1900000000",
+        "--out",
+        fixed.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert_eq!(read(fixed.join("deployment.json"))["sensor_start_unix_s"], 1_900_000_000.0);
+    for file in ["kustomization.yaml", "manifests.yaml"] {
+        let text = std::fs::read_to_string(fixed.join(file)).expect(file);
+        assert!(!text.contains("target-sim"), "{file} names a target-sim: {text}");
+    }
+    // The sensors are outside the cluster: their credentials stay in secrets/ for them, and
+    // the router's access control (a ConfigMap) has their rows.
+    assert!(fixed.join("secrets/sensor-3.json").is_file());
+    assert!(std::fs::read_to_string(fixed.join("router.json5")).expect("router.json5").contains("sensor-3"));
 }
 
 /// A process binary given a broken deployment exits 2 (bad input) and says which file.

@@ -24,6 +24,8 @@ pub struct Written {
     pub swarm: bool,
     /// The node groups a stack's agent containers are spread over (0: not constrained).
     pub groups: u32,
+    /// Fed by sensors, with tick 1 this many seconds after `deploy up` starts it.
+    pub sensor_start_after_up_s: Option<f64>,
 }
 
 impl Written {
@@ -75,6 +77,7 @@ impl Written {
             tls: meta["tls"].as_bool().unwrap_or(false),
             swarm: meta["orchestrator"] == "swarm",
             groups: meta["groups"].as_u64().map_or(0, |g| g as u32),
+            sensor_start_after_up_s: meta["sensor_start_after_up_s"].as_f64(),
         })
     }
 
@@ -192,6 +195,10 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
             );
         }
     }
+    // Before the containers read it: they all count ticks from the start it holds.
+    if let Some(after) = w.sensor_start_after_up_s {
+        crate::sensor_start::start_at_up(&w.dir, after, !services.is_empty())?;
+    }
     if w.swarm {
         crate::stack::up(w, services)?;
     } else {
@@ -220,7 +227,18 @@ pub fn up(w: &Written, services: &[String]) -> Result<()> {
     if !w.swarm {
         println!("  inside the network: docker compose run --rm cli status (the CLI's credential, nobody else's)");
     }
-    println!("  results (lockstep): {}", w.dir.join("results").display());
+    match Deployment::load(&w.dir.join("deployment.json"))?.sensor_clock() {
+        Some((start, _)) => {
+            let ahead = start - crate::sensor_start::now_unix_s()?;
+            println!(
+                "  ranges from sensors: tick 1 begins at Unix time {start:.3} ({}); each sensor publishes on \
+                 cotrack/{}/range/<i> with secrets/sensor-<i>.json, e.g. python3 examples/sensor.py ranges.csv",
+                if ahead >= 0.0 { format!("in {ahead:.1} s") } else { format!("{:.1} s ago", -ahead) },
+                w.run
+            );
+        }
+        None => println!("  results (lockstep): {}", w.dir.join("results").display()),
+    }
     Ok(())
 }
 

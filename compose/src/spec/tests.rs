@@ -11,6 +11,8 @@ fn spec() -> ComposeSpec<'static> {
         bind: "127.0.0.1",
         peer_routers: &[],
         results: true,
+        sensors: false,
+        sensor_start_after_up_s: None,
         record: false,
         record_wire: false,
         user: None,
@@ -261,4 +263,20 @@ fn a_recorded_deployment_gives_its_collector_the_recording_and_the_results_volum
         "{:?}",
         volumes(collector)
     );
+}
+
+#[test]
+fn a_deployment_fed_by_sensors_has_no_target_sim_and_says_when_deploy_up_starts_its_clock() {
+    let mut fed = spec();
+    fed.results = false;
+    fed.sensors = true;
+    fed.sensor_start_after_up_s = Some(20.0);
+    let v = fed.to_value();
+    let services = v["services"].as_object().expect("services");
+    assert!(!services.contains_key("target-sim"), "{:?}", services.keys().collect::<Vec<_>>());
+    for name in ["router-0", "router-1", "attacker", "collector", "agent-0", "agent-1", "agent-2", "cli"] {
+        assert!(services.contains_key(name), "{name} missing");
+    }
+    assert_eq!(v["x-cotrack"]["sensor_start_after_up_s"], 20.0);
+    assert!(spec().to_value()["x-cotrack"].get("sensor_start_after_up_s").is_none());
 }

@@ -8,7 +8,9 @@ use crate::args::ScenarioArgs;
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use cotrack_compose::project::{self, ComposeOptions, Written};
+use cotrack_compose::sensor_start::SensorStart;
 use cotrack_compose::spec;
+use cotrack_core::config::MeasurementSource;
 use cotrack_experiment::keys::Assignment;
 use cotrack_net::deployment::TickMode;
 use cotrack_runtime::client::{self, RunAddress};
@@ -48,9 +50,10 @@ pub struct ComposeArgs {
     /// (default: deployments/<scenario>-<N>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// lockstep: the scenario's ticks, then results and exit; realtime: a tick every dt.
-    #[arg(long, value_enum, default_value_t = TickMode::Lockstep)]
-    pub mode: TickMode,
+    /// lockstep: the scenario's ticks, then results and exit; realtime: a tick every dt
+    /// [default: lockstep; realtime with external measurements].
+    #[arg(long, value_enum)]
+    pub mode: Option<TickMode>,
     /// realtime only: stop after this many ticks (default: run until `cotrack deploy down`).
     #[arg(long)]
     pub ticks: Option<u32>,
@@ -119,6 +122,17 @@ pub struct ComposeArgs {
     pub ros2: crate::args::Ros2Args,
     #[command(flatten)]
     pub hosting: crate::args::HostingArgs,
+    /// Take each agent's ranges from its own sensor on `cotrack/<run>/range/<i>` (JSON, with
+    /// the credential secrets/sensor-<i>.json) instead of a target-sim container, ticking on the
+    /// run's clock (as `measurement_source = "external"` in the scenario); realtime only, no
+    /// ground truth (docs: "Real sensors").
+    #[arg(long)]
+    pub external_measurements: bool,
+    /// With external measurements, when tick 1 begins: up+S, S seconds after `deploy up` starts
+    /// the deployment (set again at each start); or a Unix time in seconds, the same for every
+    /// host of a deployment spread over several, and needed by Kubernetes [default: up+20].
+    #[arg(long, value_name = "up+S|UNIX_TIME")]
+    pub sensor_start: Option<SensorStart>,
 }
 
 #[derive(Args)]
@@ -238,9 +252,9 @@ fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
             out.parent().map_or_else(|| ".".to_string(), |p| p.display().to_string())
         );
     }
-    let options = ComposeOptions {
+    let mut options = ComposeOptions {
         dir: args.out.clone(),
-        mode: args.mode,
+        mode: args.mode.unwrap_or(TickMode::Lockstep),
         ticks: args.ticks,
         run_id: args.run_id.clone(),
         image: args.image.clone(),
@@ -262,14 +276,19 @@ fn write(args: ComposeArgs, target: project::Target) -> Result<()> {
         record: args.record,
         record_wire: args.record_wire,
         ros2_domain: args.ros2.domain(),
+        sensor_start: args.sensor_start.unwrap_or_default(),
     };
     options.security()?;
-    let (plan, run, world) = args.scenario.one_run(&agents)?;
-    if run.config.measurement_source == cotrack_core::config::MeasurementSource::External {
-        anyhow::bail!(
-            "measurement_source = external: the deployments do not take ranges from sensors yet (their start time and \
-             sensor credentials are not written); run it with cotrack up --external-measurements"
-        );
+    let (plan, mut run, world) = args.scenario.one_run(&agents)?;
+    if args.external_measurements {
+        run.config.measurement_source = MeasurementSource::External;
+    }
+    let external = run.config.measurement_source == MeasurementSource::External;
+    if args.sensor_start.is_some() && !external {
+        bail!("--sensor-start is for a run fed by sensors: add --external-measurements (or set measurement_source = \"external\")");
+    }
+    if external && args.mode.is_none() {
+        options.mode = TickMode::Realtime;
     }
     let report = project::write(&plan, &run, &world, &options)?;
     println!("{}", report.summary);
