@@ -3,14 +3,15 @@
 //! scenario's seed 1, against the same network fed the same ranges by the target-sim.
 
 mod common;
+mod sensing;
 #[path = "status/mod.rs"]
 mod status;
 
 use common::*;
-use std::collections::BTreeMap;
+use sensing::{estimates, played, score, truth};
 use std::ops::RangeInclusive;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 /// Every run of the test (the export and the three networks) at twice the default scenario's
@@ -23,76 +24,6 @@ const SLOWER_TICKS: [&str; 4] = ["--set", "dt=0.2", "--set", "ticks=160"];
 const COMPARED: RangeInclusive<u32> = 40..=120;
 /// The attack on the sensor-fed network starts after this tick.
 const ATTACK_AFTER: u64 = 125;
-
-/// Every recorded estimate, by (tick, agent).
-fn estimates(recording: &Path) -> BTreeMap<(u32, u32), [f64; 6]> {
-    let read = cotrack_experiment::recording::read(recording).expect("the recording reads");
-    let run = &read.runs[0].1;
-    let mut out = BTreeMap::new();
-    let mut gaps: BTreeMap<String, u32> = BTreeMap::new();
-    for t in &run.agents {
-        for row in &t.agents {
-            if let (Some(agent), Some(estimate)) = (row.agent, row.estimate) {
-                out.insert((t.tick, agent), estimate);
-            }
-            if let Some(gap) = &row.gap {
-                *gaps.entry(gap.clone()).or_insert(0) += 1;
-            }
-        }
-    }
-    eprintln!("{}: {} estimates, gap rows by cause {gaps:?}", recording.display(), out.len());
-    out
-}
-
-/// The exported truth's positions, by tick.
-fn truth(csv: &Path) -> BTreeMap<u32, [f64; 3]> {
-    let text = std::fs::read_to_string(csv).expect("truth csv");
-    text.lines()
-        .skip(1)
-        .map(|line| {
-            let f: Vec<f64> = line.split(',').map(|x| x.parse().expect("a number")).collect();
-            (f[0] as u32, [f[2], f[3], f[4]])
-        })
-        .collect()
-}
-
-/// The mean squared position error over `ticks` of every agent's estimate; and how many
-/// estimates each agent reported in them.
-fn score(
-    estimates: &BTreeMap<(u32, u32), [f64; 6]>,
-    truth: &BTreeMap<u32, [f64; 3]>,
-    ticks: RangeInclusive<u32>,
-) -> (f64, BTreeMap<u32, u32>) {
-    let (mut sum, mut n, mut counts) = (0.0, 0u32, BTreeMap::new());
-    for ((tick, agent), x) in estimates.range((*ticks.start(), 0)..=(*ticks.end(), u32::MAX)) {
-        let t = truth[tick];
-        sum += (0..3).map(|i| (x[i] - t[i]).powi(2)).sum::<f64>();
-        n += 1;
-        *counts.entry(*agent).or_insert(0) += 1;
-    }
-    assert!(n > 0, "no estimates in ticks {ticks:?}");
-    (sum / f64::from(n), counts)
-}
-
-/// `examples/sensor.py` playing `ranges` into the network of `net`, with `extra` flags.
-fn sensors(net: &UpNetwork, ranges: &Path, extra: &[&str]) -> std::process::Child {
-    Command::new(common::browser::python_with_zenoh())
-        .arg(workspace().join("examples/sensor.py"))
-        .arg(ranges)
-        .args(extra)
-        .env("COTRACK_STATE", &net.state)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("sensor.py starts")
-}
-
-/// What sensor.py said it did: sent, dropped, late, past.
-fn played(child: std::process::Child) -> serde_json::Value {
-    let out = wait_output(child, Duration::from_secs(60));
-    assert!(out.status.success(), "sensor.py: {}", stderr(&out));
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("sensor.py's counts: {e}: {}", stderr(&out)))
-}
 
 fn up(tmp: &Path, name: &str, extra: &[&str]) -> (UpNetwork, std::path::PathBuf) {
     let dir = tmp.join(name);
@@ -187,7 +118,7 @@ fn sensors_outside_the_project_feed_a_network_as_the_target_sim_does() {
     // Through the sensors, then a live attack.
     let (sensed, sensed_mcap) = up(tmp.path(), "sensors", &["--external-measurements"]);
     assert!(!sensed.dir.join("logs/target-sim.log").exists(), "a target-sim ran beside the sensors");
-    let playing = sensors(&sensed, &ranges, &[]);
+    let playing = sensing::play(&sensed.state, &ranges, &[]);
     let before = sensed.wait_status("past the comparison", Duration::from_secs(40), |s| {
         s["tick"].as_u64().is_some_and(|t| t >= ATTACK_AFTER)
     });
@@ -207,19 +138,12 @@ fn sensors_outside_the_project_feed_a_network_as_the_target_sim_does() {
          sensors ({:.2}x); sensor.py {counts}",
         sensed_msee / fed_msee
     );
-    for agent in 0..20 {
-        let (f, s) = (fed_counts.get(&agent).copied().unwrap_or(0), sensed_counts.get(&agent).copied().unwrap_or(0));
-        assert!(
-            f64::from(s) >= 0.9 * f64::from(f),
-            "agent {agent} reported {s} ticks through the sensors, {f} through the target-sim; not through the sensors: {:?}",
-            COMPARED.filter(|t| !sensed_estimates.contains_key(&(*t, agent))).collect::<Vec<_>>()
-        );
-    }
+    sensing::assert_reported_as_often(&sensed_estimates, &sensed_counts, &fed_counts, 20, COMPARED);
     assert!(sensed_msee <= 1.2 * fed_msee, "MSEE {sensed_msee} through the sensors, {fed_msee} through the target-sim");
 
     // 10% of the readings lost, 5% late; then readings no agent may take.
     let (lossy, lossy_mcap) = up(tmp.path(), "lossy", &["--external-measurements"]);
-    let playing = sensors(&lossy, &ranges, &["--drop", "0.1", "--late", "0.05", "--seed", "7"]);
+    let playing = sensing::play(&lossy.state, &ranges, &["--drop", "0.1", "--late", "0.05", "--seed", "7"]);
     let counts = played(playing);
     let late = counts["late"].as_u64().expect("late");
     assert!(late > 0 && counts["dropped"].as_u64() > Some(0), "{counts}");
