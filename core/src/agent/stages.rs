@@ -1,10 +1,58 @@
-//! Closing a stage: the start-up rounds, the measurement update of stage 0 (the
-//! multilateration update before consensus, or the `dkf`'s information), the consensus rounds, and the tick's report.
+//! When a stage closes (every message it waits for is in, or its deadline forces it) and
+//! closing it: the start-up rounds, the measurement update of stage 0 (the multilateration
+//! update before consensus, or the `dkf`'s information), the consensus rounds, and the tick's
+//! report.
 
 use super::*;
 use crate::resilient;
 
 impl Agent {
+    /// Closes stages for as long as they are complete (or `force`d, for the first one).
+    #[inline]
+    pub(super) fn advance(&mut self, force: bool) {
+        // Most messages complete no stage: that answer stays inline, the closing does not.
+        if force || self.stage_ready() {
+            self.close_ready_stages(force);
+        }
+    }
+
+    /// Every message the current stage waits for is in (and, at a tick's range exchange, the
+    /// tick's own inputs).
+    #[inline]
+    fn stage_ready(&self) -> bool {
+        let complete = self.inbox.has_all_alive(&self.alive);
+        if self.started && self.stage == 0 {
+            let inputs = &self.inputs;
+            complete
+                && inputs.measurement_in
+                && inputs.injections_received >= inputs.injections_expected
+                && (self.params.f_mode != FMode::Exact || inputs.exact_mismatch.is_some())
+        } else {
+            complete
+        }
+    }
+
+    #[inline(never)]
+    fn close_ready_stages(&mut self, mut force: bool) {
+        loop {
+            let ready = self.stage_ready();
+            if !(ready || force) {
+                return;
+            }
+            if !self.inbox.is_complete() {
+                let missed = self.inbox.missing() as u64;
+                // Without the missing ones' being gone, only the deadline closes it.
+                if !ready {
+                    self.stats.stages_timed_out += 1;
+                }
+                self.stats.messages_missed += missed;
+                self.outcome.messages_missed += missed as u32;
+            }
+            force = false;
+            self.close_stage();
+        }
+    }
+
     pub(super) fn close_stage(&mut self) {
         let following = self.next_key();
         // The next stage's inbox becomes the current one; the closed one is cleared for reuse.
