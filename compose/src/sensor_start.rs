@@ -65,21 +65,19 @@ pub fn written_start(start: SensorStart) -> Result<f64> {
 }
 
 /// Sets the start of the deployment in `dir` to `after_s` seconds from now, as `deploy up`
-/// does for `up+S`, and returns it. `keep_future`: a start still ahead is left as it is (a
-/// second `deploy up --services ...` of the same run joins the same clock).
-pub fn start_at_up(dir: &Path, after_s: f64, keep_future: bool) -> Result<f64> {
+/// does for `up+S`. `keep_future`: a start still ahead is left as it is (a second `deploy up
+/// --services ...` of the same run joins the same clock).
+pub fn start_at_up(dir: &Path, after_s: f64, keep_future: bool) -> Result<()> {
     let path = dir.join("deployment.json");
     let mut deployment = Deployment::load(&path)?;
     let now = now_unix_s()?;
     match deployment.sensor_start_unix_s {
-        Some(t) if keep_future && t > now => return Ok(t),
+        Some(t) if keep_future && t > now => return Ok(()),
         Some(_) => {}
         None => bail!("{}: the run takes its ranges from the target-sim, it has no sensor start", path.display()),
     }
-    let start = now + after_s;
-    deployment.sensor_start_unix_s = Some(start);
-    deployment.save(&path)?;
-    Ok(start)
+    deployment.sensor_start_unix_s = Some(now + after_s);
+    deployment.save(&path)
 }
 
 #[cfg(test)]
